@@ -1,0 +1,1 @@
+"""Agents: finite-state-machine agents and the learned MDSL-A agent."""

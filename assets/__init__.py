@@ -1,0 +1,1 @@
+"""Package data for hpsp: material, weapon and scenario tables (TOML)."""

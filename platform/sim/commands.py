@@ -1,0 +1,27 @@
+"""What an agent asks of its body and weapon for one control tick."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+
+@dataclass
+class AgentCommand:
+    """One tick's command for one agent, whatever drives it (learned, FSM, scripted).
+
+    forward, strafe and turn are in [-1, 1] (+ is forward, left, counter-clockwise); look in
+    [-1, 1] (+ up). jump and turn180 act on the tick they are set; crouch and zoom hold while
+    set; attack holds the trigger; reload starts a reload.
+    """
+
+    forward: float = 0.0
+    strafe: float = 0.0
+    turn: float = 0.0
+    look: float = 0.0
+    jump: bool = False
+    crouch: bool = False
+    turn180: bool = False
+    run: bool = True
+    zoom: bool = False
+    attack: bool = False
+    reload: bool = False

@@ -1,0 +1,118 @@
+"""Locomotion: turns body commands into actuator controls, with legs as a ray-probed spring."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from hpsp.platform.sim.commands import AgentCommand
+from hpsp.platform.world import body as B
+from hpsp.platform.world.compile import World
+
+GRAVITY = 9.81
+PROBE_OFFSETS = ((0.0, 0.0), (0.2, 0.0), (-0.2, 0.0), (0.0, 0.2), (0.0, -0.2))
+PROBE_REACH_M = 0.6  # below the feet: further than this the body is airborne
+UPPER_MASS_KG = B.MASS_UPPER_KG + B.MASS_HEAD_KG
+
+
+@dataclass
+class BodyState:
+    grounded: bool = True
+    ground_z: float = 0.0
+    ground_geom: int = -1  # geom under the feet (its material: world.geom_material)
+    pitch_target: float = 0.0
+    turn_goal: float | None = None
+
+
+class Locomotion:
+    """Per tick: probes the ground under each body and sets its actuators from its command.
+
+    The legs are modelled as a spring strut: a position actuator on the vertical slide holds the
+    feet on the highest ground found by five downward rays (the step-up assist of DESIGN.md
+    section 3), pushing only, so bodies fall off ledges and land softly. The colliders start
+    22 cm above the feet, so steps and thresholds pass under them while walls still stop them.
+    """
+
+    def __init__(self, world: World):
+        self.world = world
+        self.states = [BodyState() for _ in world.agents]
+        self._groups = np.zeros(mujoco.mjNGROUP, dtype=np.uint8)
+        self._groups[B.GROUP_COLLISION] = 1
+        self._geomid = np.zeros(1, dtype=np.int32)
+        self._down = np.array([0.0, 0.0, -1.0])
+
+    def init_episode(self, sim) -> None:
+        for a, st in zip(self.world.agents, self.states, strict=True):
+            st.grounded, st.ground_z = True, a.spawn.pos[2]
+            st.pitch_target, st.turn_goal = 0.0, None
+
+    def ground_height(self, data: mujoco.MjData, x: float, y: float,
+                      z: float) -> tuple[float | None, int]:
+        """Height and geom of the highest ground within reach under feet at (x, y, z)."""
+        best, best_geom = None, -1
+        top = z + B.MAX_STEP_M
+        reach = B.MAX_STEP_M + PROBE_REACH_M
+        for dx, dy in PROBE_OFFSETS:
+            pnt = np.array([x + dx, y + dy, top])
+            dist = mujoco.mj_ray(self.world.model, data, pnt, self._down, self._groups, 1, -1,
+                                 self._geomid)
+            if 0 <= dist <= reach:
+                h = top - dist
+                if best is None or h > best:
+                    best, best_geom = h, int(self._geomid[0])
+        return best, best_geom
+
+    def before_tick(self, sim) -> None:
+        data, tick = sim.data, self.world.tick_s
+        for a, st, cmd, alive in zip(self.world.agents, self.states, sim.commands, sim.alive,
+                                     strict=True):
+            cmd = cmd if (cmd is not None and alive) else AgentCommand()
+            q, v, u = a.qpos, a.dof, a.actuator
+            x, y, z = data.qpos[q["x"]], data.qpos[q["y"]], data.qpos[q["z"]]
+            yaw = data.qpos[q["yaw"]]
+            ground, st.ground_geom = self.ground_height(data, x, y, z)
+            st.grounded = ground is not None and z - ground < 0.08
+            st.ground_z = ground if ground is not None else -math.inf
+            # Legs: hold the feet on the ground (plus the spring's static sag), or let go.
+            data.ctrl[u["lift"]] = (ground + B.MASS_KG * GRAVITY / B.LIFT_KP
+                                    if ground is not None else z - 10.0)
+            crouched = bool(cmd.crouch)
+            data.ctrl[u["crouch"]] = ((-B.CROUCH_DROP_M if crouched else 0.0)
+                                      + UPPER_MASS_KG * GRAVITY / 6000.0)
+            data.ctrl[u["jump"]] = 1.0 if (cmd.jump and st.grounded and not crouched) else 0.0
+            # Horizontal drive in the body frame, rotated to the world.
+            if st.grounded:
+                speed = (B.CROUCH_SPEED_MPS if crouched
+                         else B.RUN_SPEED_MPS if cmd.run else B.WALK_SPEED_MPS)
+                f = float(np.clip(cmd.forward, -1, 1))
+                s = float(np.clip(cmd.strafe, -1, 1))
+                f *= B.BACKWARD_FACTOR if f < 0 else 1.0
+                norm = max(1.0, math.hypot(f, s))
+                vf, vs = speed * f / norm, speed * s / norm
+                c, sn = math.cos(yaw), math.sin(yaw)
+                data.ctrl[u["vx"]] = c * vf - sn * vs
+                data.ctrl[u["vy"]] = sn * vf + c * vs
+            else:  # no grip in the air: keep the momentum
+                data.ctrl[u["vx"]] = data.qvel[v["x"]]
+                data.ctrl[u["vy"]] = data.qvel[v["y"]]
+            # Turning, the quick 180, and looking.
+            if cmd.turn180 and st.turn_goal is None:
+                st.turn_goal = yaw + math.pi
+            if st.turn_goal is not None:
+                err = st.turn_goal - yaw
+                if abs(err) < 0.01:
+                    st.turn_goal = None
+                    rate = float(np.clip(cmd.turn, -1, 1)) * B.TURN_RATE_RADPS
+                else:
+                    rate = float(np.clip(err / (2 * tick), -B.QUICK_TURN_RATE_RADPS,
+                                         B.QUICK_TURN_RATE_RADPS))
+            else:
+                rate = float(np.clip(cmd.turn, -1, 1)) * B.TURN_RATE_RADPS
+            data.ctrl[u["turn"]] = rate
+            st.pitch_target = float(np.clip(
+                st.pitch_target + float(np.clip(cmd.look, -1, 1)) * B.LOOK_RATE_RADPS * tick,
+                -B.PITCH_LIMIT_RAD, B.PITCH_LIMIT_RAD))
+            data.ctrl[u["pitch"]] = st.pitch_target

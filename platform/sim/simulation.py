@@ -1,0 +1,105 @@
+"""The one module that steps physics; systems hook in at fixed points of every tick."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Protocol
+
+import mujoco
+import numpy as np
+
+from hpsp.platform.sim.events import EventLog
+from hpsp.platform.world.compile import World
+
+WARNING_NAMES = tuple(
+    name for name, _ in sorted(mujoco.mjtWarning.__members__.items(), key=lambda kv: int(kv[1]))
+    if name != "mjNWARNING"
+)
+
+
+class System(Protocol):
+    """A part of the simulation called by the stepper. Every hook is optional.
+
+    Order within a tick: ``before_tick`` for every system (in registration order), then for each
+    physics substep ``mj_step`` followed by ``after_substep``, then ``after_tick``.
+    """
+
+    def init_episode(self, sim: Simulation) -> None: ...
+    def before_tick(self, sim: Simulation) -> None: ...
+    def after_substep(self, sim: Simulation) -> None: ...
+    def after_tick(self, sim: Simulation) -> None: ...
+
+
+class Simulation:
+    """Steps a World in control ticks of 1/35 s, each ``world.substeps`` physics steps."""
+
+    def __init__(self, world: World, systems: Sequence[System] = ()):
+        from hpsp.platform.sim.locomotion import Locomotion
+
+        self.world = world
+        self.model = world.model
+        self.data = world.make_data()
+        self.locomotion = Locomotion(world)
+        self.systems: list[System] = [self.locomotion, *systems]
+        self.commands: list = [None] * len(world.agents)
+        self.alive = np.ones(len(world.agents), dtype=bool)  # combat clears it on death
+        self.events = EventLog()
+        self.substep = 0  # index of the physics substep being run within the tick
+        self.tick = 0
+        self._warning_counts = [0] * len(WARNING_NAMES)
+        self.reset()
+
+    @property
+    def time_s(self) -> float:
+        return self.tick * self.world.tick_s
+
+    def add_system(self, system: System) -> None:
+        self.systems.append(system)
+
+    def reset(self) -> None:
+        self.world.reset(self.data)
+        self.tick = 0
+        self.commands = [None] * len(self.world.agents)
+        self.alive[:] = True
+        self.events.clear()
+        self._warning_counts = [0] * len(WARNING_NAMES)
+        self._call("init_episode")
+
+    def step(self, commands: Sequence | None = None) -> None:
+        """One control tick: commands (one AgentCommand per agent, None to stand still).
+
+        Events recorded during the tick are in ``self.events.tick_events`` until the next step.
+        """
+        if commands is not None:
+            if len(commands) != len(self.world.agents):
+                raise ValueError(
+                    f"commands must have one entry per agent ({len(self.world.agents)}), "
+                    f"got {len(commands)}"
+                )
+            self.commands = list(commands)
+        self.events.start_tick()
+        self._call("before_tick")
+        substep_hooks = [s.after_substep for s in self.systems if hasattr(s, "after_substep")]
+        for i in range(self.world.substeps):
+            self.substep = i
+            mujoco.mj_step(self.model, self.data)
+            for hook in substep_hooks:
+                hook(self)
+        self.tick += 1
+        self._call("after_tick")
+
+    def new_warnings(self) -> dict[str, int]:
+        """MuJoCo warnings raised since the last call (name -> count); empty when all is well."""
+        out = {}
+        for i, name in enumerate(WARNING_NAMES):
+            n = int(self.data.warning[i].number)
+            if n > self._warning_counts[i]:
+                out[name] = n - self._warning_counts[i]
+            self._warning_counts[i] = n
+        return out
+
+    def _call(self, hook: str) -> None:
+        for s in self.systems:
+            fn = getattr(s, hook, None)
+            if fn is not None:
+                fn(self)

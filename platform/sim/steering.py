@@ -1,0 +1,51 @@
+"""Steering: body commands that walk a body along a path of waypoints (used by scripted agents)."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+from hpsp.platform.sim.commands import AgentCommand
+from hpsp.platform.world import body as B
+
+Vec3 = tuple[float, float, float]
+
+
+def wrap_angle(a: float) -> float:
+    """The angle in (-pi, pi]."""
+    return math.atan2(math.sin(a), math.cos(a))
+
+
+def steer_to(pos: Vec3, yaw: float, target: Vec3, tick_s: float, run: bool = True) -> AgentCommand:
+    """One tick's command towards ``target``: turn towards it, move when roughly facing it."""
+    dx, dy = target[0] - pos[0], target[1] - pos[1]
+    err = wrap_angle(math.atan2(dy, dx) - yaw)
+    max_turn = B.TURN_RATE_RADPS * tick_s
+    turn = max(-1.0, min(1.0, err / max_turn))
+    forward = 1.0 if abs(err) < 0.6 else 0.0
+    return AgentCommand(forward=forward, turn=turn, run=run)
+
+
+class PathFollower:
+    """Walks a list of waypoints in order; ``done`` once the last is reached."""
+
+    def __init__(self, waypoints: Sequence[Vec3], reach_m: float = 0.35, run: bool = True):
+        self.waypoints = [tuple(w) for w in waypoints]
+        self.reach_m = reach_m
+        self.run = run
+        self.index = 0
+
+    @property
+    def done(self) -> bool:
+        return self.index >= len(self.waypoints)
+
+    def command(self, pos: Vec3, yaw: float, tick_s: float) -> AgentCommand:
+        while not self.done:
+            w = self.waypoints[self.index]
+            if math.hypot(w[0] - pos[0], w[1] - pos[1]) < self.reach_m and abs(w[2] - pos[2]) < 1.0:
+                self.index += 1
+            else:
+                break
+        if self.done:
+            return AgentCommand()
+        return steer_to(pos, yaw, self.waypoints[self.index], tick_s, self.run)

@@ -1,0 +1,296 @@
+"""The plan: a world as plain data (surfaces, rooms, doors, windows, stairs, spawns, navigation)."""
+
+from __future__ import annotations
+
+import heapq
+import json
+import math
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+from hpsp.platform.world.materials import MaterialTable, default_materials
+
+Vec3 = tuple[float, float, float]
+
+SURFACE_KINDS = (
+    "ground", "floor", "roof", "wall", "pane", "stair", "landing", "railing", "pillar", "cover",
+)
+
+
+@dataclass(frozen=True)
+class Surface:
+    """A static axis-aligned box of one material: a wall piece, a slab, a step, a pane."""
+
+    name: str
+    kind: str
+    center: Vec3
+    half_size: Vec3
+    material: str
+    floor: int
+
+
+@dataclass(frozen=True)
+class Room:
+    """An interior rectangle (between wall faces) on one floor."""
+
+    name: str
+    floor: int
+    kind: str  # room | corridor | stairwell | hall
+    xmin: float
+    ymin: float
+    xmax: float
+    ymax: float
+    z: float  # walking surface height
+
+    @property
+    def center(self) -> Vec3:
+        return ((self.xmin + self.xmax) / 2, (self.ymin + self.ymax) / 2, self.z)
+
+    @property
+    def area_m2(self) -> float:
+        return (self.xmax - self.xmin) * (self.ymax - self.ymin)
+
+    def contains(self, x: float, y: float, margin: float = 0.0) -> bool:
+        return (self.xmin + margin <= x <= self.xmax - margin
+                and self.ymin + margin <= y <= self.ymax - margin)
+
+
+@dataclass(frozen=True)
+class Door:
+    """A hinged leaf in a doorway. Closed, it spans from the hinge along ``closed_dir``."""
+
+    name: str
+    hinge: Vec3  # bottom of the hinge axis
+    closed_dir: tuple[float, float]  # unit vector from hinge to the free edge, closed
+    width: float
+    height: float
+    thickness: float
+    material: str
+    swing_rad: float = math.radians(95.0)
+
+
+@dataclass(frozen=True)
+class Doorway:
+    """An opening in a wall between two spaces, optionally with a door."""
+
+    name: str
+    floor: int
+    center: Vec3  # centre of the opening at floor level
+    wall_axis: str  # "x" if the wall runs along x, "y" if along y
+    width: float
+    height: float
+    connects: tuple[str, str]
+    door: Door | None = None
+
+
+@dataclass(frozen=True)
+class Window:
+    """A glazed opening in an exterior wall; its pane is a ``pane`` surface of the same name."""
+
+    name: str
+    floor: int
+    center: Vec3  # centre of the pane
+    wall_axis: str
+    width: float
+    sill: float
+    top: float
+    room: str
+
+
+@dataclass(frozen=True)
+class Stairwell:
+    """A U-shaped stair core: two half flights and a half landing per storey."""
+
+    name: str
+    xmin: float
+    ymin: float
+    xmax: float
+    ymax: float
+    floors: int
+    riser_m: float
+    tread_m: float
+    steps_per_flight: int
+
+
+@dataclass(frozen=True)
+class Spawn:
+    """A named place an agent may start, facing ``yaw`` (radians about +z)."""
+
+    name: str
+    pos: Vec3
+    yaw: float
+    floor: int
+    room: str
+
+
+@dataclass(frozen=True)
+class NavNode:
+    id: str
+    pos: Vec3
+    kind: str  # room | corridor | doorway | stair | spawn | grid
+    floor: int
+    room: str
+
+
+@dataclass(frozen=True)
+class NavEdge:
+    a: str
+    b: str
+    length: float
+
+
+@dataclass
+class NavGraph:
+    """Undirected graph of walkable straight segments between nodes."""
+
+    nodes: dict[str, NavNode] = field(default_factory=dict)
+    edges: list[NavEdge] = field(default_factory=list)
+
+    def add_node(self, node_id: str, pos: Vec3, kind: str, floor: int, room: str) -> str:
+        if node_id in self.nodes:
+            raise ValueError(f"duplicate navigation node '{node_id}'")
+        self.nodes[node_id] = NavNode(node_id, tuple(float(v) for v in pos), kind, floor, room)
+        return node_id
+
+    def connect(self, a: str, b: str) -> None:
+        pa, pb = self.nodes[a].pos, self.nodes[b].pos
+        self.edges.append(NavEdge(a, b, round(math.dist(pa, pb), 4)))
+
+    def neighbours(self) -> dict[str, list[tuple[str, float]]]:
+        adj: dict[str, list[tuple[str, float]]] = {n: [] for n in self.nodes}
+        for e in self.edges:
+            adj[e.a].append((e.b, e.length))
+            adj[e.b].append((e.a, e.length))
+        return adj
+
+    def reachable(self, start: str) -> set[str]:
+        adj = self.neighbours()
+        seen, todo = {start}, [start]
+        while todo:
+            for nxt, _ in adj[todo.pop()]:
+                if nxt not in seen:
+                    seen.add(nxt)
+                    todo.append(nxt)
+        return seen
+
+    def shortest_path(self, start: str, goal: str) -> list[str]:
+        """Dijkstra over edge lengths; raises ValueError if the goal is unreachable."""
+        adj = self.neighbours()
+        dist, prev = {start: 0.0}, {}
+        heap = [(0.0, start)]
+        while heap:
+            d, node = heapq.heappop(heap)
+            if node == goal:
+                path = [goal]
+                while path[-1] != start:
+                    path.append(prev[path[-1]])
+                return path[::-1]
+            if d > dist[node]:
+                continue
+            for nxt, length in adj[node]:
+                nd = d + length
+                if nd < dist.get(nxt, math.inf):
+                    dist[nxt], prev[nxt] = nd, node
+                    heapq.heappush(heap, (nd, nxt))
+        raise ValueError(f"navigation node '{goal}' is not reachable from '{start}'")
+
+    def nearest(self, pos: Vec3, floor: int | None = None) -> str:
+        cands = [n for n in self.nodes.values() if floor is None or n.floor == floor]
+        return min(cands, key=lambda n: math.dist(n.pos, pos)).id
+
+
+@dataclass
+class Plan:
+    """A world as plain data: everything the compiler, the exporters and the agents read."""
+
+    kind: str  # building | arena
+    seed: int
+    params: dict[str, Any]
+    floor_height: float
+    floors: int
+    bounds: tuple[float, float, float, float]  # xmin, ymin, xmax, ymax of the footprint
+    surfaces: list[Surface] = field(default_factory=list)
+    rooms: list[Room] = field(default_factory=list)
+    doorways: list[Doorway] = field(default_factory=list)
+    windows: list[Window] = field(default_factory=list)
+    stairwells: list[Stairwell] = field(default_factory=list)
+    spawns: list[Spawn] = field(default_factory=list)
+    nav: NavGraph = field(default_factory=NavGraph)
+    entrance: str = ""  # navigation node id of the way in
+
+    @property
+    def doors(self) -> list[Door]:
+        return [d.door for d in self.doorways if d.door is not None]
+
+    def room(self, name: str) -> Room:
+        for r in self.rooms:
+            if r.name == name:
+                return r
+        raise KeyError(f"no room named '{name}'")
+
+    def spawn(self, name: str) -> Spawn:
+        for s in self.spawns:
+            if s.name == name:
+                return s
+        raise KeyError(f"no spawn point named '{name}'; known: {[s.name for s in self.spawns]}")
+
+    def validate(self, materials: MaterialTable | None = None) -> None:
+        """Checks that every surface and door names a known material and kind, names are unique."""
+        materials = materials or default_materials()
+        names: set[str] = set()
+        for s in self.surfaces:
+            if s.kind not in SURFACE_KINDS:
+                raise ValueError(f"surface '{s.name}' has unknown kind '{s.kind}'")
+            if s.material not in materials:
+                raise ValueError(
+                    f"surface '{s.name}' names unknown material '{s.material}'; "
+                    f"known materials: {list(materials.names)}"
+                )
+            if min(s.half_size) <= 0:
+                raise ValueError(f"surface '{s.name}' has a non-positive size {s.half_size}")
+            if s.name in names:
+                raise ValueError(f"duplicate surface name '{s.name}'")
+            names.add(s.name)
+        for d in self.doors:
+            if d.material not in materials:
+                raise ValueError(f"door '{d.name}' names unknown material '{d.material}'")
+
+    def to_dict(self) -> dict[str, Any]:
+        out = asdict(self)
+        out["nav"] = {
+            "nodes": [asdict(n) for n in self.nav.nodes.values()],
+            "edges": [asdict(e) for e in self.nav.edges],
+        }
+        return out
+
+    def to_json(self) -> str:
+        return json.dumps(self.to_dict(), indent=1, sort_keys=True)
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> Plan:
+        def tup(v):
+            return tuple(tup(x) for x in v) if isinstance(v, list) else v
+
+        def make(kind, d):
+            return kind(**{k: tup(v) for k, v in d.items()})
+
+        nav = NavGraph()
+        for n in data["nav"]["nodes"]:
+            nav.nodes[n["id"]] = make(NavNode, n)
+        nav.edges = [make(NavEdge, e) for e in data["nav"]["edges"]]
+        doorways = []
+        for d in data["doorways"]:
+            d = dict(d)
+            door = d.pop("door")
+            doorways.append(make(Doorway, d | {"door": make(Door, door) if door else None}))
+        return cls(
+            kind=data["kind"], seed=data["seed"], params=data["params"],
+            floor_height=data["floor_height"], floors=data["floors"], bounds=tup(data["bounds"]),
+            surfaces=[make(Surface, s) for s in data["surfaces"]],
+            rooms=[make(Room, r) for r in data["rooms"]],
+            doorways=doorways,
+            windows=[make(Window, w) for w in data["windows"]],
+            stairwells=[make(Stairwell, s) for s in data["stairwells"]],
+            spawns=[make(Spawn, s) for s in data["spawns"]],
+            nav=nav, entrance=data["entrance"],
+        )
