@@ -89,6 +89,10 @@ class _BuildingGenerator:
         self._slabs()
         self._stairs()
         self._outside()
+        # Spawns listed from the way in: entrance, outside, corridors, then rooms.
+        rank = {"outside": 0, "corridor": 1}
+        self.plan.spawns.sort(key=lambda sp: (sp.name != "entrance",
+                                              rank.get(sp.room.split("_")[-1], 2)))
         self.plan.surfaces = list(self.s)
         self.plan.validate()
 

@@ -224,9 +224,10 @@ def _add_door(spec: mujoco.MjSpec, door, materials: MaterialTable) -> None:
     dx, dy = door.closed_dir
     w, t, h = door.width, door.thickness, door.height
     leaf.ipos = [dx * w / 2, dy * w / 2, h / 2]
-    leaf.inertia = [DOOR_MASS_KG * h * h / 12 + DOOR_MASS_KG * w * w / 3 * abs(dy),
-                    DOOR_MASS_KG * h * h / 12 + DOOR_MASS_KG * w * w / 3 * abs(dx),
-                    DOOR_MASS_KG * w * w / 3]
+    size = (w if dx else t, w if dy else t, h)  # box extents along the body axes
+    leaf.inertia = [DOOR_MASS_KG * (size[1] ** 2 + size[2] ** 2) / 12,
+                    DOOR_MASS_KG * (size[0] ** 2 + size[2] ** 2) / 12,
+                    DOOR_MASS_KG * (size[0] ** 2 + size[1] ** 2) / 12]
     hinge = leaf.add_joint(name=f"{door.name}/hinge", type=mujoco.mjtJoint.mjJNT_HINGE,
                            axis=[0, 0, 1], damping=DOOR_DAMPING, frictionloss=DOOR_FRICTIONLOSS)
     hinge.range = [-door.swing_rad, door.swing_rad]

@@ -1,0 +1,115 @@
+"""Offscreen rendering: first-person cameras with a fast profile, and a pretty one for videos."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from hpsp.platform.glsetup import SYSTEM_PACKAGES_HINT
+from hpsp.platform.world.body import GROUP_HITZONE, GROUP_VISUAL
+from hpsp.platform.world.compile import World
+
+
+@dataclass(frozen=True)
+class RenderProfile:
+    """Render quality settings. Shadows and multisampling cost 10-40x on software GL."""
+
+    name: str
+    shadowsize: int
+    offsamples: int
+    numquads: int
+    shadows: bool
+    reflections: bool
+
+
+FAST = RenderProfile("fast", shadowsize=0, offsamples=0, numquads=1, shadows=False,
+                     reflections=False)
+PRETTY = RenderProfile("pretty", shadowsize=2048, offsamples=4, numquads=4, shadows=True,
+                       reflections=True)
+PROFILES = {p.name: p for p in (FAST, PRETTY)}
+
+
+class RenderError(RuntimeError):
+    """No offscreen GL backend could be started."""
+
+
+def make_renderer(model: mujoco.MjModel, width: int, height: int,
+                  profile: RenderProfile = FAST) -> mujoco.Renderer:
+    """A mujoco.Renderer whose GL context was created with the profile's quality settings."""
+    for name, value in (("width", width), ("height", height)):
+        if not isinstance(value, int) or not 8 <= value <= 4096:
+            raise ValueError(f"{name} must be an integer in [8, 4096], got {value!r}")
+    q = model.vis.quality
+    saved = (q.shadowsize, q.offsamples, q.numquads)
+    q.shadowsize, q.offsamples, q.numquads = profile.shadowsize, profile.offsamples, profile.numquads
+    g = model.vis.global_
+    g.offwidth, g.offheight = max(g.offwidth, width), max(g.offheight, height)
+    try:
+        return mujoco.Renderer(model, height=height, width=width)
+    except Exception as e:  # the GL backends raise a variety of errors
+        raise RenderError(f"{SYSTEM_PACKAGES_HINT} (starting the renderer failed: {e})") from e
+    finally:
+        q.shadowsize, q.offsamples, q.numquads = saved
+
+
+def scene_option() -> mujoco.MjvOption:
+    """Shows visual geometry and bodies; hides collision boxes and colliders."""
+    opt = mujoco.MjvOption()
+    opt.geomgroup[:] = 0
+    opt.geomgroup[GROUP_HITZONE] = 1
+    opt.geomgroup[GROUP_VISUAL] = 1
+    return opt
+
+
+class Camera:
+    """Renders a World's cameras (agents' eyes or a free view) into RGB (and depth) arrays."""
+
+    def __init__(self, world: World, width: int = 84, height: int = 84,
+                 profile: RenderProfile = FAST):
+        self.world = world
+        self.profile = profile
+        self.renderer = make_renderer(world.model, width, height, profile)
+        self.option = scene_option()
+        self._depth: mujoco.Renderer | None = None
+
+    def _scene(self, data: mujoco.MjData, camera) -> None:
+        self.renderer.update_scene(data, camera=camera, scene_option=self.option)
+        flags = self.renderer.scene.flags
+        flags[mujoco.mjtRndFlag.mjRND_SHADOW] = self.profile.shadows
+        flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = self.profile.reflections
+        flags[mujoco.mjtRndFlag.mjRND_SKYBOX] = False
+
+    def first_person(self, data: mujoco.MjData, agent: int) -> np.ndarray:
+        """The agent's eye view as uint8 (H, W, 3)."""
+        self._scene(data, self.world.agents[agent].camera_id)
+        return self.renderer.render()
+
+    def depth(self, data: mujoco.MjData, agent: int) -> np.ndarray:
+        """The agent's eye depth in metres as float32 (H, W), from the GL depth buffer."""
+        self._scene(data, self.world.agents[agent].camera_id)
+        self.renderer.enable_depth_rendering()
+        try:
+            return self.renderer.render().astype(np.float32)
+        finally:
+            self.renderer.disable_depth_rendering()
+
+    def view(self, data: mujoco.MjData, camera: mujoco.MjvCamera) -> np.ndarray:
+        """A free (third-person) view."""
+        self._scene(data, camera)
+        return self.renderer.render()
+
+    def close(self) -> None:
+        self.renderer.close()
+
+
+def overview_camera(world: World, lookat=None, distance: float | None = None,
+                    azimuth: float = 135.0, elevation: float = -45.0) -> mujoco.MjvCamera:
+    """A free camera looking down on the world (or on ``lookat``)."""
+    cam = mujoco.MjvCamera()
+    x0, y0, x1, y1 = world.plan.bounds
+    cam.lookat[:] = lookat if lookat is not None else ((x0 + x1) / 2, (y0 + y1) / 2, 0.0)
+    cam.distance = distance or 1.2 * max(x1 - x0, y1 - y0)
+    cam.azimuth, cam.elevation = azimuth, elevation
+    return cam
