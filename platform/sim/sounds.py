@@ -16,21 +16,21 @@ SUPPORTED_RATES_HZ = (11025, 22050, 44100)
 TAKES_PER_SOUND = 4  # variations of each sound, so repeated footsteps do not sound identical
 
 # Levels at 1 m in "game dB": real SPL compressed so that footsteps stay audible next to gunfire
-# (a real gunshot is some 90 dB above a footstep; here it is 50). The mixer maps
+# (a real gunshot is some 90 dB above a footstep; here it is about 55). The mixer maps
 # FULL_SCALE_DB to a sample peak of 1.0.
-FULL_SCALE_DB = 110.0
-DEFAULT_GUNSHOT_DB = 121.0
+FULL_SCALE_DB = 118.0
+DEFAULT_GUNSHOT_DB = 128.0
 EVENT_LEVEL_DB = {
-    "empty_click": 62.0,
+    "empty_click": 64.0,
     "reload_start": 66.0,
     "reload_end": 68.0,
-    "footstep": 72.0,  # at walking speed; scaled by speed
-    "jump": 60.0,
-    "land": 76.0,  # at 3 m/s impact speed; scaled by impact speed
-    "impact": 92.0,
-    "door": 74.0,
-    "hurt": 84.0,
-    "death": 86.0,
+    "footstep": 74.0,  # at walking speed; scaled by speed
+    "jump": 62.0,
+    "land": 78.0,  # at 3 m/s impact speed; scaled by impact speed
+    "impact": 95.0,
+    "door": 76.0,
+    "hurt": 86.0,
+    "death": 88.0,
 }
 WALK_SPEED_MPS = 1.5
 LAND_REFERENCE_MPS = 3.0
@@ -50,11 +50,11 @@ class GunVoice:
 
 
 GUN_VOICES = {
-    "pistol": GunVoice(119.0, 0.003, 0.035, 140.0, 0.18, 5000.0),
-    "smg": GunVoice(118.0, 0.002, 0.030, 160.0, 0.15, 6000.0),
-    "rifle": GunVoice(123.0, 0.002, 0.050, 100.0, 0.25, 7000.0),
-    "shotgun": GunVoice(124.0, 0.004, 0.070, 80.0, 0.30, 3500.0),
-    "sniper": GunVoice(125.0, 0.002, 0.060, 90.0, 0.35, 8000.0),
+    "pistol": GunVoice(127.0, 0.003, 0.035, 140.0, 0.18, 5000.0),
+    "smg": GunVoice(126.0, 0.002, 0.030, 160.0, 0.15, 6000.0),
+    "rifle": GunVoice(131.0, 0.002, 0.050, 100.0, 0.25, 7000.0),
+    "shotgun": GunVoice(132.0, 0.004, 0.070, 80.0, 0.30, 3500.0),
+    "sniper": GunVoice(133.0, 0.002, 0.060, 90.0, 0.35, 8000.0),
 }
 
 
@@ -121,8 +121,9 @@ def sound_key(kind: str, weapon: str = "", material: str = "") -> str:
     return kind
 
 
-def _band_noise(rng: np.random.Generator, n: int, rate_hz: int, lo_hz: float,
-                hi_hz: float) -> np.ndarray:
+def _band_noise(
+    rng: np.random.Generator, n: int, rate_hz: int, lo_hz: float, hi_hz: float
+) -> np.ndarray:
     """White noise band-limited to [lo, hi] with soft (Gaussian in log-frequency) edges."""
     spec = np.fft.rfft(rng.standard_normal(n))
     f = np.fft.rfftfreq(n, 1.0 / rate_hz)
@@ -145,8 +146,11 @@ def _modes(t: np.ndarray, partials_hz, decay_s: float, rng: np.random.Generator)
     out = np.zeros_like(t)
     for i, f in enumerate(partials_hz):
         detune = 1.0 + 0.02 * rng.standard_normal()
-        out += np.sin(2 * math.pi * f * detune * t + rng.uniform(0, 2 * math.pi)) * np.exp(
-            -t * (1.0 + 0.5 * i) / decay_s) / (1.0 + i)
+        out += (
+            np.sin(2 * math.pi * f * detune * t + rng.uniform(0, 2 * math.pi))
+            * np.exp(-t * (1.0 + 0.5 * i) / decay_s)
+            / (1.0 + i)
+        )
     return out
 
 
@@ -154,7 +158,8 @@ def _gunshot(v: GunVoice, rng, rate_hz: int) -> np.ndarray:
     n = int(rate_hz * (v.tail_s * 2.5 + 0.05))
     t = np.arange(n) / rate_hz
     nyq = rate_hz / 2
-    crack = _band_noise(rng, n, rate_hz, 800.0, min(v.brightness_hz * 1.5, nyq)) * _env(t, v.crack_s)
+    crack = _band_noise(rng, n, rate_hz, 800.0, min(v.brightness_hz * 1.5, nyq))
+    crack *= _env(t, v.crack_s)
     boom = _band_noise(rng, n, rate_hz, 60.0, min(v.brightness_hz / 3, nyq)) * _env(t, v.boom_s)
     thump = np.sin(2 * math.pi * v.thump_hz * t * (1.0 - 0.3 * t)) * _env(t, v.boom_s * 0.8)
     tail = _band_noise(rng, n, rate_hz, 150.0, min(2500.0, nyq)) * _env(t, v.tail_s, 0.01)
@@ -177,8 +182,8 @@ def _mechanism(rng, rate_hz: int, clicks: tuple[float, ...], pitch_hz: float) ->
     for c in clicks:
         tt = np.clip(t - c, 0.0, None)
         on = t >= c
-        out += on * (_band_noise(rng, n, rate_hz, 1500.0, min(9000.0, rate_hz / 2)) * _env(tt, 0.004)
-                     + 0.5 * np.sin(2 * math.pi * pitch_hz * tt) * _env(tt, 0.01))
+        tick = _band_noise(rng, n, rate_hz, 1500.0, min(9000.0, rate_hz / 2)) * _env(tt, 0.004)
+        out += on * (tick + 0.5 * np.sin(2 * math.pi * pitch_hz * tt) * _env(tt, 0.01))
     return out
 
 
@@ -226,7 +231,8 @@ def synthesize(key: str, take: int, rate_hz: int, seed: int = 0) -> np.ndarray:
             x = np.concatenate([creak, _struck(tb, rng, rate_hz, 0.8)])
     elif kind == "jump":
         x = _band_noise(rng, int(0.12 * rate_hz), rate_hz, 200.0, 1500.0) * _env(
-            np.arange(int(0.12 * rate_hz)) / rate_hz, 0.03, 0.01)
+            np.arange(int(0.12 * rate_hz)) / rate_hz, 0.03, 0.01
+        )
     elif kind == "hurt":
         x = _voice(rng, rate_hz, 180.0 + 20.0 * take, 0.28, 0.3)
     elif kind == "death":
@@ -266,9 +272,10 @@ class SoundBank:
         self.seed = int(seed)
         self.cache_dir = Path(cache_dir) if cache_dir is not None else None
         top = 0.45 * self.rate_hz
-        n = int(math.floor(self.LOWPASS_STEPS_PER_OCTAVE * math.log2(top / self.LOWPASS_BASE_HZ)))
+        n = math.floor(self.LOWPASS_STEPS_PER_OCTAVE * math.log2(top / self.LOWPASS_BASE_HZ))
         self.lowpass_cutoffs_hz = self.LOWPASS_BASE_HZ * 2.0 ** (
-            np.arange(n + 1) / self.LOWPASS_STEPS_PER_OCTAVE)
+            np.arange(n + 1) / self.LOWPASS_STEPS_PER_OCTAVE
+        )
         self._waves: dict[tuple[str, int], np.ndarray] = {}
         self._spectra: dict[tuple[str, int], tuple[np.ndarray, int]] = {}
         self._filtered: dict[tuple[str, int, int], np.ndarray] = {}
@@ -287,8 +294,9 @@ class SoundBank:
         """Index in the bank nearest to a cutoff, or -1 if the cutoff is above the bank."""
         if cutoff_hz > self.lowpass_cutoffs_hz[-1] * 2 ** (0.5 / self.LOWPASS_STEPS_PER_OCTAVE):
             return -1
-        k = round(self.LOWPASS_STEPS_PER_OCTAVE * math.log2(max(cutoff_hz, 1e-3)
-                                                             / self.LOWPASS_BASE_HZ))
+        k = round(
+            self.LOWPASS_STEPS_PER_OCTAVE * math.log2(max(cutoff_hz, 1e-3) / self.LOWPASS_BASE_HZ)
+        )
         return min(max(k, 0), len(self.lowpass_cutoffs_hz) - 1)
 
     def filtered(self, key: str, take: int, lowpass_index: int) -> np.ndarray:
@@ -314,7 +322,7 @@ class SoundBank:
         k = (key, take % TAKES_PER_SOUND)
         if k not in self._spectra:
             wave = self.waveform(*k).astype(np.float64)
-            pad = 1 << int(math.ceil(math.log2(len(wave) + self.rate_hz // 20)))
+            pad = 1 << math.ceil(math.log2(len(wave) + self.rate_hz // 20))
             self._spectra[k] = (np.fft.rfft(wave, pad), len(wave))
         return self._spectra[k]
 
@@ -322,8 +330,9 @@ class SoundBank:
         if self.cache_dir is None:
             return synthesize(key, take, self.rate_hz, self.seed)
         safe = "".join(c if c.isalnum() or c in "-_" else "_" for c in key)
-        path = self.cache_dir / (f"{safe}-{zlib.crc32(key.encode()):08x}-{take}-"
-                                 f"{self.rate_hz}-{self.seed}.npy")
+        path = self.cache_dir / (
+            f"{safe}-{zlib.crc32(key.encode()):08x}-{take}-{self.rate_hz}-{self.seed}.npy"
+        )
         if path.exists():
             try:
                 return np.load(path, allow_pickle=False)
