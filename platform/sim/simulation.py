@@ -70,7 +70,9 @@ class Simulation:
 
         Events recorded during the tick are in ``self.events.tick_events`` until the next step.
         """
-        if commands is not None:
+        if commands is None:
+            self.commands = [None] * len(self.world.agents)
+        else:
             if len(commands) != len(self.world.agents):
                 raise ValueError(
                     f"commands must have one entry per agent ({len(self.world.agents)}), "

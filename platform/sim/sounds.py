@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 
 SUPPORTED_RATES_HZ = (11025, 22050, 44100)
+TRIM_LEVEL = 1e-3  # -60 dB of the peak
 TAKES_PER_SOUND = 4  # variations of each sound, so repeated footsteps do not sound identical
 
 # Levels at 1 m in "game dB": real SPL compressed so that footsteps stay audible next to gunfire
@@ -155,15 +156,16 @@ def _modes(t: np.ndarray, partials_hz, decay_s: float, rng: np.random.Generator)
 
 
 def _gunshot(v: GunVoice, rng, rate_hz: int) -> np.ndarray:
-    n = int(rate_hz * (v.tail_s * 2.5 + 0.05))
+    n = int(rate_hz * (v.tail_s * 1.6 + 0.05))
     t = np.arange(n) / rate_hz
     nyq = rate_hz / 2
     crack = _band_noise(rng, n, rate_hz, 800.0, min(v.brightness_hz * 1.5, nyq))
     crack *= _env(t, v.crack_s)
     boom = _band_noise(rng, n, rate_hz, 60.0, min(v.brightness_hz / 3, nyq)) * _env(t, v.boom_s)
     thump = np.sin(2 * math.pi * v.thump_hz * t * (1.0 - 0.3 * t)) * _env(t, v.boom_s * 0.8)
-    tail = _band_noise(rng, n, rate_hz, 150.0, min(2500.0, nyq)) * _env(t, v.tail_s, 0.01)
-    return 1.0 * crack + 0.9 * boom + 0.6 * thump + 0.08 * tail
+    tail = _band_noise(rng, n, rate_hz, 150.0, min(2500.0, nyq)) * _env(t, v.tail_s / 2, 0.01)
+    fade = np.clip((t[-1] - t) / (0.4 * t[-1]), 0.0, 1.0)  # the tail fades out, no click
+    return 1.0 * crack + 0.9 * boom + 0.6 * thump + 0.08 * tail * fade
 
 
 def _struck(tb: Timbre, rng, rate_hz: int, hardness: float = 1.0) -> np.ndarray:
@@ -240,8 +242,11 @@ def synthesize(key: str, take: int, rate_hz: int, seed: int = 0) -> np.ndarray:
     else:
         raise ValueError(f"no sound for key '{key}'")
     x = np.asarray(x, dtype=np.float64)
+    x /= np.max(np.abs(x))
+    # Below -60 dB the rest is silence; trimming it keeps mixing cheap.
+    x = x[: int(np.flatnonzero(np.abs(x) > TRIM_LEVEL)[-1]) + 1]
     x[0] = x[0] if x[0] != 0 else 1e-6  # a sound starts at its first sample, audibly or not
-    return (x / np.max(np.abs(x))).astype(np.float32)
+    return x.astype(np.float32)
 
 
 def user_cache_dir() -> Path:

@@ -41,7 +41,7 @@ MAX_STEP_M = 0.4  # highest ledge the legs step onto
 DRIVE_KV = 900.0  # N per m/s of horizontal velocity error
 DRIVE_FORCE_N = 1400.0
 LIFT_KP = 30000.0  # N/m: the legs as a spring
-LIFT_KV = 2400.0
+LIFT_KV = 3100.0  # about critical damping for the body mass
 LIFT_FORCE_N = 6000.0
 JUMP_FORCE_N = 9000.0
 TURN_KV = 300.0
@@ -115,6 +115,7 @@ def add_agent(spec: mujoco.MjSpec, agent: AgentSpec) -> None:
     head = upper.add_body(name=f"{n}/head", pos=[0, 0, HEAD_HEIGHT_M])
     head.explicitinertial = True
     head.mass = MASS_HEAD_KG
+    head.ipos = [0, 0, 0]
     head.inertia = [0.03, 0.03, 0.03]
     # Positive pitch looks up: rotation about -y lifts the +x view axis.
     pitch = head.add_joint(name=f"{n}/pitch", type=mujoco.mjtJoint.mjJNT_HINGE, axis=[0, -1, 0])

@@ -1,0 +1,422 @@
+"""Spatial sound: events become per-listener stereo buffers through the world's walls."""
+
+from __future__ import annotations
+
+import math
+import os
+import tempfile
+import wave
+import zlib
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+from hpsp.platform.sim.events import Event
+from hpsp.platform.sim.sounds import (
+    FULL_SCALE_DB,
+    TAKES_PER_SOUND,
+    SoundBank,
+    check_rate,
+    sound_key,
+)
+from hpsp.platform.sim.sounds import level_db as event_level_db
+from hpsp.platform.world.body import GROUP_COLLISION
+from hpsp.platform.world.compile import TICK_S, World
+
+SPEED_OF_SOUND_MPS = 343.0
+HEAD_WIDTH_M = 0.18
+ILD_MAX_DB = 6.0  # broadband level difference between the ears for a source at 90 degrees
+BEHIND_CUTOFF_HZ = 2500.0  # the pinnae's shadow: low-pass for a source straight behind
+MIN_DISTANCE_M = 0.3  # closer than this the inverse-distance law stops rising
+SOURCE_CLEARANCE_M = 0.02  # a source on a surface (an impact) sits this far off it
+MERGE_GAP_M = 0.05  # boxes closer than this along a path are one obstruction
+LIMITER_KNEE = 0.5  # the soft limiter is the identity below this amplitude
+TICKS_PER_SECOND = 35
+RING_S = 4.0  # the ring holds this much future: longer sounds are cut there
+
+
+@dataclass(frozen=True)
+class SoundPath:
+    """How one event reaches one listener (the direct path through the world).
+
+    Attributes:
+        event: the event heard.
+        listener: agent index of the listener.
+        distance_m: straight-line distance from the source to the centre of the head.
+        azimuth_rad: direction of the source relative to the head's yaw, positive to the left.
+        crossings: materials of the obstructions the path crosses, in order from the listener.
+        loss_db: their summed transmission loss.
+        cutoff_hz: the effective low-pass corner of the crossings and the pinnae (inf: none).
+        level_db: level at the head (game dB, see ``sounds.FULL_SCALE_DB``), before ILD.
+        onset_sample: sample at which the source emitted.
+        arrival_samples: samples at which the sound reaches the (left, right) ear.
+        gains: sample gain at the (left, right) ear for the waveform's unit peak.
+    """
+
+    event: Event
+    listener: int
+    distance_m: float
+    azimuth_rad: float
+    crossings: tuple[str, ...]
+    loss_db: float
+    cutoff_hz: float
+    level_db: float
+    onset_sample: int
+    arrival_samples: tuple[int, int]
+    gains: tuple[float, float]
+
+
+class Occluders:
+    """The collision boxes (static surfaces and door leaves) that sound paths are traced through.
+
+    Every path of a tick is traced at once: one vectorised slab test of all segments against all
+    boxes, which finds every box a segment crosses (``mj_ray`` stops at the first). Static boxes
+    are tested as fixed axis-aligned boxes; door leaves in their current pose, as they swing.
+    """
+
+    def __init__(self, world: World):
+        model = world.model
+        ids = np.flatnonzero(
+            (model.geom_group == GROUP_COLLISION)
+            & (model.geom_type == mujoco.mjtGeom.mjGEOM_BOX)
+            & (world.geom_material >= 0)
+        )
+        # Static: on the world body, and not rotated (plan surfaces are axis-aligned boxes).
+        data = mujoco.MjData(model)
+        mujoco.mj_kinematics(model, data)
+        rot = data.geom_xmat[ids].reshape(-1, 3, 3)
+        aligned = np.all(np.abs(np.abs(rot) - np.eye(3)[None]) < 1e-9, axis=(1, 2))
+        static = (model.geom_bodyid[ids] == 0) & aligned
+        self.static_ids = ids[static]
+        self.moving_ids = ids[~static]
+        self.geom_ids = np.concatenate([self.static_ids, self.moving_ids])
+        half = np.abs(np.einsum("gij,gj->gi", rot[static], model.geom_size[self.static_ids]))
+        centre = data.geom_xpos[self.static_ids]
+        self.static_lo = centre - half
+        self.static_hi = centre + half
+        self.moving_half = model.geom_size[self.moving_ids].copy()
+        mats = world.materials.materials
+        material_index = world.geom_material[self.geom_ids]
+        self.loss_db = np.array([mats[i].transmission_loss_db for i in material_index])
+        self.inv_cutoff2 = np.array([1.0 / mats[i].transmission_cutoff_hz**2
+                                     for i in material_index])
+        self.names = [mats[i].name for i in material_index]
+
+    def crossings(self, data: mujoco.MjData, starts: np.ndarray,
+                  ends: np.ndarray) -> list[list[int]]:
+        """For each segment start->end (P, 3), the occluder rows it crosses, in order from start.
+
+        A row indexes ``loss_db``, ``inv_cutoff2`` and ``names``. Boxes that touch or overlap
+        along a path (a wall meeting a slab) count as one obstruction, represented by the one
+        with the highest transmission loss.
+        """
+        d = ends - starts
+        length = np.sqrt(np.einsum("pj,pj->p", d, d))
+        d = np.where(np.abs(d) < 1e-12, 1e-12, d)
+        inv = 1.0 / d
+        t1 = (self.static_lo[None] - starts[:, None]) * inv[:, None]
+        t2 = (self.static_hi[None] - starts[:, None]) * inv[:, None]
+        t_in = np.minimum(t1, t2).max(axis=2)
+        t_out = np.maximum(t1, t2).min(axis=2)
+        if len(self.moving_ids):
+            centre = data.geom_xpos[self.moving_ids]
+            rot = data.geom_xmat[self.moving_ids].reshape(-1, 3, 3)
+            # The segment in each leaf's frame: local = R^T (p - c), as rows (p - c) @ R.
+            o = np.einsum("pgj,gjk->pgk", starts[:, None, :] - centre[None], rot)
+            dl = np.einsum("pj,gjk->pgk", d, rot)
+            dl = np.where(np.abs(dl) < 1e-12, 1e-12, dl)
+            m1 = (-self.moving_half[None] - o) / dl
+            m2 = (self.moving_half[None] - o) / dl
+            t_in = np.concatenate([t_in, np.minimum(m1, m2).max(axis=2)], axis=1)
+            t_out = np.concatenate([t_out, np.maximum(m1, m2).min(axis=2)], axis=1)
+        np.maximum(t_in, 0.0, out=t_in)
+        np.minimum(t_out, 1.0, out=t_out)
+        hit = (t_out - t_in) * length[:, None] > 1e-3
+        out: list[list[int]] = [[] for _ in range(len(starts))]
+        for p, r in zip(*np.nonzero(hit), strict=True):
+            out[p].append(int(r))
+        for p, rows in enumerate(out):
+            if len(rows) > 1:
+                out[p] = self._merge(rows, t_in[p], t_out[p], MERGE_GAP_M / max(length[p], 1e-9))
+        return out
+
+    def _merge(self, rows: list[int], t_in: np.ndarray, t_out: np.ndarray,
+               gap: float) -> list[int]:
+        merged: list[int] = []
+        end = -1.0
+        for r in sorted(rows, key=lambda r: (t_in[r], r)):
+            if merged and t_in[r] <= end + gap:
+                if self.loss_db[r] > self.loss_db[merged[-1]]:
+                    merged[-1] = r
+                end = max(end, t_out[r])
+            else:
+                merged.append(r)
+                end = t_out[r]
+        return merged
+
+
+def soft_limit(x: np.ndarray, knee: float = LIMITER_KNEE) -> np.ndarray:
+    """Identity below ``knee``; above it a tanh curve that approaches, and never passes, 1."""
+    a = np.abs(x)
+    over = a > knee
+    if over.any():
+        span = 1.0 - knee
+        y = knee + span * np.tanh((a[over] - knee) / span)
+        x[over] = np.copysign(np.minimum(y, 1.0), x[over])
+    return x
+
+
+class Acoustics:
+    """The mixer System: after each tick, turns the tick's events into sound at every listener.
+
+    Each event is propagated to each listener along the direct path (distance, delay at the
+    speed of sound to each ear, interaural level difference, the transmission loss and low-pass
+    of every wall, door, pane and slab crossed, the pinnae's dulling of sounds behind). Its
+    waveform, muffled by the low-pass bank, is added at once into the listener's ring buffer at
+    its arrival sample for each ear, so a sound that starts late in a step carries on into the
+    next steps' buffers. ``audio`` reads the last agent step out of the ring through a soft
+    limiter. The propagation of a sound is fixed when it starts.
+
+    Register it after every system that emits events (combat, ``Footsteps``), so that a tick's
+    events are all in ``sim.events.tick_events`` when its ``after_tick`` runs.
+
+    Args:
+        world: the compiled world.
+        rate_hz: 11025, 22050 or 44100.
+        frame_skip: ticks per agent step; ``audio`` returns that many ticks of samples.
+        seed: seed of the synthesised waveforms.
+        listeners: agent indices that listen (default: every agent).
+        record: keep every tick's samples so that ``episode_audio`` returns the whole episode.
+        bank: a shared ``SoundBank`` (its rate must match), to share the synthesis cache.
+    """
+
+    def __init__(self, world: World, rate_hz: int = 22050, frame_skip: int = 4, seed: int = 0,
+                 listeners: Sequence[int] | None = None, record: bool = False,
+                 bank: SoundBank | None = None):
+        self.rate_hz = check_rate(rate_hz)
+        if not isinstance(frame_skip, int) or not 1 <= frame_skip <= 64:
+            raise ValueError(f"frame_skip must be an integer in [1, 64], got {frame_skip!r}")
+        if not math.isclose(world.tick_s, TICK_S, rel_tol=1e-9):
+            raise ValueError(f"world tick must be 1/35 s, got {world.tick_s}")
+        n_agents = len(world.agents)
+        listeners = list(range(n_agents)) if listeners is None else [int(i) for i in listeners]
+        for i in listeners:
+            if not 0 <= i < n_agents:
+                raise ValueError(f"listener index {i} is outside [0, {n_agents - 1}]")
+        if bank is not None and bank.rate_hz != self.rate_hz:
+            raise ValueError(f"bank rate {bank.rate_hz} Hz differs from rate_hz {self.rate_hz}")
+        self.world = world
+        self.frame_skip = frame_skip
+        self.listeners = listeners
+        self.record = record
+        self.bank = bank or SoundBank(self.rate_hz, seed)
+        self.tick_samples = self.rate_hz // TICKS_PER_SECOND
+        self.step_samples = self.tick_samples * frame_skip
+        self.substep_s = float(world.model.opt.timestep)
+        self.ring_samples = 1 << math.ceil(math.log2(RING_S * self.rate_hz + self.step_samples))
+        self.occluders = Occluders(world)
+        model = world.model
+        self.head_body = np.array([
+            mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, f"{world.agents[i].name}/head")
+            for i in listeners
+        ], dtype=np.int64)
+        self.yaw_qpos = np.array([world.agents[i].qpos["yaw"] for i in listeners], dtype=np.int64)
+        self._slot = {agent: k for k, agent in enumerate(listeners)}
+        self._ring = np.zeros((len(listeners), 2, self.ring_samples), dtype=np.float32)
+        self.end_sample = 0
+        self.paths: list[list[SoundPath]] = [[] for _ in listeners]
+        self._history: list[list[np.ndarray]] = [[] for _ in listeners]
+
+    @property
+    def samples_per_step(self) -> int:
+        """N of the (2, N) buffer: rate × frame_skip / 35."""
+        return self.step_samples
+
+    # -- System hooks ---------------------------------------------------------------------------
+
+    def init_episode(self, sim) -> None:
+        self._ring[:] = 0.0
+        self.end_sample = 0
+        for k in range(len(self.listeners)):
+            self.paths[k] = []
+            self._history[k] = []
+
+    def after_tick(self, sim) -> None:
+        tick = sim.tick - 1  # the tick that has just run
+        self._advance(sim.tick * self.tick_samples)
+        events = sim.events.tick_events
+        if events:
+            self.hear(sim.data, events, tick)
+        else:
+            for k in range(len(self.listeners)):
+                self.paths[k] = []
+        if self.record:
+            for k in range(len(self.listeners)):
+                self._history[k].append(self._read(k, self.end_sample - self.tick_samples,
+                                                   self.tick_samples))
+
+    def _advance(self, end_sample: int) -> None:
+        """Moves the ring to end at ``end_sample``, clearing what falls out of the window."""
+        n, r = self.step_samples, self.ring_samples
+        old = self.end_sample - n
+        new = end_sample - n
+        if new - old >= r:
+            self._ring[:] = 0.0
+        elif new > old:
+            a, b = old % r, new % r
+            if a < b:
+                self._ring[:, :, a:b] = 0.0
+            else:
+                self._ring[:, :, a:] = 0.0
+                self._ring[:, :, :b] = 0.0
+        self.end_sample = end_sample
+
+    # -- Propagation ----------------------------------------------------------------------------
+
+    def head_pose(self, data: mujoco.MjData, listener: int) -> tuple[np.ndarray, float]:
+        """Centre of a listener's head (m) and its yaw (rad)."""
+        k = self._listener_slot(listener)
+        return data.xpos[self.head_body[k]].copy(), float(data.qpos[self.yaw_qpos[k]])
+
+    def hear(self, data: mujoco.MjData, events: Sequence[Event], tick: int) -> None:
+        """Propagates the events of ``tick`` to every listener and adds them to its ring.
+
+        ``paths`` then holds, per listener, the ``SoundPath`` of every audible-kind event.
+        """
+        levels = [event_level_db(e.kind, e.weapon, e.amount) for e in events]
+        events = [e for e, lv in zip(events, levels, strict=True) if lv > -math.inf]
+        n_e, n_l = len(events), len(self.listeners)
+        self.paths = [[] for _ in range(n_l)]
+        if not events:
+            return
+        source_db = np.array([lv for lv in levels if lv > -math.inf])
+        src = np.array([e.pos for e in events], dtype=float)
+        src += np.array([e.normal for e in events], dtype=float) * SOURCE_CLEARANCE_M
+        onset = tick * self.tick_samples + np.rint(
+            np.array([e.substep for e in events]) * self.substep_s * self.rate_hz
+        ).astype(np.int64)
+        heads = data.xpos[self.head_body]
+        yaws = data.qpos[self.yaw_qpos]
+        # Pairs listener-major. Trace from the head, always in the open, to just short of the
+        # source, which may sit on a surface.
+        starts = np.repeat(heads, n_e, axis=0)
+        rel = np.tile(src, (n_l, 1)) - starts
+        dist = np.sqrt(np.einsum("pj,pj->p", rel, rel))
+        unit = rel / np.maximum(dist, 1e-9)[:, None]
+        trace_end = starts + rel - unit * np.minimum(SOURCE_CLEARANCE_M, dist * 0.5)[:, None]
+        crossed = self.occluders.crossings(data, starts, trace_end)
+        yaw = np.repeat(yaws, n_e)
+        cos_y, sin_y = np.cos(yaw), np.sin(yaw)
+        ahead = rel[:, 0] * cos_y + rel[:, 1] * sin_y
+        to_left = -rel[:, 0] * sin_y + rel[:, 1] * cos_y
+        azimuth = np.arctan2(to_left, ahead)
+        behind = np.maximum(0.0, -ahead / np.maximum(dist, 1e-9))
+        # Ears at +-half the head width along its left axis: d^2 = r^2 -+ 2 h (rel . left) + h^2.
+        half = HEAD_WIDTH_M / 2
+        base = dist * dist + half * half
+        per_m = self.rate_hz / SPEED_OF_SOUND_MPS
+        lag_left = np.rint(np.sqrt(base - 2 * half * to_left) * per_m).astype(np.int64)
+        lag_right = np.rint(np.sqrt(base + 2 * half * to_left) * per_m).astype(np.int64)
+        occ = self.occluders
+        loss = np.zeros(len(dist))
+        inv2 = (behind / BEHIND_CUTOFF_HZ) ** 2
+        for p, rows in enumerate(crossed):
+            if rows:
+                loss[p] = occ.loss_db[rows].sum()
+                inv2[p] += occ.inv_cutoff2[rows].sum()
+        with np.errstate(divide="ignore"):
+            cutoff = np.where(inv2 > 0, 1.0 / np.sqrt(inv2), np.inf)
+        level = np.tile(source_db, n_l) - loss - 20.0 * np.log10(np.maximum(dist, MIN_DISTANCE_M))
+        amp = 10.0 ** ((level - FULL_SCALE_DB) / 20.0)
+        ild = 10.0 ** (0.5 * ILD_MAX_DB * to_left / np.maximum(dist, 1e-9) / 20.0)
+        gain_left, gain_right = amp * ild, amp / ild
+        onsets = np.tile(onset, n_l)
+        arr_left, arr_right = onsets + lag_left, onsets + lag_right
+        keys = [sound_key(e.kind, e.weapon, e.material) for e in events]
+        takes = [zlib.crc32(f"{e.kind}:{e.source}:{tick}:{e.substep}:{j}".encode())
+                 % TAKES_PER_SOUND for j, e in enumerate(events)]
+        for p in range(len(dist)):
+            k, j = divmod(p, n_e)
+            rows = crossed[p]
+            wave_ = self.bank.filtered(keys[j], takes[j], self.bank.lowpass_index(cutoff[p]))
+            self._add(k, 0, wave_, int(arr_left[p]), float(gain_left[p]))
+            self._add(k, 1, wave_, int(arr_right[p]), float(gain_right[p]))
+            self.paths[k].append(SoundPath(
+                events[j], self.listeners[k], float(dist[p]), float(azimuth[p]),
+                tuple(occ.names[i] for i in rows), float(loss[p]), float(cutoff[p]),
+                float(level[p]), int(onsets[p]), (int(arr_left[p]), int(arr_right[p])),
+                (float(gain_left[p]), float(gain_right[p])),
+            ))
+
+    def _add(self, k: int, ch: int, wave_: np.ndarray, start: int, gain: float) -> None:
+        r = self.ring_samples
+        stop = min(start + len(wave_), self.end_sample - self.step_samples + r)
+        n = stop - start
+        if n <= 0 or gain == 0.0:
+            return
+        a = start % r
+        first = min(n, r - a)
+        ring = self._ring[k, ch]
+        ring[a:a + first] += np.float32(gain) * wave_[:first]
+        if n > first:
+            ring[: n - first] += np.float32(gain) * wave_[first:n]
+
+    # -- Mixing ---------------------------------------------------------------------------------
+
+    def _read(self, k: int, start: int, n: int) -> np.ndarray:
+        r = self.ring_samples
+        a = start % r
+        if a + n <= r:
+            return self._ring[k, :, a:a + n].copy()
+        return np.concatenate([self._ring[k, :, a:], self._ring[k, :, : n - (r - a)]], axis=1)
+
+    def audio(self, listener: int) -> np.ndarray:
+        """The listener's float32 (2, N) buffer in [-1, 1] for the last ``frame_skip`` ticks.
+
+        Before ``frame_skip`` ticks have run, the samples before the episode's start are zeros.
+        """
+        k = self._listener_slot(listener)
+        return soft_limit(self._read(k, self.end_sample - self.step_samples, self.step_samples))
+
+    def episode_audio(self, listener: int) -> np.ndarray:
+        """The listener's whole episode so far, float32 (2, samples); needs ``record=True``."""
+        if not self.record:
+            raise ValueError("episode_audio needs Acoustics(record=True)")
+        k = self._listener_slot(listener)
+        if not self._history[k]:
+            return np.zeros((2, 0), dtype=np.float32)
+        return soft_limit(np.concatenate(self._history[k], axis=1))
+
+    def _listener_slot(self, listener: int) -> int:
+        try:
+            return self._slot[listener]
+        except KeyError:
+            raise ValueError(
+                f"agent {listener} is not a listener; listeners: {self.listeners}"
+            ) from None
+
+
+def write_wav(path: Path | str, audio: np.ndarray, rate_hz: int) -> Path:
+    """Writes float (2, n) audio in [-1, 1] as a 16-bit stereo WAV, atomically."""
+    check_rate(rate_hz)
+    audio = np.asarray(audio)
+    if audio.ndim != 2 or audio.shape[0] != 2:
+        raise ValueError(f"audio must have shape (2, n), got {audio.shape}")
+    path = Path(path)
+    pcm = np.round(np.clip(audio, -1.0, 1.0) * 32767.0).astype("<i2").T.copy()
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as f, wave.open(f, "wb") as w:
+            w.setnchannels(2)
+            w.setsampwidth(2)
+            w.setframerate(rate_hz)
+            w.writeframes(pcm.tobytes())
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+    return path

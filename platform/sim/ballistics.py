@@ -1,0 +1,331 @@
+"""Ballistics: rounds as projectiles under gravity and drag, ray-swept every physics substep.
+
+MuJoCo has no continuous collision detection, so a small fast body would tunnel through walls.
+Each round is instead a point in pre-allocated arrays, advanced every substep and swept as a
+ray segment (``mujoco.mj_ray``) from its old to its new position; nothing is missed at any
+speed. On a surface, the materials table decides: the round loses ``penetration_j_per_mm`` per
+millimetre of the path it would take through the box (times a bounded inhomogeneity factor), and
+stops if that is more than it carries, else leaves the far face with what is left, deflected by
+``deflection_deg``. On an agent's hit zone it stops and is reported to combat with its energy.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from hpsp.platform.world import body as B
+from hpsp.platform.world.compile import World
+
+GRAVITY_MPS2 = 9.81
+DEFAULT_CAPACITY = 256
+RESISTANCE_VARIATION = 0.2  # resistance of a crossing varies uniformly by +-20 %: knots, voids
+MAX_FLIGHT_S = 3.0
+MIN_ENERGY_J = 5.0  # below this a round is spent
+WORLD_MARGIN_M = 60.0  # rounds this far outside the plan's box are gone
+_STEP_PAST_M = 1e-6  # restart a sweep this far past a face so it does not find it again
+_MAX_CROSSINGS = 24  # faces one segment may cross; beyond that the round is stopped
+
+
+@dataclass(frozen=True)
+class Impact:
+    """A round met a surface: where, its outward normal there, and what happened."""
+
+    pos: tuple[float, float, float]
+    normal: tuple[float, float, float]
+    material: int  # index in the world's material table, -1 if the geom has none
+    energy_j: float  # energy on arrival
+    passed: bool  # True if it went through
+    shooter: int
+    weapon: int
+    substep: int
+
+
+@dataclass(frozen=True)
+class BodyHit:
+    """A round struck an agent's hit zone and stopped there."""
+
+    pos: tuple[float, float, float]
+    agent: int
+    zone: str
+    energy_j: float
+    shooter: int
+    weapon: int
+    substep: int
+
+
+def _vec(a) -> tuple[float, float, float]:
+    return (float(a[0]), float(a[1]), float(a[2]))
+
+
+def perturb_direction(direction: np.ndarray, sigma_rad: float,
+                      rng: np.random.Generator) -> np.ndarray:
+    """A unit vector off ``direction`` by Gaussian angles of ``sigma_rad`` about two axes."""
+    d = direction / np.linalg.norm(direction)
+    a, b = rng.standard_normal(2) * sigma_rad
+    if sigma_rad <= 0.0:
+        return d
+    helper = np.array([0.0, 0.0, 1.0]) if abs(d[2]) < 0.9 else np.array([1.0, 0.0, 0.0])
+    u = np.cross(d, helper)
+    u /= np.linalg.norm(u)
+    w = np.cross(d, u)
+    out = d + math.tan(a) * u + math.tan(b) * w
+    return out / np.linalg.norm(out)
+
+
+class Ballistics:
+    """Every round in flight, in fixed-size arrays; slots ``[0, count)`` are the live ones.
+
+    Args:
+        world: the compiled world (its model is never recompiled here).
+        capacity: most rounds in flight at once; a shot beyond it replaces the oldest round.
+        resistance_variation: half-width of the uniform factor on a crossing's energy loss.
+    """
+
+    def __init__(self, world: World, capacity: int = DEFAULT_CAPACITY,
+                 resistance_variation: float = RESISTANCE_VARIATION):
+        if not isinstance(capacity, int) or not 1 <= capacity <= 100_000:
+            raise ValueError(f"capacity must be an integer in [1, 100000], got {capacity!r}")
+        if not 0.0 <= resistance_variation < 1.0:
+            raise ValueError(
+                f"resistance_variation must be in [0, 1), got {resistance_variation!r}"
+            )
+        self.world = world
+        self.model = world.model
+        self.capacity = capacity
+        self.resistance_variation = resistance_variation
+        self.pos = np.zeros((capacity, 3))
+        self.vel = np.zeros((capacity, 3))
+        self.prev = np.zeros((capacity, 3))
+        self.seg = np.zeros((capacity, 3))
+        self.drag_per_m = np.zeros(capacity)
+        self.mass_kg = np.ones(capacity)
+        self.age_s = np.zeros(capacity)
+        self.shooter = np.full(capacity, -1, dtype=np.int64)
+        self.weapon = np.full(capacity, -1, dtype=np.int64)
+        self.exclude_body = np.full(capacity, -1, dtype=np.int64)
+        self.serial = np.zeros(capacity, dtype=np.int64)  # fire order, to find the oldest
+        self.count = 0
+        self._next_serial = 0
+        # Row views made once: the per-substep loop passes them to mj_ray without slicing.
+        self._prev_rows = [self.prev[i] for i in range(capacity)]
+        self._seg_rows = [self.seg[i] for i in range(capacity)]
+        self.impacts: list[Impact] = []
+        self.body_hits: list[BodyHit] = []
+
+        m = self.model
+        self.groups = np.zeros(mujoco.mjNGROUP, dtype=np.uint8)
+        self.groups[B.GROUP_HITZONE] = 1
+        self.groups[B.GROUP_COLLISION] = 1
+        n_agents = len(world.agents)
+        self.zone_enabled = np.ones(n_agents, dtype=bool)  # combat clears it for the dead
+        self.geom_agent = np.full(m.ngeom, -1, dtype=np.int64)
+        self.geom_zone: dict[int, str] = {}
+        for a in world.agents:
+            for gid, zone in a.hit_geoms.items():
+                self.geom_agent[gid] = a.index
+                self.geom_zone[gid] = zone
+        self.head_body = np.array([m.site_bodyid[a.muzzle_site_id] for a in world.agents],
+                                  dtype=np.int64)
+        mats = world.materials.materials
+        self.material_j_per_m = np.array([mt.penetration_j_per_mm * 1000.0 for mt in mats])
+        self.material_deflection_rad = np.radians([mt.deflection_deg for mt in mats])
+        x0, y0, x1, y1 = world.plan.bounds
+        top = world.plan.floors * world.plan.floor_height
+        self.lo = np.array([x0, y0, -10.0]) - np.array([WORLD_MARGIN_M, WORLD_MARGIN_M, 0.0])
+        self.hi = np.array([x1, y1, top]) + WORLD_MARGIN_M
+        self._gid = np.zeros(1, dtype=np.int32)
+        self._normal = np.zeros(3)
+        self.rng = np.random.default_rng(0)
+
+    def reset(self, rng: np.random.Generator) -> None:
+        """No rounds in flight; randomness (deflection, resistance) from ``rng`` from now on."""
+        self.count = 0
+        self._next_serial = 0
+        self.zone_enabled[:] = True
+        self.impacts.clear()
+        self.body_hits.clear()
+        self.rng = rng
+
+    def spawn(self, pos, vel, *, shooter: int, weapon: int, mass_kg: float,
+              drag_per_m: float) -> int:
+        """Puts a round in flight at ``pos`` (m) with ``vel`` (m/s); returns its slot."""
+        if self.count < self.capacity:
+            i = self.count
+            self.count += 1
+        else:
+            i = int(np.argmin(self.serial[: self.count]))
+        self.pos[i] = pos
+        self.vel[i] = vel
+        self.drag_per_m[i] = drag_per_m
+        self.mass_kg[i] = mass_kg
+        self.age_s[i] = 0.0
+        self.shooter[i] = shooter
+        self.weapon[i] = weapon
+        self.exclude_body[i] = self.head_body[shooter] if shooter >= 0 else -1
+        self.serial[i] = self._next_serial
+        self._next_serial += 1
+        return i
+
+    def energy_j(self) -> np.ndarray:
+        """Kinetic energy of each live round."""
+        n = self.count
+        return 0.5 * self.mass_kg[:n] * np.einsum("ij,ij->i", self.vel[:n], self.vel[:n])
+
+    def first_hit(self, data: mujoco.MjData, pnt: np.ndarray, vec: np.ndarray,
+                  shooter: int) -> tuple[float, int]:
+        """Nearest hit of the ray ``pnt + x vec`` (x >= 0) that a round would meet.
+
+        Skips the shooter's own hit zones and those of the dead. Returns (x, geom) or (-1, -1).
+        """
+        exclude = int(self.head_body[shooter]) if shooter >= 0 else -1
+        p = np.array(pnt, dtype=float)
+        vec = np.asarray(vec, dtype=float)
+        travelled = 0.0
+        for _ in range(_MAX_CROSSINGS):
+            x = mujoco.mj_ray(self.model, data, p, vec, self.groups, 1, exclude, self._gid, None)
+            if x < 0:
+                return -1.0, -1
+            g = int(self._gid[0])
+            if not self._skips(g, shooter):
+                return travelled + x, g
+            out = self._exit_length(data, g, p + x * vec, vec / np.linalg.norm(vec))
+            step = x + (out + _STEP_PAST_M) / np.linalg.norm(vec)
+            p = p + step * vec
+            travelled += step
+        return -1.0, -1
+
+    def advance(self, data: mujoco.MjData, dt_s: float, substep: int) -> None:
+        """Moves every live round by one physics substep of ``dt_s`` and resolves what it met.
+
+        Impacts and body hits found are appended to ``impacts`` and ``body_hits`` (the caller
+        empties them).
+        """
+        n = self.count
+        if n == 0:
+            return
+        P, V = self.pos[:n], self.vel[:n]
+        np.copyto(self.prev[:n], P)
+        speed = np.sqrt(np.einsum("ij,ij->i", V, V))
+        v_old = V.copy()
+        # Quadratic drag integrated exactly along the flight line, gravity added on top.
+        V *= (1.0 / (1.0 + self.drag_per_m[:n] * speed * dt_s))[:, None]
+        V[:, 2] -= GRAVITY_MPS2 * dt_s
+        seg = self.seg[:n]
+        np.add(v_old, V, out=seg)
+        seg *= 0.5 * dt_s
+        P += seg
+        self.age_s[:n] += dt_s
+        model, ray, groups, gid = self.model, mujoco.mj_ray, self.groups, self._gid
+        prev_rows, seg_rows, exclude = self._prev_rows, self._seg_rows, self.exclude_body
+        spent = None
+        for i in range(n):
+            x = ray(model, data, prev_rows[i], seg_rows[i], groups, 1, int(exclude[i]), gid,
+                    self._normal)
+            if 0.0 <= x <= 1.0 and not self._resolve(i, data, x, dt_s, substep):
+                spent = [i] if spent is None else [*spent, i]
+        if spent is not None:
+            for i in reversed(spent):
+                self._remove(i)
+
+    def end_tick(self) -> None:
+        """Retires rounds that are spent, too old or gone far outside the world."""
+        n = self.count
+        if n == 0:
+            return
+        P = self.pos[:n]
+        gone = ((P < self.lo) | (P > self.hi)).any(axis=1) | (self.age_s[:n] > MAX_FLIGHT_S)
+        gone |= self.energy_j() < MIN_ENERGY_J
+        for i in np.flatnonzero(gone)[::-1]:
+            self._remove(int(i))
+
+    def _remove(self, i: int) -> None:
+        last = self.count - 1
+        if i != last:
+            for arr in (self.pos, self.vel, self.prev, self.seg, self.drag_per_m, self.mass_kg,
+                        self.age_s, self.shooter, self.weapon, self.exclude_body, self.serial):
+                arr[i] = arr[last]
+        self.count = last
+
+    def _skips(self, geom: int, shooter: int) -> bool:
+        agent = self.geom_agent[geom]
+        return agent >= 0 and (agent == shooter or not self.zone_enabled[agent])
+
+    def _exit_length(self, data: mujoco.MjData, geom: int, entry: np.ndarray,
+                     direction: np.ndarray) -> float:
+        """Length of the chord through a convex geom from ``entry`` along unit ``direction``."""
+        reach = 2.0 * float(self.model.geom_rbound[geom]) + 1e-3
+        far = entry + reach * direction
+        back = mujoco.mju_rayGeom(data.geom_xpos[geom], data.geom_xmat[geom],
+                                  self.model.geom_size[geom], far, -direction,
+                                  int(self.model.geom_type[geom]), None)
+        return max(0.0, reach - back) if back >= 0 else 0.0
+
+    def _resolve(self, i: int, data: mujoco.MjData, x: float, dt_s: float,
+                 substep: int) -> bool:
+        """Follows round i through what its segment met; False if it stopped."""
+        shooter, weapon = int(self.shooter[i]), int(self.weapon[i])
+        mass = float(self.mass_kg[i])
+        p0 = self.prev[i].copy()
+        vec = self.seg[i].copy()
+        vel = self.vel[i].copy()
+        time_left = dt_s  # time the segment p0 -> p0 + vec spans
+        normal = self._normal.copy()
+        for _ in range(_MAX_CROSSINGS):
+            g = int(self._gid[0])
+            length = float(np.linalg.norm(vec))
+            direction = vec / length
+            hit = p0 + x * vec
+            speed = float(np.linalg.norm(vel))
+            energy = 0.5 * mass * speed * speed
+            if self.geom_agent[g] >= 0:
+                if not self._skips(g, shooter):
+                    self.body_hits.append(BodyHit(_vec(hit), int(self.geom_agent[g]),
+                                                  self.geom_zone[g], energy, shooter, weapon,
+                                                  substep))
+                    self.pos[i] = hit
+                    return False
+                chord = self._exit_length(data, g, hit, direction)
+                loss = 0.0
+                mat = -1
+            else:
+                mat = int(self.world.geom_material[g])
+                inside = float(normal @ direction) > 0.0
+                # Starting inside a box (overlapping walls): the material from here to its face.
+                chord = x * length if inside else self._exit_length(data, g, hit, direction)
+                if inside:
+                    hit = p0.copy()
+                j_per_m = self.material_j_per_m[mat] if mat >= 0 else math.inf
+                v = self.resistance_variation
+                loss = j_per_m * chord * (self.rng.uniform(1.0 - v, 1.0 + v) if v else 1.0)
+                passed = energy - loss >= MIN_ENERGY_J
+                if not inside:
+                    self.impacts.append(Impact(_vec(hit), _vec(normal), mat, energy, passed,
+                                               shooter, weapon, substep))
+                if not passed:
+                    self.pos[i] = hit
+                    return False
+            out_speed = math.sqrt(2.0 * (energy - loss) / mass)
+            out_dir = direction
+            if mat >= 0 and self.material_deflection_rad[mat] > 0:
+                out_dir = perturb_direction(direction, self.material_deflection_rad[mat],
+                                            self.rng)
+            vel = out_dir * out_speed
+            exit_point = hit + direction * (chord + _STEP_PAST_M)
+            time_left = time_left * (1.0 - x) - chord / max(speed, 1e-9)
+            self.pos[i] = exit_point
+            self.vel[i] = vel
+            if time_left <= 0.0:
+                return True
+            p0 = exit_point
+            vec = vel * time_left
+            x = mujoco.mj_ray(self.model, data, p0, vec, self.groups, 1,
+                              int(self.exclude_body[i]), self._gid, normal)
+            if not 0.0 <= x <= 1.0:
+                self.pos[i] = p0 + vec
+                return True
+        self.pos[i] = p0
+        return False
