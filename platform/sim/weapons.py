@@ -1,4 +1,4 @@
-"""Weapons: the validated weapon table, spread, and one weapon's magazine, cycle and reload state."""
+"""Weapons: the validated weapon table, spread, and one weapon's magazine, cycle and reload."""
 
 from __future__ import annotations
 
@@ -7,11 +7,11 @@ from dataclasses import dataclass
 from functools import cache
 from pathlib import Path
 
-from hpsp.platform.world import body as B
+from hpsp.platform.world import body
 from hpsp.platform.world.tables import Field, TableError, load_table
 
 AIR_DENSITY_KGM3 = 1.2
-HIT_ZONES = B.HIT_ZONES  # head, torso, legs
+HIT_ZONES = body.HIT_ZONES  # head, torso, legs
 # Tick arithmetic tolerance: a shot due at tick 14.000000001 fires at tick 14.
 _TICK_EPS = 1e-6
 
@@ -30,7 +30,7 @@ WEAPON_FIELDS = (
     Field("turning_spread_deg", float, 0.0, 30.0),
     Field("crouched_spread_factor", float, 0.0, 1.0),
     Field("zoomed_spread_factor", float, 0.0, 1.0),
-    Field("zoom_fovy_deg", float, 5.0, B.FOVY_DEG),
+    Field("zoom_fovy_deg", float, 5.0, body.FOVY_DEG),
     Field("damage_per_kj", float, 0.0, 1000.0),
     Field("head_damage_factor", float, 0.0, 20.0),
     Field("torso_damage_factor", float, 0.0, 20.0),
@@ -112,9 +112,15 @@ def default_weapons() -> dict[str, WeaponSpec]:
     return load_weapons()
 
 
-def spread_deg(spec: WeaponSpec, *, speed_mps: float = 0.0, airborne: bool = False,
-               yaw_rate_radps: float = 0.0, crouch_fraction: float = 0.0,
-               zoomed: bool = False) -> float:
+def spread_deg(
+    spec: WeaponSpec,
+    *,
+    speed_mps: float = 0.0,
+    airborne: bool = False,
+    yaw_rate_radps: float = 0.0,
+    crouch_fraction: float = 0.0,
+    zoomed: bool = False,
+) -> float:
     """Standard deviation (degrees, per axis) of a round's direction about the sight line.
 
     Args:
@@ -125,10 +131,12 @@ def spread_deg(spec: WeaponSpec, *, speed_mps: float = 0.0, airborne: bool = Fal
         crouch_fraction: 0 standing to 1 fully crouched.
         zoomed: whether the shooter is zoomed in.
     """
-    spread = (spec.base_spread_deg
-              + spec.moving_spread_deg * min(1.0, abs(speed_mps) / B.RUN_SPEED_MPS)
-              + (spec.jumping_spread_deg if airborne else 0.0)
-              + spec.turning_spread_deg * min(1.0, abs(yaw_rate_radps) / B.TURN_RATE_RADPS))
+    spread = (
+        spec.base_spread_deg
+        + spec.moving_spread_deg * min(1.0, abs(speed_mps) / body.RUN_SPEED_MPS)
+        + (spec.jumping_spread_deg if airborne else 0.0)
+        + spec.turning_spread_deg * min(1.0, abs(yaw_rate_radps) / body.TURN_RATE_RADPS)
+    )
     crouch = min(1.0, max(0.0, crouch_fraction))
     spread *= 1.0 + (spec.crouched_spread_factor - 1.0) * crouch
     if zoomed:
