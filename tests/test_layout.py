@@ -13,16 +13,31 @@ def test_platform_has_no_init():
 
 
 def test_stdlib_platform_still_answers_from_the_root():
-    out = subprocess.run([sys.executable, "-c", "import platform, uuid; print(platform.system())"],
-                         cwd=ROOT, capture_output=True, text=True, check=True)
+    out = subprocess.run(
+        [sys.executable, "-c", "import platform, uuid; print(platform.system())"],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        check=True,
+    )
     assert out.stdout.strip() in ("Linux", "Darwin", "Windows")
 
 
 def test_python_m_pytest_runs_from_the_root():
     out = subprocess.run(
-        [sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider",
-         "tests/platform/world/test_materials.py"],
-        cwd=ROOT, capture_output=True, text=True)
+        [
+            sys.executable,
+            "-m",
+            "pytest",
+            "-q",
+            "-p",
+            "no:cacheprovider",
+            "tests/platform/world/test_materials.py",
+        ],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+    )
     assert out.returncode == 0, out.stdout + out.stderr
     assert " passed" in out.stdout
 

@@ -5,8 +5,19 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 EVENT_KINDS = (
-    "shot", "hit", "kill", "death", "reload_start", "reload_end", "empty_click", "impact",
-    "footstep", "land", "jump", "door", "hurt",
+    "shot",
+    "hit",
+    "kill",
+    "death",
+    "reload_start",
+    "reload_end",
+    "empty_click",
+    "impact",
+    "footstep",
+    "land",
+    "jump",
+    "door",
+    "hurt",
 )
 
 

@@ -49,16 +49,18 @@ class Locomotion:
             st.grounded, st.ground_z = True, a.spawn.pos[2]
             st.pitch_target, st.turn_goal = 0.0, None
 
-    def ground_height(self, data: mujoco.MjData, x: float, y: float,
-                      z: float) -> tuple[float | None, int]:
+    def ground_height(
+        self, data: mujoco.MjData, x: float, y: float, z: float
+    ) -> tuple[float | None, int]:
         """Height and geom of the highest ground within reach under feet at (x, y, z)."""
         best, best_geom = None, -1
         top = z + B.MAX_STEP_M
         reach = B.MAX_STEP_M + PROBE_REACH_M
         for dx, dy in PROBE_OFFSETS:
             pnt = np.array([x + dx, y + dy, top])
-            dist = mujoco.mj_ray(self.world.model, data, pnt, self._down, self._groups, 1, -1,
-                                 self._geomid)
+            dist = mujoco.mj_ray(
+                self.world.model, data, pnt, self._down, self._groups, 1, -1, self._geomid
+            )
             if 0 <= dist <= reach:
                 h = top - dist
                 if best is None or h > best:
@@ -67,8 +69,9 @@ class Locomotion:
 
     def before_tick(self, sim) -> None:
         data, tick = sim.data, self.world.tick_s
-        for a, st, cmd, alive in zip(self.world.agents, self.states, sim.commands, sim.alive,
-                                     strict=True):
+        for a, st, cmd, alive in zip(
+            self.world.agents, self.states, sim.commands, sim.alive, strict=True
+        ):
             cmd = cmd if (cmd is not None and alive) else AgentCommand()
             q, v, u = a.qpos, a.dof, a.actuator
             x, y, z = data.qpos[q["x"]], data.qpos[q["y"]], data.qpos[q["z"]]
@@ -77,16 +80,23 @@ class Locomotion:
             st.grounded = ground is not None and z - ground < 0.08
             st.ground_z = ground if ground is not None else -math.inf
             # Legs: hold the feet on the ground (plus the spring's static sag), or let go.
-            data.ctrl[u["lift"]] = (ground + B.MASS_KG * GRAVITY / B.LIFT_KP
-                                    if ground is not None else z - 10.0)
+            data.ctrl[u["lift"]] = (
+                ground + B.MASS_KG * GRAVITY / B.LIFT_KP if ground is not None else z - 10.0
+            )
             crouched = bool(cmd.crouch)
-            data.ctrl[u["crouch"]] = ((-B.CROUCH_DROP_M if crouched else 0.0)
-                                      + UPPER_MASS_KG * GRAVITY / 6000.0)
+            data.ctrl[u["crouch"]] = (
+                -B.CROUCH_DROP_M if crouched else 0.0
+            ) + UPPER_MASS_KG * GRAVITY / 6000.0
             data.ctrl[u["jump"]] = 1.0 if (cmd.jump and st.grounded and not crouched) else 0.0
             # Horizontal drive in the body frame, rotated to the world.
             if st.grounded:
-                speed = (B.CROUCH_SPEED_MPS if crouched
-                         else B.RUN_SPEED_MPS if cmd.run else B.WALK_SPEED_MPS)
+                speed = (
+                    B.CROUCH_SPEED_MPS
+                    if crouched
+                    else B.RUN_SPEED_MPS
+                    if cmd.run
+                    else B.WALK_SPEED_MPS
+                )
                 f = float(np.clip(cmd.forward, -1, 1))
                 s = float(np.clip(cmd.strafe, -1, 1))
                 f *= B.BACKWARD_FACTOR if f < 0 else 1.0
@@ -107,12 +117,17 @@ class Locomotion:
                     st.turn_goal = None
                     rate = float(np.clip(cmd.turn, -1, 1)) * B.TURN_RATE_RADPS
                 else:
-                    rate = float(np.clip(err / (2 * tick), -B.QUICK_TURN_RATE_RADPS,
-                                         B.QUICK_TURN_RATE_RADPS))
+                    rate = float(
+                        np.clip(err / (2 * tick), -B.QUICK_TURN_RATE_RADPS, B.QUICK_TURN_RATE_RADPS)
+                    )
             else:
                 rate = float(np.clip(cmd.turn, -1, 1)) * B.TURN_RATE_RADPS
             data.ctrl[u["turn"]] = rate
-            st.pitch_target = float(np.clip(
-                st.pitch_target + float(np.clip(cmd.look, -1, 1)) * B.LOOK_RATE_RADPS * tick,
-                -B.PITCH_LIMIT_RAD, B.PITCH_LIMIT_RAD))
+            st.pitch_target = float(
+                np.clip(
+                    st.pitch_target + float(np.clip(cmd.look, -1, 1)) * B.LOOK_RATE_RADPS * tick,
+                    -B.PITCH_LIMIT_RAD,
+                    B.PITCH_LIMIT_RAD,
+                )
+            )
             data.ctrl[u["pitch"]] = st.pitch_target

@@ -20,14 +20,32 @@ class RenderProfile:
     shadowsize: int
     offsamples: int
     numquads: int
+    numslices: int  # tessellation of spheres and capsules: the bodies are most of the cost
+    numstacks: int
     shadows: bool
     reflections: bool
 
 
-FAST = RenderProfile("fast", shadowsize=0, offsamples=0, numquads=1, shadows=False,
-                     reflections=False)
-PRETTY = RenderProfile("pretty", shadowsize=2048, offsamples=4, numquads=4, shadows=True,
-                       reflections=True)
+FAST = RenderProfile(
+    "fast",
+    shadowsize=0,
+    offsamples=0,
+    numquads=1,
+    numslices=12,
+    numstacks=6,
+    shadows=False,
+    reflections=False,
+)
+PRETTY = RenderProfile(
+    "pretty",
+    shadowsize=2048,
+    offsamples=4,
+    numquads=4,
+    numslices=28,
+    numstacks=16,
+    shadows=True,
+    reflections=True,
+)
 PROFILES = {p.name: p for p in (FAST, PRETTY)}
 
 
@@ -35,23 +53,30 @@ class RenderError(RuntimeError):
     """No offscreen GL backend could be started."""
 
 
-def make_renderer(model: mujoco.MjModel, width: int, height: int,
-                  profile: RenderProfile = FAST) -> mujoco.Renderer:
+def make_renderer(
+    model: mujoco.MjModel, width: int, height: int, profile: RenderProfile = FAST
+) -> mujoco.Renderer:
     """A mujoco.Renderer whose GL context was created with the profile's quality settings."""
     for name, value in (("width", width), ("height", height)):
         if not isinstance(value, int) or not 8 <= value <= 4096:
             raise ValueError(f"{name} must be an integer in [8, 4096], got {value!r}")
     q = model.vis.quality
-    saved = (q.shadowsize, q.offsamples, q.numquads)
-    q.shadowsize, q.offsamples, q.numquads = profile.shadowsize, profile.offsamples, profile.numquads
+    fields = ("shadowsize", "offsamples", "numquads", "numslices", "numstacks")
+    saved = [getattr(q, f) for f in fields]
+    for f in fields:  # read when the GL context is made
+        setattr(q, f, getattr(profile, f))
     g = model.vis.global_
     g.offwidth, g.offheight = max(g.offwidth, width), max(g.offheight, height)
     try:
         return mujoco.Renderer(model, height=height, width=width)
     except Exception as e:  # the GL backends raise a variety of errors
-        raise RenderError(f"{SYSTEM_PACKAGES_HINT} (starting the renderer failed: {e})") from e
+        raise RenderError(
+            f"{SYSTEM_PACKAGES_HINT}; import hpsp before mujoco so MUJOCO_GL defaults to egl "
+            f"(starting the renderer failed: {e})"
+        ) from e
     finally:
-        q.shadowsize, q.offsamples, q.numquads = saved
+        for f, v in zip(fields, saved, strict=True):
+            setattr(q, f, v)
 
 
 def scene_option() -> mujoco.MjvOption:
@@ -66,8 +91,9 @@ def scene_option() -> mujoco.MjvOption:
 class Camera:
     """Renders a World's cameras (agents' eyes or a free view) into RGB (and depth) arrays."""
 
-    def __init__(self, world: World, width: int = 84, height: int = 84,
-                 profile: RenderProfile = FAST):
+    def __init__(
+        self, world: World, width: int = 84, height: int = 84, profile: RenderProfile = FAST
+    ):
         self.world = world
         self.profile = profile
         self.renderer = make_renderer(world.model, width, height, profile)
@@ -104,8 +130,13 @@ class Camera:
         self.renderer.close()
 
 
-def overview_camera(world: World, lookat=None, distance: float | None = None,
-                    azimuth: float = 135.0, elevation: float = -45.0) -> mujoco.MjvCamera:
+def overview_camera(
+    world: World,
+    lookat=None,
+    distance: float | None = None,
+    azimuth: float = 135.0,
+    elevation: float = -45.0,
+) -> mujoco.MjvCamera:
     """A free camera looking down on the world (or on ``lookat``)."""
     cam = mujoco.MjvCamera()
     x0, y0, x1, y1 = world.plan.bounds

@@ -12,7 +12,8 @@ from hpsp.platform.sim.events import EventLog
 from hpsp.platform.world.compile import World
 
 WARNING_NAMES = tuple(
-    name for name, _ in sorted(mujoco.mjtWarning.__members__.items(), key=lambda kv: int(kv[1]))
+    name
+    for name, _ in sorted(mujoco.mjtWarning.__members__.items(), key=lambda kv: int(kv[1]))
     if name != "mjNWARNING"
 )
 

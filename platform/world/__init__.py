@@ -7,6 +7,11 @@ from hpsp.platform.world.materials import Material, MaterialTable, default_mater
 from hpsp.platform.world.plan import Plan
 
 __all__ = [
-    "Material", "MaterialTable", "Plan", "default_materials", "generate_arena", "generate_building",
+    "Material",
+    "MaterialTable",
+    "Plan",
+    "default_materials",
+    "generate_arena",
+    "generate_building",
     "load_materials",
 ]

@@ -33,8 +33,14 @@ def generate_arena(seed: int, **params) -> Plan:
     p = from_kwargs(ArenaParams, **params)
     rng = np.random.default_rng(int(seed))
     S, H = float(p.size), float(p.wall_height)
-    plan = Plan(kind="arena", seed=int(seed), params=dataclasses.asdict(p), floor_height=H,
-                floors=1, bounds=(0.0, 0.0, S, S))
+    plan = Plan(
+        kind="arena",
+        seed=int(seed),
+        params=dataclasses.asdict(p),
+        floor_height=H,
+        floors=1,
+        bounds=(0.0, 0.0, S, S),
+    )
     s = SurfaceList()
     s.box("floor", "floor", (0.0, 0.0, -0.2), (S, S, 0.0), "concrete", 0)
     outer = str(rng.choice(["concrete", "brick"]))
@@ -62,18 +68,41 @@ def generate_arena(seed: int, **params) -> Plan:
         xa, xb = (x0, wx - ROOM_WALL_T / 2) if cx == 0 else (wx + ROOM_WALL_T / 2, x1)
         dy = round(float(rng.uniform(ya + 1.0, yb - 1.0 - ROOM_WALL_T)), 2)
         dx = round(float(rng.uniform(xa + 1.0, xb - 1.0)), 2)
-        s.wall(f"{room.name}_wall_x", "y", wx, ya, yb, 0.0, H, ROOM_WALL_T, mat, 0,
-               [Opening(dy, DOORWAY_W, 0.0, 2.2)])
-        s.wall(f"{room.name}_wall_y", "x", wy, xa, xb, 0.0, H, ROOM_WALL_T, mat, 0,
-               [Opening(dx, DOORWAY_W, 0.0, 2.2)])
+        s.wall(
+            f"{room.name}_wall_x",
+            "y",
+            wx,
+            ya,
+            yb,
+            0.0,
+            H,
+            ROOM_WALL_T,
+            mat,
+            0,
+            [Opening(dy, DOORWAY_W, 0.0, 2.2)],
+        )
+        s.wall(
+            f"{room.name}_wall_y",
+            "x",
+            wy,
+            xa,
+            xb,
+            0.0,
+            H,
+            ROOM_WALL_T,
+            mat,
+            0,
+            [Opening(dx, DOORWAY_W, 0.0, 2.2)],
+        )
         plan.doorways += [
-            Doorway(f"{room.name}_door_x", 0, (wx, dy, 0.0), "y", DOORWAY_W, 2.2,
-                    (room.name, "hall")),
-            Doorway(f"{room.name}_door_y", 0, (dx, wy, 0.0), "x", DOORWAY_W, 2.2,
-                    (room.name, "hall")),
+            Doorway(
+                f"{room.name}_door_x", 0, (wx, dy, 0.0), "y", DOORWAY_W, 2.2, (room.name, "hall")
+            ),
+            Doorway(
+                f"{room.name}_door_y", 0, (dx, wy, 0.0), "x", DOORWAY_W, 2.2, (room.name, "hall")
+            ),
         ]
-        keepout.append((min(x0, wx) - 1.2, min(y0, wy) - 1.2, max(x1, wx) + 1.2,
-                        max(y1, wy) + 1.2))
+        keepout.append((min(x0, wx) - 1.2, min(y0, wy) - 1.2, max(x1, wx) + 1.2, max(y1, wy) + 1.2))
 
     props = []
     for i in range(p.pillars):
@@ -91,8 +120,14 @@ def generate_arena(seed: int, **params) -> Plan:
         if r is not None:
             props.append(_grow(r, 1.0))
             height = 1.0 if crate else 1.1
-            s.box(f"cover{i}", "cover", (r[0], r[1], 0.0), (r[2], r[3], height),
-                  "wood" if crate else "concrete", 0)
+            s.box(
+                f"cover{i}",
+                "cover",
+                (r[0], r[1], 0.0),
+                (r[2], r[3], height),
+                "wood" if crate else "concrete",
+                0,
+            )
     plan.surfaces = list(s)
     _grid_nav(plan, lo, hi)
     _spawns(plan, rng)
@@ -130,8 +165,9 @@ def blocking_rects(plan: Plan, clearance: float) -> list[tuple[float, float, flo
             continue
         if cz - hz > 2.0:  # lintels above head height
             continue
-        out.append((cx - hx - clearance, cy - hy - clearance, cx + hx + clearance,
-                    cy + hy + clearance))
+        out.append(
+            (cx - hx - clearance, cy - hy - clearance, cx + hx + clearance, cy + hy + clearance)
+        )
     return out
 
 
@@ -177,6 +213,7 @@ def _grid_nav(plan: Plan, lo: float, hi: float) -> None:
             b = grid.get((i + di, j + dj))
             if b and segment_clear(nav.nodes[a].pos, nav.nodes[b].pos, rects):
                 nav.connect(a, b)
+
     def link_to_grid(node: str) -> None:
         pos = nav.nodes[node].pos
         near = sorted(grid.values(), key=lambda g: math.dist(nav.nodes[g].pos, pos))[:8]
@@ -194,8 +231,13 @@ def _grid_nav(plan: Plan, lo: float, hi: float) -> None:
         for side in (1.0, -1.0):
             p = (d.center[0] + side * 0.8 * nx, d.center[1] + side * 0.8 * ny, 0.0)
             inside = room.contains(p[0], p[1])
-            node = nav.add_node(f"{d.name}_{'in' if inside else 'out'}", p, "doorway", 0,
-                                room.name if inside else d.connects[1])
+            node = nav.add_node(
+                f"{d.name}_{'in' if inside else 'out'}",
+                p,
+                "doorway",
+                0,
+                room.name if inside else d.connects[1],
+            )
             nav.connect(d.name, node)
             if inside:
                 nav.connect(node, room.name)
@@ -205,8 +247,12 @@ def _grid_nav(plan: Plan, lo: float, hi: float) -> None:
 def _free_point(c, rects):
     """The point nearest ``c`` (on a 0.25 m lattice) that no obstacle covers."""
     for r in range(0, 40):
-        ring = [(c[0] + i * 0.25, c[1] + j * 0.25) for i in range(-r, r + 1)
-                for j in range(-r, r + 1) if max(abs(i), abs(j)) == r]
+        ring = [
+            (c[0] + i * 0.25, c[1] + j * 0.25)
+            for i in range(-r, r + 1)
+            for j in range(-r, r + 1)
+            if max(abs(i), abs(j)) == r
+        ]
         for x, y in ring:
             if segment_clear((x, y), (x, y), rects):
                 return (round(x, 3), round(y, 3), c[2])
@@ -224,7 +270,9 @@ def _spawns(plan: Plan, rng: np.random.Generator) -> None:
         k = int(dist.argmax())
         chosen.append(k)
         dist = np.minimum(dist, np.linalg.norm(pts - pts[k], axis=1))
-    centre = np.array([(plan.bounds[0] + plan.bounds[2]) / 2, (plan.bounds[1] + plan.bounds[3]) / 2])
+    centre = np.array(
+        [(plan.bounds[0] + plan.bounds[2]) / 2, (plan.bounds[1] + plan.bounds[3]) / 2]
+    )
     for i, k in enumerate(chosen):
         node = plan.nav.nodes[cands[k]]
         yaw = math.atan2(centre[1] - node.pos[1], centre[0] - node.pos[0])

@@ -1,4 +1,4 @@
-"""The one agent body: a human-sized collider, hit zones, a pitching first-person head, actuators."""
+"""The one agent body: a human-sized collider, hit zones, a pitching first-person head."""
 
 from __future__ import annotations
 
@@ -87,16 +87,30 @@ def add_agent(spec: mujoco.MjSpec, agent: AgentSpec) -> None:
         j.ref = ref
     root.add_joint(name=f"{n}/yaw", type=mujoco.mjtJoint.mjJNT_HINGE, axis=[0, 0, 1])
 
-    collider = dict(contype=BIT_AGENT, conaffinity=BIT_WORLD | BIT_AGENT | BIT_DOOR,
-                    group=GROUP_AGENT_COLLIDER, condim=1, priority=1, rgba=[0.5, 0.5, 0.5, 0.3])
+    collider = dict(
+        contype=BIT_AGENT,
+        conaffinity=BIT_WORLD | BIT_AGENT | BIT_DOOR,
+        group=GROUP_AGENT_COLLIDER,
+        condim=1,
+        priority=1,
+        rgba=[0.5, 0.5, 0.5, 0.3],
+    )
     hitzone = dict(contype=0, conaffinity=0, group=GROUP_HITZONE, rgba=list(agent.rgba))
     r = RADIUS_M
-    root.add_geom(name=f"{n}/collider_low", type=mujoco.mjtGeom.mjGEOM_CAPSULE,
-                  fromto=[0, 0, LOW_COLLIDER_BOTTOM_M + r, 0, 0, HIP_M], size=[r, 0, 0],
-                  **collider)
-    root.add_geom(name=f"{n}/legs", type=mujoco.mjtGeom.mjGEOM_CAPSULE,
-                  fromto=[0, 0, 0.1, 0, 0, HIP_M - 0.05], size=[0.15, 0, 0],
-                  **(hitzone | {"rgba": [0.25, 0.25, 0.25, 1.0]}))
+    root.add_geom(
+        name=f"{n}/collider_low",
+        type=mujoco.mjtGeom.mjGEOM_CAPSULE,
+        fromto=[0, 0, LOW_COLLIDER_BOTTOM_M + r, 0, 0, HIP_M],
+        size=[r, 0, 0],
+        **collider,
+    )
+    root.add_geom(
+        name=f"{n}/legs",
+        type=mujoco.mjtGeom.mjGEOM_CAPSULE,
+        fromto=[0, 0, 0.1, 0, 0, HIP_M - 0.05],
+        size=[0.15, 0, 0],
+        **(hitzone | {"rgba": [0.25, 0.25, 0.25, 1.0]}),
+    )
 
     upper = root.add_body(name=f"{n}/upper")
     upper.explicitinertial = True
@@ -107,10 +121,20 @@ def add_agent(spec: mujoco.MjSpec, agent: AgentSpec) -> None:
     crouch.range = [-CROUCH_DROP_M, 0.0]
     crouch.limited = mujoco.mjtLimited.mjLIMITED_TRUE
     crouch.armature = 1.0
-    upper.add_geom(name=f"{n}/collider_high", type=mujoco.mjtGeom.mjGEOM_CAPSULE,
-                   fromto=[0, 0, HIP_M, 0, 0, HEIGHT_M - r], size=[r, 0, 0], **collider)
-    upper.add_geom(name=f"{n}/torso", type=mujoco.mjtGeom.mjGEOM_CAPSULE,
-                   fromto=[0, 0, HIP_M + 0.05, 0, 0, 1.42], size=[0.19, 0, 0], **hitzone)
+    upper.add_geom(
+        name=f"{n}/collider_high",
+        type=mujoco.mjtGeom.mjGEOM_CAPSULE,
+        fromto=[0, 0, HIP_M, 0, 0, HEIGHT_M - r],
+        size=[r, 0, 0],
+        **collider,
+    )
+    upper.add_geom(
+        name=f"{n}/torso",
+        type=mujoco.mjtGeom.mjGEOM_CAPSULE,
+        fromto=[0, 0, HIP_M + 0.05, 0, 0, 1.42],
+        size=[0.19, 0, 0],
+        **hitzone,
+    )
 
     head = upper.add_body(name=f"{n}/head", pos=[0, 0, HEAD_HEIGHT_M])
     head.explicitinertial = True
@@ -122,18 +146,34 @@ def add_agent(spec: mujoco.MjSpec, agent: AgentSpec) -> None:
     pitch.range = [-PITCH_LIMIT_RAD, PITCH_LIMIT_RAD]
     pitch.limited = mujoco.mjtLimited.mjLIMITED_TRUE
     pitch.armature = 0.05
-    head.add_geom(name=f"{n}/head", type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[0.12, 0, 0],
-                  **(hitzone | {"rgba": [0.85, 0.7, 0.55, 1.0]}))
-    head.add_geom(name=f"{n}/weapon", type=mujoco.mjtGeom.mjGEOM_BOX, pos=[0.35, -0.16, -0.2],
-                  size=[0.3, 0.025, 0.04], contype=0, conaffinity=0, group=GROUP_VISUAL,
-                  rgba=[0.1, 0.1, 0.1, 1.0])
+    head.add_geom(
+        name=f"{n}/head",
+        type=mujoco.mjtGeom.mjGEOM_SPHERE,
+        size=[0.12, 0, 0],
+        **(hitzone | {"rgba": [0.85, 0.7, 0.55, 1.0]}),
+    )
+    head.add_geom(
+        name=f"{n}/weapon",
+        type=mujoco.mjtGeom.mjGEOM_BOX,
+        pos=[0.35, -0.16, -0.2],
+        size=[0.3, 0.025, 0.04],
+        contype=0,
+        conaffinity=0,
+        group=GROUP_VISUAL,
+        rgba=[0.1, 0.1, 0.1, 1.0],
+    )
     head.add_site(name=f"{n}/muzzle", pos=[0.66, -0.16, -0.18])
-    head.add_camera(name=f"{n}/eye", pos=[0.13, 0, EYE_HEIGHT_M - HEAD_HEIGHT_M],
-                    quat=_camera_quat(), fovy=FOVY_DEG)
+    head.add_camera(
+        name=f"{n}/eye",
+        pos=[0.13, 0, EYE_HEIGHT_M - HEAD_HEIGHT_M],
+        quat=_camera_quat(),
+        fovy=FOVY_DEG,
+    )
 
     def actuator(name, joint, kind, **kw):
-        a = spec.add_actuator(name=f"{n}/{name}", target=f"{n}/{joint}",
-                              trntype=mujoco.mjtTrn.mjTRN_JOINT)
+        a = spec.add_actuator(
+            name=f"{n}/{name}", target=f"{n}/{joint}", trntype=mujoco.mjtTrn.mjTRN_JOINT
+        )
         getattr(a, f"set_to_{kind}")(**kw)
         return a
 

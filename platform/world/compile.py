@@ -11,7 +11,13 @@ import numpy as np
 
 from hpsp.platform.world import body
 from hpsp.platform.world.body import (
-    BIT_AGENT, BIT_DOOR, BIT_WORLD, GROUP_COLLISION, GROUP_VISUAL, AgentSpec, add_agent,
+    BIT_AGENT,
+    BIT_DOOR,
+    BIT_WORLD,
+    GROUP_COLLISION,
+    GROUP_VISUAL,
+    AgentSpec,
+    add_agent,
 )
 from hpsp.platform.world.materials import MaterialTable, default_materials
 from hpsp.platform.world.plan import Plan, Surface
@@ -82,8 +88,13 @@ class World:
         return self.spec.to_xml()
 
 
-def compile_plan(plan: Plan, agents: Sequence[AgentSpec] = (), *,
-                 substeps: int = DEFAULT_SUBSTEPS, materials: MaterialTable | None = None) -> World:
+def compile_plan(
+    plan: Plan,
+    agents: Sequence[AgentSpec] = (),
+    *,
+    substeps: int = DEFAULT_SUBSTEPS,
+    materials: MaterialTable | None = None,
+) -> World:
     """Builds the MuJoCo model of a plan with the given agents.
 
     Static surfaces become collision boxes (group 3, hidden) plus one merged visual mesh per
@@ -103,16 +114,24 @@ def compile_plan(plan: Plan, agents: Sequence[AgentSpec] = (), *,
     spec.option.timestep = TICK_S / substeps
     spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
     _visual_settings(spec, plan)
-    used = sorted({s.material for s in plan.surfaces} | {d.material for d in plan.doors},
-                  key=lambda m: materials[m].index)
+    used = sorted(
+        {s.material for s in plan.surfaces} | {d.material for d in plan.doors},
+        key=lambda m: materials[m].index,
+    )
     _add_materials(spec, materials, used)
 
     for s in plan.surfaces:
         m = materials[s.material]
         spec.worldbody.add_geom(
-            name=s.name, type=mujoco.mjtGeom.mjGEOM_BOX, pos=list(s.center),
-            size=list(s.half_size), contype=BIT_WORLD, conaffinity=0, group=GROUP_COLLISION,
-            friction=list(m.friction), rgba=[*m.rgba[:3], 1.0],
+            name=s.name,
+            type=mujoco.mjtGeom.mjGEOM_BOX,
+            pos=list(s.center),
+            size=list(s.half_size),
+            contype=BIT_WORLD,
+            conaffinity=0,
+            group=GROUP_COLLISION,
+            friction=list(m.friction),
+            rgba=[*m.rgba[:3], 1.0],
         )
     for mat_name in used:
         boxes = [s for s in plan.surfaces if s.material == mat_name]
@@ -183,8 +202,9 @@ def box_quads(center, half) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return np.array(verts), np.array(normals), np.array(tris, dtype=np.int64)
 
 
-def _add_merged_mesh(spec: mujoco.MjSpec, mat_name: str, boxes: list[Surface],
-                     tex_size: float) -> None:
+def _add_merged_mesh(
+    spec: mujoco.MjSpec, mat_name: str, boxes: list[Surface], tex_size: float
+) -> None:
     verts, normals, uvs, faces = [], [], [], []
     offset = 0
     for s in boxes:
@@ -194,8 +214,11 @@ def _add_merged_mesh(spec: mujoco.MjSpec, mat_name: str, boxes: list[Surface],
         uv = np.empty((len(v), 2))
         for i, ax in enumerate(axis):
             a, b = [k for k in range(3) if k != ax]
-            uv[i] = (v[i, a] / tex_size, v[i, b] / tex_size) if ax != 2 else (
-                v[i, 0] / tex_size, v[i, 1] / tex_size)
+            uv[i] = (
+                (v[i, a] / tex_size, v[i, b] / tex_size)
+                if ax != 2
+                else (v[i, 0] / tex_size, v[i, 1] / tex_size)
+            )
         verts.append(v)
         normals.append(n)
         uvs.append(uv)
@@ -211,9 +234,15 @@ def _add_merged_mesh(spec: mujoco.MjSpec, mat_name: str, boxes: list[Surface],
     mesh.userfacenormal = f.tolist()
     mesh.userfacetexcoord = f.tolist()
     mesh.inertia = mujoco.mjtMeshInertia.mjMESH_INERTIA_SHELL
-    spec.worldbody.add_geom(name=f"visual_{mat_name}", type=mujoco.mjtGeom.mjGEOM_MESH,
-                            meshname=mesh.name, material=mat_name, contype=0, conaffinity=0,
-                            group=GROUP_VISUAL)
+    spec.worldbody.add_geom(
+        name=f"visual_{mat_name}",
+        type=mujoco.mjtGeom.mjGEOM_MESH,
+        meshname=mesh.name,
+        material=mat_name,
+        contype=0,
+        conaffinity=0,
+        group=GROUP_VISUAL,
+    )
 
 
 def _add_door(spec: mujoco.MjSpec, door, materials: MaterialTable) -> None:
@@ -225,28 +254,55 @@ def _add_door(spec: mujoco.MjSpec, door, materials: MaterialTable) -> None:
     w, t, h = door.width, door.thickness, door.height
     leaf.ipos = [dx * w / 2, dy * w / 2, h / 2]
     size = (w if dx else t, w if dy else t, h)  # box extents along the body axes
-    leaf.inertia = [DOOR_MASS_KG * (size[1] ** 2 + size[2] ** 2) / 12,
-                    DOOR_MASS_KG * (size[0] ** 2 + size[2] ** 2) / 12,
-                    DOOR_MASS_KG * (size[0] ** 2 + size[1] ** 2) / 12]
-    hinge = leaf.add_joint(name=f"{door.name}/hinge", type=mujoco.mjtJoint.mjJNT_HINGE,
-                           axis=[0, 0, 1], damping=DOOR_DAMPING, frictionloss=DOOR_FRICTIONLOSS)
+    leaf.inertia = [
+        DOOR_MASS_KG * (size[1] ** 2 + size[2] ** 2) / 12,
+        DOOR_MASS_KG * (size[0] ** 2 + size[2] ** 2) / 12,
+        DOOR_MASS_KG * (size[0] ** 2 + size[1] ** 2) / 12,
+    ]
+    hinge = leaf.add_joint(
+        name=f"{door.name}/hinge",
+        type=mujoco.mjtJoint.mjJNT_HINGE,
+        axis=[0, 0, 1],
+        damping=DOOR_DAMPING,
+        frictionloss=DOOR_FRICTIONLOSS,
+    )
     hinge.range = [-door.swing_rad, door.swing_rad]
     hinge.limited = mujoco.mjtLimited.mjLIMITED_TRUE
     hinge.armature = 0.2
     half = [w / 2 if dx else t / 2, w / 2 if dy else t / 2, h / 2]
     pos = [dx * w / 2, dy * w / 2, h / 2]
-    leaf.add_geom(name=door.name, type=mujoco.mjtGeom.mjGEOM_BOX, pos=pos, size=half,
-                  contype=BIT_DOOR, conaffinity=BIT_AGENT, group=GROUP_COLLISION,
-                  friction=list(m.friction), rgba=[*m.rgba[:3], 1.0])
-    leaf.add_geom(name=f"{door.name}/visual", type=mujoco.mjtGeom.mjGEOM_BOX, pos=pos, size=half,
-                  contype=0, conaffinity=0, group=GROUP_VISUAL, material=door.material)
+    leaf.add_geom(
+        name=door.name,
+        type=mujoco.mjtGeom.mjGEOM_BOX,
+        pos=pos,
+        size=half,
+        contype=BIT_DOOR,
+        conaffinity=BIT_AGENT,
+        group=GROUP_COLLISION,
+        friction=list(m.friction),
+        rgba=[*m.rgba[:3], 1.0],
+    )
+    leaf.add_geom(
+        name=f"{door.name}/visual",
+        type=mujoco.mjtGeom.mjGEOM_BOX,
+        pos=pos,
+        size=half,
+        contype=0,
+        conaffinity=0,
+        group=GROUP_VISUAL,
+        material=door.material,
+    )
 
 
 def _add_lights(spec: mujoco.MjSpec, plan: Plan) -> None:
     x0, y0, x1, y1 = plan.bounds
     top = plan.floors * plan.floor_height + 20.0
-    sun = spec.worldbody.add_light(name="sun", pos=[(x0 + x1) / 2, (y0 + y1) / 2, top],
-                                   dir=[-0.3, -0.4, -1.0], type=mujoco.mjtLightType.mjLIGHT_DIRECTIONAL)
+    sun = spec.worldbody.add_light(
+        name="sun",
+        pos=[(x0 + x1) / 2, (y0 + y1) / 2, top],
+        dir=[-0.3, -0.4, -1.0],
+        type=mujoco.mjtLightType.mjLIGHT_DIRECTIONAL,
+    )
     sun.diffuse = [0.6, 0.6, 0.58]
     sun.ambient = [0.1, 0.1, 0.1]
     sun.castshadow = False
@@ -277,24 +333,31 @@ def _index(plan, spec, model, materials, agents, substeps) -> World:
     for i, a in enumerate(agents):
         n = a.name
         joints = {j: oid(mujoco.mjtObj.mjOBJ_JOINT, f"{n}/{j}") for j in body.JOINTS}
-        handles.append(AgentHandle(
-            name=n, index=i, body_id=oid(mujoco.mjtObj.mjOBJ_BODY, n),
-            qpos={j: int(model.jnt_qposadr[k]) for j, k in joints.items()},
-            dof={j: int(model.jnt_dofadr[k]) for j, k in joints.items()},
-            actuator={k: oid(mujoco.mjtObj.mjOBJ_ACTUATOR, f"{n}/{k}") for k in body.ACTUATORS},
-            hit_geoms={oid(mujoco.mjtObj.mjOBJ_GEOM, f"{n}/{z}"): z for z in body.HIT_ZONES},
-            collider_geoms=tuple(oid(mujoco.mjtObj.mjOBJ_GEOM, f"{n}/collider_{p}")
-                                 for p in ("low", "high")),
-            camera_id=oid(mujoco.mjtObj.mjOBJ_CAMERA, f"{n}/eye"),
-            muzzle_site_id=oid(mujoco.mjtObj.mjOBJ_SITE, f"{n}/muzzle"),
-            spawn=a,
-        ))
-    return World(plan, spec, model, materials, geom_material, geom_surface, handles, door_qpos,
-                 substeps)
+        handles.append(
+            AgentHandle(
+                name=n,
+                index=i,
+                body_id=oid(mujoco.mjtObj.mjOBJ_BODY, n),
+                qpos={j: int(model.jnt_qposadr[k]) for j, k in joints.items()},
+                dof={j: int(model.jnt_dofadr[k]) for j, k in joints.items()},
+                actuator={k: oid(mujoco.mjtObj.mjOBJ_ACTUATOR, f"{n}/{k}") for k in body.ACTUATORS},
+                hit_geoms={oid(mujoco.mjtObj.mjOBJ_GEOM, f"{n}/{z}"): z for z in body.HIT_ZONES},
+                collider_geoms=tuple(
+                    oid(mujoco.mjtObj.mjOBJ_GEOM, f"{n}/collider_{p}") for p in ("low", "high")
+                ),
+                camera_id=oid(mujoco.mjtObj.mjOBJ_CAMERA, f"{n}/eye"),
+                muzzle_site_id=oid(mujoco.mjtObj.mjOBJ_SITE, f"{n}/muzzle"),
+                spawn=a,
+            )
+        )
+    return World(
+        plan, spec, model, materials, geom_material, geom_surface, handles, door_qpos, substeps
+    )
 
 
-def agents_at_spawns(plan: Plan, spawn_names: Sequence[str], prefix: str = "agent",
-                     rgba=(0.2, 0.35, 0.8, 1.0)) -> list[AgentSpec]:
+def agents_at_spawns(
+    plan: Plan, spawn_names: Sequence[str], prefix: str = "agent", rgba=(0.2, 0.35, 0.8, 1.0)
+) -> list[AgentSpec]:
     """Agent specs named ``<prefix>_<i>`` standing at the named spawn points."""
     out = []
     for i, name in enumerate(spawn_names):

@@ -18,8 +18,12 @@ PX_PER_M = 28
 MARGIN_PX = 40
 LEGEND_W_PX = 170
 NODE_COLOURS = {  # BGR
-    "room": (40, 40, 220), "corridor": (40, 160, 40), "doorway": (200, 120, 0),
-    "stair": (160, 0, 160), "spawn": (0, 140, 255), "grid": (120, 120, 120),
+    "room": (40, 40, 220),
+    "corridor": (40, 160, 40),
+    "doorway": (200, 120, 0),
+    "stair": (160, 0, 160),
+    "spawn": (0, 140, 255),
+    "grid": (120, 120, 120),
 }
 
 
@@ -44,10 +48,16 @@ def export_glb(plan: Plan, path: Path, materials: MaterialTable | None = None) -
             groups.setdefault(s.material, []).append((s.center, s.half_size))
     for d in plan.doors:
         dx, dy = d.closed_dir
-        half = (d.width / 2 if dx else d.thickness / 2, d.width / 2 if dy else d.thickness / 2,
-                d.height / 2)
-        centre = (d.hinge[0] + dx * d.width / 2, d.hinge[1] + dy * d.width / 2,
-                  d.hinge[2] + d.height / 2)
+        half = (
+            d.width / 2 if dx else d.thickness / 2,
+            d.width / 2 if dy else d.thickness / 2,
+            d.height / 2,
+        )
+        centre = (
+            d.hinge[0] + dx * d.width / 2,
+            d.hinge[1] + dy * d.width / 2,
+            d.hinge[2] + d.height / 2,
+        )
         groups.setdefault(d.material, []).append((centre, half))
     for mat_name in sorted(groups, key=lambda m: materials[m].index):
         verts, faces = [], []
@@ -57,9 +67,14 @@ def export_glb(plan: Plan, path: Path, materials: MaterialTable | None = None) -
             verts.append(v)
         rgba = np.array(materials[mat_name].rgba)
         mesh = trimesh.Trimesh(np.concatenate(verts), np.concatenate(faces), process=False)
-        mesh.visual = trimesh.visual.TextureVisuals(material=trimesh.visual.material.PBRMaterial(
-            name=mat_name, baseColorFactor=(rgba * 255).astype(np.uint8),
-            alphaMode="BLEND" if rgba[3] < 1 else "OPAQUE", roughnessFactor=0.8))
+        mesh.visual = trimesh.visual.TextureVisuals(
+            material=trimesh.visual.material.PBRMaterial(
+                name=mat_name,
+                baseColorFactor=(rgba * 255).astype(np.uint8),
+                alphaMode="BLEND" if rgba[3] < 1 else "OPAQUE",
+                roughnessFactor=0.8,
+            )
+        )
         scene.add_geometry(mesh, node_name=mat_name, geom_name=mat_name)
     return atomic_write_bytes(path, scene.export(file_type="glb"))
 
@@ -73,8 +88,10 @@ def floor_plan_image(plan: Plan, floor: int, materials: MaterialTable | None = N
     img = np.full((h, w + LEGEND_W_PX, 3), 255, np.uint8)
 
     def px(x, y):
-        return (int(round(MARGIN_PX + (x - x0) * PX_PER_M)),
-                int(round(h - MARGIN_PX - (y - y0) * PX_PER_M)))
+        return (
+            round(MARGIN_PX + (x - x0) * PX_PER_M),
+            round(h - MARGIN_PX - (y - y0) * PX_PER_M),
+        )
 
     def colour(mat):
         r, g, b, _ = materials[mat].rgba
@@ -84,19 +101,30 @@ def floor_plan_image(plan: Plan, floor: int, materials: MaterialTable | None = N
     for r in plan.rooms:
         if r.floor != floor:
             continue
-        fill = {"room": (235, 245, 250), "corridor": (225, 235, 225), "stairwell": (235, 225, 235),
-                "hall": (240, 240, 240)}[r.kind]
+        fill = {
+            "room": (235, 245, 250),
+            "corridor": (225, 235, 225),
+            "stairwell": (235, 225, 235),
+            "hall": (240, 240, 240),
+        }[r.kind]
         cv2.rectangle(img, px(r.xmin, r.ymax), px(r.xmax, r.ymin), fill, -1)
     order = {"stair": 0, "landing": 1, "pillar": 2, "cover": 2, "wall": 3, "railing": 4, "pane": 5}
-    for s in sorted((s for s in plan.surfaces if s.floor == floor and s.kind in order),
-                    key=lambda s: order[s.kind]):
+    for s in sorted(
+        (s for s in plan.surfaces if s.floor == floor and s.kind in order),
+        key=lambda s: order[s.kind],
+    ):
         (cx, cy, cz), (hx, hy, hz) = s.center, s.half_size
         if s.kind == "wall" and cz - hz > z_floor + 2.0:
             continue  # lintels: the opening below is what the plan shows
         p0, p1 = px(cx - hx, cy + hy), px(cx + hx, cy - hy)
         if s.kind == "pane":
-            cv2.rectangle(img, px(cx - hx - 0.03, cy + hy + 0.03), px(cx + hx + 0.03, cy - hy - 0.03),
-                          (230, 160, 60), -1)
+            cv2.rectangle(
+                img,
+                px(cx - hx - 0.03, cy + hy + 0.03),
+                px(cx + hx + 0.03, cy - hy - 0.03),
+                (230, 160, 60),
+                -1,
+            )
         elif s.kind in ("stair", "landing"):
             shade = int(200 - 60 * min(1.0, (cz + hz - z_floor) / plan.floor_height))
             cv2.rectangle(img, p0, p1, (shade, shade, shade), -1)
@@ -111,8 +139,10 @@ def floor_plan_image(plan: Plan, floor: int, materials: MaterialTable | None = N
         ang = math.degrees(math.atan2(door.closed_dir[1], door.closed_dir[0]))
         radius = int(door.width * PX_PER_M)
         cv2.ellipse(img, hinge, (radius, radius), -ang, -95, 95, (80, 80, 200), 1, cv2.LINE_AA)
-        tip = px(door.hinge[0] + door.closed_dir[0] * door.width,
-                 door.hinge[1] + door.closed_dir[1] * door.width)
+        tip = px(
+            door.hinge[0] + door.closed_dir[0] * door.width,
+            door.hinge[1] + door.closed_dir[1] * door.width,
+        )
         cv2.line(img, hinge, tip, colour(door.material), 3)
     nodes = {n.id: n for n in plan.nav.nodes.values()}
     for e in plan.nav.edges:
@@ -131,22 +161,39 @@ def floor_plan_image(plan: Plan, floor: int, materials: MaterialTable | None = N
             cv2.arrowedLine(img, p, tip, (0, 140, 255), 2, cv2.LINE_AA, tipLength=0.4)
     for r in plan.rooms:
         if r.floor == floor and r.kind == "room":
-            cv2.putText(img, r.name, px(r.xmin + 0.2, r.ymin + 0.3), cv2.FONT_HERSHEY_SIMPLEX,
-                        0.35, (60, 60, 60), 1, cv2.LINE_AA)
-    title = f"{plan.kind} seed {plan.seed} - floor {floor} (z = {z_floor:g} m) - 1 m = {PX_PER_M} px"
-    cv2.putText(img, title, (MARGIN_PX, 24), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (0, 0, 0), 1,
-                cv2.LINE_AA)
+            cv2.putText(
+                img,
+                r.name,
+                px(r.xmin + 0.2, r.ymin + 0.3),
+                cv2.FONT_HERSHEY_SIMPLEX,
+                0.35,
+                (60, 60, 60),
+                1,
+                cv2.LINE_AA,
+            )
+    title = (
+        f"{plan.kind} seed {plan.seed} - floor {floor} (z = {z_floor:g} m) - 1 m = {PX_PER_M} px"
+    )
+    cv2.putText(
+        img, title, (MARGIN_PX, 24), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (0, 0, 0), 1, cv2.LINE_AA
+    )
     _legend(img, w + 5, plan, materials, colour)
     return img
 
 
 def _legend(img, x, plan, materials, colour) -> None:
     y = 50
-    used = sorted({s.material for s in plan.surfaces} | {d.material for d in plan.doors},
-                  key=lambda m: materials[m].index)
+    used = sorted(
+        {s.material for s in plan.surfaces} | {d.material for d in plan.doors},
+        key=lambda m: materials[m].index,
+    )
     entries = [(m, colour(m), "box") for m in used]
-    entries += [("glass pane", (230, 160, 60), "box"), ("stairs", (150, 150, 150), "box"),
-                ("door swing", (80, 80, 200), "line"), ("spawn", (0, 140, 255), "dot")]
+    entries += [
+        ("glass pane", (230, 160, 60), "box"),
+        ("stairs", (150, 150, 150), "box"),
+        ("door swing", (80, 80, 200), "line"),
+        ("spawn", (0, 140, 255), "dot"),
+    ]
     entries += [(f"nav: {k}", c, "dot") for k, c in NODE_COLOURS.items()]
     for label, c, kind in entries:
         if kind == "box":
@@ -155,8 +202,9 @@ def _legend(img, x, plan, materials, colour) -> None:
             cv2.line(img, (x, y - 3), (x + 14, y - 3), c, 2)
         else:
             cv2.circle(img, (x + 7, y - 3), 4, c, -1)
-        cv2.putText(img, label, (x + 20, y), cv2.FONT_HERSHEY_SIMPLEX, 0.4, (0, 0, 0), 1,
-                    cv2.LINE_AA)
+        cv2.putText(
+            img, label, (x + 20, y), cv2.FONT_HERSHEY_SIMPLEX, 0.4, (0, 0, 0), 1, cv2.LINE_AA
+        )
         y += 18
 
 

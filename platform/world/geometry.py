@@ -11,7 +11,7 @@ MIN_PIECE_M = 1e-3
 
 @dataclass(frozen=True)
 class Opening:
-    """A hole in a wall: ``along`` is its centre along the wall; heights are above the wall's base."""
+    """A hole in a wall: ``along`` is its centre along the wall; heights are above its base."""
 
     along: float
     width: float
@@ -32,9 +32,20 @@ class SurfaceList(list):
         half = tuple(round((b - a) / 2, 6) for a, b in zip(lo, hi, strict=True))
         self.append(Surface(name, kind, center, half, material, floor))
 
-    def wall(self, name: str, axis: str, fixed: float, start: float, end: float, z0: float,
-             z1: float, thickness: float, material: str, floor: int,
-             openings: list[Opening] = ()) -> None:
+    def wall(
+        self,
+        name: str,
+        axis: str,
+        fixed: float,
+        start: float,
+        end: float,
+        z0: float,
+        z1: float,
+        thickness: float,
+        material: str,
+        floor: int,
+        openings: list[Opening] = (),
+    ) -> None:
         """A wall along ``axis`` ("x" or "y") at ``fixed`` on the other axis, with openings cut out.
 
         Solid pieces fill between openings; each opening leaves a piece below (a sill) and above
@@ -63,9 +74,10 @@ class SurfaceList(list):
             cursor = a1
         emit(f"{name}/seg{piece}", cursor, end, z0, z1)
 
-    def slab(self, name: str, kind: str, rect, hole, z0: float, z1: float, material: str,
-             floor: int) -> None:
-        """A horizontal slab over ``rect`` (x0, y0, x1, y1) minus the rectangle ``hole`` (or None)."""
+    def slab(
+        self, name: str, kind: str, rect, hole, z0: float, z1: float, material: str, floor: int
+    ) -> None:
+        """A horizontal slab over ``rect`` (x0, y0, x1, y1) minus the rectangle ``hole``."""
         x0, y0, x1, y1 = rect
         if hole is None:
             self.box(name, kind, (x0, y0, z0), (x1, y1, z1), material, floor)

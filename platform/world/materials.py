@@ -74,7 +74,9 @@ class MaterialTable:
 def load_materials(path: Path | str | None = None) -> MaterialTable:
     """Loads and validates a material table (default: the shipped ``assets/materials.toml``)."""
     rows = load_table("materials", Path(path) if path else None, MATERIAL_FIELDS)
-    return MaterialTable([Material(name=n, index=i, **row) for i, (n, row) in enumerate(rows.items())])
+    return MaterialTable(
+        [Material(name=n, index=i, **row) for i, (n, row) in enumerate(rows.items())]
+    )
 
 
 @cache

@@ -13,7 +13,16 @@ from hpsp.platform.world.materials import MaterialTable, default_materials
 Vec3 = tuple[float, float, float]
 
 SURFACE_KINDS = (
-    "ground", "floor", "roof", "wall", "pane", "stair", "landing", "railing", "pillar", "cover",
+    "ground",
+    "floor",
+    "roof",
+    "wall",
+    "pane",
+    "stair",
+    "landing",
+    "railing",
+    "pillar",
+    "cover",
 )
 
 
@@ -51,8 +60,10 @@ class Room:
         return (self.xmax - self.xmin) * (self.ymax - self.ymin)
 
     def contains(self, x: float, y: float, margin: float = 0.0) -> bool:
-        return (self.xmin + margin <= x <= self.xmax - margin
-                and self.ymin + margin <= y <= self.ymax - margin)
+        return (
+            self.xmin + margin <= x <= self.xmax - margin
+            and self.ymin + margin <= y <= self.ymax - margin
+        )
 
 
 @dataclass(frozen=True)
@@ -284,13 +295,18 @@ class Plan:
             door = d.pop("door")
             doorways.append(make(Doorway, d | {"door": make(Door, door) if door else None}))
         return cls(
-            kind=data["kind"], seed=data["seed"], params=data["params"],
-            floor_height=data["floor_height"], floors=data["floors"], bounds=tup(data["bounds"]),
+            kind=data["kind"],
+            seed=data["seed"],
+            params=data["params"],
+            floor_height=data["floor_height"],
+            floors=data["floors"],
+            bounds=tup(data["bounds"]),
             surfaces=[make(Surface, s) for s in data["surfaces"]],
             rooms=[make(Room, r) for r in data["rooms"]],
             doorways=doorways,
             windows=[make(Window, w) for w in data["windows"]],
             stairwells=[make(Stairwell, s) for s in data["stairwells"]],
             spawns=[make(Spawn, s) for s in data["spawns"]],
-            nav=nav, entrance=data["entrance"],
+            nav=nav,
+            entrance=data["entrance"],
         )

@@ -31,7 +31,9 @@ def asset_path(name: str) -> Path:
     return Path(str(resources.files("hpsp.assets").joinpath(name)))
 
 
-def load_table(table: str, path: Path | None, fields: tuple[Field, ...]) -> dict[str, dict[str, Any]]:
+def load_table(
+    table: str, path: Path | None, fields: tuple[Field, ...]
+) -> dict[str, dict[str, Any]]:
     """Reads a TOML table of entries and checks every field of every entry.
 
     Args:
@@ -73,12 +75,13 @@ def _check(where: str, field: Field, values: dict[str, Any]) -> Any:
             )
         return value
     items = value if field.kind is list else [value]
-    if field.kind is list:
-        if not isinstance(value, list) or (field.length and len(value) != field.length):
-            raise TableError(
-                f"{where}, field '{field.name}': expected a list of {field.length} numbers, "
-                f"got {value!r}"
-            )
+    if field.kind is list and (
+        not isinstance(value, list) or (field.length and len(value) != field.length)
+    ):
+        raise TableError(
+            f"{where}, field '{field.name}': expected a list of {field.length} numbers, "
+            f"got {value!r}"
+        )
     for item in items:
         if isinstance(item, bool) or not isinstance(item, int | float):
             raise TableError(f"{where}, field '{field.name}': expected a number, got {item!r}")

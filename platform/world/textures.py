@@ -19,7 +19,11 @@ def make_texture(material: Material, size: int = TEXTURE_SIZE_PX) -> np.ndarray:
     y, x = np.mgrid[0:size, 0:size] / size
     pattern = material.texture
     if pattern == "noise":
-        shade = 1.0 + 0.18 * (_tiled_noise(rng, size, 8) - 0.5) + 0.08 * (rng.random((size, size)) - 0.5)
+        shade = (
+            1.0
+            + 0.18 * (_tiled_noise(rng, size, 8) - 0.5)
+            + 0.08 * (rng.random((size, size)) - 0.5)
+        )
     elif pattern == "brick":
         rows = 4
         row = np.floor(y * rows)
@@ -27,14 +31,29 @@ def make_texture(material: Material, size: int = TEXTURE_SIZE_PX) -> np.ndarray:
         u = (x * 2 + offset) % 1.0
         v = (y * rows) % 1.0
         mortar = (u < 0.06) | (v < 0.1)
-        shade = np.where(mortar, 1.6, 1.0 + 0.15 * (rng.random((rows, 2))[row.astype(int) % rows, (np.floor(x * 2 + offset) % 2).astype(int)] - 0.5))
+        shade = np.where(
+            mortar,
+            1.6,
+            1.0
+            + 0.15
+            * (
+                rng.random((rows, 2))[
+                    row.astype(int) % rows, (np.floor(x * 2 + offset) % 2).astype(int)
+                ]
+                - 0.5
+            ),
+        )
         shade = shade + 0.06 * (rng.random((size, size)) - 0.5)
     elif pattern == "panel":
-        seam = (x < 1.5 / size)
+        seam = x < 1.5 / size
         shade = np.where(seam, 0.85, 1.0) + 0.03 * (rng.random((size, size)) - 0.5)
     elif pattern == "grain":
         phase = rng.random() * 2 * np.pi
-        shade = 1.0 + 0.12 * np.sin(2 * np.pi * 6 * y + 0.8 * np.sin(2 * np.pi * x + phase)) + 0.05 * (rng.random((size, size)) - 0.5)
+        shade = (
+            1.0
+            + 0.12 * np.sin(2 * np.pi * 6 * y + 0.8 * np.sin(2 * np.pi * x + phase))
+            + 0.05 * (rng.random((size, size)) - 0.5)
+        )
     elif pattern == "glass":
         shade = 1.0 + 0.15 * np.clip(1.0 - np.abs(x - y) * 6, 0, 1)
     else:  # plate
@@ -58,5 +77,7 @@ def _tiled_noise(rng: np.random.Generator, size: int, cells: int) -> np.ndarray:
     grid = rng.random((cells, cells))
     grid = np.concatenate([grid, grid[:1]], axis=0)
     grid = np.concatenate([grid, grid[:, :1]], axis=1)
-    up = cv2.resize(grid, (size + size // cells, size + size // cells), interpolation=cv2.INTER_CUBIC)
+    up = cv2.resize(
+        grid, (size + size // cells, size + size // cells), interpolation=cv2.INTER_CUBIC
+    )
     return np.clip(up[:size, :size], 0.0, 1.0)

@@ -12,8 +12,9 @@ from hpsp.platform.world.plan import Plan
 
 
 def hpsp(*args, cwd=None):
-    return subprocess.run([sys.executable, "-m", "hpsp.training.cli", *args], cwd=cwd,
-                          capture_output=True, text=True)
+    return subprocess.run(
+        [sys.executable, "-m", "hpsp.training.cli", *args], cwd=cwd, capture_output=True, text=True
+    )
 
 
 @pytest.mark.parametrize("args", [[], ["world"], ["world", "build"], ["demo"]])
@@ -23,8 +24,18 @@ def test_every_command_has_help(args):
 
 
 def test_world_build_writes_everything_a_user_needs(tmp_path):
-    out = hpsp("world", "build", "--kind", "building", "--seed", "4", "--floors", "2",
-               "--out", str(tmp_path))
+    out = hpsp(
+        "world",
+        "build",
+        "--kind",
+        "building",
+        "--seed",
+        "4",
+        "--floors",
+        "2",
+        "--out",
+        str(tmp_path),
+    )
     assert out.returncode == 0, out.stderr
     assert "python -m mujoco.viewer --mjcf" in out.stdout and "building seed 4" in out.stdout
     xml = tmp_path / "building_4.xml"
@@ -42,20 +53,34 @@ def test_world_build_writes_everything_a_user_needs(tmp_path):
 
 
 def test_arena_build(tmp_path):
-    out = hpsp("world", "build", "--kind", "arena", "--seed", "2", "--agents", "4",
-               "--out", str(tmp_path), "--no-glb")
+    out = hpsp(
+        "world",
+        "build",
+        "--kind",
+        "arena",
+        "--seed",
+        "2",
+        "--agents",
+        "4",
+        "--out",
+        str(tmp_path),
+        "--no-glb",
+    )
     assert out.returncode == 0, out.stderr
     model = mujoco.MjModel.from_xml_path(str(tmp_path / "arena_2.xml"))
     assert mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, "agent_3") >= 0
     assert not (tmp_path / "arena_2.glb").exists()
 
 
-@pytest.mark.parametrize(("args", "message"), [
-    (["--floors", "9"], "floors must be in [1, 8], got 9"),
-    (["--door-density", "1.5"], "door_density must be in [0.0, 1.0], got 1.5"),
-    (["--footprint", "200", "16"], "footprint width must be in [16.0, 60.0]"),
-    (["--agents", "99"], "agents must be in [0, 32]"),
-])
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (["--floors", "9"], "floors must be in [1, 8], got 9"),
+        (["--door-density", "1.5"], "door_density must be in [0.0, 1.0], got 1.5"),
+        (["--footprint", "200", "16"], "footprint width must be in [16.0, 60.0]"),
+        (["--agents", "99"], "agents must be in [0, 32]"),
+    ],
+)
 def test_bad_values_are_refused_without_a_traceback_and_write_nothing(tmp_path, args, message):
     out_dir = tmp_path / "out"
     out = hpsp("world", "build", "--out", str(out_dir), *args)

@@ -14,7 +14,8 @@ from hpsp.training.commands import world as world_cmd
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
-        "demo", help="run the demo on built-in defaults and say where its files are",
+        "demo",
+        help="run the demo on built-in defaults and say where its files are",
         description="Builds the four-storey building and the arena (seed 0), writes their MJCF, "
         "plans, floor plans and GLB, and renders first-person views of the bodies in them.",
     )
@@ -29,15 +30,27 @@ def run(args: argparse.Namespace) -> int:
     parser = argparse.ArgumentParser()
     world_cmd.register(parser.add_subparsers())
     for kind in ("building", "arena"):
-        wargs = parser.parse_args(["world", "build", "--kind", kind, "--seed", str(args.seed),
-                                   "--out", str(args.out / kind), "--agents", "3"])
+        wargs = parser.parse_args(
+            [
+                "world",
+                "build",
+                "--kind",
+                kind,
+                "--seed",
+                str(args.seed),
+                "--out",
+                str(args.out / kind),
+                "--agents",
+                "3",
+            ]
+        )
         result = world_cmd.build(wargs)
         world = result["world"]
         cam = Camera(world, 320, 240)
         data = world.make_data()
         views = np.concatenate([cam.first_person(data, i) for i in range(len(world.agents))], 1)
         cam.close()
-        ok, png = cv2.imencode(".png", views[:, :, ::-1])
+        _, png = cv2.imencode(".png", views[:, :, ::-1])
         path = atomic_write_bytes(args.out / kind / f"{kind}_first_person.png", png.tobytes())
         result["files"]["first-person views"] = [path]
         world_cmd.print_summary(result)

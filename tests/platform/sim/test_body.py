@@ -45,18 +45,22 @@ def test_standing_and_crouching_sizes():
     run(sim, 35, AgentCommand(crouch=True))
     assert top_of(sim, "a/collider_high") == pytest.approx(B.HEIGHT_M - B.CROUCH_DROP_M, abs=0.03)
     assert sim.data.cam_xpos[sim.world.agents[0].camera_id][2] == pytest.approx(
-        B.EYE_HEIGHT_M - B.CROUCH_DROP_M, abs=0.03)
+        B.EYE_HEIGHT_M - B.CROUCH_DROP_M, abs=0.03
+    )
     run(sim, 35)
     assert top_of(sim, "a/collider_high") == pytest.approx(B.HEIGHT_M, abs=0.02)
 
 
-@pytest.mark.parametrize(("command", "speed"), [
-    (AgentCommand(forward=1, run=True), B.RUN_SPEED_MPS),
-    (AgentCommand(forward=1, run=False), B.WALK_SPEED_MPS),
-    (AgentCommand(forward=-1, run=False), B.WALK_SPEED_MPS * B.BACKWARD_FACTOR),
-    (AgentCommand(strafe=1, run=True), B.RUN_SPEED_MPS),
-    (AgentCommand(forward=1, crouch=True), B.CROUCH_SPEED_MPS),
-])
+@pytest.mark.parametrize(
+    ("command", "speed"),
+    [
+        (AgentCommand(forward=1, run=True), B.RUN_SPEED_MPS),
+        (AgentCommand(forward=1, run=False), B.WALK_SPEED_MPS),
+        (AgentCommand(forward=-1, run=False), B.WALK_SPEED_MPS * B.BACKWARD_FACTOR),
+        (AgentCommand(strafe=1, run=True), B.RUN_SPEED_MPS),
+        (AgentCommand(forward=1, crouch=True), B.CROUCH_SPEED_MPS),
+    ],
+)
 def test_human_speeds_in_the_body_frame(command, speed):
     yaw = 0.7
     sim = sim_with([("a", (20, 20, 0), yaw)])
@@ -104,7 +108,7 @@ def test_jump_rises_about_half_a_metre_and_lands():
     for _ in range(40):
         sim.step()
         heights.append(pose(sim)[2])
-    assert max(heights) == pytest.approx(B.JUMP_SPEED_MPS ** 2 / (2 * 9.81), abs=0.1)
+    assert max(heights) == pytest.approx(B.JUMP_SPEED_MPS**2 / (2 * 9.81), abs=0.1)
     assert abs(heights[-1]) < 0.03 and sim.locomotion.states[0].grounded
     assert not sim.new_warnings()
 
@@ -133,8 +137,10 @@ def test_bodies_collide_with_each_other():
 
 def test_a_body_pushes_a_door_open_and_walks_through():
     # A wall across the room with a 0.9 m doorway holding a hinged door.
-    walls = [Surface("w0", "wall", (25.0, 17.0, 1.5), (0.1, 2.55, 1.5), "brick", 0),
-             Surface("w1", "wall", (25.0, 23.0, 1.5), (0.1, 2.55, 1.5), "brick", 0)]
+    walls = [
+        Surface("w0", "wall", (25.0, 17.0, 1.5), (0.1, 2.55, 1.5), "brick", 0),
+        Surface("w1", "wall", (25.0, 23.0, 1.5), (0.1, 2.55, 1.5), "brick", 0),
+    ]
     door = Door("door", (25.0, 19.57, 0.005), (0.0, 1.0), 0.86, 2.05, 0.04, "wood")
     doorway = Doorway("dw", 0, (25.0, 20.0, 0.0), "y", 0.9, 2.1, ("a", "b"), door)
     sim = sim_with([("a", (22, 20, 0), 0.0)], walls, [doorway])

@@ -36,8 +36,10 @@ def test_first_person_view_shows_the_world_and_moves_with_the_head():
 
 def test_depth_is_metres_to_the_wall_and_a_body_in_view_is_drawn():
     wall = Surface("wall", "wall", (26.0, 20.0, 1.5), (0.1, 6.0, 1.5), "concrete", 0)
-    world = compile_plan(flat_plan(40.0, [wall]), [B.AgentSpec("a", (20, 20, 0), 0.0),
-                                                    B.AgentSpec("b", (23, 20, 0), math.pi)])
+    world = compile_plan(
+        flat_plan(40.0, [wall]),
+        [B.AgentSpec("a", (20, 20, 0), 0.0), B.AgentSpec("b", (23, 20, 0), math.pi)],
+    )
     sim = Simulation(world)
     cam = Camera(world, 64, 64)
     depth = cam.depth(sim.data, 1)  # b looks at nothing but floor and far away
@@ -58,12 +60,18 @@ def test_renderer_size_is_validated():
         make_renderer(world.model, 0, 84)
 
 
-@pytest.mark.skipif(ctypes.util.find_library("OSMesa") is not None,
-                    reason="OSMesa is installed here, so that backend works")
+@pytest.mark.skipif(
+    ctypes.util.find_library("OSMesa") is not None,
+    reason="OSMesa is installed here, so that backend works",
+)
 def test_a_missing_gl_backend_names_the_packages_to_install():
     env = {k: v for k, v in os.environ.items() if k != "PYOPENGL_PLATFORM"}
     env["MUJOCO_GL"] = "osmesa"
-    out = subprocess.run([sys.executable, "-c", "import hpsp.platform.world"], env=env,
-                         capture_output=True, text=True)
+    out = subprocess.run(
+        [sys.executable, "-c", "import hpsp.platform.world"],
+        env=env,
+        capture_output=True,
+        text=True,
+    )
     assert out.returncode != 0
     assert "libosmesa6" in out.stderr and "libegl1 libgl1-mesa-dri" in out.stderr

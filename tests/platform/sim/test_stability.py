@@ -1,4 +1,4 @@
-"""Every generated world steps 10 s with bodies in it: no warnings, no contacts that should not be."""
+"""Every generated world steps 10 s with bodies in it: no warnings, no unwanted contacts."""
 
 import numpy as np
 import pytest
@@ -27,9 +27,14 @@ def test_ten_seconds_without_warnings_or_unwanted_contacts(kind, seed):
     agent_of = {g: a.index for a in world.agents for g in a.collider_geoms}
     for tick in range(35 * 10):
         commands = [None] * 4 + [
-            AgentCommand(forward=float(rng.integers(-1, 2)), strafe=float(rng.integers(-1, 2)),
-                         turn=float(rng.integers(-1, 2)), jump=bool(rng.random() < 0.02))
-            for _ in range(4)]
+            AgentCommand(
+                forward=float(rng.integers(-1, 2)),
+                strafe=float(rng.integers(-1, 2)),
+                turn=float(rng.integers(-1, 2)),
+                jump=bool(rng.random() < 0.02),
+            )
+            for _ in range(4)
+        ]
         sim.step(commands)
         d = sim.data
         for c in d.contact[: d.ncon]:

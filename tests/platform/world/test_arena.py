@@ -38,11 +38,13 @@ def test_arena_has_rooms_pillars_cover_and_is_lighter_than_the_building():
 
 @pytest.mark.parametrize(
     ("params", "message"),
-    [({"size": 10}, r"size must be in \[14.0, 60.0\]"),
-     ({"corner_rooms": 5}, r"corner_rooms must be in \[0, 4\]"),
-     ({"pillars": -1}, r"pillars must be in \[0, 24\]"),
-     ({"wall_height": 1.0}, r"wall_height must be in \[2.4, 6.0\]"),
-     ({"floors": 2}, r"unknown parameter 'floors'")],
+    [
+        ({"size": 10}, r"size must be in \[14.0, 60.0\]"),
+        ({"corner_rooms": 5}, r"corner_rooms must be in \[0, 4\]"),
+        ({"pillars": -1}, r"pillars must be in \[0, 24\]"),
+        ({"wall_height": 1.0}, r"wall_height must be in \[2.4, 6.0\]"),
+        ({"floors": 2}, r"unknown parameter 'floors'"),
+    ],
 )
 def test_bad_parameters_are_named(params, message):
     with pytest.raises(ValueError, match=message):

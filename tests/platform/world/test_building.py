@@ -55,7 +55,8 @@ def test_plan_parts():
     assert any(d.door is None for d in plan.doorways), "some doorways are open"
     assert plan.windows and all(
         any(s.name == w.name and s.kind == "pane" and s.material == "glass" for s in plan.surfaces)
-        for w in plan.windows)
+        for w in plan.windows
+    )
     assert plan.entrance == "entrance" and plan.spawn("entrance").floor == 0
     sizes = {round(r.area_m2) for r in plan.rooms if r.kind == "room"}
     assert len(sizes) > 5, "rooms vary in size"
@@ -71,12 +72,15 @@ def test_slabs_close_every_floor_except_the_stair_core():
     rng = np.random.default_rng(0)
     for k in range(plan.floors + 1):
         z = k * plan.floor_height - SLAB_T / 2
-        slabs = [s for s in plan.surfaces if s.kind in ("floor", "roof")
-                 and abs(s.center[2] - z) < 1e-6]
+        slabs = [
+            s for s in plan.surfaces if s.kind in ("floor", "roof") and abs(s.center[2] - z) < 1e-6
+        ]
         for x, y in rng.uniform((0.05, 0.05), (W - 0.05, D - 0.05), size=(300, 2)):
             in_core = core.xmin < x < core.xmax - 1.6 and core.ymin < y < core.ymax
-            covered = any(abs(x - s.center[0]) <= s.half_size[0]
-                          and abs(y - s.center[1]) <= s.half_size[1] for s in slabs)
+            covered = any(
+                abs(x - s.center[0]) <= s.half_size[0] and abs(y - s.center[1]) <= s.half_size[1]
+                for s in slabs
+            )
             assert covered or (in_core and 0 < k < plan.floors), (k, x, y)
 
 
@@ -99,8 +103,10 @@ def test_plan_json_round_trips():
         ({"footprint": (28.0, 40.0)}, r"footprint depth must be in \[12.0, 30.0\]"),
         ({"door_density": -0.1}, r"door_density must be in \[0.0, 1.0\]"),
         ({"window_density": 2}, r"window_density must be in \[0.0, 1.0\]"),
-        ({"rooms_per_floor": 16, "footprint": (16.0, 16.0)},
-         r"rooms_per_floor must be in \[2, \d+\] for a footprint 16 m wide"),
+        (
+            {"rooms_per_floor": 16, "footprint": (16.0, 16.0)},
+            r"rooms_per_floor must be in \[2, \d+\] for a footprint 16 m wide",
+        ),
         ({"colour": "red"}, r"unknown parameter 'colour'"),
     ],
 )
@@ -109,12 +115,15 @@ def test_bad_parameters_raise_value_error_naming_them(params, message):
         generate_building(0, **params)
 
 
-@pytest.mark.parametrize("params", [
-    {"floors": 8, "rooms_per_floor": 16, "footprint": (60.0, 30.0)},
-    {"floors": 1, "rooms_per_floor": 2, "footprint": (16.0, 12.0), "floor_height": 2.6},
-    {"floor_height": 4.0, "door_density": 1.0, "window_density": 1.0},
-    {"door_density": 0.0, "window_density": 0.0},
-])
+@pytest.mark.parametrize(
+    "params",
+    [
+        {"floors": 8, "rooms_per_floor": 16, "footprint": (60.0, 30.0)},
+        {"floors": 1, "rooms_per_floor": 2, "footprint": (16.0, 12.0), "floor_height": 2.6},
+        {"floor_height": 4.0, "door_density": 1.0, "window_density": 1.0},
+        {"door_density": 0.0, "window_density": 0.0},
+    ],
+)
 def test_extreme_parameters_compile_and_connect(params):
     plan = generate_building(1, **params)
     world = compile_plan(plan)

@@ -6,14 +6,20 @@ import pytest
 
 from hpsp.platform.world import generate_arena, generate_building
 from hpsp.platform.world.body import (
-    BIT_AGENT, GROUP_AGENT_COLLIDER, GROUP_COLLISION, GROUP_HITZONE, GROUP_VISUAL, AgentSpec,
+    BIT_AGENT,
+    GROUP_AGENT_COLLIDER,
+    GROUP_COLLISION,
+    GROUP_HITZONE,
+    GROUP_VISUAL,
+    AgentSpec,
 )
 from hpsp.platform.world.compile import TICK_S, agents_at_spawns, compile_plan
 
 
 def _collides(m, a, b):
-    return bool((m.geom_contype[a] & m.geom_conaffinity[b]) or
-                (m.geom_contype[b] & m.geom_conaffinity[a]))
+    return bool(
+        (m.geom_contype[a] & m.geom_conaffinity[b]) or (m.geom_contype[b] & m.geom_conaffinity[a])
+    )
 
 
 @pytest.fixture(scope="module")

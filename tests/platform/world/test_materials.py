@@ -47,15 +47,23 @@ def test_unknown_material_is_an_error():
 @pytest.mark.parametrize(
     ("edit", "message"),
     [
-        (lambda t: t.replace("absorption = 0.02\n", ""),
-         "table 'materials', entry 'concrete': missing field 'absorption'"),
-        (lambda t: t.replace("absorption = 0.02", "absorption = 1.5"),
-         "table 'materials', entry 'concrete', field 'absorption': 1.5 is outside"),
-        (lambda t: t.replace('texture = "noise"', 'texture = "marble"'),
-         "field 'texture': 'marble' is not one of"),
+        (
+            lambda t: t.replace("absorption = 0.02\n", ""),
+            "table 'materials', entry 'concrete': missing field 'absorption'",
+        ),
+        (
+            lambda t: t.replace("absorption = 0.02", "absorption = 1.5"),
+            "table 'materials', entry 'concrete', field 'absorption': 1.5 is outside",
+        ),
+        (
+            lambda t: t.replace('texture = "noise"', 'texture = "marble"'),
+            "field 'texture': 'marble' is not one of",
+        ),
         (lambda t: t + "colour = 3\n", "entry 'concrete': unknown field 'colour'"),
-        (lambda t: t.replace("[0.9, 0.005, 0.0001]", "[0.9]"),
-         "field 'friction': expected a list of 3 numbers"),
+        (
+            lambda t: t.replace("[0.9, 0.005, 0.0001]", "[0.9]"),
+            "field 'friction': expected a list of 3 numbers",
+        ),
     ],
 )
 def test_bad_table_names_table_entry_and_field(tmp_path, edit, message):
