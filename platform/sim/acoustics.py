@@ -17,6 +17,7 @@ import numpy as np
 from hpsp.platform.sim.events import Event
 from hpsp.platform.sim.sounds import (
     FULL_SCALE_DB,
+    SILENT_KINDS,
     TAKES_PER_SOUND,
     SoundBank,
     check_rate,
@@ -47,6 +48,7 @@ class SoundPath:
         listener: agent index of the listener.
         distance_m: straight-line distance from the source to the centre of the head.
         azimuth_rad: direction of the source relative to the head's yaw, positive to the left.
+        yaw_rad: the listener's head yaw when the sound started.
         crossings: materials of the obstructions the path crosses, in order from the listener.
         loss_db: their summed transmission loss.
         cutoff_hz: the effective low-pass corner of the crossings and the pinnae (inf: none).
@@ -60,6 +62,7 @@ class SoundPath:
     listener: int
     distance_m: float
     azimuth_rad: float
+    yaw_rad: float
     crossings: tuple[str, ...]
     loss_db: float
     cutoff_hz: float
@@ -95,18 +98,23 @@ class Occluders:
         self.geom_ids = np.concatenate([self.static_ids, self.moving_ids])
         half = np.abs(np.einsum("gij,gj->gi", rot[static], model.geom_size[self.static_ids]))
         centre = data.geom_xpos[self.static_ids]
-        self.static_lo = centre - half
-        self.static_hi = centre + half
+        # Per axis, contiguous, float32 (a tenth of a millimetre at 100 m): (3, boxes).
+        self.static_lo = np.ascontiguousarray((centre - half).T, dtype=np.float32)
+        self.static_hi = np.ascontiguousarray((centre + half).T, dtype=np.float32)
         self.moving_half = model.geom_size[self.moving_ids].copy()
         mats = world.materials.materials
         material_index = world.geom_material[self.geom_ids]
         self.loss_db = np.array([mats[i].transmission_loss_db for i in material_index])
-        self.inv_cutoff2 = np.array([1.0 / mats[i].transmission_cutoff_hz**2
-                                     for i in material_index])
+        self.inv_cutoff2 = np.array(
+            [1.0 / mats[i].transmission_cutoff_hz ** 2 for i in material_index]
+        )
         self.names = [mats[i].name for i in material_index]
+        self.loss_list = self.loss_db.tolist()
+        self.inv_cutoff2_list = self.inv_cutoff2.tolist()
 
-    def crossings(self, data: mujoco.MjData, starts: np.ndarray,
-                  ends: np.ndarray) -> list[list[int]]:
+    def crossings(
+        self, data: mujoco.MjData, starts: np.ndarray, ends: np.ndarray
+    ) -> list[list[int]]:
         """For each segment start->end (P, 3), the occluder rows it crosses, in order from start.
 
         A row indexes ``loss_db``, ``inv_cutoff2`` and ``names``. Boxes that touch or overlap
@@ -116,22 +124,31 @@ class Occluders:
         d = ends - starts
         length = np.sqrt(np.einsum("pj,pj->p", d, d))
         d = np.where(np.abs(d) < 1e-12, 1e-12, d)
-        inv = 1.0 / d
-        t1 = (self.static_lo[None] - starts[:, None]) * inv[:, None]
-        t2 = (self.static_hi[None] - starts[:, None]) * inv[:, None]
-        t_in = np.minimum(t1, t2).max(axis=2)
-        t_out = np.maximum(t1, t2).min(axis=2)
+        inv = (1.0 / d).astype(np.float32)
+        s32 = starts.astype(np.float32)
+        # Axis by axis on (paths, boxes) arrays: cheaper than reducing over a trailing axis of 3.
+        t_in = t_out = None
+        for ax in range(3):
+            s, i = s32[:, ax, None], inv[:, ax, None]
+            t1 = (self.static_lo[ax][None] - s) * i
+            t2 = (self.static_hi[ax][None] - s) * i
+            near, far = np.minimum(t1, t2), np.maximum(t1, t2)
+            if t_in is None:
+                t_in, t_out = near, far
+            else:
+                np.maximum(t_in, near, out=t_in)
+                np.minimum(t_out, far, out=t_out)
         if len(self.moving_ids):
             centre = data.geom_xpos[self.moving_ids]
             rot = data.geom_xmat[self.moving_ids].reshape(-1, 3, 3)
             # The segment in each leaf's frame: local = R^T (p - c), as rows (p - c) @ R.
-            o = np.einsum("pgj,gjk->pgk", starts[:, None, :] - centre[None], rot)
-            dl = np.einsum("pj,gjk->pgk", d, rot)
+            o = np.tensordot(starts, rot, axes=([1], [1])) - np.einsum("gj,gjk->gk", centre, rot)
+            dl = np.tensordot(d, rot, axes=([1], [1]))
             dl = np.where(np.abs(dl) < 1e-12, 1e-12, dl)
             m1 = (-self.moving_half[None] - o) / dl
             m2 = (self.moving_half[None] - o) / dl
-            t_in = np.concatenate([t_in, np.minimum(m1, m2).max(axis=2)], axis=1)
-            t_out = np.concatenate([t_out, np.maximum(m1, m2).min(axis=2)], axis=1)
+            t_in = np.concatenate([t_in, np.minimum(m1, m2).max(axis=2)], axis=1, dtype=float)
+            t_out = np.concatenate([t_out, np.maximum(m1, m2).min(axis=2)], axis=1, dtype=float)
         np.maximum(t_in, 0.0, out=t_in)
         np.minimum(t_out, 1.0, out=t_out)
         hit = (t_out - t_in) * length[:, None] > 1e-3
@@ -143,8 +160,7 @@ class Occluders:
                 out[p] = self._merge(rows, t_in[p], t_out[p], MERGE_GAP_M / max(length[p], 1e-9))
         return out
 
-    def _merge(self, rows: list[int], t_in: np.ndarray, t_out: np.ndarray,
-               gap: float) -> list[int]:
+    def _merge(self, rows: list[int], t_in: np.ndarray, t_out: np.ndarray, gap: float) -> list[int]:
         merged: list[int] = []
         end = -1.0
         for r in sorted(rows, key=lambda r: (t_in[r], r)):
@@ -193,9 +209,16 @@ class Acoustics:
         bank: a shared ``SoundBank`` (its rate must match), to share the synthesis cache.
     """
 
-    def __init__(self, world: World, rate_hz: int = 22050, frame_skip: int = 4, seed: int = 0,
-                 listeners: Sequence[int] | None = None, record: bool = False,
-                 bank: SoundBank | None = None):
+    def __init__(
+        self,
+        world: World,
+        rate_hz: int = 22050,
+        frame_skip: int = 4,
+        seed: int = 0,
+        listeners: Sequence[int] | None = None,
+        record: bool = False,
+        bank: SoundBank | None = None,
+    ):
         self.rate_hz = check_rate(rate_hz)
         if not isinstance(frame_skip, int) or not 1 <= frame_skip <= 64:
             raise ValueError(f"frame_skip must be an integer in [1, 64], got {frame_skip!r}")
@@ -219,16 +242,22 @@ class Acoustics:
         self.ring_samples = 1 << math.ceil(math.log2(RING_S * self.rate_hz + self.step_samples))
         self.occluders = Occluders(world)
         model = world.model
-        self.head_body = np.array([
-            mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, f"{world.agents[i].name}/head")
-            for i in listeners
-        ], dtype=np.int64)
+        self.head_body = np.array(
+            [
+                mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, f"{world.agents[i].name}/head")
+                for i in listeners
+            ],
+            dtype=np.int64,
+        )
         self.yaw_qpos = np.array([world.agents[i].qpos["yaw"] for i in listeners], dtype=np.int64)
         self._slot = {agent: k for k, agent in enumerate(listeners)}
         self._ring = np.zeros((len(listeners), 2, self.ring_samples), dtype=np.float32)
         self.end_sample = 0
         self.paths: list[list[SoundPath]] = [[] for _ in listeners]
         self._history: list[list[np.ndarray]] = [[] for _ in listeners]
+        self._recorded_until = 0
+        self._pending: list[tuple] = []
+        self._data: mujoco.MjData | None = None
 
     @property
     def samples_per_step(self) -> int:
@@ -243,20 +272,25 @@ class Acoustics:
         for k in range(len(self.listeners)):
             self.paths[k] = []
             self._history[k] = []
+        self._recorded_until = 0
+        self._pending = []
+        self._data = sim.data
 
     def after_tick(self, sim) -> None:
         tick = sim.tick - 1  # the tick that has just run
-        self._advance(sim.tick * self.tick_samples)
-        events = sim.events.tick_events
+        if tick % self.frame_skip == 0:
+            self.paths = [[] for _ in self.listeners]
+        end = sim.tick * self.tick_samples
+        if self._pending and self._pending[0][0] * self.tick_samples < end - self.step_samples:
+            self.flush(sim.data)  # never let a pending sound start before the window
+        self._advance(end)
+        events = [e for e in sim.events.tick_events if e.kind not in SILENT_KINDS]
         if events:
-            self.hear(sim.data, events, tick)
-        else:
-            for k in range(len(self.listeners)):
-                self.paths[k] = []
-        if self.record:
-            for k in range(len(self.listeners)):
-                self._history[k].append(self._read(k, self.end_sample - self.tick_samples,
-                                                   self.tick_samples))
+            heads = sim.data.xpos[self.head_body].copy()
+            self._pending.append((tick, events, heads, sim.data.qpos[self.yaw_qpos].copy()))
+        if sim.tick % self.frame_skip == 0:
+            self.flush(sim.data)
+        self._data = sim.data
 
     def _advance(self, end_sample: int) -> None:
         """Moves the ring to end at ``end_sample``, clearing what falls out of the window."""
@@ -281,39 +315,70 @@ class Acoustics:
         k = self._listener_slot(listener)
         return data.xpos[self.head_body[k]].copy(), float(data.qpos[self.yaw_qpos[k]])
 
-    def hear(self, data: mujoco.MjData, events: Sequence[Event], tick: int) -> None:
-        """Propagates the events of ``tick`` to every listener and adds them to its ring.
+    def flush(self, data: mujoco.MjData | None = None) -> None:
+        """Propagates the pending events (up to one agent step's) to every listener's ring.
 
-        ``paths`` then holds, per listener, the ``SoundPath`` of every audible-kind event.
+        ``after_tick`` collects a step's events with the listeners' head poses at their tick and
+        propagates them together at the step's end (or when audio is read), so the tracing is
+        vectorised over the whole step. Doors are traced in their pose at that moment.
         """
-        levels = [event_level_db(e.kind, e.weapon, e.amount) for e in events]
-        events = [e for e, lv in zip(events, levels, strict=True) if lv > -math.inf]
-        n_e, n_l = len(events), len(self.listeners)
-        self.paths = [[] for _ in range(n_l)]
+        data = data if data is not None else self._data
+        if self._pending:
+            batch, self._pending = self._pending, []
+            self._propagate(data, batch)
+        if self.record:
+            start = self._recorded_until
+            if self.end_sample > start:
+                for k in range(len(self.listeners)):
+                    self._history[k].append(self._read(k, start, self.end_sample - start))
+                self._recorded_until = self.end_sample
+
+    def hear(
+        self, data: mujoco.MjData, events: Sequence[Event], tick: int
+    ) -> list[list[SoundPath]]:
+        """Propagates events of ``tick`` from the listeners' current head poses, now.
+
+        Returns the new ``SoundPath`` per listener (also appended to ``paths``). For events fed
+        by hand; in a ``Simulation``, ``after_tick`` does this.
+        """
+        events = [e for e in events if e.kind not in SILENT_KINDS]
         if not events:
-            return
-        source_db = np.array([lv for lv in levels if lv > -math.inf])
-        src = np.array([e.pos for e in events], dtype=float)
-        src += np.array([e.normal for e in events], dtype=float) * SOURCE_CLEARANCE_M
-        onset = tick * self.tick_samples + np.rint(
-            np.array([e.substep for e in events]) * self.substep_s * self.rate_hz
-        ).astype(np.int64)
-        heads = data.xpos[self.head_body]
-        yaws = data.qpos[self.yaw_qpos]
-        # Pairs listener-major. Trace from the head, always in the open, to just short of the
-        # source, which may sit on a surface.
-        starts = np.repeat(heads, n_e, axis=0)
-        rel = np.tile(src, (n_l, 1)) - starts
+            return [[] for _ in self.listeners]
+        heads = data.xpos[self.head_body].copy()
+        return self._propagate(data, [(tick, events, heads, data.qpos[self.yaw_qpos].copy())])
+
+    def _propagate(self, data: mujoco.MjData, batch: list[tuple]) -> list[list[SoundPath]]:
+        n_l = len(self.listeners)
+        # Pairs ordered by batch entry, then listener, then event.
+        pair_event, pair_listener, pair_tick, pair_count = [], [], [], []
+        starts, srcs, yaws = [], [], []
+        for tick, events, heads, yaw in batch:
+            n_e = len(events)
+            src = np.array([e.pos for e in events], dtype=float)
+            src += np.array([e.normal for e in events], dtype=float) * SOURCE_CLEARANCE_M
+            starts.append(np.repeat(heads, n_e, axis=0))
+            srcs.append(np.tile(src, (n_l, 1)))
+            yaws.append(np.repeat(yaw, n_e))
+            for k in range(n_l):
+                pair_event += events
+                pair_listener += [k] * n_e
+                pair_tick += [tick] * n_e
+                pair_count += [n_e] * n_e
+        start = np.concatenate(starts)
+        rel = np.concatenate(srcs) - start
+        yaw = np.concatenate(yaws)
+        n_p = len(pair_event)
         dist = np.sqrt(np.einsum("pj,pj->p", rel, rel))
-        unit = rel / np.maximum(dist, 1e-9)[:, None]
-        trace_end = starts + rel - unit * np.minimum(SOURCE_CLEARANCE_M, dist * 0.5)[:, None]
-        crossed = self.occluders.crossings(data, starts, trace_end)
-        yaw = np.repeat(yaws, n_e)
+        safe = np.maximum(dist, 1e-9)
+        # Trace from the head, always in the open, to just short of the source, which may sit on
+        # a surface.
+        trace_end = start + rel * (1.0 - np.minimum(SOURCE_CLEARANCE_M / safe, 0.5))[:, None]
+        crossed = self.occluders.crossings(data, start, trace_end)
         cos_y, sin_y = np.cos(yaw), np.sin(yaw)
         ahead = rel[:, 0] * cos_y + rel[:, 1] * sin_y
         to_left = -rel[:, 0] * sin_y + rel[:, 1] * cos_y
         azimuth = np.arctan2(to_left, ahead)
-        behind = np.maximum(0.0, -ahead / np.maximum(dist, 1e-9))
+        behind = np.maximum(0.0, -ahead / safe)
         # Ears at +-half the head width along its left axis: d^2 = r^2 -+ 2 h (rel . left) + h^2.
         half = HEAD_WIDTH_M / 2
         base = dist * dist + half * half
@@ -321,35 +386,77 @@ class Acoustics:
         lag_left = np.rint(np.sqrt(base - 2 * half * to_left) * per_m).astype(np.int64)
         lag_right = np.rint(np.sqrt(base + 2 * half * to_left) * per_m).astype(np.int64)
         occ = self.occluders
-        loss = np.zeros(len(dist))
-        inv2 = (behind / BEHIND_CUTOFF_HZ) ** 2
+        loss_l, inv2_l = [0.0] * n_p, [0.0] * n_p
         for p, rows in enumerate(crossed):
-            if rows:
-                loss[p] = occ.loss_db[rows].sum()
-                inv2[p] += occ.inv_cutoff2[rows].sum()
+            for r in rows:
+                loss_l[p] += occ.loss_list[r]
+                inv2_l[p] += occ.inv_cutoff2_list[r]
+        loss = np.array(loss_l)
+        inv2 = (behind / BEHIND_CUTOFF_HZ) ** 2 + np.array(inv2_l)
         with np.errstate(divide="ignore"):
             cutoff = np.where(inv2 > 0, 1.0 / np.sqrt(inv2), np.inf)
-        level = np.tile(source_db, n_l) - loss - 20.0 * np.log10(np.maximum(dist, MIN_DISTANCE_M))
+        bank_index = self.bank.lowpass_indices(cutoff)
+        source_db = np.array([event_level_db(e.kind, e.weapon, e.amount) for e in pair_event])
+        level = source_db - loss - 20.0 * np.log10(np.maximum(dist, MIN_DISTANCE_M))
         amp = 10.0 ** ((level - FULL_SCALE_DB) / 20.0)
-        ild = 10.0 ** (0.5 * ILD_MAX_DB * to_left / np.maximum(dist, 1e-9) / 20.0)
+        ild = 10.0 ** (0.5 * ILD_MAX_DB * to_left / safe / 20.0)
         gain_left, gain_right = amp * ild, amp / ild
-        onsets = np.tile(onset, n_l)
-        arr_left, arr_right = onsets + lag_left, onsets + lag_right
-        keys = [sound_key(e.kind, e.weapon, e.material) for e in events]
-        takes = [zlib.crc32(f"{e.kind}:{e.source}:{tick}:{e.substep}:{j}".encode())
-                 % TAKES_PER_SOUND for j, e in enumerate(events)]
-        for p in range(len(dist)):
-            k, j = divmod(p, n_e)
-            rows = crossed[p]
-            wave_ = self.bank.filtered(keys[j], takes[j], self.bank.lowpass_index(cutoff[p]))
-            self._add(k, 0, wave_, int(arr_left[p]), float(gain_left[p]))
-            self._add(k, 1, wave_, int(arr_right[p]), float(gain_right[p]))
-            self.paths[k].append(SoundPath(
-                events[j], self.listeners[k], float(dist[p]), float(azimuth[p]),
-                tuple(occ.names[i] for i in rows), float(loss[p]), float(cutoff[p]),
-                float(level[p]), int(onsets[p]), (int(arr_left[p]), int(arr_right[p])),
-                (float(gain_left[p]), float(gain_right[p])),
-            ))
+        substep = np.array([e.substep for e in pair_event])
+        onset = np.array(pair_tick) * self.tick_samples + np.rint(
+            substep * self.substep_s * self.rate_hz
+        ).astype(np.int64)
+        arr_left, arr_right = onset + lag_left, onset + lag_right
+        new: list[list[SoundPath]] = [[] for _ in range(n_l)]
+        columns = (
+            dist,
+            azimuth,
+            yaw,
+            loss,
+            cutoff,
+            level,
+            onset,
+            arr_left,
+            arr_right,
+            gain_left,
+            gain_right,
+            bank_index,
+        )
+        for p, (e, k, tick, row) in enumerate(
+            zip(
+                pair_event,
+                pair_listener,
+                pair_tick,
+                zip(*(c.tolist() for c in columns), strict=True),
+                strict=True,
+            )
+        ):
+            r, az, yw, lo, fc, lv, t0, a_l, a_r, g_l, g_r, bi = row
+            take = (
+                zlib.crc32(f"{e.kind}:{e.source}:{tick}:{e.substep}:{p % pair_count[p]}".encode())
+                % TAKES_PER_SOUND
+            )
+            wave_ = self.bank.filtered(sound_key(e.kind, e.weapon, e.material), take, bi)
+            self._add(k, 0, wave_, a_l, g_l)
+            self._add(k, 1, wave_, a_r, g_r)
+            new[k].append(
+                SoundPath(
+                    e,
+                    self.listeners[k],
+                    r,
+                    az,
+                    yw,
+                    tuple(occ.names[i] for i in crossed[p]),
+                    lo,
+                    fc,
+                    lv,
+                    t0,
+                    (a_l, a_r),
+                    (g_l, g_r),
+                )
+            )
+        for k in range(n_l):
+            self.paths[k].extend(new[k])
+        return new
 
     def _add(self, k: int, ch: int, wave_: np.ndarray, start: int, gain: float) -> None:
         r = self.ring_samples
@@ -360,7 +467,7 @@ class Acoustics:
         a = start % r
         first = min(n, r - a)
         ring = self._ring[k, ch]
-        ring[a:a + first] += np.float32(gain) * wave_[:first]
+        ring[a : a + first] += np.float32(gain) * wave_[:first]
         if n > first:
             ring[: n - first] += np.float32(gain) * wave_[first:n]
 
@@ -370,7 +477,7 @@ class Acoustics:
         r = self.ring_samples
         a = start % r
         if a + n <= r:
-            return self._ring[k, :, a:a + n].copy()
+            return self._ring[k, :, a : a + n].copy()
         return np.concatenate([self._ring[k, :, a:], self._ring[k, :, : n - (r - a)]], axis=1)
 
     def audio(self, listener: int) -> np.ndarray:
@@ -379,6 +486,8 @@ class Acoustics:
         Before ``frame_skip`` ticks have run, the samples before the episode's start are zeros.
         """
         k = self._listener_slot(listener)
+        if self._pending:
+            self.flush()
         return soft_limit(self._read(k, self.end_sample - self.step_samples, self.step_samples))
 
     def episode_audio(self, listener: int) -> np.ndarray:
@@ -386,6 +495,7 @@ class Acoustics:
         if not self.record:
             raise ValueError("episode_audio needs Acoustics(record=True)")
         k = self._listener_slot(listener)
+        self.flush()
         if not self._history[k]:
             return np.zeros((2, 0), dtype=np.float32)
         return soft_limit(np.concatenate(self._history[k], axis=1))
