@@ -17,7 +17,7 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from hpsp.platform.world import body as B
+from hpsp.platform.world import body
 from hpsp.platform.world.compile import World
 
 GRAVITY_MPS2 = 9.81
@@ -42,6 +42,7 @@ class Impact:
     shooter: int
     weapon: int
     substep: int
+    serial: int  # the round's fire-order number in this episode
 
 
 @dataclass(frozen=True)
@@ -55,14 +56,17 @@ class BodyHit:
     shooter: int
     weapon: int
     substep: int
+    serial: int
 
 
-def _vec(a) -> tuple[float, float, float]:
+def vec3(a) -> tuple[float, float, float]:
+    """A 3-vector as a tuple of Python floats (for events)."""
     return (float(a[0]), float(a[1]), float(a[2]))
 
 
-def perturb_direction(direction: np.ndarray, sigma_rad: float,
-                      rng: np.random.Generator) -> np.ndarray:
+def perturb_direction(
+    direction: np.ndarray, sigma_rad: float, rng: np.random.Generator
+) -> np.ndarray:
     """A unit vector off ``direction`` by Gaussian angles of ``sigma_rad`` about two axes."""
     d = direction / np.linalg.norm(direction)
     a, b = rng.standard_normal(2) * sigma_rad
@@ -85,8 +89,12 @@ class Ballistics:
         resistance_variation: half-width of the uniform factor on a crossing's energy loss.
     """
 
-    def __init__(self, world: World, capacity: int = DEFAULT_CAPACITY,
-                 resistance_variation: float = RESISTANCE_VARIATION):
+    def __init__(
+        self,
+        world: World,
+        capacity: int = DEFAULT_CAPACITY,
+        resistance_variation: float = RESISTANCE_VARIATION,
+    ):
         if not isinstance(capacity, int) or not 1 <= capacity <= 100_000:
             raise ValueError(f"capacity must be an integer in [1, 100000], got {capacity!r}")
         if not 0.0 <= resistance_variation < 1.0:
@@ -118,8 +126,8 @@ class Ballistics:
 
         m = self.model
         self.groups = np.zeros(mujoco.mjNGROUP, dtype=np.uint8)
-        self.groups[B.GROUP_HITZONE] = 1
-        self.groups[B.GROUP_COLLISION] = 1
+        self.groups[body.GROUP_HITZONE] = 1
+        self.groups[body.GROUP_COLLISION] = 1
         n_agents = len(world.agents)
         self.zone_enabled = np.ones(n_agents, dtype=bool)  # combat clears it for the dead
         self.geom_agent = np.full(m.ngeom, -1, dtype=np.int64)
@@ -128,11 +136,13 @@ class Ballistics:
             for gid, zone in a.hit_geoms.items():
                 self.geom_agent[gid] = a.index
                 self.geom_zone[gid] = zone
-        self.head_body = np.array([m.site_bodyid[a.muzzle_site_id] for a in world.agents],
-                                  dtype=np.int64)
+        self.head_body = np.array(
+            [m.site_bodyid[a.muzzle_site_id] for a in world.agents], dtype=np.int64
+        )
         mats = world.materials.materials
         self.material_j_per_m = np.array([mt.penetration_j_per_mm * 1000.0 for mt in mats])
-        self.material_deflection_rad = np.radians([mt.deflection_deg for mt in mats])
+        # The table gives the spread of the whole direction change; split it over two axes.
+        self.material_deflection_rad = np.radians([mt.deflection_deg for mt in mats]) / math.sqrt(2)
         x0, y0, x1, y1 = world.plan.bounds
         top = world.plan.floors * world.plan.floor_height
         self.lo = np.array([x0, y0, -10.0]) - np.array([WORLD_MARGIN_M, WORLD_MARGIN_M, 0.0])
@@ -150,8 +160,9 @@ class Ballistics:
         self.body_hits.clear()
         self.rng = rng
 
-    def spawn(self, pos, vel, *, shooter: int, weapon: int, mass_kg: float,
-              drag_per_m: float) -> int:
+    def spawn(
+        self, pos, vel, *, shooter: int, weapon: int, mass_kg: float, drag_per_m: float
+    ) -> int:
         """Puts a round in flight at ``pos`` (m) with ``vel`` (m/s); returns its slot."""
         if self.count < self.capacity:
             i = self.count
@@ -175,8 +186,9 @@ class Ballistics:
         n = self.count
         return 0.5 * self.mass_kg[:n] * np.einsum("ij,ij->i", self.vel[:n], self.vel[:n])
 
-    def first_hit(self, data: mujoco.MjData, pnt: np.ndarray, vec: np.ndarray,
-                  shooter: int) -> tuple[float, int]:
+    def first_hit(
+        self, data: mujoco.MjData, pnt: np.ndarray, vec: np.ndarray, shooter: int
+    ) -> tuple[float, int]:
         """Nearest hit of the ray ``pnt + x vec`` (x >= 0) that a round would meet.
 
         Skips the shooter's own hit zones and those of the dead. Returns (x, geom) or (-1, -1).
@@ -223,8 +235,17 @@ class Ballistics:
         prev_rows, seg_rows, exclude = self._prev_rows, self._seg_rows, self.exclude_body
         spent = None
         for i in range(n):
-            x = ray(model, data, prev_rows[i], seg_rows[i], groups, 1, int(exclude[i]), gid,
-                    self._normal)
+            x = ray(
+                model,
+                data,
+                prev_rows[i],
+                seg_rows[i],
+                groups,
+                1,
+                int(exclude[i]),
+                gid,
+                self._normal,
+            )
             if 0.0 <= x <= 1.0 and not self._resolve(i, data, x, dt_s, substep):
                 spent = [i] if spent is None else [*spent, i]
         if spent is not None:
@@ -237,7 +258,7 @@ class Ballistics:
         if n == 0:
             return
         P = self.pos[:n]
-        gone = ((P < self.lo) | (P > self.hi)).any(axis=1) | (self.age_s[:n] > MAX_FLIGHT_S)
+        gone = ((self.lo > P) | (self.hi < P)).any(axis=1) | (self.age_s[:n] > MAX_FLIGHT_S)
         gone |= self.energy_j() < MIN_ENERGY_J
         for i in np.flatnonzero(gone)[::-1]:
             self._remove(int(i))
@@ -245,8 +266,19 @@ class Ballistics:
     def _remove(self, i: int) -> None:
         last = self.count - 1
         if i != last:
-            for arr in (self.pos, self.vel, self.prev, self.seg, self.drag_per_m, self.mass_kg,
-                        self.age_s, self.shooter, self.weapon, self.exclude_body, self.serial):
+            for arr in (
+                self.pos,
+                self.vel,
+                self.prev,
+                self.seg,
+                self.drag_per_m,
+                self.mass_kg,
+                self.age_s,
+                self.shooter,
+                self.weapon,
+                self.exclude_body,
+                self.serial,
+            ):
                 arr[i] = arr[last]
         self.count = last
 
@@ -254,20 +286,26 @@ class Ballistics:
         agent = self.geom_agent[geom]
         return agent >= 0 and (agent == shooter or not self.zone_enabled[agent])
 
-    def _exit_length(self, data: mujoco.MjData, geom: int, entry: np.ndarray,
-                     direction: np.ndarray) -> float:
+    def _exit_length(
+        self, data: mujoco.MjData, geom: int, entry: np.ndarray, direction: np.ndarray
+    ) -> float:
         """Length of the chord through a convex geom from ``entry`` along unit ``direction``."""
         reach = 2.0 * float(self.model.geom_rbound[geom]) + 1e-3
         far = entry + reach * direction
-        back = mujoco.mju_rayGeom(data.geom_xpos[geom], data.geom_xmat[geom],
-                                  self.model.geom_size[geom], far, -direction,
-                                  int(self.model.geom_type[geom]), None)
+        back = mujoco.mju_rayGeom(
+            data.geom_xpos[geom],
+            data.geom_xmat[geom],
+            self.model.geom_size[geom],
+            far,
+            -direction,
+            int(self.model.geom_type[geom]),
+            None,
+        )
         return max(0.0, reach - back) if back >= 0 else 0.0
 
-    def _resolve(self, i: int, data: mujoco.MjData, x: float, dt_s: float,
-                 substep: int) -> bool:
+    def _resolve(self, i: int, data: mujoco.MjData, x: float, dt_s: float, substep: int) -> bool:
         """Follows round i through what its segment met; False if it stopped."""
-        shooter, weapon = int(self.shooter[i]), int(self.weapon[i])
+        shooter, weapon, serial = int(self.shooter[i]), int(self.weapon[i]), int(self.serial[i])
         mass = float(self.mass_kg[i])
         p0 = self.prev[i].copy()
         vec = self.seg[i].copy()
@@ -280,12 +318,21 @@ class Ballistics:
             direction = vec / length
             hit = p0 + x * vec
             speed = float(np.linalg.norm(vel))
-            energy = 0.5 * mass * speed * speed
+            energy = float(0.5 * mass * speed * speed)
             if self.geom_agent[g] >= 0:
                 if not self._skips(g, shooter):
-                    self.body_hits.append(BodyHit(_vec(hit), int(self.geom_agent[g]),
-                                                  self.geom_zone[g], energy, shooter, weapon,
-                                                  substep))
+                    self.body_hits.append(
+                        BodyHit(
+                            vec3(hit),
+                            int(self.geom_agent[g]),
+                            self.geom_zone[g],
+                            energy,
+                            shooter,
+                            weapon,
+                            substep,
+                            serial,
+                        )
+                    )
                     self.pos[i] = hit
                     return False
                 chord = self._exit_length(data, g, hit, direction)
@@ -298,21 +345,33 @@ class Ballistics:
                 chord = x * length if inside else self._exit_length(data, g, hit, direction)
                 if inside:
                     hit = p0.copy()
-                j_per_m = self.material_j_per_m[mat] if mat >= 0 else math.inf
-                v = self.resistance_variation
-                loss = j_per_m * chord * (self.rng.uniform(1.0 - v, 1.0 + v) if v else 1.0)
-                passed = energy - loss >= MIN_ENERGY_J
+                loss = energy  # a geom without a material stops everything
+                if mat >= 0:
+                    v = self.resistance_variation
+                    factor = self.rng.uniform(1.0 - v, 1.0 + v) if v else 1.0
+                    loss = self.material_j_per_m[mat] * chord * factor
+                passed = bool(energy - loss >= MIN_ENERGY_J)
                 if not inside:
-                    self.impacts.append(Impact(_vec(hit), _vec(normal), mat, energy, passed,
-                                               shooter, weapon, substep))
+                    self.impacts.append(
+                        Impact(
+                            vec3(hit),
+                            vec3(normal),
+                            mat,
+                            energy,
+                            passed,
+                            shooter,
+                            weapon,
+                            substep,
+                            serial,
+                        )
+                    )
                 if not passed:
                     self.pos[i] = hit
                     return False
             out_speed = math.sqrt(2.0 * (energy - loss) / mass)
             out_dir = direction
             if mat >= 0 and self.material_deflection_rad[mat] > 0:
-                out_dir = perturb_direction(direction, self.material_deflection_rad[mat],
-                                            self.rng)
+                out_dir = perturb_direction(direction, self.material_deflection_rad[mat], self.rng)
             vel = out_dir * out_speed
             exit_point = hit + direction * (chord + _STEP_PAST_M)
             time_left = time_left * (1.0 - x) - chord / max(speed, 1e-9)
@@ -322,8 +381,17 @@ class Ballistics:
                 return True
             p0 = exit_point
             vec = vel * time_left
-            x = mujoco.mj_ray(self.model, data, p0, vec, self.groups, 1,
-                              int(self.exclude_body[i]), self._gid, normal)
+            x = mujoco.mj_ray(
+                self.model,
+                data,
+                p0,
+                vec,
+                self.groups,
+                1,
+                int(self.exclude_body[i]),
+                self._gid,
+                normal,
+            )
             if not 0.0 <= x <= 1.0:
                 self.pos[i] = p0 + vec
                 return True
