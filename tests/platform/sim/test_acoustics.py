@@ -109,7 +109,7 @@ def test_the_head_is_where_the_geometry_says(open_world):
 def test_shot_on_the_left_reaches_the_left_ear_first_and_louder(open_world):
     # 90 degrees left at 20 m: the left ear is 9 cm nearer (ITD 0.18/343 s = 11.6 samples).
     src = (HEAD[0], HEAD[1] + 20.0, HEAD[2])
-    ac, bufs = run(open_world, {0: [shot(src)]}, ticks=16)
+    _, bufs = run(open_world, {0: [shot(src)]}, ticks=16)
     audio = np.concatenate(bufs, axis=1)
     left_at, right_at = ear_samples(20.0, 20.0)
     assert right_at - left_at == 12
@@ -147,7 +147,7 @@ def test_turning_the_head_round_swaps_the_ears(open_world):
 def test_delay_is_distance_over_the_speed_of_sound(open_world, rate):
     # 12 m straight ahead, fired at substep 2 of tick 1: both ears hear it at the same sample.
     src = (HEAD[0] + 12.0, HEAD[1], HEAD[2])
-    ac, bufs = run(open_world, {1: [shot(src, tick=1, substep=2)]}, ticks=12, rate_hz=rate)
+    _, bufs = run(open_world, {1: [shot(src, tick=1, substep=2)]}, ticks=12, rate_hz=rate)
     assert all(b.shape == (2, rate * 4 // 35) and b.dtype == np.float32 for b in bufs)
     audio = np.concatenate(bufs, axis=1)
     onset = rate // 35 + round(2 * open_world.model.opt.timestep * rate)
@@ -185,11 +185,10 @@ def centroid_hz(audio, rate=22050):
 
 
 def hear_through(world, src, ticks=16):
-    ac, bufs = run(world, {0: [shot(src)]}, ticks=ticks)
-    path = None
-    ac2 = Acoustics(world)
-    sim = Simulation(world, [ac2])
-    path = ac2.hear(sim.data, [shot(src)], 0)[0][0]
+    _, bufs = run(world, {0: [shot(src)]}, ticks=ticks)
+    ac = Acoustics(world)
+    sim = Simulation(world, [ac])
+    path = ac.hear(sim.data, [shot(src)], 0)[0][0]
     return np.concatenate(bufs, axis=1), path
 
 
