@@ -1,0 +1,118 @@
+"""Heard sound events for FSM perception: direction with realistic error, loudness, muffling."""
+
+from __future__ import annotations
+
+import math
+
+import mujoco
+import numpy as np
+import pytest
+
+from hpsp.platform.sim.acoustics import Acoustics
+from hpsp.platform.sim.events import Event
+from hpsp.platform.sim.hearing import BLUR_SIDE_RAD, Hearing
+from hpsp.platform.sim.simulation import Simulation
+from hpsp.platform.world.body import AgentSpec
+from hpsp.platform.world.compile import compile_plan
+from hpsp.platform.world.plan import Plan, Surface
+
+HEAD = (10.0, 10.0, 1.62)
+
+
+def world_with(surfaces=(), floors=1):
+    ground = Surface("ground", "ground", (10, 10, -0.1), (10, 10, 0.1), "concrete", 0)
+    plan = Plan(
+        kind="arena",
+        seed=0,
+        params={},
+        floor_height=3.0,
+        floors=floors,
+        bounds=(0, 0, 20, 20),
+        surfaces=[ground, *surfaces],
+    )
+    return compile_plan(plan, [AgentSpec("listener", (10.0, 10.0, 0.0), 0.0)])
+
+
+def listen(world, events, seed=0, yaw=0.0, ticks=4):
+    ac = Acoustics(world)
+    hearing = Hearing(ac, seed=seed)
+    sim = Simulation(world, [ac, hearing])
+    sim.data.qpos[world.agents[0].qpos["yaw"]] = yaw
+    mujoco.mj_forward(world.model, sim.data)
+    for t in range(ticks):
+        sim.events.start_tick()
+        for e in events if t == 0 else []:
+            sim.events.add(e)
+        sim.tick = t + 1
+        ac.after_tick(sim)
+        hearing.after_tick(sim)
+    return hearing.heard(0)
+
+
+@pytest.fixture(scope="module")
+def open_world():
+    return world_with()
+
+
+def test_a_shot_on_the_left_is_heard_on_the_left_within_the_blur(open_world):
+    shots = [
+        Event(
+            0, "shot", (HEAD[0], HEAD[1] + 15.0, HEAD[2]), source=1, weapon="rifle", substep=k % 5
+        )
+        for k in range(200)
+    ]
+    heard = listen(open_world, shots, seed=4)
+    assert len(heard) == 200
+    assert all(
+        h.kind == "shot" and h.weapon == "rifle" and not h.muffled and not h.own for h in heard
+    )
+    az = np.array([h.azimuth_rad for h in heard])
+    # At the side, front-back confusion mirrors about the interaural axis: still the left.
+    assert np.all(az > 0)
+    assert np.mean(az) == pytest.approx(math.pi / 2, abs=math.radians(3))
+    assert 0.5 * BLUR_SIDE_RAD < np.std(az) < 2.0 * BLUR_SIDE_RAD
+    bearing = np.array([h.bearing_rad for h in heard])
+    np.testing.assert_allclose(bearing, az, atol=1e-12)  # facing +x: bearing = azimuth
+    level = np.array([h.level_db for h in heard])
+    assert np.mean(level) == pytest.approx(131.0 - 20 * math.log10(15.0), abs=0.5)
+
+
+def test_heard_direction_turns_with_the_head(open_world):
+    ev = [Event(0, "shot", (HEAD[0] + 10.0, HEAD[1], HEAD[2]), source=1, weapon="pistol")]
+    ahead = listen(open_world, ev, seed=1)[0]
+    turned = listen(open_world, ev, seed=1, yaw=math.pi / 2)[0]
+    assert abs(ahead.azimuth_rad) < math.radians(20)
+    assert turned.azimuth_rad == pytest.approx(-math.pi / 2, abs=math.radians(40))
+    assert turned.bearing_rad == pytest.approx(0.0, abs=math.radians(40))
+
+
+def test_through_concrete_it_is_muffled_and_two_floors_away_a_footstep_is_not_heard():
+    wall = Surface("wall", "wall", (13.0, 10.0, 1.5), (0.1, 8.0, 1.5), "concrete", 0)
+    behind = listen(
+        world_with([wall]), [Event(0, "shot", (16.0, 10.0, 1.6), source=1, weapon="rifle")]
+    )
+    assert len(behind) == 1 and behind[0].muffled
+    slabs = [
+        Surface(f"slab{k}", "floor", (10, 10, 3.0 * k - 0.1), (10, 10, 0.1), "concrete", k)
+        for k in (1, 2)
+    ]
+    upstairs = world_with(slabs, floors=3)
+    step = Event(0, "footstep", (10.0, 10.0, 6.0), source=1, material="wood", amount=1.5)
+    assert listen(upstairs, [step]) == []
+    near = Event(0, "footstep", (12.0, 10.0, 0.0), source=1, material="wood", amount=1.5)
+    heard = listen(world_with(), [near])
+    assert [(h.kind, h.material) for h in heard] == [("footstep", "wood")]
+
+
+def test_own_sounds_are_marked_and_errors_are_seeded(open_world):
+    ev = [
+        Event(0, "shot", (HEAD[0] + 0.6, HEAD[1], HEAD[2] - 0.2), source=0, weapon="rifle"),
+        Event(0, "hurt", (HEAD[0] + 5.0, HEAD[1] + 5.0, HEAD[2]), target=1, source=1),
+    ]
+    a = listen(open_world, ev, seed=9)
+    b = listen(open_world, ev, seed=9)
+    c = listen(open_world, ev, seed=10)
+    assert a == b and a != c
+    assert a[0].own and not a[1].own
+    with pytest.raises(ValueError, match="not a listener"):
+        Hearing(Acoustics(open_world)).heard(3)
