@@ -2,9 +2,8 @@
 
 from __future__ import annotations
 
+import io
 import math
-import os
-import tempfile
 import wave
 import zlib
 from collections.abc import Sequence
@@ -14,6 +13,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
+from hpsp.platform.fileio import atomic_write_bytes
 from hpsp.platform.sim.events import Event
 from hpsp.platform.sim.sounds import (
     FULL_SCALE_DB,
@@ -515,18 +515,11 @@ def write_wav(path: Path | str, audio: np.ndarray, rate_hz: int) -> Path:
     audio = np.asarray(audio)
     if audio.ndim != 2 or audio.shape[0] != 2:
         raise ValueError(f"audio must have shape (2, n), got {audio.shape}")
-    path = Path(path)
     pcm = np.round(np.clip(audio, -1.0, 1.0) * 32767.0).astype("<i2").T.copy()
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as f, wave.open(f, "wb") as w:
-            w.setnchannels(2)
-            w.setsampwidth(2)
-            w.setframerate(rate_hz)
-            w.writeframes(pcm.tobytes())
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-    return path
+    buf = io.BytesIO()
+    with wave.open(buf, "wb") as w:
+        w.setnchannels(2)
+        w.setsampwidth(2)
+        w.setframerate(rate_hz)
+        w.writeframes(pcm.tobytes())
+    return atomic_write_bytes(path, buf.getvalue())

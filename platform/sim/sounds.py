@@ -5,12 +5,13 @@ from __future__ import annotations
 import io
 import math
 import os
-import tempfile
 import zlib
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+
+from hpsp.platform.fileio import atomic_write_bytes
 
 SUPPORTED_RATES_HZ = (11025, 22050, 44100)
 TRIM_LEVEL = 1e-3  # -60 dB of the peak
@@ -356,13 +357,9 @@ class SoundBank:
                 pass  # a damaged cache file is made again below
         wave = synthesize(key, take, self.rate_hz, self.seed)
         try:
-            self.cache_dir.mkdir(parents=True, exist_ok=True)
             buf = io.BytesIO()
             np.save(buf, wave, allow_pickle=False)
-            fd, tmp = tempfile.mkstemp(dir=self.cache_dir, suffix=".tmp")
-            with os.fdopen(fd, "wb") as f:
-                f.write(buf.getvalue())
-            os.replace(tmp, path)
+            atomic_write_bytes(path, buf.getvalue())
         except OSError:
             pass  # a read-only cache only costs the synthesis next time
         return wave

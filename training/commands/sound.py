@@ -5,12 +5,11 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import os
-import tempfile
 from pathlib import Path
 
 import mujoco
 
+from hpsp.platform.fileio import atomic_write_text
 from hpsp.platform.sim.acoustics import Acoustics, write_wav
 from hpsp.platform.sim.events import Event
 from hpsp.platform.sim.simulation import Simulation
@@ -172,9 +171,9 @@ def run_demo(args: argparse.Namespace) -> int:
             }
         )
         print(f"{path}  {label}  (peak {peak_db:.1f} dBFS)")
-    fd, tmp = tempfile.mkstemp(dir=out, prefix=".index.json.", suffix=".tmp")
-    with os.fdopen(fd, "w") as f:
-        json.dump({"rate_hz": args.rate, "seed": args.seed, "examples": index}, f, indent=1)
-    os.replace(tmp, out / "index.json")
+    atomic_write_text(
+        out / "index.json",
+        json.dumps({"rate_hz": args.rate, "seed": args.seed, "examples": index}, indent=1) + "\n",
+    )
     print(f"wrote {len(index)} examples to {out} (listen with headphones)")
     return 0
