@@ -124,31 +124,28 @@ class Occluders:
         d = ends - starts
         length = np.sqrt(np.einsum("pj,pj->p", d, d))
         d = np.where(np.abs(d) < 1e-12, 1e-12, d)
-        inv = (1.0 / d).astype(np.float32)
-        s32 = starts.astype(np.float32)
-        # Axis by axis on (paths, boxes) arrays: cheaper than reducing over a trailing axis of 3.
-        t_in = t_out = None
-        for ax in range(3):
-            s, i = s32[:, ax, None], inv[:, ax, None]
-            t1 = (self.static_lo[ax][None] - s) * i
-            t2 = (self.static_hi[ax][None] - s) * i
-            near, far = np.minimum(t1, t2), np.maximum(t1, t2)
-            if t_in is None:
-                t_in, t_out = near, far
-            else:
-                np.maximum(t_in, near, out=t_in)
-                np.minimum(t_out, far, out=t_out)
+        inv = (1.0 / d).astype(np.float32)[:, :, None]
+        s32 = starts.astype(np.float32)[:, :, None]
+        # (paths, axis, boxes): the boxes contiguous, the axis reduced over a middle dimension.
+        t1 = (self.static_lo[None] - s32) * inv
+        t2 = (self.static_hi[None] - s32) * inv
+        t_in = np.minimum(t1, t2).max(axis=1)
+        t_out = np.maximum(t1, t2).min(axis=1)
         if len(self.moving_ids):
+            n_m = len(self.moving_ids)
             centre = data.geom_xpos[self.moving_ids]
-            rot = data.geom_xmat[self.moving_ids].reshape(-1, 3, 3)
+            rot = data.geom_xmat[self.moving_ids].reshape(n_m, 3, 3)
             # The segment in each leaf's frame: local = R^T (p - c), as rows (p - c) @ R.
-            o = np.tensordot(starts, rot, axes=([1], [1])) - np.einsum("gj,gjk->gk", centre, rot)
-            dl = np.tensordot(d, rot, axes=([1], [1]))
+            rot_cols = rot.transpose(1, 0, 2).reshape(3, n_m * 3)
+            o = (starts @ rot_cols).reshape(-1, n_m, 3) - (centre[:, None, :] @ rot)[:, 0, :]
+            dl = (d @ rot_cols).reshape(-1, n_m, 3)
             dl = np.where(np.abs(dl) < 1e-12, 1e-12, dl)
-            m1 = (-self.moving_half[None] - o) / dl
-            m2 = (self.moving_half[None] - o) / dl
+            m1 = (-self.moving_half - o) / dl
+            m2 = (self.moving_half - o) / dl
             t_in = np.concatenate([t_in, np.minimum(m1, m2).max(axis=2)], axis=1, dtype=float)
             t_out = np.concatenate([t_out, np.maximum(m1, m2).min(axis=2)], axis=1, dtype=float)
+        else:
+            t_in, t_out = t_in.astype(float), t_out.astype(float)
         np.maximum(t_in, 0.0, out=t_in)
         np.minimum(t_out, 1.0, out=t_out)
         hit = (t_out - t_in) * length[:, None] > 1e-3
@@ -351,22 +348,24 @@ class Acoustics:
         n_l = len(self.listeners)
         # Pairs ordered by batch entry, then listener, then event.
         pair_event, pair_listener, pair_tick, pair_count = [], [], [], []
-        starts, srcs, yaws = [], [], []
-        for tick, events, heads, yaw in batch:
+        head_rows, src_rows = [], []
+        c = SOURCE_CLEARANCE_M
+        for tick, events, heads, _yaw in batch:
             n_e = len(events)
-            src = np.array([e.pos for e in events], dtype=float)
-            src += np.array([e.normal for e in events], dtype=float) * SOURCE_CLEARANCE_M
-            starts.append(np.repeat(heads, n_e, axis=0))
-            srcs.append(np.tile(src, (n_l, 1)))
-            yaws.append(np.repeat(yaw, n_e))
+            src = [
+                (e.pos[0] + c * e.normal[0], e.pos[1] + c * e.normal[1], e.pos[2] + c * e.normal[2])
+                for e in events
+            ]
             for k in range(n_l):
                 pair_event += events
                 pair_listener += [k] * n_e
                 pair_tick += [tick] * n_e
                 pair_count += [n_e] * n_e
-        start = np.concatenate(starts)
-        rel = np.concatenate(srcs) - start
-        yaw = np.concatenate(yaws)
+                src_rows += src
+            head_rows.append((heads, n_e))
+        start = np.concatenate([np.repeat(h, n_e, axis=0) for h, n_e in head_rows])
+        rel = np.array(src_rows, dtype=float) - start
+        yaw = np.concatenate([np.repeat(y, len(ev)) for _, ev, _, y in batch])
         n_p = len(pair_event)
         dist = np.sqrt(np.einsum("pj,pj->p", rel, rel))
         safe = np.maximum(dist, 1e-9)

@@ -308,12 +308,9 @@ class SoundBank:
     def lowpass_indices(self, cutoffs_hz: np.ndarray) -> np.ndarray:
         """``lowpass_index`` of each cutoff in an array (inf: unfiltered, -1)."""
         top = self.lowpass_cutoffs_hz[-1] * 2 ** (0.5 / self.LOWPASS_STEPS_PER_OCTAVE)
-        c = np.asarray(cutoffs_hz, dtype=float)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            k = np.rint(
-                self.LOWPASS_STEPS_PER_OCTAVE * np.log2(np.maximum(c, 1e-3) / self.LOWPASS_BASE_HZ)
-            )
-        k = np.clip(np.nan_to_num(k, posinf=0.0), 0, len(self.lowpass_cutoffs_hz) - 1)
+        c = np.asarray(cutoffs_hz, dtype=float)  # positive; inf for no filter
+        k = np.rint(self.LOWPASS_STEPS_PER_OCTAVE * np.log2(c / self.LOWPASS_BASE_HZ))
+        k = np.clip(k, 0, len(self.lowpass_cutoffs_hz) - 1)
         return np.where(c > top, -1, k).astype(np.int64)
 
     def filtered(self, key: str, take: int, lowpass_index: int) -> np.ndarray:
@@ -334,6 +331,16 @@ class SoundBank:
             out.setflags(write=False)
             self._filtered[k] = out
         return out
+
+    def warm(self, keys: list[str] | tuple[str, ...]) -> None:
+        """Makes every take and low-pass version of the given sound keys now, not on first use.
+
+        A scenario that calls this at set-up never pays for synthesis during an episode.
+        """
+        for key in keys:
+            for take in range(TAKES_PER_SOUND):
+                for k in range(-1, len(self.lowpass_cutoffs_hz)):
+                    self.filtered(key, take, k)
 
     def _spectrum(self, key: str, take: int) -> tuple[np.ndarray, int]:
         k = (key, take % TAKES_PER_SOUND)
