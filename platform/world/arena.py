@@ -129,7 +129,7 @@ def generate_arena(seed: int, **params) -> Plan:
                 0,
             )
     plan.surfaces = list(s)
-    _grid_nav(plan, lo, hi)
+    grid_nav(plan, (lo, lo, hi, hi))
     _spawns(plan, rng)
     plan.entrance = plan.spawns[0].name
     plan.validate()
@@ -196,17 +196,23 @@ def segment_clear(a, b, rects) -> bool:
     return True
 
 
-def _grid_nav(plan: Plan, lo: float, hi: float) -> None:
+def grid_nav(plan: Plan, area: tuple[float, float, float, float]) -> None:
+    """A navigation grid over ``area`` (x0, y0, x1, y1) with room and doorway nodes linked in.
+
+    A grid node belongs to the last room of ``plan.rooms`` that contains it.
+    """
     nav: NavGraph = plan.nav
     rects = blocking_rects(plan, CLEARANCE_M)
-    n = int((hi - lo - 2 * CLEARANCE_M) // GRID_M) + 1
-    offset = lo + CLEARANCE_M + ((hi - lo - 2 * CLEARANCE_M) - (n - 1) * GRID_M) / 2
+    axes = []
+    for lo, hi in ((area[0], area[2]), (area[1], area[3])):
+        n = int((hi - lo - 2 * CLEARANCE_M) // GRID_M) + 1
+        offset = lo + CLEARANCE_M + ((hi - lo - 2 * CLEARANCE_M) - (n - 1) * GRID_M) / 2
+        axes.append([round(offset + k * GRID_M, 3) for k in range(n)])
     grid = {}
-    for i in range(n):
-        for j in range(n):
-            x, y = round(offset + i * GRID_M, 3), round(offset + j * GRID_M, 3)
+    for i, x in enumerate(axes[0]):
+        for j, y in enumerate(axes[1]):
             if segment_clear((x, y), (x, y), rects):
-                room = next((r.name for r in plan.rooms[1:] if r.contains(x, y)), "hall")
+                room = next(r.name for r in reversed(plan.rooms) if r.contains(x, y))
                 grid[i, j] = nav.add_node(f"g{i}_{j}", (x, y, 0.0), "grid", 0, room)
     for (i, j), a in grid.items():
         for di, dj in ((1, 0), (0, 1), (1, 1), (1, -1)):

@@ -1,0 +1,35 @@
+"""Environments: scenarios, the match, Gymnasium, PettingZoo and dm_env faces.
+
+Importing this module registers the Gymnasium ids ``hpsp/ShootingRange-v0``,
+``hpsp/ArenaDeathmatch-v0`` and ``hpsp/BuildingClearance-v0``;
+``gymnasium.make("hpsp.platform.env:hpsp/ArenaDeathmatch-v0")`` works without a prior import.
+"""
+
+from gymnasium.envs.registration import register, registry
+
+from hpsp.platform import glsetup  # noqa: F401  (sets MUJOCO_GL before mujoco is imported)
+from hpsp.platform.env.parallel import HpspParallelEnv, parallel_env
+from hpsp.platform.env.scenario import Scenario, load_scenario, scenario_names
+
+ENV_IDS = {
+    "hpsp/ShootingRange-v0": "shooting-range",
+    "hpsp/ArenaDeathmatch-v0": "arena-deathmatch",
+    "hpsp/BuildingClearance-v0": "building-clearance",
+}
+
+for _env_id, _scenario in ENV_IDS.items():
+    if _env_id not in registry:
+        register(
+            id=_env_id,
+            entry_point="hpsp.platform.env.gym_env:HpspEnv",
+            kwargs={"scenario": _scenario},
+        )
+
+__all__ = [
+    "ENV_IDS",
+    "HpspParallelEnv",
+    "Scenario",
+    "load_scenario",
+    "parallel_env",
+    "scenario_names",
+]

@@ -1,0 +1,67 @@
+"""The single-agent Gymnasium environment: one learned slot, every other slot on its policy."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from hpsp.platform.env.match import Match
+from hpsp.platform.env.scenario import load_scenario
+from hpsp.platform.env.spaces import ACTION_NAMES, FEATURE_NAMES
+
+
+class HpspEnv(gym.Env):
+    """A scenario as a Gymnasium env (``gymnasium.make("hpsp/ArenaDeathmatch-v0")``).
+
+    Args:
+        scenario: a shipped scenario name or the path of a scenario TOML file.
+        render_mode: None or "rgb_array" (a third-person view behind the learner).
+        **overrides: scenario overrides (see ``load_scenario``), e.g. ``time_limit_s=30``,
+            ``width=64``, ``audio=False``, ``policies={"red": "random"}``.
+    """
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 35 / 4}  # noqa: RUF012
+
+    def __init__(
+        self,
+        scenario: str | Path = "arena-deathmatch",
+        render_mode: str | None = None,
+        **overrides: Any,
+    ):
+        if render_mode not in (None, "rgb_array"):
+            raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
+        self.scenario = load_scenario(scenario, **overrides)
+        if len(self.scenario.learned_slots) != 1:
+            raise ValueError(
+                f"scenario '{self.scenario.name}' has {len(self.scenario.learned_slots)} learned "
+                "slots; the Gymnasium env drives exactly one (use parallel_env for several)"
+            )
+        self.slot = self.scenario.learned_slots[0]
+        self.match = Match(self.scenario)
+        self.render_mode = render_mode
+        self.observation_space = self.match.observation_space
+        self.action_space = self.match.action_space
+        self.feature_names = FEATURE_NAMES
+        self.action_names = ACTION_NAMES
+        self.metadata = dict(self.metadata, render_fps=35 / self.scenario.frame_skip)
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        obs = self.match.reset(int(self.np_random.integers(2**31)))
+        return obs[self.slot], {"slot": self.slot, "seed": self.match.seed}
+
+    def step(self, action):
+        obs, rew, term, trunc, info = self.match.step({self.slot: action})
+        s = self.slot
+        return obs[s], rew[s], bool(term[s]), bool(trunc[s]), info[s]
+
+    def render(self) -> np.ndarray | None:
+        if self.render_mode == "rgb_array":
+            return self.match.render_view(slot=self.slot)
+        return None
+
+    def close(self) -> None:
+        self.match.close()

@@ -1,0 +1,70 @@
+"""What a scripted (FSM) agent may know: its own state, what it sees and hears, the map."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from hpsp.platform.sim.hearing import HeardSound
+from hpsp.platform.world.plan import NavGraph, Plan
+
+Vec3 = tuple[float, float, float]
+
+
+@dataclass(frozen=True)
+class SeenAgent:
+    """Another body in view with a clear line of sight (through glass, not through walls).
+
+    Attributes:
+        index: the agent's index in the match (stable through an episode).
+        team: its team name.
+        enemy: whether it is on another team.
+        pos: the visible aim point (head or torso centre), metres.
+        distance_m: from the observer's eye.
+        bearing_rad: world direction from the eye (yaw about +z).
+        azimuth_rad: direction relative to the observer's view, + left, (-pi, pi].
+        elevation_rad: relative to the horizontal, + up.
+    """
+
+    index: int
+    team: str
+    enemy: bool
+    pos: Vec3
+    distance_m: float
+    bearing_rad: float
+    azimuth_rad: float
+    elevation_rad: float
+
+
+@dataclass(frozen=True)
+class Perception:
+    """One agent step of a slot's perception; FSM agents see the world only through this."""
+
+    slot: str
+    index: int
+    team: str
+    tick: int
+    time_s: float
+    time_left_s: float
+    alive: bool
+    pos: Vec3  # feet
+    eye: Vec3
+    yaw: float
+    pitch: float
+    velocity: Vec3
+    crouched: bool
+    health: float
+    armour: float
+    ammo: int  # selected weapon, magazine and reserve
+    magazine: int
+    magazine_size: int
+    reloading: bool
+    seen: tuple[SeenAgent, ...]
+    heard: tuple[HeardSound, ...]
+    nav: NavGraph
+    plan: Plan
+    tick_s: float
+    frame_skip: int
+
+    @property
+    def enemies_in_view(self) -> tuple[SeenAgent, ...]:
+        return tuple(s for s in self.seen if s.enemy)

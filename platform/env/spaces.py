@@ -1,0 +1,157 @@
+"""The observation and action contract shared by every world and backend (DESIGN.md section 4)."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+
+from hpsp.platform.sim.commands import AgentCommand
+
+# Action branches in order, each with its named values (index 0 is always "do nothing").
+ACTION_BRANCHES: tuple[tuple[str, tuple[str, ...]], ...] = (
+    ("move", ("none", "forward", "back")),
+    ("strafe", ("none", "left", "right")),
+    ("turn", ("none", "left", "right")),
+    ("look", ("none", "up", "down")),
+    ("stance", ("none", "jump", "crouch", "turn180")),
+    ("zoom", ("off", "on")),
+    ("weapon", ("none", "attack", "reload")),
+)
+ACTION_NAMES = tuple(name for name, _ in ACTION_BRANCHES)
+ACTION_SIZES = tuple(len(values) for _, values in ACTION_BRANCHES)
+
+FEATURE_NAMES = (
+    "kills",  # enemies killed this episode
+    "hits",  # rounds of this agent that hit an enemy
+    "health",  # 0-100
+    "armor",  # armour points
+    "ammo",  # rounds of the selected weapon, magazine and reserve
+    "pos_x", "pos_y", "pos_z",  # feet, metres
+    "yaw", "pitch", "roll",  # radians; yaw wrapped to (-pi, pi], pitch + up, roll always 0
+    "vel_x", "vel_y", "vel_z",  # m/s, world frame
+    "magazine",  # rounds in the magazine
+    "reloading",  # 1 while a reload is under way
+    "zoomed",  # 1 while zoomed
+    "crouched",  # 1 while crouched
+    "deaths",  # deaths this episode (respawning scenarios)
+    "time_left_s",  # seconds to the time limit
+)  # fmt: skip
+
+
+FEATURE_BOUND = 1e6  # no feature comes near this; finite bounds keep space checkers quiet
+MAX_DEPTH_M = 120.0  # the cameras' far plane
+
+
+def action_space() -> gym.spaces.MultiDiscrete:
+    return gym.spaces.MultiDiscrete(np.array(ACTION_SIZES, dtype=np.int64))
+
+
+def observation_space(width: int, height: int, audio_samples: int, depth: bool) -> gym.spaces.Dict:
+    """The Dict observation space; its keys are in sorted order."""
+    spaces = {
+        "audio": gym.spaces.Box(-1.0, 1.0, (2, audio_samples), np.float32),
+        "features": gym.spaces.Box(
+            -FEATURE_BOUND, FEATURE_BOUND, (len(FEATURE_NAMES),), np.float32
+        ),
+        "rgb": gym.spaces.Box(0, 255, (height, width, 3), np.uint8),
+    }
+    if depth:
+        spaces["depth"] = gym.spaces.Box(0.0, MAX_DEPTH_M, (height, width), np.float32)
+    return gym.spaces.Dict(dict(sorted(spaces.items())))
+
+
+def check_action(action, space: gym.spaces.MultiDiscrete, who: str = "action") -> np.ndarray:
+    """The action as an int64 array, or ValueError saying what is wrong with it."""
+    try:
+        a = np.asarray(action)
+    except Exception as e:  # objects numpy cannot make an array of
+        raise ValueError(f"{who} must be an array of {len(ACTION_SIZES)} integers: {e}") from e
+    if a.shape != (len(ACTION_SIZES),) or not np.issubdtype(a.dtype, np.integer):
+        raise ValueError(
+            f"{who} must be {len(ACTION_SIZES)} integers for branches {list(ACTION_NAMES)} "
+            f"with sizes {list(ACTION_SIZES)}, got {action!r}"
+        )
+    if not space.contains(a.astype(np.int64)):
+        bad = [
+            f"{n}={int(v)} (0-{s - 1})"
+            for n, v, s in zip(ACTION_NAMES, a, ACTION_SIZES, strict=True)
+            if not 0 <= v < s
+        ]
+        raise ValueError(f"{who} is outside the action space: {', '.join(bad)}")
+    return a.astype(np.int64)
+
+
+def action_to_command(action: np.ndarray) -> AgentCommand:
+    """Maps a MultiDiscrete action onto one tick's AgentCommand."""
+    move, strafe, turn, look, stance, zoom, weapon = (int(v) for v in action)
+    sign = {0: 0.0, 1: 1.0, 2: -1.0}
+    return AgentCommand(
+        forward=sign[move],
+        strafe=sign[strafe],
+        turn=sign[turn],
+        look=sign[look],
+        jump=stance == 1,
+        crouch=stance == 2,
+        turn180=stance == 3,
+        zoom=zoom == 1,
+        attack=weapon == 1,
+        reload=weapon == 2,
+    )
+
+
+def action_from_names(**values: str) -> np.ndarray:
+    """An action from branch=value names, e.g. ``action_from_names(move="forward")``."""
+    out = np.zeros(len(ACTION_BRANCHES), dtype=np.int64)
+    for key, value in values.items():
+        if key not in ACTION_NAMES:
+            raise ValueError(f"unknown action branch '{key}'; branches: {list(ACTION_NAMES)}")
+        names = dict(ACTION_BRANCHES)[key]
+        if value not in names:
+            raise ValueError(f"action branch '{key}' has no value '{value}'; values: {names}")
+        out[ACTION_NAMES.index(key)] = names.index(value)
+    return out
+
+
+# The paper's single categorical action: a listed set of combinations (MDSL-A Table 5).
+DEFAULT_COMBOS: tuple[dict[str, str], ...] = (
+    {},
+    {"move": "forward"},
+    {"move": "back"},
+    {"strafe": "left"},
+    {"strafe": "right"},
+    {"turn": "left"},
+    {"turn": "right"},
+    {"look": "up"},
+    {"look": "down"},
+    {"weapon": "attack"},
+    {"move": "forward", "weapon": "attack"},
+    {"turn": "left", "weapon": "attack"},
+    {"turn": "right", "weapon": "attack"},
+    {"strafe": "left", "weapon": "attack"},
+    {"strafe": "right", "weapon": "attack"},
+    {"move": "forward", "turn": "left"},
+    {"move": "forward", "turn": "right"},
+    {"stance": "jump"},
+    {"stance": "crouch"},
+    {"stance": "crouch", "weapon": "attack"},
+    {"stance": "turn180"},
+    {"zoom": "on", "weapon": "attack"},
+    {"weapon": "reload"},
+)
+
+
+class CategoricalActions(gym.ActionWrapper):
+    """Offers the paper's single categorical action over a listed set of combinations."""
+
+    def __init__(self, env: gym.Env, combos: tuple[dict[str, str], ...] = DEFAULT_COMBOS):
+        super().__init__(env)
+        self.combos = tuple(dict(c) for c in combos)
+        self._table = np.stack([action_from_names(**c) for c in self.combos])
+        self.action_space = gym.spaces.Discrete(len(self.combos))
+
+    def action(self, action) -> np.ndarray:
+        if not self.action_space.contains(action):
+            raise ValueError(
+                f"action must be an integer in [0, {len(self.combos) - 1}], got {action!r}"
+            )
+        return self._table[int(action)].copy()

@@ -1,0 +1,86 @@
+"""Who can see whom: field of view and line of sight through the world (glass is see-through)."""
+
+from __future__ import annotations
+
+import math
+
+import mujoco
+import numpy as np
+
+from hpsp.platform.world.body import GROUP_COLLISION
+from hpsp.platform.world.compile import World
+
+MAX_SIGHT_M = 80.0
+AIM_POINTS = ("head", "torso")  # a body is seen when one of these is in view and unobstructed
+
+
+class Sight:
+    """Line-of-sight queries between agents' eyes and other agents' bodies.
+
+    A target is visible when its head or torso centre lies within the observer's camera
+    frustum (vertical fovy, horizontal from the image aspect) and the straight line from the
+    eye to it crosses no opaque surface or door; glass panes (material alpha < 1) do not block.
+    """
+
+    def __init__(self, world: World, aspect: float = 1.0):
+        self.world = world
+        self.aspect = float(aspect)
+        m = world.model
+        self._groups = np.zeros(mujoco.mjNGROUP, dtype=np.uint8)
+        self._groups[GROUP_COLLISION] = 1
+        self._geomid = np.zeros(1, dtype=np.int32)
+        transparent = np.zeros(m.ngeom, dtype=bool)
+        for g in range(m.ngeom):
+            mat = world.geom_material[g]
+            transparent[g] = mat >= 0 and world.materials.materials[mat].rgba[3] < 1.0
+        self._transparent = transparent
+        self._targets = [
+            [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, f"{a.name}/{z}") for z in AIM_POINTS]
+            for a in world.agents
+        ]
+
+    def clear_line(self, data: mujoco.MjData, p0: np.ndarray, p1: np.ndarray) -> bool:
+        """Whether nothing opaque lies on the segment p0-p1."""
+        vec = np.asarray(p1, float) - np.asarray(p0, float)
+        length = float(np.linalg.norm(vec))
+        if length < 1e-9:
+            return True
+        direction = vec / length
+        start = np.asarray(p0, float).copy()
+        travelled = 0.0
+        for _ in range(8):  # at most a few panes between two people
+            dist = mujoco.mj_ray(
+                self.world.model, data, start, direction, self._groups, 1, -1, self._geomid
+            )
+            if dist < 0 or travelled + dist >= length:
+                return True
+            if not self._transparent[self._geomid[0]]:
+                return False
+            step = dist + 0.03  # past the pane (2 cm thick)
+            start = start + direction * step
+            travelled += step
+        return False
+
+    def in_view(self, data: mujoco.MjData, observer: int, point: np.ndarray) -> bool:
+        """Whether ``point`` is inside the observer's camera frustum (not checking walls)."""
+        a = self.world.agents[observer]
+        cam_pos = data.cam_xpos[a.camera_id]
+        rot = data.cam_xmat[a.camera_id].reshape(3, 3)
+        local = rot.T @ (np.asarray(point, float) - cam_pos)
+        depth = -local[2]  # cameras look along -z
+        if depth <= 0.05 or depth > MAX_SIGHT_M:
+            return False
+        half_v = math.radians(self.world.model.cam_fovy[a.camera_id]) / 2
+        half_h = math.atan(math.tan(half_v) * self.aspect)
+        return abs(local[0]) <= depth * math.tan(half_h) and abs(local[1]) <= depth * math.tan(
+            half_v
+        )
+
+    def sees(self, data: mujoco.MjData, observer: int, target: int) -> np.ndarray | None:
+        """The first visible aim point (head, then torso) of ``target``, or None."""
+        eye = data.cam_xpos[self.world.agents[observer].camera_id]
+        for g in self._targets[target]:
+            point = data.geom_xpos[g]
+            if self.in_view(data, observer, point) and self.clear_line(data, eye, point):
+                return point.copy()
+        return None

@@ -1,0 +1,65 @@
+"""The shooting range: one room, a firing line and targets along the far wall."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from hpsp.platform.world.arena import grid_nav
+from hpsp.platform.world.geometry import SurfaceList
+from hpsp.platform.world.params import check_range, from_kwargs
+from hpsp.platform.world.plan import Plan, Room, Spawn
+
+WALL_T = 0.3
+
+
+@dataclass(frozen=True)
+class RangeParams:
+    """Parameters of ``generate_range``; ranges are checked by ``validate``."""
+
+    length: float = 16.0  # along x, from the firing line to the far wall
+    width: float = 10.0
+    wall_height: float = 3.0
+    targets: int = 3  # spawn points for targets along the far end
+
+    def validate(self) -> None:
+        check_range("length", self.length, 8.0, 60.0)
+        check_range("width", self.width, 6.0, 40.0)
+        check_range("wall_height", self.wall_height, 2.4, 6.0)
+        check_range("targets", self.targets, 1, 8, integer=True)
+
+
+def generate_range(seed: int, **params) -> Plan:
+    """One walled concrete room: ``shooter`` spawn at the west end, ``target<i>`` at the east."""
+    p = from_kwargs(RangeParams, **params)
+    rng = np.random.default_rng(int(seed))
+    L, W, H = float(p.length), float(p.width), float(p.wall_height)
+    plan = Plan(
+        kind="range",
+        seed=int(seed),
+        params=dataclasses.asdict(p),
+        floor_height=H,
+        floors=1,
+        bounds=(0.0, 0.0, L, W),
+    )
+    s = SurfaceList()
+    s.box("floor", "floor", (0.0, 0.0, -0.2), (L, W, 0.0), "concrete", 0)
+    wall = str(rng.choice(["concrete", "brick"]))
+    s.wall("wall_s", "x", WALL_T / 2, 0.0, L, 0.0, H, WALL_T, wall, 0)
+    s.wall("wall_n", "x", W - WALL_T / 2, 0.0, L, 0.0, H, WALL_T, wall, 0)
+    s.wall("wall_w", "y", WALL_T / 2, WALL_T, W - WALL_T, 0.0, H, WALL_T, wall, 0)
+    s.wall("wall_e", "y", L - WALL_T / 2, WALL_T, W - WALL_T, 0.0, H, WALL_T, "wood", 0)
+    plan.surfaces = list(s)
+    plan.rooms.append(Room("range", 0, "room", WALL_T, WALL_T, L - WALL_T, W - WALL_T, 0.0))
+    grid_nav(plan, (WALL_T, WALL_T, L - WALL_T, W - WALL_T))
+    plan.spawns.append(Spawn("shooter", (1.5, W / 2, 0.0), 0.0, 0, "range"))
+    x = L - 2.0
+    for i in range(p.targets):
+        y = WALL_T + 1.0 + (W - 2 * WALL_T - 2.0) * (i + 0.5) / p.targets
+        plan.spawns.append(Spawn(f"target{i}", (x, round(y, 3), 0.0), math.pi, 0, "range"))
+    plan.entrance = "shooter"
+    plan.validate()
+    return plan
