@@ -12,7 +12,7 @@ stops if that is more than it carries, else leaves the far face with what is lef
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from typing import NamedTuple
 
 import mujoco
 import numpy as np
@@ -30,8 +30,7 @@ _STEP_PAST_M = 1e-6  # restart a sweep this far past a face so it does not find 
 _MAX_CROSSINGS = 24  # faces one segment may cross; beyond that the round is stopped
 
 
-@dataclass(frozen=True)
-class Impact:
+class Impact(NamedTuple):
     """A round met a surface: where, its outward normal there, and what happened."""
 
     pos: tuple[float, float, float]
@@ -45,8 +44,7 @@ class Impact:
     serial: int  # the round's fire-order number in this episode
 
 
-@dataclass(frozen=True)
-class BodyHit:
+class BodyHit(NamedTuple):
     """A round struck an agent's hit zone and stopped there."""
 
     pos: tuple[float, float, float]
@@ -64,20 +62,51 @@ def vec3(a) -> tuple[float, float, float]:
     return (float(a[0]), float(a[1]), float(a[2]))
 
 
-def perturb_direction(
-    direction: np.ndarray, sigma_rad: float, rng: np.random.Generator
-) -> np.ndarray:
+def _perturb(dx: float, dy: float, dz: float, a: float, b: float) -> tuple[float, float, float]:
+    """Unit (dx, dy, dz) turned by angles a and b (rad) about two axes across it."""
+    # Plain floats: this runs once per shot and per crossing, where numpy's overhead dominates.
+    # u = d x helper, with helper +z (or +x for steep directions), then w = d x u.
+    if abs(dz) < 0.9:
+        ux, uy, uz = dy, -dx, 0.0
+    else:
+        ux, uy, uz = 0.0, dz, -dy
+    un = math.sqrt(ux * ux + uy * uy + uz * uz)
+    ux, uy, uz = ux / un, uy / un, uz / un
+    wx, wy, wz = dy * uz - dz * uy, dz * ux - dx * uz, dx * uy - dy * ux
+    ta, tb = math.tan(a), math.tan(b)
+    ox, oy, oz = dx + ta * ux + tb * wx, dy + ta * uy + tb * wy, dz + ta * uz + tb * wz
+    on = math.sqrt(ox * ox + oy * oy + oz * oz)
+    return ox / on, oy / on, oz / on
+
+
+def perturb_direction(direction, sigma_rad: float, rng: np.random.Generator) -> np.ndarray:
     """A unit vector off ``direction`` by Gaussian angles of ``sigma_rad`` about two axes."""
-    d = direction / np.linalg.norm(direction)
-    a, b = rng.standard_normal(2) * sigma_rad
-    if sigma_rad <= 0.0:
-        return d
-    helper = np.array([0.0, 0.0, 1.0]) if abs(d[2]) < 0.9 else np.array([1.0, 0.0, 0.0])
-    u = np.cross(d, helper)
-    u /= np.linalg.norm(u)
-    w = np.cross(d, u)
-    out = d + math.tan(a) * u + math.tan(b) * w
-    return out / np.linalg.norm(out)
+    dx, dy, dz = (float(c) for c in direction)
+    n = math.sqrt(dx * dx + dy * dy + dz * dz)
+    a, b = (rng.standard_normal(2) * sigma_rad).tolist()
+    return np.array(_perturb(dx / n, dy / n, dz / n, a, b))
+
+
+class RandomStream:
+    """Draws from a Generator in blocks: the same numbers in the same order, without the cost
+    of one numpy call per scalar on the per-impact path."""
+
+    BLOCK = 1024
+
+    def __init__(self, rng: np.random.Generator):
+        self.rng = rng
+        self._normals: list[float] = []
+        self._uniforms: list[float] = []
+
+    def normal(self) -> float:
+        if not self._normals:
+            self._normals = self.rng.standard_normal(self.BLOCK).tolist()[::-1]
+        return self._normals.pop()
+
+    def uniform(self) -> float:
+        if not self._uniforms:
+            self._uniforms = self.rng.random(self.BLOCK).tolist()[::-1]
+        return self._uniforms.pop()
 
 
 class Ballistics:
@@ -118,6 +147,19 @@ class Ballistics:
         self.serial = np.zeros(capacity, dtype=np.int64)  # fire order, to find the oldest
         self.count = 0
         self._next_serial = 0
+        self._columns = (
+            self.pos,
+            self.vel,
+            self.prev,
+            self.seg,
+            self.drag_per_m,
+            self.mass_kg,
+            self.age_s,
+            self.shooter,
+            self.weapon,
+            self.exclude_body,
+            self.serial,
+        )
         # Row views made once: the per-substep loop passes them to mj_ray without slicing.
         self._prev_rows = [self.prev[i] for i in range(capacity)]
         self._seg_rows = [self.seg[i] for i in range(capacity)]
@@ -149,7 +191,15 @@ class Ballistics:
         self.hi = np.array([x1, y1, top]) + WORLD_MARGIN_M
         self._gid = np.zeros(1, dtype=np.int32)
         self._normal = np.zeros(3)
-        self.rng = np.random.default_rng(0)
+        # Scratch vectors and per-geom lookups as Python lists for the per-impact path.
+        self._p, self._s, self._far, self._back = (np.zeros(3) for _ in range(4))
+        self._geom_agent = [int(v) for v in self.geom_agent]
+        self._geom_material = [int(v) for v in world.geom_material]
+        self._geom_type = [int(v) for v in m.geom_type]
+        self._reach = [2.0 * float(r) + 1e-3 for r in m.geom_rbound]
+        self._j_per_m = [float(v) for v in self.material_j_per_m]
+        self._deflection = [float(v) for v in self.material_deflection_rad]
+        self.random = RandomStream(np.random.default_rng(0))
 
     def reset(self, rng: np.random.Generator) -> None:
         """No rounds in flight; randomness (deflection, resistance) from ``rng`` from now on."""
@@ -158,7 +208,7 @@ class Ballistics:
         self.zone_enabled[:] = True
         self.impacts.clear()
         self.body_hits.clear()
-        self.rng = rng
+        self.random = RandomStream(rng)
 
     def spawn(
         self, pos, vel, *, shooter: int, weapon: int, mass_kg: float, drag_per_m: float
@@ -204,7 +254,9 @@ class Ballistics:
             g = int(self._gid[0])
             if not self._skips(g, shooter):
                 return travelled + x, g
-            out = self._exit_length(data, g, p + x * vec, vec / np.linalg.norm(vec))
+            h = p + x * vec
+            d = vec / np.linalg.norm(vec)
+            out = self._exit_length(data, g, *h.tolist(), *d.tolist())
             step = x + (out + _STEP_PAST_M) / np.linalg.norm(vec)
             p = p + step * vec
             travelled += step
@@ -266,19 +318,7 @@ class Ballistics:
     def _remove(self, i: int) -> None:
         last = self.count - 1
         if i != last:
-            for arr in (
-                self.pos,
-                self.vel,
-                self.prev,
-                self.seg,
-                self.drag_per_m,
-                self.mass_kg,
-                self.age_s,
-                self.shooter,
-                self.weapon,
-                self.exclude_body,
-                self.serial,
-            ):
+            for arr in self._columns:
                 arr[i] = arr[last]
         self.count = last
 
@@ -287,44 +327,63 @@ class Ballistics:
         return agent >= 0 and (agent == shooter or not self.zone_enabled[agent])
 
     def _exit_length(
-        self, data: mujoco.MjData, geom: int, entry: np.ndarray, direction: np.ndarray
+        self,
+        data: mujoco.MjData,
+        geom: int,
+        hx: float,
+        hy: float,
+        hz: float,
+        dx: float,
+        dy: float,
+        dz: float,
     ) -> float:
-        """Length of the chord through a convex geom from ``entry`` along unit ``direction``."""
-        reach = 2.0 * float(self.model.geom_rbound[geom]) + 1e-3
-        far = entry + reach * direction
+        """Length of the chord through a convex geom from (hx, hy, hz) along unit (dx, dy, dz)."""
+        reach = self._reach[geom]
+        far, back_dir = self._far, self._back
+        far[0], far[1], far[2] = hx + reach * dx, hy + reach * dy, hz + reach * dz
+        back_dir[0], back_dir[1], back_dir[2] = -dx, -dy, -dz
         back = mujoco.mju_rayGeom(
             data.geom_xpos[geom],
             data.geom_xmat[geom],
             self.model.geom_size[geom],
             far,
-            -direction,
-            int(self.model.geom_type[geom]),
+            back_dir,
+            self._geom_type[geom],
             None,
         )
         return max(0.0, reach - back) if back >= 0 else 0.0
 
     def _resolve(self, i: int, data: mujoco.MjData, x: float, dt_s: float, substep: int) -> bool:
-        """Follows round i through what its segment met; False if it stopped."""
+        """Follows round i through what its segment met; False if it stopped.
+
+        Plain floats throughout: this is the per-impact path, and numpy's per-call overhead on
+        3-vectors would cost more than the geometry.
+        """
         shooter, weapon, serial = int(self.shooter[i]), int(self.weapon[i]), int(self.serial[i])
         mass = float(self.mass_kg[i])
-        p0 = self.prev[i].copy()
-        vec = self.seg[i].copy()
-        vel = self.vel[i].copy()
-        time_left = dt_s  # time the segment p0 -> p0 + vec spans
-        normal = self._normal.copy()
+        px, py, pz = self.prev[i].tolist()
+        sx, sy, sz = self.seg[i].tolist()
+        vx, vy, vz = self.vel[i].tolist()
+        nx, ny, nz = self._normal.tolist()
+        geom_agent, geom_material = self._geom_agent, self._geom_material
+        zone_enabled = self.zone_enabled.tolist()
+        time_left = dt_s  # time the segment p -> p + s spans
         for _ in range(_MAX_CROSSINGS):
             g = int(self._gid[0])
-            length = float(np.linalg.norm(vec))
-            direction = vec / length
-            hit = p0 + x * vec
-            speed = float(np.linalg.norm(vel))
-            energy = float(0.5 * mass * speed * speed)
-            if self.geom_agent[g] >= 0:
-                if not self._skips(g, shooter):
+            length = math.sqrt(sx * sx + sy * sy + sz * sz)
+            dx, dy, dz = sx / length, sy / length, sz / length
+            hx, hy, hz = px + x * sx, py + x * sy, pz + x * sz
+            speed = math.sqrt(vx * vx + vy * vy + vz * vz)
+            energy = 0.5 * mass * speed * speed
+            agent = geom_agent[g]
+            mat = -1
+            loss = 0.0
+            if agent >= 0:
+                if agent != shooter and zone_enabled[agent]:
                     self.body_hits.append(
                         BodyHit(
-                            vec3(hit),
-                            int(self.geom_agent[g]),
+                            (hx, hy, hz),
+                            agent,
                             self.geom_zone[g],
                             energy,
                             shooter,
@@ -333,29 +392,29 @@ class Ballistics:
                             serial,
                         )
                     )
-                    self.pos[i] = hit
+                    self.pos[i] = (hx, hy, hz)
                     return False
-                chord = self._exit_length(data, g, hit, direction)
-                loss = 0.0
-                mat = -1
+                chord = self._exit_length(data, g, hx, hy, hz, dx, dy, dz)
             else:
-                mat = int(self.world.geom_material[g])
-                inside = float(normal @ direction) > 0.0
-                # Starting inside a box (overlapping walls): the material from here to its face.
-                chord = x * length if inside else self._exit_length(data, g, hit, direction)
+                mat = geom_material[g]
+                inside = nx * dx + ny * dy + nz * dz > 0.0
                 if inside:
-                    hit = p0.copy()
+                    # Starting inside a box (overlapping walls): the material from here to its face.
+                    chord = x * length
+                    hx, hy, hz = px, py, pz
+                else:
+                    chord = self._exit_length(data, g, hx, hy, hz, dx, dy, dz)
                 loss = energy  # a geom without a material stops everything
                 if mat >= 0:
                     v = self.resistance_variation
-                    factor = self.rng.uniform(1.0 - v, 1.0 + v) if v else 1.0
-                    loss = self.material_j_per_m[mat] * chord * factor
-                passed = bool(energy - loss >= MIN_ENERGY_J)
+                    factor = 1.0 + v * (2.0 * self.random.uniform() - 1.0) if v else 1.0
+                    loss = self._j_per_m[mat] * chord * factor
+                passed = energy - loss >= MIN_ENERGY_J
                 if not inside:
                     self.impacts.append(
                         Impact(
-                            vec3(hit),
-                            vec3(normal),
+                            (hx, hy, hz),
+                            (nx, ny, nz),
                             mat,
                             energy,
                             passed,
@@ -366,34 +425,40 @@ class Ballistics:
                         )
                     )
                 if not passed:
-                    self.pos[i] = hit
+                    self.pos[i] = (hx, hy, hz)
                     return False
             out_speed = math.sqrt(2.0 * (energy - loss) / mass)
-            out_dir = direction
-            if mat >= 0 and self.material_deflection_rad[mat] > 0:
-                out_dir = perturb_direction(direction, self.material_deflection_rad[mat], self.rng)
-            vel = out_dir * out_speed
-            exit_point = hit + direction * (chord + _STEP_PAST_M)
+            ox, oy, oz = dx, dy, dz
+            if mat >= 0 and self._deflection[mat] > 0.0:
+                sigma = self._deflection[mat]
+                a, b = self.random.normal() * sigma, self.random.normal() * sigma
+                ox, oy, oz = _perturb(dx, dy, dz, a, b)
+            vx, vy, vz = ox * out_speed, oy * out_speed, oz * out_speed
+            step = chord + _STEP_PAST_M
+            px, py, pz = hx + dx * step, hy + dy * step, hz + dz * step
             time_left = time_left * (1.0 - x) - chord / max(speed, 1e-9)
-            self.pos[i] = exit_point
-            self.vel[i] = vel
+            self.pos[i] = (px, py, pz)
+            self.vel[i] = (vx, vy, vz)
             if time_left <= 0.0:
                 return True
-            p0 = exit_point
-            vec = vel * time_left
+            sx, sy, sz = vx * time_left, vy * time_left, vz * time_left
+            p, s = self._p, self._s
+            p[0], p[1], p[2] = px, py, pz
+            s[0], s[1], s[2] = sx, sy, sz
             x = mujoco.mj_ray(
                 self.model,
                 data,
-                p0,
-                vec,
+                p,
+                s,
                 self.groups,
                 1,
                 int(self.exclude_body[i]),
                 self._gid,
-                normal,
+                self._normal,
             )
             if not 0.0 <= x <= 1.0:
-                self.pos[i] = p0 + vec
+                self.pos[i] = (px + sx, py + sy, pz + sz)
                 return True
-        self.pos[i] = p0
+            nx, ny, nz = self._normal.tolist()
+        self.pos[i] = (px, py, pz)
         return False

@@ -236,8 +236,10 @@ class Combat:
 
     def init_episode(self, sim) -> None:
         cfg = self.config
-        self.rng = np.random.default_rng(self._seed)
-        self.ballistics.reset(self.rng)
+        # Separate streams for aim (spread) and for materials (deflection, resistance).
+        aim_seed, material_seed = np.random.SeedSequence(self._seed).spawn(2)
+        self.rng = np.random.default_rng(aim_seed)
+        self.ballistics.reset(np.random.default_rng(material_seed))
         self.health[:] = cfg.start_health
         self.armour[:] = cfg.start_armour
         self.death_tick[:] = -1
