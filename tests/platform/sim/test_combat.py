@@ -315,3 +315,16 @@ def test_same_seed_and_actions_give_identical_events():
     assert len(kinds(first, "shot")) > 20 and kinds(first, "impact")
     assert first == second
     assert run_script(seed=8) != first
+
+
+def test_a_barrel_poking_through_a_wall_does_not_shoot_through_it():
+    """Standing against a wall, the muzzle (66 cm ahead of the eyes) is past the wall's far face:
+    the round must still meet the wall."""
+    wall = Surface("wall", "wall", (0.4, 0.0, 1.5), (0.1, 3.0, 1.5), "concrete", 0)
+    sim, combat = duel(surfaces=[wall])
+    aim(sim, 0, TORSO)
+    muzzle = sim.data.site_xpos[sim.world.agents[0].muzzle_site_id]
+    assert muzzle[0] > 0.5  # beyond the wall
+    events = shoot(sim)
+    assert [e.material for e in kinds(events, "impact")] == ["concrete"]
+    assert not kinds(events, "hit") and combat.health[1] == 100.0
