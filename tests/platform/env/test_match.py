@@ -1,0 +1,168 @@
+"""Teleport tests of the match: rewards, terminations, errors, blow-ups, with exact outcomes."""
+
+import math
+
+import numpy as np
+import pytest
+
+from hpsp.platform.env.match import Match
+from hpsp.platform.env.scenario import load_scenario
+from hpsp.platform.env.spaces import action_from_names
+
+IDLE = action_from_names()
+FIRE = action_from_names(weapon="attack")
+
+
+def range_match(**overrides):
+    overrides.setdefault("policies", {"target": "idle"})
+    return Match(load_scenario("shooting-range", **overrides))
+
+
+def place(m: Match, slot: str, x: float, y: float, yaw: float) -> None:
+    m.combat.respawn(m.sim, m.index[slot], (x, y, 0.0), yaw)
+
+
+def test_positive_advantage_only_when_the_enemy_shows_its_back():
+    m = range_match()
+    m.reset(seed=0)
+    place(m, "blue_0", 3.0, 5.0, 0.0)
+    place(m, "target", 9.0, 5.0, 0.0)  # facing away: blue sees its back
+    _, _, _, _, info = m.step({"blue_0": IDLE})
+    assert info["blue_0"]["reward_advantage"] == pytest.approx(m.scenario.rewards.advantage * 1.0)
+    assert m.positive_advantage(m.index["blue_0"])
+    place(m, "target", 9.0, 5.0, math.pi)  # face to face: no advantage
+    m.step({"blue_0": IDLE})
+    assert not m.positive_advantage(m.index["blue_0"])
+    place(m, "blue_0", 3.0, 5.0, math.pi)  # blue looks away: it sees nobody
+    m.step({"blue_0": IDLE})
+    assert not m.positive_advantage(m.index["blue_0"])
+
+
+def test_hit_reward_fires_on_the_step_the_round_lands():
+    m = range_match(rewards={"hit": 1.0, "shots": -0.1})
+    m.reset(seed=0)
+    place(m, "blue_0", 4.0, 5.0, 0.0)
+    place(m, "target", 10.0, 5.0, math.pi)
+    _, r0, _, _, info0 = m.step({"blue_0": IDLE})
+    assert info0["blue_0"]["reward_hit"] == 0.0 and r0["blue_0"] == pytest.approx(
+        m.scenario.rewards.time * m.step_s
+    )
+    _, _, _, _, info = m.step({"blue_0": FIRE})
+    shots = [e for e in info["blue_0"]["events"] if e.kind == "shot"]
+    hits = [e for e in info["blue_0"]["events"] if e.kind == "hit" and e.source == 0]
+    assert shots and len(hits) >= 1
+    assert info["blue_0"]["reward_hit"] == pytest.approx(len(hits))
+    assert info["blue_0"]["reward_shots"] == pytest.approx(-0.1 * len(shots))
+
+
+def test_killing_every_target_is_success_and_terminates():
+    m = range_match()
+    m.reset(seed=0)
+    place(m, "blue_0", 4.0, 5.0, 0.0)
+    place(m, "target", 10.0, 5.0, math.pi)
+    for _ in range(20):
+        _, _, term, trunc, info = m.step({"blue_0": FIRE})
+        if term["blue_0"]:
+            break
+    assert term["blue_0"] and not trunc["blue_0"]
+    metrics = info["blue_0"]["metrics"]
+    assert metrics["outcome"] == "success" and metrics["kills"] == 1
+    assert info["blue_0"]["reward_success"] == m.scenario.rewards.success
+    with pytest.raises(RuntimeError, match="call reset"):
+        m.step({"blue_0": IDLE})
+
+
+def test_time_limit_truncates_and_death_terminates():
+    m = range_match(time_limit_s=1.0)
+    m.reset(seed=0)
+    for i in range(9):
+        _, _, term, trunc, info = m.step({"blue_0": IDLE})
+        assert not term["blue_0"]
+        assert trunc["blue_0"] == (i == 8)  # 9 steps of 4/35 s reach 1 s
+    assert info["blue_0"]["metrics"]["outcome"] == "timeout"
+    m.reset(seed=0)
+    m.combat.kill(m.sim, m.index["blue_0"], killer=m.index["target"])
+    _, _, term, trunc, info = m.step({"blue_0": IDLE})
+    assert term["blue_0"] and not trunc["blue_0"]
+    assert info["blue_0"]["metrics"]["outcome"] == "failure"
+
+
+def test_bad_actions_raise_and_change_nothing():
+    m = range_match()
+    m.reset(seed=0)
+    m.step({"blue_0": action_from_names(move="forward")})
+    qpos, tick = m.sim.data.qpos.copy(), m.sim.tick
+    for bad, message in [
+        (np.array([3, 0, 0, 0, 0, 0, 0]), r"outside the action space: move=3 \(0-2\)"),
+        (np.zeros(6, np.int64), "must be 7 integers"),
+        (np.full(7, 0.5), "must be 7 integers"),
+        ("forward", "must be 7 integers"),
+    ]:
+        with pytest.raises(ValueError, match=message):
+            m.step({"blue_0": bad})
+    with pytest.raises(ValueError, match="no action for learned slot 'blue_0'"):
+        m.step({})
+    with pytest.raises(ValueError, match="'target' is not a learned slot"):
+        m.step({"blue_0": IDLE, "target": IDLE})
+    assert m.sim.tick == tick
+    np.testing.assert_array_equal(m.sim.data.qpos, qpos)
+
+
+def test_a_physics_blow_up_truncates_with_the_reason(caplog):
+    m = range_match()
+    m.reset(seed=0)
+    a = m.world.agents[0]
+    m.sim.data.qvel[a.dof["x"]] = 1e30  # a numerical explosion
+    _, _, term, trunc, info = m.step({"blue_0": IDLE})
+    assert trunc["blue_0"] and not term["blue_0"]
+    assert "mjWARN_BADQVEL" in info["blue_0"]["blowup"]
+    assert info["blue_0"]["metrics"]["outcome"] == "blowup"
+    assert m.blowups == 1 and "physics blow-up" in caplog.text
+
+
+def test_rooms_are_cleared_by_entering_them_with_no_enemy_inside():
+    m = Match(
+        load_scenario("building-clearance", policies={"red": "idle"}, audio=False, render=False)
+    )
+    m.reset(seed=0)
+    blue = m.index["blue_0"]
+    rooms = [r for r in m.plan.rooms if r.kind == "room"]
+    occupied = {
+        r.name
+        for r in rooms
+        for j in range(1, len(m.slot_names))
+        if r.contains(*m._pos(j)[:2]) and abs(m._pos(j)[2] - r.z) < 1
+    }
+    empty = next(r for r in rooms if r.name not in occupied)
+    held = next(r for r in rooms if r.name in occupied)
+    m.combat.respawn(m.sim, blue, empty.center, 0.0)
+    _, _, _, _, info = m.step({"blue_0": IDLE})
+    assert info["blue_0"]["reward_room_cleared"] == pytest.approx(m.scenario.rewards.room_cleared)
+    m.step({"blue_0": IDLE})
+    assert m.metrics("blue_0")["rooms_cleared"] == 1, "a room is cleared once"
+    defender = next(
+        j
+        for j in range(1, len(m.slot_names))
+        if held.contains(*m._pos(j)[:2]) and abs(m._pos(j)[2] - held.z) < 1
+    )
+    x, y, _ = m._pos(defender)
+    m.combat.respawn(m.sim, blue, (x + 0.8, y, held.z), 0.0)
+    _, _, _, _, info = m.step({"blue_0": IDLE})
+    assert info["blue_0"]["reward_room_cleared"] == 0.0, "a defender still holds it"
+    m.combat.kill(m.sim, defender, killer=blue)
+    _, _, _, _, info = m.step({"blue_0": IDLE})
+    assert info["blue_0"]["reward_room_cleared"] == pytest.approx(m.scenario.rewards.room_cleared)
+    assert m.metrics("blue_0")["kills"] == 1
+
+
+def test_defenders_start_in_rooms_and_the_learner_at_the_entrance():
+    m = Match(load_scenario("building-clearance", audio=False, render=False))
+    m.reset(seed=3)
+    assert np.allclose(m._pos(0)[:2], m.plan.spawn("entrance").pos[:2], atol=0.05)
+    rooms = [r for r in m.plan.rooms if r.kind == "room"]
+    for j in range(1, len(m.slot_names)):
+        x, y, z = m._pos(j)
+        assert any(r.contains(x, y) and abs(z - r.z) < 0.1 for r in rooms)
+    first = [m._pos(j) for j in range(1, len(m.slot_names))]
+    m.reset(seed=4)
+    assert [m._pos(j) for j in range(1, len(m.slot_names))] != first, "posts vary by seed"

@@ -1,0 +1,123 @@
+"""Scenario files and policies: validated on load, swappable per slot, found by name."""
+
+import sys
+
+import numpy as np
+import pytest
+
+from hpsp.platform.env.match import Match
+from hpsp.platform.env.policies import PolicyContext, available_policies, make_policy
+from hpsp.platform.env.scenario import ScenarioError, load_scenario, scenario_names
+
+MINIMAL = """
+name = "mine"
+world = "arena"
+time_limit_s = 5.0
+[[slots]]
+name = "me"
+team = "blue"
+policy = "learned"
+[[slots]]
+name = "bot"
+team = "red"
+count = 2
+policy = "random"
+"""
+
+
+def test_shipped_scenarios_load():
+    assert scenario_names() == ["arena-deathmatch", "building-clearance", "shooting-range"]
+    for name in scenario_names():
+        s = load_scenario(name)
+        assert s.name == name and len(s.learned_slots) == 1
+
+
+def test_a_users_file_by_path_and_overrides(tmp_path):
+    path = tmp_path / "mine.toml"
+    path.write_text(MINIMAL)
+    s = load_scenario(path, time_limit_s=9.0, width=32, policies={"bot_1": "idle"})
+    assert s.time_limit_s == 9.0 and s.observation.width == 32
+    assert s.slot_names == ["me", "bot_0", "bot_1"]
+    assert [sp.policy for _, sp in s.slot_specs()] == ["learned", "random", "idle"]
+
+
+@pytest.mark.parametrize(
+    ("text", "message"),
+    [
+        (MINIMAL + "colour = 1\n", "unknown key 'colour'"),
+        (MINIMAL.replace('world = "arena"', 'world = "moon"'), "key 'world' must be one of"),
+        (
+            MINIMAL.replace("time_limit_s = 5.0", "time_limit_s = -1.0"),
+            r"key 'time_limit_s' must be in \(0, 3600\]",
+        ),
+        (
+            MINIMAL.replace("time_limit_s = 5.0", 'time_limit_s = "long"'),
+            "key 'time_limit_s' must be float",
+        ),
+        (
+            MINIMAL + "[observation]\naudio_rate = 16000\n",
+            r"supported rates \[11025, 22050, 44100\]",
+        ),
+        (MINIMAL + "[rewards]\nkil = 1.0\n", r"\[rewards\]: unknown key 'kil'"),
+        (
+            MINIMAL.replace("count = 2", "count = 2\nspeed = 3"),
+            r"\[\[slots\]\] #1: unknown key 'speed'",
+        ),
+        (MINIMAL.replace('name = "mine"\n', ""), "missing key 'name'"),
+        ("name = [", "is not valid TOML"),
+    ],
+)
+def test_bad_files_name_the_key(tmp_path, text, message):
+    path = tmp_path / "bad.toml"
+    path.write_text(text)
+    with pytest.raises(ScenarioError, match=message):
+        load_scenario(path)
+
+
+def test_unknown_names_are_refused_with_the_known_ones():
+    with pytest.raises(ScenarioError, match=r"unknown scenario 'nope'; shipped scenarios: \["):
+        load_scenario("nope")
+    with pytest.raises(ScenarioError, match="unknown override 'colour'"):
+        load_scenario("shooting-range", colour=1)
+    with pytest.raises(ScenarioError, match="unknown slot 'green'"):
+        load_scenario("shooting-range", policies={"green": "idle"})
+    with pytest.raises(ValueError, match=r"unknown policy 'genius' for slot 'target'; policies: "):
+        Match(load_scenario("shooting-range", policies={"target": "genius"}))
+
+
+def test_builtin_policies_act_in_the_action_space():
+    m = Match(
+        load_scenario(
+            "arena-deathmatch", policies={"red_0": "random", "red_1": "idle", "red_2": "strafe"}
+        )
+    )
+    m.reset(seed=0)
+    for _ in range(30):
+        m.step({"blue_0": np.zeros(7, np.int64)})
+    assert {"idle", "random", "scripted", "strafe"} <= set(available_policies())
+
+
+def test_policies_from_other_packages_plug_in_through_entry_points(tmp_path, monkeypatch):
+    dist = tmp_path / "myagents-1.0.dist-info"
+    dist.mkdir()
+    (dist / "METADATA").write_text("Metadata-Version: 2.1\nName: myagents\nVersion: 1.0\n")
+    (dist / "entry_points.txt").write_text("[hpsp.policies]\nspinner = myagents:make\n")
+    (tmp_path / "myagents.py").write_text(
+        "import numpy as np\n"
+        "class Spinner:\n"
+        "    reads = 'perception'\n"
+        "    def reset(self, seed=None): pass\n"
+        "    def act(self, p): return np.array([0, 0, 1, 0, 0, 0, 0])\n"
+        "def make(arg, context): return Spinner()\n"
+    )
+    monkeypatch.syspath_prepend(str(tmp_path))
+    assert "spinner" in available_policies()
+    ctx = PolicyContext("red_0", "red", "arena-deathmatch", 1 / 35, 4)
+    assert make_policy("spinner", ctx).act(None)[2] == 1
+    m = Match(load_scenario("arena-deathmatch", policies={"red_0": "spinner"}))
+    m.reset(seed=0)
+    yaw0 = m.sim.data.qpos[m.world.agents[1].qpos["yaw"]]
+    for _ in range(5):
+        m.step({"blue_0": np.zeros(7, np.int64)})
+    assert m.sim.data.qpos[m.world.agents[1].qpos["yaw"]] > yaw0 + 0.5
+    sys.modules.pop("myagents", None)
