@@ -57,13 +57,19 @@ def _time_ballistics(world, plan, n, ticks, seed, where):
     sim = Simulation(world, [combat])
     sim.events.keep_history = False
     b = combat.ballistics
-    points = _rooms_points if where == "rooms" else _over_roof_points
+    points = _over_roof_points if where == "over_roof" else _rooms_points
+    # firefight: n rifles on full auto, rounds leaving from random places in the rooms.
+    per_substep = n * rifle.rate_of_fire_rpm / 60.0 * world.model.opt.timestep
     per_tick, impacts, segments = [], 0, 0
     for _ in range(ticks):
         sim.events.start_tick()
         elapsed = 0.0
         for s in range(world.substeps):
-            while b.count < n:  # top up, untimed
+            due = n
+            if where == "firefight":
+                k = sim.tick * world.substeps + s
+                due = b.count + int((k + 1) * per_substep) - int(k * per_substep)
+            while b.count < due:  # top up, untimed
                 (pos,) = points(plan, rng, 1)
                 yaw = rng.uniform(-np.pi, np.pi)
                 pitch = rng.uniform(-0.2, 0.2) if where == "rooms" else 0.0
@@ -106,30 +112,30 @@ def run(seed: int, ticks: int, counts: list[int], ray_samples: int, repeats: int
     rifle = default_weapons()["rifle"]
     dt = world.model.opt.timestep
     results = []
-    for where in ("rooms", "over_roof"):
-        for n in counts:
-            # Best of a few repeats: the machine is shared, and noise only ever adds time.
-            best = None
-            for r in range(repeats):
-                per_tick, impacts, segments = _time_ballistics(
-                    world, plan, n, ticks, seed + r, where
-                )
-                mean = statistics.fmean(per_tick)
-                if best is None or mean < best[0]:
-                    best = (mean, sorted(per_tick), impacts, segments)
-            mean, per_tick, impacts, segments = best
-            results.append(
-                {
-                    "where": where,
-                    "rounds_in_flight": n,
-                    "ms_per_tick_mean": round(mean, 4),
-                    "ms_per_tick_median": round(statistics.median(per_tick), 4),
-                    "ms_per_tick_p95": round(per_tick[int(0.95 * (len(per_tick) - 1))], 4),
-                    "segments_per_tick": round(segments, 2),
-                    "us_per_segment": round(mean * 1e3 / segments, 3) if segments else None,
-                    "impacts_per_tick": round(impacts, 2),
-                }
-            )
+    cases = [(w, n) for w in ("rooms", "over_roof") for n in counts] + [("firefight", 8)]
+    for where, n in cases:
+        # Best of a few repeats: the machine is shared, and noise only ever adds time.
+        best = None
+        for r in range(repeats):
+            per_tick, impacts, segments = _time_ballistics(world, plan, n, ticks, seed + r, where)
+            mean = statistics.fmean(per_tick)
+            if best is None or mean < best[0]:
+                best = (mean, sorted(per_tick), impacts, segments)
+        mean, per_tick, impacts, segments = best
+        results.append(
+            {
+                "where": where,
+                # In flight during a substep, on average.
+                "rounds_in_flight": round(segments / world.substeps, 2),
+                "rifles_on_full_auto": n if where == "firefight" else None,
+                "ms_per_tick_mean": round(mean, 4),
+                "ms_per_tick_median": round(statistics.median(per_tick), 4),
+                "ms_per_tick_p95": round(per_tick[int(0.95 * (len(per_tick) - 1))], 4),
+                "segments_per_tick": round(segments, 2),
+                "us_per_segment": round(mean * 1e3 / segments, 3) if segments else None,
+                "impacts_per_tick": round(impacts, 2),
+            }
+        )
 
     data = world.make_data()
     groups = np.zeros(mujoco.mjNGROUP, dtype=np.uint8)
@@ -172,6 +178,8 @@ def run(seed: int, ticks: int, counts: list[int], ray_samples: int, repeats: int
             "random directions: nearly every segment meets a wall",
             "over_roof": "rounds over the roof: every geom is still tested, none is hit "
             "(the cost of flight alone)",
+            "firefight": "8 rifles on full auto (750 rpm each) firing from random places in the "
+            "rooms in random directions: a match's heaviest load",
         },
         "ballistics": results,
         "mj_ray_us_per_segment": round(ray_us, 3),
