@@ -9,7 +9,9 @@ at walking speed through random rooms on every floor. Two loads:
   times as many sounds overlap.
 
 Timed: the mixer's ``after_tick`` for each tick of the step (tracing, propagation, ring) plus
-``audio`` for every listener; not physics. Prints JSON (and writes it with --out). Pinned to one
+``audio`` for every listener; not physics. Each case is the median (and the best) of
+``--repeats`` runs: on a shared VM the best is the one least disturbed by other processes.
+Prints JSON (and writes it with --out). Pinned to one
 core by default, as training workers are (DESIGN.md section 7).
 """
 
@@ -144,6 +146,7 @@ def main() -> None:
                 ]
                 key = f"{load}_{sources}_sources_{listeners}_listeners_ms_per_listener_step"
                 result[key] = round(statistics.median(runs), 4)
+                result[key.replace("_ms_", "_best_ms_")] = round(min(runs), 4)
     text = json.dumps(result, indent=2)
     print(text)
     if args.out:
