@@ -125,9 +125,15 @@ class Match:
             ),
         )
         self.footsteps = Footsteps(world)
-        listeners = list(range(len(agents)))
+        # Everybody hears (FSM perception); only observed slots get mixed audio.
+        mixed = [self.index[n] for n in self.observed] if s.observation.audio else []
         self.acoustics = Acoustics(
-            world, s.observation.audio_rate, s.frame_skip, seed=layout_seed, listeners=listeners
+            world,
+            s.observation.audio_rate,
+            s.frame_skip,
+            seed=layout_seed,
+            listeners=range(len(agents)),
+            mixed=mixed,
         )
         self.hearing = Hearing(self.acoustics)
         self.sim = Simulation(world, [self.combat, self.footsteps, self.acoustics, self.hearing])
@@ -389,14 +395,8 @@ class Match:
         if not self.sim.alive[i]:
             return False
         d = self.sim.data
-        for j in self._enemies(i):
-            if (
-                self.sim.alive[j]
-                and self.sight.sees(d, i, j) is not None
-                and (self.sight.sees(d, j, i) is None)
-            ):
-                return True
-        return False
+        enemies = [j for j in self._enemies(i) if self.sim.alive[j]]
+        return any(self.sight.sees(d, j, i) is None for j in self.sight.visible(d, i, enemies))
 
     # --- observations -------------------------------------------------------------------------
 
@@ -450,14 +450,9 @@ class Match:
         yaw, pitch = float(d.qpos[q["yaw"]]), float(d.qpos[q["pitch"]])
         seen = []
         if self.sim.alive[i]:
-            for j in range(len(self.slot_names)):
-                if j == i or not self.sim.alive[j]:
-                    continue
-                point = self.sight.sees(d, i, j)
-                if point is None:
-                    continue
+            others = [j for j in range(len(self.slot_names)) if j != i and self.sim.alive[j]]
+            for j, point in self.sight.visible(d, i, others).items():
                 delta = point - eye
-                dist = float(np.linalg.norm(delta))
                 bearing = math.atan2(delta[1], delta[0])
                 seen.append(
                     SeenAgent(
@@ -465,7 +460,7 @@ class Match:
                         self.teams[j],
                         self.teams[j] != self.teams[i],
                         tuple(point.tolist()),
-                        dist,
+                        float(np.linalg.norm(delta)),
                         bearing,
                         wrap_angle(bearing - yaw),
                         math.atan2(delta[2], math.hypot(delta[0], delta[1])),

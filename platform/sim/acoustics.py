@@ -204,6 +204,8 @@ class Acoustics:
         listeners: agent indices that listen (default: every agent).
         record: keep every tick's samples so that ``episode_audio`` returns the whole episode.
         bank: a shared ``SoundBank`` (its rate must match), to share the synthesis cache.
+        mixed: listeners whose audio is mixed (default: all). The others still get their
+            ``paths`` (what ``Hearing`` reads) but no samples, which saves most of the cost.
     """
 
     def __init__(
@@ -215,6 +217,7 @@ class Acoustics:
         listeners: Sequence[int] | None = None,
         record: bool = False,
         bank: SoundBank | None = None,
+        mixed: Sequence[int] | None = None,
     ):
         self.rate_hz = check_rate(rate_hz)
         if not isinstance(frame_skip, int) or not 1 <= frame_skip <= 64:
@@ -248,6 +251,11 @@ class Acoustics:
         )
         self.yaw_qpos = np.array([world.agents[i].qpos["yaw"] for i in listeners], dtype=np.int64)
         self._slot = {agent: k for k, agent in enumerate(listeners)}
+        mixed = listeners if mixed is None else [int(i) for i in mixed]
+        for i in mixed:
+            if i not in self._slot:
+                raise ValueError(f"mixed listener {i} is not a listener; listeners: {listeners}")
+        self._mixed = [agent in mixed for agent in listeners]
         self._ring = np.zeros((len(listeners), 2, self.ring_samples), dtype=np.float32)
         self.end_sample = 0
         self.paths: list[list[SoundPath]] = [[] for _ in listeners]
@@ -430,13 +438,16 @@ class Acoustics:
             )
         ):
             r, az, yw, lo, fc, lv, t0, a_l, a_r, g_l, g_r, bi = row
-            take = (
-                zlib.crc32(f"{e.kind}:{e.source}:{tick}:{e.substep}:{p % pair_count[p]}".encode())
-                % TAKES_PER_SOUND
-            )
-            wave_ = self.bank.filtered(sound_key(e.kind, e.weapon, e.material), take, bi)
-            self._add(k, 0, wave_, a_l, g_l)
-            self._add(k, 1, wave_, a_r, g_r)
+            if self._mixed[k]:
+                take = (
+                    zlib.crc32(
+                        f"{e.kind}:{e.source}:{tick}:{e.substep}:{p % pair_count[p]}".encode()
+                    )
+                    % TAKES_PER_SOUND
+                )
+                wave_ = self.bank.filtered(sound_key(e.kind, e.weapon, e.material), take, bi)
+                self._add(k, 0, wave_, a_l, g_l)
+                self._add(k, 1, wave_, a_r, g_r)
             new[k].append(
                 SoundPath(
                     e,
@@ -485,6 +496,8 @@ class Acoustics:
         Before ``frame_skip`` ticks have run, the samples before the episode's start are zeros.
         """
         k = self._listener_slot(listener)
+        if not self._mixed[k]:
+            raise ValueError(f"agent {listener} listens but its audio is not mixed (see mixed=)")
         if self._pending:
             self.flush()
         return soft_limit(self._read(k, self.end_sample - self.step_samples, self.step_samples))

@@ -18,11 +18,21 @@ PROBE_REACH_M = 0.6  # below the feet: further than this the body is airborne
 UPPER_MASS_KG = B.MASS_UPPER_KG + B.MASS_HEAD_KG
 
 
+def _clamp(value: float, limit: float) -> float:
+    return -limit if value < -limit else limit if value > limit else value
+
+
+def _unit(value: float) -> float:
+    """A command in [-1, 1] (plain floats: numpy's clip costs microseconds per call)."""
+    return _clamp(float(value), 1.0)
+
+
 @dataclass
 class BodyState:
     grounded: bool = True
     ground_z: float = 0.0
     ground_geom: int = -1  # geom under the feet (its material: world.geom_material)
+    probed_xy: tuple[float, float] | None = None  # where the ground was last probed
     pitch_target: float = 0.0
     turn_goal: float | None = None
 
@@ -46,7 +56,7 @@ class Locomotion:
 
     def init_episode(self, sim) -> None:
         for a, st in zip(self.world.agents, self.states, strict=True):
-            st.grounded, st.ground_z = True, a.spawn.pos[2]
+            st.grounded, st.ground_z, st.probed_xy = True, a.spawn.pos[2], None
             st.pitch_target, st.turn_goal = 0.0, None
 
     def ground_height(
@@ -76,7 +86,16 @@ class Locomotion:
             q, v, u = a.qpos, a.dof, a.actuator
             x, y, z = data.qpos[q["x"]], data.qpos[q["y"]], data.qpos[q["z"]]
             yaw = data.qpos[q["yaw"]]
-            ground, st.ground_geom = self.ground_height(data, x, y, z)
+            still = (
+                st.grounded
+                and abs(data.qvel[v["x"]]) + abs(data.qvel[v["y"]]) + abs(data.qvel[v["z"]]) < 1e-3
+                and (x, y) == st.probed_xy
+            )
+            if still:  # the ground under a body standing still has not moved
+                ground = st.ground_z
+            else:
+                ground, st.ground_geom = self.ground_height(data, x, y, z)
+                st.probed_xy = (x, y)
             st.grounded = ground is not None and z - ground < 0.08
             st.ground_z = ground if ground is not None else -math.inf
             # Legs: hold the feet on the ground (plus the spring's static sag), or let go.
@@ -97,8 +116,8 @@ class Locomotion:
                     if cmd.run
                     else B.WALK_SPEED_MPS
                 )
-                f = float(np.clip(cmd.forward, -1, 1))
-                s = float(np.clip(cmd.strafe, -1, 1))
+                f = _unit(cmd.forward)
+                s = _unit(cmd.strafe)
                 f *= B.BACKWARD_FACTOR if f < 0 else 1.0
                 norm = max(1.0, math.hypot(f, s))
                 vf, vs = speed * f / norm, speed * s / norm
@@ -115,19 +134,13 @@ class Locomotion:
                 err = st.turn_goal - yaw
                 if abs(err) < 0.01:
                     st.turn_goal = None
-                    rate = float(np.clip(cmd.turn, -1, 1)) * B.TURN_RATE_RADPS
+                    rate = _unit(cmd.turn) * B.TURN_RATE_RADPS
                 else:
-                    rate = float(
-                        np.clip(err / (2 * tick), -B.QUICK_TURN_RATE_RADPS, B.QUICK_TURN_RATE_RADPS)
-                    )
+                    rate = _clamp(err / (2 * tick), B.QUICK_TURN_RATE_RADPS)
             else:
-                rate = float(np.clip(cmd.turn, -1, 1)) * B.TURN_RATE_RADPS
+                rate = _unit(cmd.turn) * B.TURN_RATE_RADPS
             data.ctrl[u["turn"]] = rate
-            st.pitch_target = float(
-                np.clip(
-                    st.pitch_target + float(np.clip(cmd.look, -1, 1)) * B.LOOK_RATE_RADPS * tick,
-                    -B.PITCH_LIMIT_RAD,
-                    B.PITCH_LIMIT_RAD,
-                )
+            st.pitch_target = _clamp(
+                st.pitch_target + _unit(cmd.look) * B.LOOK_RATE_RADPS * tick, B.PITCH_LIMIT_RAD
             )
             data.ctrl[u["pitch"]] = st.pitch_target

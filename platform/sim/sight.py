@@ -61,26 +61,40 @@ class Sight:
             travelled += step
         return False
 
-    def in_view(self, data: mujoco.MjData, observer: int, point: np.ndarray) -> bool:
-        """Whether ``point`` is inside the observer's camera frustum (not checking walls)."""
+    def in_view(self, data: mujoco.MjData, observer: int, points: np.ndarray) -> np.ndarray:
+        """Which of ``points`` (n, 3) lie inside the observer's camera frustum (walls aside)."""
         a = self.world.agents[observer]
-        cam_pos = data.cam_xpos[a.camera_id]
         rot = data.cam_xmat[a.camera_id].reshape(3, 3)
-        local = rot.T @ (np.asarray(point, float) - cam_pos)
-        depth = -local[2]  # cameras look along -z
-        if depth <= 0.05 or depth > MAX_SIGHT_M:
-            return False
-        half_v = math.radians(self.world.model.cam_fovy[a.camera_id]) / 2
-        half_h = math.atan(math.tan(half_v) * self.aspect)
-        return abs(local[0]) <= depth * math.tan(half_h) and abs(local[1]) <= depth * math.tan(
-            half_v
+        local = (np.atleast_2d(points) - data.cam_xpos[a.camera_id]) @ rot
+        depth = -local[:, 2]  # cameras look along -z
+        tan_v = math.tan(math.radians(self.world.model.cam_fovy[a.camera_id]) / 2)
+        tan_h = tan_v * self.aspect
+        return (
+            (depth > 0.05)
+            & (depth <= MAX_SIGHT_M)
+            & (np.abs(local[:, 0]) <= depth * tan_h)
+            & (np.abs(local[:, 1]) <= depth * tan_v)
         )
+
+    def visible(
+        self, data: mujoco.MjData, observer: int, targets: list[int]
+    ) -> dict[int, np.ndarray]:
+        """The first visible aim point (head, then torso) of each target that can be seen."""
+        if not targets:
+            return {}
+        geoms = np.array([self._targets[t] for t in targets])  # (n, 2)
+        points = data.geom_xpos[geoms.ravel()]
+        inside = self.in_view(data, observer, points).reshape(geoms.shape)
+        eye = data.cam_xpos[self.world.agents[observer].camera_id]
+        out = {}
+        for k, t in enumerate(targets):
+            for z in range(geoms.shape[1]):
+                p = points[k * geoms.shape[1] + z]
+                if inside[k, z] and self.clear_line(data, eye, p):
+                    out[t] = p.copy()
+                    break
+        return out
 
     def sees(self, data: mujoco.MjData, observer: int, target: int) -> np.ndarray | None:
         """The first visible aim point (head, then torso) of ``target``, or None."""
-        eye = data.cam_xpos[self.world.agents[observer].camera_id]
-        for g in self._targets[target]:
-            point = data.geom_xpos[g]
-            if self.in_view(data, observer, point) and self.clear_line(data, eye, point):
-                return point.copy()
-        return None
+        return self.visible(data, observer, [target]).get(target)

@@ -156,23 +156,31 @@ class NavGraph:
 
     nodes: dict[str, NavNode] = field(default_factory=dict)
     edges: list[NavEdge] = field(default_factory=list)
+    _adjacency: dict | None = field(default=None, init=False, repr=False, compare=False)
 
     def add_node(self, node_id: str, pos: Vec3, kind: str, floor: int, room: str) -> str:
         if node_id in self.nodes:
             raise ValueError(f"duplicate navigation node '{node_id}'")
         self.nodes[node_id] = NavNode(node_id, tuple(float(v) for v in pos), kind, floor, room)
+        self._adjacency = None
         return node_id
 
     def connect(self, a: str, b: str) -> None:
         pa, pb = self.nodes[a].pos, self.nodes[b].pos
         self.edges.append(NavEdge(a, b, round(math.dist(pa, pb), 4)))
+        self._adjacency = None
 
     def neighbours(self) -> dict[str, list[tuple[str, float]]]:
-        adj: dict[str, list[tuple[str, float]]] = {n: [] for n in self.nodes}
-        for e in self.edges:
-            adj[e.a].append((e.b, e.length))
-            adj[e.b].append((e.a, e.length))
-        return adj
+        """Adjacency lists (node -> [(neighbour, length)]), cached until the graph changes."""
+        if self._adjacency is None or sum(map(len, self._adjacency.values())) != 2 * len(
+            self.edges
+        ):
+            adj: dict[str, list[tuple[str, float]]] = {n: [] for n in self.nodes}
+            for e in self.edges:
+                adj[e.a].append((e.b, e.length))
+                adj[e.b].append((e.a, e.length))
+            self._adjacency = adj
+        return self._adjacency
 
     def reachable(self, start: str) -> set[str]:
         adj = self.neighbours()
