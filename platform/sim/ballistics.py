@@ -139,6 +139,7 @@ class Ballistics:
         self.prev = np.zeros((capacity, 3))
         self.seg = np.zeros((capacity, 3))
         self.drag_per_m = np.zeros(capacity)
+        self._speed_start = np.zeros(capacity)
         self.mass_kg = np.ones(capacity)
         self.age_s = np.zeros(capacity)
         self.shooter = np.full(capacity, -1, dtype=np.int64)
@@ -274,6 +275,7 @@ class Ballistics:
         P, V = self.pos[:n], self.vel[:n]
         np.copyto(self.prev[:n], P)
         speed = np.sqrt(np.einsum("ij,ij->i", V, V))
+        self._speed_start = speed  # at the segment's start: the energy at a hit is read from it
         v_old = V.copy()
         # Quadratic drag integrated exactly along the flight line, gravity added on top.
         V *= (1.0 / (1.0 + self.drag_per_m[:n] * speed * dt_s))[:, None]
@@ -368,12 +370,16 @@ class Ballistics:
         geom_agent, geom_material = self._geom_agent, self._geom_material
         zone_enabled = self.zone_enabled.tolist()
         time_left = dt_s  # time the segment p -> p + s spans
-        for _ in range(_MAX_CROSSINGS):
+        drag = float(self.drag_per_m[i])
+        for crossing in range(_MAX_CROSSINGS):
             g = int(self._gid[0])
             length = math.sqrt(sx * sx + sy * sy + sz * sz)
             dx, dy, dz = sx / length, sy / length, sz / length
             hx, hy, hz = px + x * sx, py + x * sy, pz + x * sz
-            speed = math.sqrt(vx * vx + vy * vy + vz * vz)
+            if crossing == 0:  # quadratic drag: speed decays exponentially along the path
+                speed = float(self._speed_start[i]) * math.exp(-drag * x * length)
+            else:
+                speed = math.sqrt(vx * vx + vy * vy + vz * vz)
             energy = 0.5 * mass * speed * speed
             agent = geom_agent[g]
             mat = -1

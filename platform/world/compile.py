@@ -24,7 +24,7 @@ from hpsp.platform.world.plan import Plan, Surface
 from hpsp.platform.world.textures import texture_png
 
 TICK_S = 1.0 / 35.0  # ViZDoom's tic: one control tick
-DEFAULT_SUBSTEPS = 5
+DEFAULT_SUBSTEPS = 3
 DOOR_MASS_KG = 25.0  # a hollow-core leaf, whatever its facing
 DOOR_DAMPING = 6.0
 DOOR_FRICTIONLOSS = 1.5

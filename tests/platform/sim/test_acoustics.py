@@ -164,10 +164,10 @@ def test_only_the_three_rates_are_accepted(open_world):
 
 
 def test_a_sound_straddling_a_step_boundary_is_continuous(open_world):
-    # Fired at the last substep of the step's last tick, 1 m away: it starts 44 samples before
-    # the boundary and goes on for some 6600 more.
+    # Fired at the last substep of the step's last tick, 1 m away: it starts a few hundred
+    # samples before the boundary and goes on for some 6600 more.
     src = (HEAD[0] + 1.0, HEAD[1], HEAD[2])
-    events = {3: [shot(src, tick=3, substep=4)]}
+    events = {3: [shot(src, tick=3, substep=open_world.substeps - 1)]}
     _, four = run(open_world, events, ticks=8, frame_skip=4)
     _, eight = run(open_world, events, ticks=8, frame_skip=8)
     assert np.any(four[0][:, -60:] != 0) and np.all(four[1] != 0)
