@@ -138,6 +138,9 @@ class Match:
         self.hearing = Hearing(self.acoustics)
         self.sim = Simulation(world, [self.combat, self.footsteps, self.acoustics, self.hearing])
         self.sight = Sight(world, s.observation.width / s.observation.height)
+        self._rooms = [r for r in plan.rooms if r.kind == "room"]
+        self._xyz_adr = np.array([[a.qpos[k] for k in "xyz"] for a in world.agents])
+        self._vis_key = None
         self._layout_seed = layout_seed
 
     def _placements(self, plan: Plan, rng: np.random.Generator):
@@ -210,6 +213,7 @@ class Match:
         self.records = [SlotRecord() for _ in self.slot_names]
         self.cleared: dict[str, set[str]] = {t: set() for t in set(self.teams)}
         self.outcome = "running"
+        self._vis_key = None
         self.steps = 0
         self.done = False
         self._update_rooms()
@@ -338,15 +342,15 @@ class Match:
 
     def _update_rooms(self) -> dict[str, int]:
         """Rooms a team has entered while no living enemy is inside become cleared."""
-        rooms = [r for r in self.plan.rooms if r.kind == "room"]
+        rooms = self._rooms
+        xyz = self.sim.data.qpos[self._xyz_adr]  # (n, 3)
         where = {}
-        for i in range(len(self.slot_names)):
-            if self.sim.alive[i]:
-                x, y, z = self._pos(i)
-                for r in rooms:
-                    if r.contains(x, y) and abs(z - r.z) < 1.5:
-                        where[i] = r.name
-                        break
+        for i in np.flatnonzero(self.sim.alive):
+            x, y, z = xyz[i].tolist()
+            for r in rooms:
+                if r.xmin <= x <= r.xmax and r.ymin <= y <= r.ymax and abs(z - r.z) < 1.5:
+                    where[int(i)] = r.name
+                    break
         new = {}
         for team, cleared in self.cleared.items():
             members = [i for i in where if self.teams[i] == team]
@@ -394,9 +398,16 @@ class Match:
         """The agent sees an enemy that does not see it."""
         if not self.sim.alive[i]:
             return False
-        d = self.sim.data
-        enemies = [j for j in self._enemies(i) if self.sim.alive[j]]
-        return any(self.sight.sees(d, j, i) is None for j in self.sight.visible(d, i, enemies))
+        vis = self.visibility()
+        return any(vis[i, j] >= 0 and vis[j, i] < 0 for j in self._enemies(i))
+
+    def visibility(self) -> np.ndarray:
+        """Who sees whom now ((n, n) aim index or -1), computed once per state."""
+        key = (self.sim.tick, self.sim.data.qpos.tobytes(), self.sim.alive.tobytes())
+        if self._vis_key != key:
+            self._vis = self.sight.matrix(self.sim.data, self.sim.alive)
+            self._vis_key = key
+        return self._vis
 
     # --- observations -------------------------------------------------------------------------
 
@@ -450,13 +461,14 @@ class Match:
         yaw, pitch = float(d.qpos[q["yaw"]]), float(d.qpos[q["pitch"]])
         seen = []
         if self.sim.alive[i]:
-            others = [j for j in range(len(self.slot_names)) if j != i and self.sim.alive[j]]
-            for j, point in self.sight.visible(d, i, others).items():
+            vis = self.visibility()
+            for j in np.flatnonzero(vis[i] >= 0):
+                point = self.sight.aim_point(d, j, vis[i, j])
                 delta = point - eye
                 bearing = math.atan2(delta[1], delta[0])
                 seen.append(
                     SeenAgent(
-                        j,
+                        int(j),
                         self.teams[j],
                         self.teams[j] != self.teams[i],
                         tuple(point.tolist()),

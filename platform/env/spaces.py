@@ -19,6 +19,8 @@ ACTION_BRANCHES: tuple[tuple[str, tuple[str, ...]], ...] = (
 )
 ACTION_NAMES = tuple(name for name, _ in ACTION_BRANCHES)
 ACTION_SIZES = tuple(len(values) for _, values in ACTION_BRANCHES)
+_SIZES = np.array(ACTION_SIZES)
+_SHAPE = (len(ACTION_SIZES),)
 
 FEATURE_NAMES = (
     "kills",  # enemies killed this episode
@@ -62,6 +64,14 @@ def observation_space(width: int, height: int, audio_samples: int, depth: bool) 
 
 def check_action(action, space: gym.spaces.MultiDiscrete, who: str = "action") -> np.ndarray:
     """The action as an int64 array, or ValueError saying what is wrong with it."""
+    if (
+        isinstance(action, np.ndarray)
+        and action.shape == _SHAPE
+        and action.dtype.kind in "iu"
+        and (action >= 0).all()
+        and (action < _SIZES).all()
+    ):
+        return action.astype(np.int64, copy=False)
     try:
         a = np.asarray(action)
     except Exception as e:  # objects numpy cannot make an array of

@@ -15,6 +15,7 @@ from hpsp.platform.world.compile import World
 GRAVITY = 9.81
 PROBE_OFFSETS = ((0.0, 0.0), (0.2, 0.0), (-0.2, 0.0), (0.0, 0.2), (0.0, -0.2))
 PROBE_REACH_M = 0.6  # below the feet: further than this the body is airborne
+PROBE_TOP_M = B.MAX_STEP_M + 0.05  # the probes fan out from this high above the feet
 UPPER_MASS_KG = B.MASS_UPPER_KG + B.MASS_HEAD_KG
 
 
@@ -41,7 +42,7 @@ class Locomotion:
     """Per tick: probes the ground under each body and sets its actuators from its command.
 
     The legs are modelled as a spring strut: a position actuator on the vertical slide holds the
-    feet on the highest ground found by five downward rays (the step-up assist of DESIGN.md
+    feet on the highest ground found by a fan of five downward rays (the step-up assist of DESIGN.md
     section 3), pushing only, so bodies fall off ledges and land softly. The colliders start
     22 cm above the feet, so steps and thresholds pass under them while walls still stop them.
     """
@@ -51,8 +52,16 @@ class Locomotion:
         self.states = [BodyState() for _ in world.agents]
         self._groups = np.zeros(mujoco.mjNGROUP, dtype=np.uint8)
         self._groups[B.GROUP_COLLISION] = 1
-        self._geomid = np.zeros(1, dtype=np.int32)
-        self._down = np.array([0.0, 0.0, -1.0])
+        # Five rays in one call, fanning down from above the feet so that they meet the floor
+        # at the probe offsets (nearer in on higher ground: 12 cm out on a 17 cm step).
+        fan = np.array([(dx, dy, -PROBE_TOP_M) for dx, dy in PROBE_OFFSETS])
+        self._fan_dz = fan[:, 2] / np.linalg.norm(fan, axis=1)  # height lost per metre of ray
+        self._fan_dz_list = self._fan_dz.tolist()
+        self._fan = (fan / np.linalg.norm(fan, axis=1)[:, None]).ravel()
+        self._geomid = np.zeros(len(PROBE_OFFSETS), dtype=np.int32)
+        self._dist = np.zeros(len(PROBE_OFFSETS))
+        self._origin = np.zeros(3)
+        self._cutoff = (PROBE_TOP_M + PROBE_REACH_M) / float(np.min(-self._fan_dz))
 
     def init_episode(self, sim) -> None:
         for a, st in zip(self.world.agents, self.states, strict=True):
@@ -63,19 +72,30 @@ class Locomotion:
         self, data: mujoco.MjData, x: float, y: float, z: float
     ) -> tuple[float | None, int]:
         """Height and geom of the highest ground within reach under feet at (x, y, z)."""
-        best, best_geom = None, -1
-        top = z + B.MAX_STEP_M
-        reach = B.MAX_STEP_M + PROBE_REACH_M
-        for dx, dy in PROBE_OFFSETS:
-            pnt = np.array([x + dx, y + dy, top])
-            dist = mujoco.mj_ray(
-                self.world.model, data, pnt, self._down, self._groups, 1, -1, self._geomid
-            )
-            if 0 <= dist <= reach:
-                h = top - dist
-                if best is None or h > best:
-                    best, best_geom = h, int(self._geomid[0])
-        return best, best_geom
+        o = self._origin
+        o[0], o[1], o[2] = x, y, z + PROBE_TOP_M
+        mujoco.mj_multiRay(
+            self.world.model,
+            data,
+            o,
+            self._fan,
+            self._groups,
+            1,
+            -1,
+            self._geomid,
+            self._dist,
+            None,
+            len(PROBE_OFFSETS),
+            self._cutoff,
+        )
+        best, best_k = -math.inf, -1
+        top = o[2]
+        for k, (dist, dz) in enumerate(zip(self._dist.tolist(), self._fan_dz_list, strict=True)):
+            if dist >= 0 and top + dist * dz > best:
+                best, best_k = top + dist * dz, k
+        if best_k < 0 or best < z - PROBE_REACH_M:
+            return None, -1
+        return best, int(self._geomid[best_k])
 
     def before_tick(self, sim) -> None:
         data, tick = sim.data, self.world.tick_s

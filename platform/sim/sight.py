@@ -95,6 +95,46 @@ class Sight:
                     break
         return out
 
+    def matrix(self, data: mujoco.MjData, alive: np.ndarray) -> np.ndarray:
+        """Who sees whom among living agents: (n, n) index of the aim point seen, or -1.
+
+        One vectorised frustum test for every pair, then rays only for pairs in view.
+        """
+        m, agents = self.world.model, self.world.agents
+        n = len(agents)
+        out = np.full((n, n), -1, dtype=np.int64)
+        living = np.flatnonzero(alive)
+        if len(living) < 2:
+            return out
+        cams = np.array([agents[i].camera_id for i in living])
+        rot = data.cam_xmat[cams].reshape(-1, 3, 3)
+        eyes = data.cam_xpos[cams]
+        geoms = np.array([self._targets[t] for t in living])  # (k, zones)
+        points = data.geom_xpos[geoms]  # (k, zones, 3)
+        # local[o, t, z] = R_o^T (p_tz - eye_o)
+        local = np.einsum("oji,otzj->otzi", rot, points[None] - eyes[:, None, None, :])
+        depth = -local[..., 2]
+        tan_v = np.tan(np.radians(m.cam_fovy[cams]) / 2)[:, None, None]
+        inside = (
+            (depth > 0.05)
+            & (depth <= MAX_SIGHT_M)
+            & (np.abs(local[..., 0]) <= depth * tan_v * self.aspect)
+            & (np.abs(local[..., 1]) <= depth * tan_v)
+        )
+        for a, o in enumerate(living):
+            for b, t in enumerate(living):
+                if o == t:
+                    continue
+                for z in range(geoms.shape[1]):
+                    if inside[a, b, z] and self.clear_line(data, eyes[a], points[b, z]):
+                        out[o, t] = z
+                        break
+        return out
+
+    def aim_point(self, data: mujoco.MjData, target: int, zone_index: int) -> np.ndarray:
+        """World position of a target's aim point (0 head, 1 torso)."""
+        return data.geom_xpos[self._targets[target][zone_index]].copy()
+
     def sees(self, data: mujoco.MjData, observer: int, target: int) -> np.ndarray | None:
         """The first visible aim point (head, then torso) of ``target``, or None."""
         return self.visible(data, observer, [target]).get(target)
