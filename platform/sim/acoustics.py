@@ -24,7 +24,7 @@ from hpsp.platform.sim.sounds import (
     sound_key,
 )
 from hpsp.platform.sim.sounds import level_db as event_level_db
-from hpsp.platform.world.body import GROUP_COLLISION
+from hpsp.platform.world.body import STATIC_GROUPS
 from hpsp.platform.world.compile import TICK_S, World
 
 SPEED_OF_SOUND_MPS = 343.0
@@ -83,7 +83,7 @@ class Occluders:
     def __init__(self, world: World):
         model = world.model
         ids = np.flatnonzero(
-            (model.geom_group == GROUP_COLLISION)
+            np.isin(model.geom_group, STATIC_GROUPS)
             & (model.geom_type == mujoco.mjtGeom.mjGEOM_BOX)
             & (world.geom_material >= 0)
         )

@@ -170,7 +170,7 @@ class Ballistics:
         m = self.model
         self.groups = np.zeros(mujoco.mjNGROUP, dtype=np.uint8)
         self.groups[body.GROUP_HITZONE] = 1
-        self.groups[body.GROUP_COLLISION] = 1
+        self.groups[list(body.STATIC_GROUPS)] = 1
         n_agents = len(world.agents)
         self.zone_enabled = np.ones(n_agents, dtype=bool)  # combat clears it for the dead
         self.geom_agent = np.full(m.ngeom, -1, dtype=np.int64)

@@ -51,7 +51,7 @@ class Locomotion:
         self.world = world
         self.states = [BodyState() for _ in world.agents]
         self._groups = np.zeros(mujoco.mjNGROUP, dtype=np.uint8)
-        self._groups[B.GROUP_COLLISION] = 1
+        self._groups[B.GROUP_WALKABLE] = 1
         # Five rays in one call, fanning down from above the feet so that they meet the floor
         # at the probe offsets (nearer in on higher ground: 12 cm out on a 17 cm step).
         fan = np.array([(dx, dy, -PROBE_TOP_M) for dx, dy in PROBE_OFFSETS])

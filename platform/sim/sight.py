@@ -7,7 +7,7 @@ import math
 import mujoco
 import numpy as np
 
-from hpsp.platform.world.body import GROUP_COLLISION
+from hpsp.platform.world.body import STATIC_GROUPS
 from hpsp.platform.world.compile import World
 
 MAX_SIGHT_M = 80.0
@@ -27,7 +27,7 @@ class Sight:
         self.aspect = float(aspect)
         m = world.model
         self._groups = np.zeros(mujoco.mjNGROUP, dtype=np.uint8)
-        self._groups[GROUP_COLLISION] = 1
+        self._groups[list(STATIC_GROUPS)] = 1
         self._geomid = np.zeros(1, dtype=np.int32)
         transparent = np.zeros(m.ngeom, dtype=bool)
         for g in range(m.ngeom):

@@ -11,8 +11,13 @@ import numpy as np
 # Collision bits (contype/conaffinity). Static geometry never collides with itself; doors swing
 # through their frames; agents collide with everything.
 BIT_WORLD, BIT_AGENT, BIT_DOOR = 1, 2, 4
-# Geom groups: what renders (1, 2) and what rays test (1 hit zones, 3 static and doors).
+# Geom groups: what renders (1, 2) and what rays test (1 hit zones; 3 walls, panes, props and
+# doors; 5 what bodies walk on). Walkable surfaces get their own group so that the legs' ground
+# probes test a fifth of the building's boxes.
 GROUP_HITZONE, GROUP_VISUAL, GROUP_COLLISION, GROUP_AGENT_COLLIDER = 1, 2, 3, 4
+GROUP_WALKABLE = 5
+STATIC_GROUPS = (GROUP_COLLISION, GROUP_WALKABLE)  # every static surface and door
+WALKABLE_KINDS = ("ground", "floor", "roof", "stair", "landing")
 
 HEIGHT_M = 1.8
 RADIUS_M = 0.25

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -16,6 +17,8 @@ from hpsp.platform.world.body import (
     BIT_WORLD,
     GROUP_COLLISION,
     GROUP_VISUAL,
+    GROUP_WALKABLE,
+    WALKABLE_KINDS,
     AgentSpec,
     add_agent,
 )
@@ -61,7 +64,7 @@ class World:
     door_qpos: dict[str, int] = field(default_factory=dict)
     substeps: int = DEFAULT_SUBSTEPS
 
-    @property
+    @functools.cached_property
     def tick_s(self) -> float:
         return self.model.opt.timestep * self.substeps
 
@@ -129,7 +132,7 @@ def compile_plan(
             size=list(s.half_size),
             contype=BIT_WORLD,
             conaffinity=0,
-            group=GROUP_COLLISION,
+            group=GROUP_WALKABLE if s.kind in WALKABLE_KINDS else GROUP_COLLISION,
             friction=list(m.friction),
             rgba=[*m.rgba[:3], 1.0],
         )

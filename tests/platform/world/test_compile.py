@@ -11,6 +11,8 @@ from hpsp.platform.world.body import (
     GROUP_COLLISION,
     GROUP_HITZONE,
     GROUP_VISUAL,
+    GROUP_WALKABLE,
+    WALKABLE_KINDS,
     AgentSpec,
 )
 from hpsp.platform.world.compile import TICK_S, agents_at_spawns, compile_plan
@@ -34,7 +36,8 @@ def test_every_surface_is_a_collision_box_of_its_material(world):
         gid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, s.name)
         assert gid >= 0, s.name
         assert m.geom_type[gid] == mujoco.mjtGeom.mjGEOM_BOX
-        assert m.geom_group[gid] == GROUP_COLLISION
+        walkable = s.kind in WALKABLE_KINDS
+        assert m.geom_group[gid] == (GROUP_WALKABLE if walkable else GROUP_COLLISION)
         assert world.materials.materials[world.geom_material[gid]].name == s.material
         np.testing.assert_allclose(m.geom_size[gid], s.half_size, atol=1e-9)
         np.testing.assert_allclose(m.geom_friction[gid], world.materials[s.material].friction)
