@@ -425,6 +425,7 @@ class Combat:
                 weapon=name,
                 amount=dealt,
                 substep=hit.substep,
+                zone=hit.zone,
             )
         )
         if dealt > 0:
@@ -438,6 +439,7 @@ class Combat:
                     weapon=name,
                     amount=dealt,
                     substep=hit.substep,
+                    zone=hit.zone,
                 )
             )
         if self.health[victim] <= 0.0:

@@ -36,6 +36,7 @@ class Event:
         amount: damage for hits, energy (J) for impacts, speed (m/s) for footsteps.
         normal: surface normal for impacts.
         substep: physics substep within the tick (0-based) for sample-accurate sound.
+        zone: hit zone (head, torso, legs) for hits and the hurt they cause.
     """
 
     tick: int
@@ -48,6 +49,7 @@ class Event:
     amount: float = 0.0
     normal: tuple[float, float, float] = (0.0, 0.0, 0.0)
     substep: int = 0
+    zone: str = ""
 
     def __post_init__(self):
         if self.kind not in EVENT_KINDS:

@@ -80,7 +80,7 @@ def test_head_hit_does_more_than_torso_more_than_legs_at_10m():
         sim, _combat = duel()
         aim(sim, 0, point)
         hits = kinds(shoot(sim), "hit")
-        assert [(h.source, h.target) for h in hits] == [(0, 1)]
+        assert [(h.source, h.target, h.zone) for h in hits] == [(0, 1, zone)]
         dealt[zone] = hits[0].amount
     assert dealt["head"] > dealt["torso"] > dealt["legs"] > 0
     assert dealt["head"] == 100.0  # a rifle round to the head kills outright
