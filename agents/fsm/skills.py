@@ -1,0 +1,357 @@
+"""Skills FSM behaviours share: discrete actions, aiming and firing bursts, walking the nav graph.
+
+Everything here reads only a ``Perception`` (own state, what is seen and heard, the map) and
+answers with a MultiDiscrete action of the shared action space, so an FSM agent is held to the
+same body as every other agent: one agent step turns at most ``TURN_RATE_RADPS`` times the step,
+and aiming finer than that takes strafing, as it would a player on a keyboard.
+"""
+
+from __future__ import annotations
+
+import heapq
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from hpsp.platform.env.perception import Perception, SeenAgent
+from hpsp.platform.env.spaces import ACTION_NAMES
+from hpsp.platform.sim.sounds import DEFAULT_GUNSHOT_DB, EVENT_LEVEL_DB
+from hpsp.platform.sim.steering import wrap_angle
+from hpsp.platform.world import body as B
+from hpsp.platform.world.plan import NavGraph, Plan, Room
+
+Vec3 = tuple[float, float, float]
+
+# Values of the action branches (index in each branch's value list, spaces.ACTION_BRANCHES).
+NONE, FORWARD, BACK = 0, 1, 2
+LEFT, RIGHT = 1, 2
+UP, DOWN = 1, 2
+JUMP, CROUCH, TURN180 = 1, 2, 3
+ATTACK, RELOAD = 1, 2
+_BRANCH = {name: i for i, name in enumerate(ACTION_NAMES)}
+
+HEAD_RADIUS_M = 0.12  # a little under the head's half-width: a round inside it hits
+ALARM_KINDS = ("shot", "impact", "hurt", "death")  # sounds of a fight
+MOVEMENT_KINDS = ("footstep", "door", "land", "reload_start", "reload_end", "empty_click")
+# Levels at 1 m of what an agent hears (a property of the world everybody knows, like knowing
+# how loud a rifle is), used to guess how far away a sound was from how loud it was.
+SOURCE_LEVEL_DB = {**EVENT_LEVEL_DB, "shot": DEFAULT_GUNSHOT_DB}
+
+
+def action(
+    move: int = NONE,
+    strafe: int = NONE,
+    turn: int = NONE,
+    look: int = NONE,
+    stance: int = NONE,
+    zoom: int = NONE,
+    weapon: int = NONE,
+) -> np.ndarray:
+    """A MultiDiscrete action from branch values (the module's constants)."""
+    return np.array([move, strafe, turn, look, stance, zoom, weapon], dtype=np.int64)
+
+
+def with_branch(a: np.ndarray, branch: str, value: int) -> np.ndarray:
+    """``a`` with one branch set (in place), e.g. ``with_branch(a, "stance", CROUCH)``."""
+    a[_BRANCH[branch]] = value
+    return a
+
+
+def turn_step_rad(p: Perception) -> float:
+    """How far one agent step of turning turns the body."""
+    return B.TURN_RATE_RADPS * p.tick_s * p.frame_skip
+
+
+def look_step_rad(p: Perception) -> float:
+    return B.LOOK_RATE_RADPS * p.tick_s * p.frame_skip
+
+
+def turn_towards(error_rad: float, step_rad: float) -> int:
+    """LEFT, RIGHT or NONE: turn when that brings the heading closer than holding still."""
+    if error_rad > step_rad / 2:
+        return LEFT
+    if error_rad < -step_rad / 2:
+        return RIGHT
+    return NONE
+
+
+def look_towards(error_rad: float, step_rad: float) -> int:
+    if error_rad > step_rad / 2:
+        return UP
+    if error_rad < -step_rad / 2:
+        return DOWN
+    return NONE
+
+
+def level_look(p: Perception) -> int:
+    """Brings the view back to the horizontal."""
+    return look_towards(-p.pitch, look_step_rad(p))
+
+
+def room_at(plan: Plan, pos: Vec3) -> Room | None:
+    """The room (of any kind) whose floor area holds ``pos``, or None outside them all."""
+    for r in plan.rooms:
+        if abs(pos[2] - r.z) < 1.5 and r.contains(pos[0], pos[1]):
+            return r
+    return None
+
+
+def floor_of(plan: Plan, z_m: float) -> int:
+    return max(0, min(plan.floors - 1, round(z_m / plan.floor_height)))
+
+
+def path_lengths(nav: NavGraph, start: str) -> dict[str, float]:
+    """Dijkstra from ``start``: the path length to every reachable node."""
+    adj = nav.neighbours()
+    dist = {start: 0.0}
+    heap = [(0.0, start)]
+    while heap:
+        d, node = heapq.heappop(heap)
+        if d > dist[node]:
+            continue
+        for nxt, length in adj[node]:
+            nd = d + length
+            if nd < dist.get(nxt, math.inf):
+                dist[nxt] = nd
+                heapq.heappush(heap, (nd, nxt))
+    return dist
+
+
+def nearest_node(nav: NavGraph, plan: Plan, pos: Vec3) -> str:
+    """The nearest navigation node on the floor of ``pos``."""
+    return nav.nearest(pos, floor_of(plan, pos[2]))
+
+
+def sound_distance_m(kind: str, level_db: float) -> float:
+    """A guess at how far a heard sound was, from its level and how loud such sounds are."""
+    source = SOURCE_LEVEL_DB.get(kind, 80.0)
+    return float(min(80.0, 10.0 ** ((source - level_db) / 20.0)))
+
+
+def sound_point(p: Perception, bearing_rad: float, distance_m: float) -> Vec3:
+    """Where a sound heard in direction ``bearing_rad`` about ``distance_m`` away seems to be,
+    kept inside the map's footprint, on the listener's floor."""
+    xmin, ymin, xmax, ymax = p.plan.bounds
+    x = p.pos[0] + distance_m * math.cos(bearing_rad)
+    y = p.pos[1] + distance_m * math.sin(bearing_rad)
+    return (min(max(x, xmin + 0.5), xmax - 0.5), min(max(y, ymin + 0.5), ymax - 0.5), p.pos[2])
+
+
+class Gunner:
+    """Fights one enemy in view: reaction time, aim error, bursts, reloading when empty.
+
+    Aim is a feedback loop on what is seen: whole turn steps while the target is more than half
+    a turn step off, then strafing sideways (which swings the bearing slowly) until the aim
+    point, offset by this burst's aim error, is inside the target's head; then a burst.
+
+    Args:
+        reaction_time_s: from a new contact to the first response.
+        aim_error_rad: standard deviation of the aim offset, drawn for each burst.
+        burst_rounds: rounds per burst.
+        burst_pause_s: pause between bursts.
+        rng: the policy's generator.
+    """
+
+    def __init__(
+        self,
+        reaction_time_s: float,
+        aim_error_rad: float,
+        burst_rounds: int,
+        burst_pause_s: float,
+        rng: np.random.Generator,
+    ):
+        self.reaction_time_s = reaction_time_s
+        self.aim_error_rad = aim_error_rad
+        self.burst_rounds = burst_rounds
+        self.burst_pause_s = burst_pause_s
+        self.rng = rng
+        self.reset()
+
+    def reset(self) -> None:
+        self.target = -1
+        self.last_seen_s = -math.inf
+        self.react_at_s = 0.0
+        self.burst_fired = 0
+        self.pause_until_s = -math.inf
+        self.last_magazine = -1
+        self.offset = (0.0, 0.0)
+
+    def _new_offset(self) -> None:
+        az, el = (
+            self.rng.normal(0.0, self.aim_error_rad, 2).tolist() if self.aim_error_rad else (0, 0)
+        )
+        self.offset = (az, el)
+
+    def engage(self, p: Perception, target: SeenAgent, crouch: bool = False) -> np.ndarray:
+        """This step's action against ``target`` (which ``p`` sees)."""
+        now = p.time_s
+        if target.index != self.target or now - self.last_seen_s > 1.0:
+            self.target = target.index
+            self.react_at_s = now + self.reaction_time_s
+            self.burst_fired = 0
+            self._new_offset()
+        self.last_seen_s = now
+        stance = CROUCH if crouch else NONE
+        if self.last_magazine >= 0 and p.magazine < self.last_magazine:
+            self.burst_fired += self.last_magazine - p.magazine
+        self.last_magazine = p.magazine
+        if now < self.react_at_s - 1e-9:
+            return action(stance=stance)
+        if p.magazine == 0:
+            return action(stance=stance, weapon=RELOAD if not p.reloading else NONE)
+        if self.burst_fired >= self.burst_rounds:
+            self.burst_fired = 0
+            self.pause_until_s = now + self.burst_pause_s
+            self._new_offset()
+        err = wrap_angle(target.azimuth_rad + self.offset[0])
+        el_err = target.elevation_rad + self.offset[1] - p.pitch
+        step = turn_step_rad(p)
+        tol = math.atan2(HEAD_RADIUS_M, max(target.distance_m, 0.3))
+        look = look_towards(el_err, look_step_rad(p))
+        turn = turn_towards(err, step)
+        strafe = NONE
+        if turn == NONE and abs(err) > tol:
+            strafe = LEFT if err > 0 else RIGHT  # stepping towards its side swings it inwards
+        ready = now >= self.pause_until_s - 1e-9 and not p.reloading
+        fire = ready and turn == NONE and abs(err) < 2.5 * tol
+        return action(
+            strafe=strafe, turn=turn, look=look, stance=stance, weapon=ATTACK if fire else NONE
+        )
+
+
+@dataclass
+class _Progress:
+    pos: Vec3
+    time_s: float
+
+
+class Mover:
+    """Walks the navigation graph to a node or a point, and gets itself unstuck.
+
+    ``done`` once there (or given up: ``failed``). A body that has not moved 0.4 m in 1.5 s
+    while walking sidesteps for a moment and, after a few tries, plans again from where it is.
+    """
+
+    REACH_M = 0.6  # waypoints on the way
+    FINAL_REACH_M = 0.4
+
+    def __init__(self, rng: np.random.Generator):
+        self.rng = rng
+        self.clear()
+
+    def clear(self) -> None:
+        self.waypoints: list[Vec3] = []
+        self.nodes: list[str] = []
+        self.index = 0
+        self.goal: Vec3 | None = None
+        self.failed = False
+        self._progress: _Progress | None = None
+        self._unstick_steps = 0
+        self._unstick_dir = LEFT
+        self._tries = 0
+        self._goal_node = ""
+
+    @property
+    def done(self) -> bool:
+        return self.failed or self.index >= len(self.waypoints)
+
+    @property
+    def active(self) -> bool:
+        return bool(self.waypoints) and not self.done
+
+    def to_node(self, p: Perception, node: str) -> None:
+        self._plan(p, node, None)
+
+    def to_point(self, p: Perception, point: Vec3) -> None:
+        self._plan(p, nearest_node(p.nav, p.plan, point), point)
+
+    def _plan(self, p: Perception, node: str, point: Vec3 | None, keep_tries: bool = False):
+        tries = self._tries if keep_tries else 0
+        self.clear()
+        self._tries = tries
+        self._goal_node = node
+        start = nearest_node(p.nav, p.plan, p.pos)
+        try:
+            self.nodes = p.nav.shortest_path(start, node)
+        except ValueError:
+            self.failed = True
+            return
+        self.waypoints = [p.nav.nodes[n].pos for n in self.nodes]
+        if point is not None:
+            self.waypoints.append(tuple(point))
+        self.goal = self.waypoints[-1]
+        # Skip the start node when the body is already past it towards the next.
+        if len(self.waypoints) > 1:
+            a, b = self.waypoints[0], self.waypoints[1]
+            if math.dist(p.pos[:2], b[:2]) < math.dist(a[:2], b[:2]):
+                self.index = 1
+        self._progress = _Progress(p.pos, p.time_s)
+
+    def step(self, p: Perception, face_rad: float | None = None) -> np.ndarray:
+        """This step's action along the path (NONE everywhere once done); with ``face_rad`` the
+        body keeps turning to face that world bearing while it walks."""
+        while not self.done:
+            w = self.waypoints[self.index]
+            reach = self.FINAL_REACH_M if self.index == len(self.waypoints) - 1 else self.REACH_M
+            if math.dist(w[:2], p.pos[:2]) < reach and abs(w[2] - p.pos[2]) < 1.0:
+                self.index += 1
+            else:
+                break
+        if self.done:
+            return action(look=level_look(p))
+        if self._unstick_steps > 0:
+            self._unstick_steps -= 1
+            back = self._unstick_steps % 2 == 0
+            return action(move=BACK if back else NONE, strafe=self._unstick_dir)
+        prog = self._progress
+        if prog is None or math.dist(prog.pos, p.pos) > 0.4:
+            self._progress = _Progress(p.pos, p.time_s)
+        elif p.time_s - prog.time_s > 1.5:
+            self._tries += 1
+            if self._tries > 4:
+                self.failed = True
+                return action()
+            if self._tries % 2 == 0:
+                self._plan(p, self._goal_node, None if self.goal is None else self.goal, True)
+            self._unstick_steps = 4
+            self._unstick_dir = LEFT if self.rng.random() < 0.5 else RIGHT
+            self._progress = _Progress(p.pos, p.time_s)
+        w = self.waypoints[self.index]
+        if face_rad is not None:
+            return move_facing(p, w, face_rad)
+        err = wrap_angle(math.atan2(w[1] - p.pos[1], w[0] - p.pos[0]) - p.yaw)
+        turn = turn_towards(err, turn_step_rad(p))
+        move = FORWARD if abs(err) < 0.6 else NONE
+        return action(move=move, turn=turn, look=level_look(p))
+
+
+def face(p: Perception, bearing_rad: float) -> int:
+    """The turn that brings the heading towards a world bearing."""
+    return turn_towards(wrap_angle(bearing_rad - p.yaw), turn_step_rad(p))
+
+
+def closest_enemy(p: Perception) -> SeenAgent | None:
+    enemies = p.enemies_in_view
+    return min(enemies, key=lambda s: s.distance_m) if enemies else None
+
+
+# Body-frame directions of the (move, strafe) pairs, + left of facing.
+_MOVES = (
+    (0.0, FORWARD, NONE),
+    (math.pi / 4, FORWARD, LEFT),
+    (math.pi / 2, NONE, LEFT),
+    (3 * math.pi / 4, BACK, LEFT),
+    (math.pi, BACK, NONE),
+    (-3 * math.pi / 4, BACK, RIGHT),
+    (-math.pi / 2, NONE, RIGHT),
+    (-math.pi / 4, FORWARD, RIGHT),
+)
+
+
+def move_facing(p: Perception, target: Vec3, bearing_rad: float) -> np.ndarray:
+    """Moves towards ``target`` while turning to face ``bearing_rad`` (covering a doorway while
+    walking past or through it): the move/strafe pair nearest the direction of travel."""
+    travel = math.atan2(target[1] - p.pos[1], target[0] - p.pos[0]) - p.yaw
+    _, move, strafe = min(_MOVES, key=lambda m: abs(wrap_angle(travel - m[0])))
+    return action(move=move, strafe=strafe, turn=face(p, bearing_rad), look=level_look(p))
