@@ -14,8 +14,6 @@ import statistics
 import time
 from pathlib import Path
 
-# hpsp chooses the offscreen GL backend; mujoco must be imported after it.
-import mujoco
 from tqdm import tqdm
 
 from hpsp.platform.fileio import atomic_write_text
@@ -49,6 +47,8 @@ def spawns(plan: Plan, n: int) -> list[str]:
 
 
 def bench_world(kind: str, seed: int, ticks: int, frames: int) -> dict:
+    import mujoco  # after hpsp, which chooses the offscreen GL backend
+
     make = generate_building if kind == "building" else generate_arena
     gen = timed(lambda: make(seed), 5)
     plan = make(seed)
@@ -107,6 +107,8 @@ def main() -> None:
     parser.add_argument("--frames", type=int, default=400, help="frames timed per world")
     parser.add_argument("--no-pin", action="store_true", help="do not pin to one core")
     args = parser.parse_args()
+    import mujoco  # after hpsp, which chooses the offscreen GL backend
+
     if not args.no_pin and hasattr(os, "sched_setaffinity"):
         os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})
     result = {

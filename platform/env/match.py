@@ -258,7 +258,9 @@ class Match:
                     policy.act(obs), self.action_space, f"action of policy for slot '{name}'"
                 )
             commands.append(spaces.action_to_command(action))
-        before = [dict(c.as_dict()) for c in self.combat.counters]
+        before = {
+            self.index[n]: self.combat.counters[self.index[n]].as_dict() for n in self.learned
+        }
         events = []
         for _ in range(self.scenario.frame_skip):
             self.sim.step(commands)

@@ -39,15 +39,14 @@ class Footsteps:
         self.n = len(world.agents)
         model = world.model
         self._door_names = sorted(world.door_qpos)
-        self._door_dof = []
-        self._door_geom = []
-        self._door_material = []
+        dofs, self._door_geom, self._door_material = [], [], []
         for name in self._door_names:
             jid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, f"{name}/hinge")
             gid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, name)
-            self._door_dof.append(int(model.jnt_dofadr[jid]))
+            dofs.append(int(model.jnt_dofadr[jid]))
             self._door_geom.append(gid)
             self._door_material.append(world.materials.materials[world.geom_material[gid]].name)
+        self._door_dof = np.array(dofs, dtype=np.int64)
         self._reset()
 
     def _reset(self) -> None:
@@ -120,20 +119,22 @@ class Footsteps:
             else:
                 self._fall_speed[i] = max(self._fall_speed[i], -vz)
             self._was_grounded[i] = st.grounded
-        for j, dof in enumerate(self._door_dof):
-            omega = abs(float(data.qvel[dof]))
-            moving = omega > DOOR_SPEED_RADPS
-            if moving and not self._door_moving[j] and self._door_rest_s[j] >= DOOR_QUIET_S:
-                pos = tuple(float(v) for v in data.geom_xpos[self._door_geom[j]])
-                sim.events.add(
-                    Event(
-                        tick,
-                        "door",
-                        pos,
-                        material=self._door_material[j],
-                        amount=omega,
-                        substep=last,
-                    )
+        if not self._door_names:
+            return
+        omega = np.abs(data.qvel[self._door_dof])
+        moving = omega > DOOR_SPEED_RADPS
+        starts = moving & ~self._door_moving & (self._door_rest_s >= DOOR_QUIET_S)
+        for j in np.flatnonzero(starts):
+            pos = tuple(float(v) for v in data.geom_xpos[self._door_geom[j]])
+            sim.events.add(
+                Event(
+                    tick,
+                    "door",
+                    pos,
+                    material=self._door_material[j],
+                    amount=float(omega[j]),
+                    substep=last,
                 )
-            self._door_rest_s[j] = 0.0 if moving else self._door_rest_s[j] + world.tick_s
-            self._door_moving[j] = moving
+            )
+        self._door_rest_s = np.where(moving, 0.0, self._door_rest_s + world.tick_s)
+        self._door_moving = moving

@@ -1,6 +1,8 @@
 """The Gymnasium, PettingZoo and dm_env faces of the scenarios."""
 
 import hashlib
+import subprocess
+import sys
 
 import dm_env
 import gymnasium as gym
@@ -21,7 +23,19 @@ def test_check_env_passes_for_every_registered_id(env_id):
     env.close()
 
 
-def test_make_with_module_prefix_needs_no_import_and_takes_overrides(tmp_path):
+def test_make_with_module_prefix_works_in_a_fresh_process():
+    code = (
+        "import gymnasium, sys\n"
+        "env = gymnasium.make('hpsp.platform.env:hpsp/ShootingRange-v0', audio=False)\n"
+        "obs, _ = env.reset(seed=0)\n"
+        "assert 'hpsp.platform.env' in sys.modules and obs['rgb'].shape == (84, 84, 3)\n"
+        "print('ok')\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert out.returncode == 0 and out.stdout.strip() == "ok", out.stderr
+
+
+def test_make_with_module_prefix_takes_overrides(tmp_path):
     env = gym.make("hpsp.platform.env:hpsp/ShootingRange-v0", width=64, height=48, audio=False)
     obs, _ = env.reset(seed=1)
     assert obs["rgb"].shape == (48, 64, 3)
