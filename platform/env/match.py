@@ -98,6 +98,7 @@ class Match:
         self._layout_seed: int | None = None
         self._camera: Camera | None = None
         self._view: Camera | None = None
+        self._bank = None
         self._build(scenario.layout_seed)
 
     # --- building -----------------------------------------------------------------------------
@@ -134,7 +135,9 @@ class Match:
             seed=layout_seed,
             listeners=range(len(agents)),
             mixed=mixed,
+            bank=self._bank,  # synthesised sounds survive a new layout
         )
+        self._bank = self.acoustics.bank
         self.hearing = Hearing(self.acoustics)
         self.sim = Simulation(world, [self.combat, self.footsteps, self.acoustics, self.hearing])
         self.sight = Sight(world, s.observation.width / s.observation.height)
