@@ -41,13 +41,7 @@ def generate_arena(seed: int, **params) -> Plan:
         floors=1,
         bounds=(0.0, 0.0, S, S),
     )
-    s = SurfaceList()
-    s.box("floor", "floor", (0.0, 0.0, -0.2), (S, S, 0.0), "concrete", 0)
-    outer = str(rng.choice(["concrete", "brick"]))
-    s.wall("wall_s", "x", WALL_T / 2, 0.0, S, 0.0, H, WALL_T, outer, 0)
-    s.wall("wall_n", "x", S - WALL_T / 2, 0.0, S, 0.0, H, WALL_T, outer, 0)
-    s.wall("wall_w", "y", WALL_T / 2, WALL_T, S - WALL_T, 0.0, H, WALL_T, outer, 0)
-    s.wall("wall_e", "y", S - WALL_T / 2, WALL_T, S - WALL_T, 0.0, H, WALL_T, outer, 0)
+    s = enclosure(S, S, H, str(rng.choice(["concrete", "brick"])))
 
     lo, hi = WALL_T, S - WALL_T
     plan.rooms.append(Room("hall", 0, "hall", lo, lo, hi, hi, 0.0))
@@ -134,6 +128,22 @@ def generate_arena(seed: int, **params) -> Plan:
     plan.entrance = plan.spawns[0].name
     plan.validate()
     return plan
+
+
+def enclosure(
+    length: float, width: float, height: float, material: str, east_material: str | None = None
+) -> SurfaceList:
+    """A concrete floor over [0, length] x [0, width] walled on all four sides."""
+    s = SurfaceList()
+    s.box("floor", "floor", (0.0, 0.0, -0.2), (length, width, 0.0), "concrete", 0)
+    for name, axis, fixed, a0, a1, mat in (
+        ("wall_s", "x", WALL_T / 2, 0.0, length, material),
+        ("wall_n", "x", width - WALL_T / 2, 0.0, length, material),
+        ("wall_w", "y", WALL_T / 2, WALL_T, width - WALL_T, material),
+        ("wall_e", "y", length - WALL_T / 2, WALL_T, width - WALL_T, east_material or material),
+    ):
+        s.wall(name, axis, fixed, a0, a1, 0.0, height, WALL_T, mat, 0)
+    return s
 
 
 def _grow(r, m):

@@ -223,9 +223,7 @@ class _BuildingGenerator:
                 nav.connect(dw, corridor_node(x))
                 # Windows in the exterior wall.
                 self._windows(k, room, "x", ext_y, ax, bx, ext_openings[side])
-                if i == 0 and side == "s":
-                    self._windows(k, room, "y", EXTERIOR_T / 2, ry0, ry1, ext_openings["w"])
-                if i == 0 and side == "n":
+                if i == 0:
                     self._windows(k, room, "y", EXTERIOR_T / 2, ry0, ry1, ext_openings["w"])
                 if i == n - 1:
                     self._windows(

@@ -8,12 +8,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from hpsp.platform.world.arena import grid_nav
-from hpsp.platform.world.geometry import SurfaceList
+from hpsp.platform.world.arena import WALL_T, enclosure, grid_nav
 from hpsp.platform.world.params import check_range, from_kwargs
 from hpsp.platform.world.plan import Plan, Room, Spawn
-
-WALL_T = 0.3
 
 
 @dataclass(frozen=True)
@@ -45,13 +42,8 @@ def generate_range(seed: int, **params) -> Plan:
         floors=1,
         bounds=(0.0, 0.0, L, W),
     )
-    s = SurfaceList()
-    s.box("floor", "floor", (0.0, 0.0, -0.2), (L, W, 0.0), "concrete", 0)
-    wall = str(rng.choice(["concrete", "brick"]))
-    s.wall("wall_s", "x", WALL_T / 2, 0.0, L, 0.0, H, WALL_T, wall, 0)
-    s.wall("wall_n", "x", W - WALL_T / 2, 0.0, L, 0.0, H, WALL_T, wall, 0)
-    s.wall("wall_w", "y", WALL_T / 2, WALL_T, W - WALL_T, 0.0, H, WALL_T, wall, 0)
-    s.wall("wall_e", "y", L - WALL_T / 2, WALL_T, W - WALL_T, 0.0, H, WALL_T, "wood", 0)
+    # The far wall is a wooden backstop.
+    s = enclosure(L, W, H, str(rng.choice(["concrete", "brick"])), east_material="wood")
     plan.surfaces = list(s)
     plan.rooms.append(Room("range", 0, "room", WALL_T, WALL_T, L - WALL_T, W - WALL_T, 0.0))
     grid_nav(plan, (WALL_T, WALL_T, L - WALL_T, W - WALL_T))
