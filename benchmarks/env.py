@@ -25,8 +25,12 @@ from tqdm import tqdm
 import hpsp.platform.env as hpsp_env
 from hpsp.platform.fileio import atomic_write_text
 
-CASES = {"render+audio": {}, "render only": {"audio": False}, "audio only": {"render": False},
-         "no render, no audio": {"render": False, "audio": False}}
+CASES = {
+    "render+audio": {},
+    "render only": {"audio": False},
+    "audio only": {"render": False},
+    "no render, no audio": {"render": False, "audio": False},
+}
 
 
 def steps_per_second(env_id: str, overrides: dict, seconds: float, seed: int = 0) -> float:
@@ -89,13 +93,20 @@ def profile(env_id: str, steps: int, top: int = 12) -> list[dict]:
     stats = pstats.Stats(prof)
     total = sum(v[2] for v in stats.stats.values())  # tottime over all functions
     by_func = sorted(stats.stats.items(), key=lambda kv: -kv[1][2])[:top]
-    return [{"function": f"{Path(k[0]).name}:{k[2]}", "self_share": round(v[2] / total, 3),
-             "self_ms_per_step": round(v[2] / steps * 1e3, 4)} for k, v in by_func]
+    return [
+        {
+            "function": f"{Path(k[0]).name}:{k[2]}",
+            "self_share": round(v[2] / total, 3),
+            "self_ms_per_step": round(v[2] / steps * 1e3, 4),
+        }
+        for k, v in by_func
+    ]
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__,
-                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     parser.add_argument("--out", type=Path, help="also write the JSON here")
     parser.add_argument("--seconds", type=float, default=4.0, help="timed seconds per case")
     parser.add_argument("--profile-steps", type=int, default=300)
@@ -103,19 +114,28 @@ def main() -> None:
     args = parser.parse_args()
     if not args.no_pin and hasattr(os, "sched_setaffinity"):
         os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})
-    result: dict = {"machine": {"cpu_count": os.cpu_count(),
-                                "python": stdlib_platform.python_version(),
-                                "pinned": not args.no_pin, "frame_skip": 4, "size": "84x84"}}
+    result: dict = {
+        "machine": {
+            "cpu_count": os.cpu_count(),
+            "python": stdlib_platform.python_version(),
+            "pinned": not args.no_pin,
+            "frame_skip": 4,
+            "size": "84x84",
+        }
+    }
     jobs = [(env_id, case) for env_id in hpsp_env.ENV_IDS for case in CASES]
     for env_id, case in tqdm(jobs, desc="hpsp", leave=False):
         result.setdefault(env_id, {})[case] = round(
-            steps_per_second(env_id, CASES[case], args.seconds), 1)
+            steps_per_second(env_id, CASES[case], args.seconds), 1
+        )
     vz = vizdoom_steps_per_second(args.seconds)
     result["vizdoom_deathmatch_160x120_audio"] = vz and round(vz, 1)
     if vz:
         result["ratio_to_vizdoom"] = {
             env_id: {case: round(rate / vz, 3) for case, rate in cases.items()}
-            for env_id, cases in result.items() if env_id in hpsp_env.ENV_IDS}
+            for env_id, cases in result.items()
+            if env_id in hpsp_env.ENV_IDS
+        }
     result["profile_arena_render_audio"] = profile("hpsp/ArenaDeathmatch-v0", args.profile_steps)
     text = json.dumps(result, indent=2)
     print(text)
