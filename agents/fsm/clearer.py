@@ -140,7 +140,7 @@ class Clearer:
         for h in p.heard:
             if h.own:
                 continue
-            dist = S.sound_distance_m(h.kind, h.level_db)
+            dist = S.sound_distance_m(h.kind, h.level_db, h.muffled)
             alarm = h.kind in S.ALARM_KINDS and dist < self.profile.hearing_range_m
             close = h.kind in S.MOVEMENT_KINDS and dist < 0.3 * self.profile.hearing_range_m
             if alarm or close:

@@ -32,6 +32,7 @@ Vec3 = tuple[float, float, float]
 LOST_CONTACT_S = 0.6  # out of sight this long and the strike is over
 COVER_HOLD_S = 6.0
 SCAN_DWELL_S = (1.5, 3.5)
+EVADE_RANGE_M = 12.0  # the farthest it runs for cover
 LOOK_AROUND_S = 2.0  # a full turn at 200 deg/s takes 1.8 s
 
 
@@ -142,7 +143,7 @@ class Defender:
         for h in p.heard:
             if h.own:
                 continue
-            dist = S.sound_distance_m(h.kind, h.level_db)
+            dist = S.sound_distance_m(h.kind, h.level_db, h.muffled)
             alarm = h.kind in S.ALARM_KINDS
             limit = self.profile.hearing_range_m * (1.0 if alarm else 0.3)
             if dist > limit or not (alarm or h.kind in S.MOVEMENT_KINDS):
@@ -268,20 +269,20 @@ class Defender:
                 x = mine.xmin + m if abs(cx - mine.xmin) < abs(cx - mine.xmax) else mine.xmax - m
                 y = mine.ymin + m if cy - mine.ymin > mine.ymax - cy else mine.ymax - m
             return (x, y, p.pos[2])
-        # The threat is in here: leave through the doorway farthest from it.
-        if not doors:
-            return None
-        d = max(doors, key=lambda d: math.dist(d.center[:2], self.threat[:2]))
-        other = d.connects[0] if d.connects[1] == mine.name else d.connects[1]
-        try:
-            beyond = p.plan.room(other)
-        except KeyError:
-            return d.center
-        cx, cy = d.center[0], d.center[1]
-        ox, oy, _ = beyond.center
-        length = math.hypot(ox - cx, oy - cy) or 1.0
-        step = min(2.0, length)
-        return (cx + (ox - cx) / length * step, cy + (oy - cy) / length * step, p.pos[2])
+        # The threat is in here: out of the room, to the node outside it that puts the most
+        # distance between the threat and the defender for the least running.
+        dist = S.path_lengths(p.nav, S.nearest_node(p.nav, p.plan, p.pos))
+        best, best_score = None, -math.inf
+        for node_id, length in dist.items():
+            node = p.nav.nodes[node_id]
+            if node.room == mine.name or length > EVADE_RANGE_M or node.kind == "doorway":
+                continue
+            if abs(node.pos[2] - p.pos[2]) > 1.0:
+                continue
+            score = math.dist(node.pos, self.threat) - 0.3 * length
+            if score > best_score:
+                best, best_score = node.pos, score
+        return best
 
     def _evade(self, p: Perception) -> np.ndarray:
         a = self.mover.step(p)

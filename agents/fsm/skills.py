@@ -37,6 +37,8 @@ MOVEMENT_KINDS = ("footstep", "door", "land", "reload_start", "reload_end", "emp
 # Levels at 1 m of what an agent hears (a property of the world everybody knows, like knowing
 # how loud a rifle is), used to guess how far away a sound was from how loud it was.
 SOURCE_LEVEL_DB = {**EVENT_LEVEL_DB, "shot": DEFAULT_GUNSHOT_DB}
+OPEN_LOSS_LIMIT_DB = 32.0  # spreading loss at 40 m: quieter than that indoors means a wall
+WALL_LOSS_DB = 30.0  # about what a concrete or brick wall takes off a sound
 
 
 def action(
@@ -101,40 +103,87 @@ def floor_of(plan: Plan, z_m: float) -> int:
     return max(0, min(plan.floors - 1, round(z_m / plan.floor_height)))
 
 
-def path_lengths(nav: NavGraph, start: str) -> dict[str, float]:
-    """Dijkstra from ``start``: the path length to every reachable node."""
+def path_lengths(nav: NavGraph, start: str, banned: frozenset[str] = frozenset()) -> dict:
+    """Dijkstra from ``start``: the path length to every reachable node (avoiding ``banned``)."""
+    return _dijkstra(nav, start, banned)[0]
+
+
+def shortest_path(nav: NavGraph, start: str, goal: str, banned: frozenset[str] = frozenset()):
+    """The node ids from ``start`` to ``goal`` avoiding ``banned`` nodes; ValueError if none."""
+    dist, prev = _dijkstra(nav, start, banned, goal)
+    if goal not in dist:
+        raise ValueError(f"navigation node '{goal}' is not reachable from '{start}'")
+    path = [goal]
+    while path[-1] != start:
+        path.append(prev[path[-1]])
+    return path[::-1]
+
+
+def _dijkstra(nav: NavGraph, start: str, banned: frozenset[str], goal: str | None = None):
     adj = nav.neighbours()
-    dist = {start: 0.0}
+    dist, prev = {start: 0.0}, {}
     heap = [(0.0, start)]
     while heap:
         d, node = heapq.heappop(heap)
+        if node == goal:
+            break
         if d > dist[node]:
             continue
         for nxt, length in adj[node]:
             nd = d + length
-            if nd < dist.get(nxt, math.inf):
-                dist[nxt] = nd
+            if nxt not in banned and nd < dist.get(nxt, math.inf):
+                dist[nxt], prev[nxt] = nd, node
                 heapq.heappush(heap, (nd, nxt))
-    return dist
+    return dist, prev
 
 
 def nearest_node(nav: NavGraph, plan: Plan, pos: Vec3) -> str:
-    """The nearest navigation node on the floor of ``pos``."""
+    """The nearest navigation node in the room of ``pos`` (its own node or a doorway of it),
+    else the nearest on its floor: never one behind a wall when the room has one."""
+    room = room_at(plan, pos)
+    if room is not None:
+        mine = [
+            n
+            for n in nav.nodes.values()
+            if abs(n.pos[2] - room.z) < 1.0
+            and (n.room == room.name or room.contains(n.pos[0], n.pos[1], 0.2))
+        ]
+        if mine:
+            return min(mine, key=lambda n: math.dist(n.pos, pos)).id
     return nav.nearest(pos, floor_of(plan, pos[2]))
 
 
-def sound_distance_m(kind: str, level_db: float) -> float:
-    """A guess at how far a heard sound was, from its level and how loud such sounds are."""
-    source = SOURCE_LEVEL_DB.get(kind, 80.0)
-    return float(min(80.0, 10.0 ** ((source - level_db) / 20.0)))
+def sound_distance_m(kind: str, level_db: float, muffled: bool = False) -> float:
+    """A guess at how far a heard sound was, from its level and how loud such sounds are.
+
+    Spreading alone (inverse distance) when the sound is clear and that gives a plausible
+    distance indoors; otherwise the sound is taken to have come through a wall, which costs
+    about ``WALL_LOSS_DB``.
+    """
+    loss_db = SOURCE_LEVEL_DB.get(kind, 80.0) - level_db
+    if muffled or loss_db > OPEN_LOSS_LIMIT_DB:
+        loss_db -= WALL_LOSS_DB
+    return float(min(80.0, max(0.5, 10.0 ** (loss_db / 20.0))))
 
 
 def sound_point(p: Perception, bearing_rad: float, distance_m: float) -> Vec3:
-    """Where a sound heard in direction ``bearing_rad`` about ``distance_m`` away seems to be,
-    kept inside the map's footprint, on the listener's floor."""
+    """Where a sound heard in direction ``bearing_rad`` about ``distance_m`` away seems to be:
+    the first room (other than the listener's) that direction crosses within that distance,
+    else the point at that distance, kept inside the map's footprint, on the listener's floor."""
     xmin, ymin, xmax, ymax = p.plan.bounds
-    x = p.pos[0] + distance_m * math.cos(bearing_rad)
-    y = p.pos[1] + distance_m * math.sin(bearing_rad)
+    here = room_at(p.plan, p.pos)
+    c, s = math.cos(bearing_rad), math.sin(bearing_rad)
+    r = 0.5
+    while r < distance_m:
+        q = (p.pos[0] + r * c, p.pos[1] + r * s, p.pos[2])
+        room = room_at(p.plan, q)
+        if room is not None and (here is None or room.name != here.name):
+            if room.kind == "room" and room.name in p.nav.nodes:
+                return p.nav.nodes[room.name].pos
+            return q
+        r += 0.5
+    x = p.pos[0] + distance_m * c
+    y = p.pos[1] + distance_m * s
     return (min(max(x, xmin + 0.5), xmax - 0.5), min(max(y, ymin + 0.5), ymax - 0.5), p.pos[2])
 
 
@@ -251,6 +300,8 @@ class Mover:
         self._unstick_dir = LEFT
         self._tries = 0
         self._goal_node = ""
+        self._point: Vec3 | None = None
+        self.banned: frozenset[str] = frozenset()
 
     @property
     def done(self) -> bool:
@@ -267,13 +318,13 @@ class Mover:
         self._plan(p, nearest_node(p.nav, p.plan, point), point)
 
     def _plan(self, p: Perception, node: str, point: Vec3 | None, keep_tries: bool = False):
-        tries = self._tries if keep_tries else 0
+        tries, banned = (self._tries, self.banned) if keep_tries else (0, frozenset())
         self.clear()
-        self._tries = tries
-        self._goal_node = node
+        self._tries, self.banned = tries, banned
+        self._goal_node, self._point = node, point
         start = nearest_node(p.nav, p.plan, p.pos)
         try:
-            self.nodes = p.nav.shortest_path(start, node)
+            self.nodes = shortest_path(p.nav, start, node, self.banned - {start, node})
         except ValueError:
             self.failed = True
             return
@@ -313,7 +364,11 @@ class Mover:
                 self.failed = True
                 return action()
             if self._tries % 2 == 0:
-                self._plan(p, self._goal_node, None if self.goal is None else self.goal, True)
+                # Stuck twice on the way to the same node (a jammed door): go round it.
+                k = min(self.index, len(self.nodes) - 1)
+                if self.nodes:
+                    self.banned = self.banned | {self.nodes[k]}
+                self._plan(p, self._goal_node, self._point, True)
             self._unstick_steps = 4
             self._unstick_dir = LEFT if self.rng.random() < 0.5 else RIGHT
             self._progress = _Progress(p.pos, p.time_s)

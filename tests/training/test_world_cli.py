@@ -89,10 +89,17 @@ def test_bad_values_are_refused_without_a_traceback_and_write_nothing(tmp_path, 
     assert not out_dir.exists()
 
 
-def test_demo_writes_both_worlds_and_says_where(tmp_path):
-    out = hpsp("demo", "--out", str(tmp_path / "demo"))
+def test_demo_runs_building_clearance_writes_both_worlds_and_says_where(tmp_path):
+    out = hpsp("demo", "--out", str(tmp_path / "demo"), "--episodes", "2")
     assert out.returncode == 0, out.stderr
     assert f"demo outputs are in {tmp_path / 'demo'}" in out.stdout
+    assert "episode 0 (seed 0)" in out.stdout and "summary over 2 episodes" in out.stdout
+    run_dir = tmp_path / "demo" / "building-clearance"
+    results = json.loads((run_dir / "results.json").read_text())
+    assert results["policies"]["blue_0"] == "fsm-clearer"
+    assert results["policies"]["red_0"] == "fsm-defender"
+    assert len(results["episodes"]) == 2
+    assert (run_dir / "episodes.csv").read_text().count("\n") == 1 + 2 * 7
     for kind in ("building", "arena"):
         assert (tmp_path / "demo" / kind / f"{kind}_0.xml").exists()
         assert (tmp_path / "demo" / kind / f"{kind}_first_person.png").exists()

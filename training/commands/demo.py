@@ -1,4 +1,4 @@
-"""``hpsp demo``: the main job on embedded defaults (for now: build a building and an arena)."""
+"""``hpsp demo``: a building-clearance run, FSM clearer against FSM defenders, and the worlds."""
 
 from __future__ import annotations
 
@@ -9,6 +9,7 @@ import cv2
 import numpy as np
 
 from hpsp.platform.fileio import atomic_write_bytes
+from hpsp.training.commands import run as run_cmd
 from hpsp.training.commands import world as world_cmd
 
 
@@ -16,9 +17,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "demo",
         help="run the demo on built-in defaults and say where its files are",
-        description="Builds the four-storey building and the arena (seed 0), writes their MJCF, "
-        "plans, floor plans and GLB, and renders first-person views of the bodies in them.",
+        description="Runs a few episodes of building clearance, the FSM clearer against six "
+        "FSM defenders, prints each episode's table and the summary and writes them as JSON and "
+        "CSV; then builds the building and the arena (seed 0) and writes their MJCF, plans, "
+        "floor plans, GLB and first-person views.",
     )
+    p.add_argument("--episodes", type=int, default=3, help="building-clearance episodes")
     p.add_argument("--out", type=Path, default=Path("runs/demo"), help="output folder")
     p.add_argument("--seed", type=int, default=0)
     p.set_defaults(func=run)
@@ -26,6 +30,27 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from hpsp.platform.sim.rendering import Camera
+
+    run_parser = argparse.ArgumentParser()
+    run_cmd.register(run_parser.add_subparsers())
+    run_args = run_parser.parse_args(
+        [
+            "run",
+            "building-clearance",
+            "--episodes",
+            str(args.episodes),
+            "--seed",
+            str(args.seed),
+            "--slot",
+            "blue_0=fsm-clearer",
+            "--slot",
+            "red=fsm-defender",
+            "--out",
+            str(args.out / "building-clearance"),
+        ]
+    )
+    run_cmd.run(run_args)
+    print()
 
     parser = argparse.ArgumentParser()
     world_cmd.register(parser.add_subparsers())

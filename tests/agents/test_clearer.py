@@ -1,0 +1,111 @@
+"""Tests of the FSM clearer: it sweeps every room, fights defenders, and keeps to its body."""
+
+from __future__ import annotations
+
+import collections
+import math
+import tomllib
+
+import pytest
+
+from hpsp.platform.env.match import Match
+from hpsp.platform.env.scenario import load_scenario, scenario_from_dict
+from hpsp.platform.world import body as B
+from hpsp.platform.world.tables import asset_path
+from hpsp.training.evaluation import run_episodes
+
+
+def empty_building(layout_seed: int) -> Match:
+    """The building-clearance building (4 floors, 32 rooms) with the clearer and nobody else."""
+    raw = tomllib.loads(asset_path("scenarios/building-clearance.toml").read_text())
+    raw["slots"] = [
+        {"name": "blue_0", "team": "blue", "policy": "fsm-clearer", "spawn": "entrance"}
+    ]
+    raw["layout_seed"] = layout_seed
+    return Match(scenario_from_dict(raw, render=False, audio=False))
+
+
+@pytest.mark.slow
+def test_the_clearer_visits_every_room_of_an_empty_building_in_time():
+    times = []
+    for seed in range(10):
+        m = empty_building(seed)
+        m.reset(seed)
+        total = m.metrics("blue_0")["rooms_total"]
+        while not m.done and len(m.cleared["blue"]) < total:
+            m.step({})
+        assert len(m.cleared["blue"]) == total == 32, (seed, m.cleared["blue"])
+        assert m.sim.time_s < m.scenario.time_limit_s
+        times.append(m.sim.time_s)
+    print("time to visit all 32 rooms (s):", [round(t, 1) for t in times])
+
+
+def test_the_clearer_engages_an_enemy_in_view():
+    m = empty_building(0)
+    raw_slots = [
+        {"name": "blue_0", "team": "blue", "policy": "fsm-clearer", "spawn": "entrance"},
+        {"name": "red_0", "team": "red", "policy": "idle", "spawn": "f0_s0"},
+    ]
+    raw = tomllib.loads(asset_path("scenarios/building-clearance.toml").read_text())
+    raw["slots"] = raw_slots
+    m = Match(scenario_from_dict(raw, render=False, audio=False))
+    m.reset(1)
+    m.combat.respawn(m.sim, 0, (3.0, 3.4, 0.0), 0.2)
+    m.combat.respawn(m.sim, 1, (8.0, 3.4, 0.0), math.pi)
+    states = []
+    for _ in range(40):
+        m.step({})
+        states.append(m.policies["blue_0"].state)
+        if m.done:
+            break
+    assert states[0] == "clearer:engage"
+    assert m.combat.counters[0].hits > 0 and m.combat.health[1] < 100.0
+
+
+@pytest.mark.slow
+def test_fifty_episodes_against_normal_defenders_both_sides_score_and_outcomes_vary():
+    s = load_scenario(
+        "building-clearance",
+        render=False,
+        audio=False,
+        policies={"blue_0": "fsm-clearer", "red": "fsm-defender:normal"},
+    )
+    episodes = run_episodes(s, 50, seed=0, workers=2)
+    blue_kills = [e.slots["blue_0"]["kills"] for e in episodes]
+    red_kills = [sum(v["kills"] for k, v in e.slots.items() if k != "blue_0") for e in episodes]
+    red_shots = sum(v["shots"] for e in episodes for k, v in e.slots.items() if k != "blue_0")
+    assert sum(blue_kills) > 0 and sum(red_kills) > 0 and red_shots > 0
+    assert len(set(blue_kills)) >= 3
+    assert len({round(e.task_time_s, 1) for e in episodes}) >= 25
+    outcomes = collections.Counter(e.outcome for e in episodes)
+    print("clearer kills per episode:", collections.Counter(blue_kills), "outcomes:", outcomes)
+
+
+def test_fsm_agents_keep_to_the_limits_of_their_bodies():
+    s = load_scenario(
+        "building-clearance",
+        render=False,
+        audio=False,
+        time_limit_s=40.0,
+        policies={"blue_0": "fsm", "red": "fsm:hard"},
+    )
+    m = Match(s)
+    m.reset(2)
+    n = len(m.slot_names)
+    max_step_m = B.RUN_SPEED_MPS * m.step_s * 1.15
+    max_turn_rad = B.TURN_RATE_RADPS * m.step_s * 1.05 + 0.02
+    moved = 0.0
+    before = [m.perception(x) for x in m.slot_names]
+    while not m.done:
+        m.step({})
+        after = [m.perception(x) for x in m.slot_names]
+        for i in range(n):
+            if not (before[i].alive and after[i].alive):
+                continue
+            step = math.dist(before[i].pos[:2], after[i].pos[:2])
+            moved += step
+            assert step <= max_step_m, (m.slot_names[i], step)
+            turn = abs(math.remainder(after[i].yaw - before[i].yaw, math.tau))
+            assert turn <= max_turn_rad, (m.slot_names[i], turn)
+        before = after
+    assert moved > 20.0  # they did move

@@ -1,0 +1,78 @@
+"""Smoke tests of ``hpsp run``: episodes with any mix of policies, tables, JSON and CSV, and
+bad slot, policy and profile names refused before anything runs."""
+
+from __future__ import annotations
+
+import csv
+import json
+import subprocess
+import sys
+
+import pytest
+
+
+def hpsp(*args):
+    return subprocess.run(
+        [sys.executable, "-m", "hpsp.training.cli", *args], capture_output=True, text=True
+    )
+
+
+def test_run_plays_episodes_prints_tables_and_writes_json_and_csv(tmp_path):
+    out = hpsp(
+        "run", "building-clearance", "--episodes", "2", "--seed", "5", "--time-limit", "30",
+        "--slot", "blue_0=fsm", "--slot", "red=fsm:hard", "--slot", "red_5=idle",
+        "--out", str(tmp_path), "--workers", "2",
+    )  # fmt: skip
+    assert out.returncode == 0, out.stderr
+    assert "episode 0 (seed 5)" in out.stdout and "episode 1 (seed 6)" in out.stdout
+    assert "summary over 2 episodes" in out.stdout and "95% CI" in out.stdout
+    assert str(tmp_path / "results.json") in out.stdout
+    doc = json.loads((tmp_path / "results.json").read_text())
+    assert doc["policies"]["blue_0"] == "fsm" and doc["policies"]["red_0"] == "fsm:hard"
+    assert doc["policies"]["red_5"] == "idle"
+    assert [e["seed"] for e in doc["episodes"]] == [5, 6]
+    blue = doc["summary"]["teams"]["blue"]["figures"]
+    for name in ("kills", "deaths", "task_time_s", "survival_s", "ammo_used", "rooms_cleared"):
+        f = blue[name]
+        assert f["ci_low"] <= f["mean"] <= f["ci_high"]
+    assert 0.0 <= blue["win"]["ci_low"] <= blue["win"]["ci_high"] <= 1.0
+    rows = list(csv.DictReader((tmp_path / "episodes.csv").open()))
+    assert len(rows) == 2 * 7 and {r["slot"] for r in rows} >= {"blue_0", "red_5"}
+    assert all(float(r["task_time_s"]) <= 30.0 + 4 / 35 for r in rows)  # within a step
+
+
+def test_the_same_seeds_give_the_same_results_with_one_or_two_workers(tmp_path):
+    docs = []
+    for workers in ("1", "2"):
+        out = hpsp(
+            "run", "building-clearance", "--episodes", "2", "--time-limit", "20", "--quiet",
+            "--slot", "blue_0=fsm", "--out", str(tmp_path / workers), "--workers", workers,
+            "--no-progress",
+        )  # fmt: skip
+        assert out.returncode == 0, out.stderr
+        docs.append(json.loads((tmp_path / workers / "results.json").read_text()))
+    assert docs[0]["episodes"] == docs[1]["episodes"]
+
+
+@pytest.mark.parametrize(
+    ("slot", "message"),
+    [
+        ("blue_0=wizard", "unknown policy 'wizard'"),
+        ("red=fsm:expert", "unknown FSM profile 'expert'; profiles: ['easy', 'hard', 'normal']"),
+        ("green_0=fsm", "unknown slot 'green_0'"),
+        ("blue_0", "--slot must be SLOT=POLICY"),
+    ],
+)
+def test_unknown_names_are_refused_before_anything_runs(tmp_path, slot, message):
+    out = hpsp("run", "building-clearance", "--slot", slot, "--out", str(tmp_path / "r"))
+    assert out.returncode == 2
+    assert message in out.stderr
+    if "policy" in message:
+        assert "fsm-clearer" in out.stderr and "scripted" in out.stderr
+    assert not (tmp_path / "r").exists()
+
+
+def test_a_learned_slot_without_a_policy_is_refused(tmp_path):
+    out = hpsp("run", "building-clearance", "--out", str(tmp_path / "r"))
+    assert out.returncode == 2 and "--slot blue_0=fsm" in out.stderr
+    assert not (tmp_path / "r").exists()

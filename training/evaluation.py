@@ -1,0 +1,345 @@
+"""Evaluation: run N episodes of a scenario for any mix of policies; summaries with intervals.
+
+``run_episodes`` plays episodes ``seed, seed + 1, ...`` (in worker processes if asked; the
+results do not depend on how many), ``summarise`` turns them into per-team means with 95%
+confidence intervals (Student t for means, Wilson for rates), and ``write_json`` /
+``write_csv`` store them. The same functions serve learned-vs-FSM evaluation.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import csv
+import io
+import json
+import math
+import multiprocessing as mp
+import os
+from collections.abc import Callable, Iterable
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+from hpsp.platform.env.scenario import Scenario
+from hpsp.platform.fileio import atomic_write_text
+
+# Per-slot metrics copied from Match.metrics, in table order.
+SLOT_METRICS = (
+    "kills",
+    "deaths",
+    "survived",
+    "survival_s",
+    "shots",
+    "hits",
+    "accuracy",
+    "damage_dealt",
+    "damage_taken",
+    "ammo_used",
+    "rooms_cleared",
+)
+# Per-team figures of an episode that the summary reports, as (name, kind).
+TEAM_FIGURES = (
+    ("win", "rate"),
+    ("kills", "mean"),
+    ("deaths", "mean"),
+    ("task_time_s", "mean"),
+    ("survival_s", "mean"),
+    ("survival_rate", "rate"),
+    ("ammo_used", "mean"),
+    ("accuracy", "mean"),
+    ("rooms_cleared", "mean"),
+)
+# Two-sided 95% quantiles of Student's t for 1-30 degrees of freedom (then the normal's).
+_T975 = (
+    12.706, 4.303, 3.182, 2.776, 2.571, 2.447, 2.365, 2.306, 2.262, 2.228,
+    2.201, 2.179, 2.160, 2.145, 2.131, 2.120, 2.110, 2.101, 2.093, 2.086,
+    2.080, 2.074, 2.069, 2.064, 2.060, 2.056, 2.052, 2.048, 2.045, 2.042,
+)  # fmt: skip
+Z975 = 1.959964
+
+
+@dataclass
+class Episode:
+    """One episode's result: its outcome (for the first team) and every slot's metrics."""
+
+    episode: int
+    seed: int
+    outcome: str
+    task_time_s: float
+    steps: int
+    slots: dict[str, dict[str, Any]]  # slot -> team, policy and SLOT_METRICS
+    winner: str  # the team that won, or "" (timeout, blow-up)
+
+
+def play_episode(match, episode: int, seed: int) -> Episode:
+    """Plays one episode of a Match whose slots all have policies (no learned slots)."""
+    match.episodes = episode  # layouts regenerate by episode number, whoever plays it
+    match.reset(seed)
+    steps = 0
+    while not match.done:
+        match.step({})
+        steps += 1
+    teams = list(dict.fromkeys(match.teams))
+    slots = {}
+    for name, spec in match.specs:
+        m = match.metrics(name)
+        slots[name] = {"team": spec.team, "policy": spec.policy} | {k: m[k] for k in SLOT_METRICS}
+    first = teams[0]
+    if match.outcome == "success":
+        winner = first
+    elif match.outcome == "failure":
+        rest = [t for t in teams if t != first]
+        winner = rest[0] if len(rest) == 1 else ""
+    else:
+        winner = ""
+    return Episode(episode, seed, match.outcome, float(match.sim.time_s), steps, slots, winner)
+
+
+def _worker(args: tuple[Scenario, list[tuple[int, int]], int, Any]) -> None:
+    scenario, jobs, core, queue = args
+    if core >= 0 and hasattr(os, "sched_setaffinity"):
+        with contextlib.suppress(OSError):
+            os.sched_setaffinity(0, {core})
+    from hpsp.platform.env.match import Match
+
+    match = Match(scenario)
+    for episode, seed in jobs:
+        queue.put(asdict(play_episode(match, episode, seed)))
+    match.close()
+
+
+def run_episodes(
+    scenario: Scenario,
+    episodes: int,
+    seed: int = 0,
+    workers: int = 1,
+    on_episode: Callable[[Episode], None] | None = None,
+) -> list[Episode]:
+    """Plays ``episodes`` episodes with seeds ``seed .. seed + episodes - 1``.
+
+    Args:
+        scenario: a scenario without learned slots.
+        episodes: how many, at least 1.
+        seed: seed of the first episode.
+        workers: processes to play them in (each pinned to one core); 1 plays here.
+        on_episode: called with each episode as it finishes (in finishing order).
+
+    Returns:
+        The episodes in episode order.
+    """
+    if episodes < 1:
+        raise ValueError(f"episodes must be at least 1, got {episodes}")
+    if workers < 1:
+        raise ValueError(f"workers must be at least 1, got {workers}")
+    if scenario.learned_slots:
+        raise ValueError(
+            f"slots {scenario.learned_slots} are learned: give each a policy to evaluate"
+        )
+    jobs = [(k, seed + k) for k in range(episodes)]
+    done: list[Episode] = []
+    if workers == 1:
+        from hpsp.platform.env.match import Match
+
+        match = Match(scenario)
+        for episode, s in jobs:
+            done.append(play_episode(match, episode, s))
+            if on_episode is not None:
+                on_episode(done[-1])
+        match.close()
+        return done
+    workers = min(workers, episodes)
+    ctx = mp.get_context("spawn")
+    queue = ctx.Queue()
+    cores = sorted(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else []
+    procs = []
+    for w in range(workers):
+        core = cores[w % len(cores)] if len(cores) >= workers else -1
+        proc = ctx.Process(target=_worker, args=((scenario, jobs[w::workers], core, queue),))
+        proc.start()
+        procs.append(proc)
+    try:
+        while len(done) < episodes:
+            try:
+                raw = queue.get(timeout=5.0)
+            except Exception:  # queue.Empty: check that the workers are still alive
+                if not any(p.is_alive() for p in procs) and queue.empty():
+                    codes = [p.exitcode for p in procs]
+                    raise RuntimeError(f"evaluation workers died (exit codes {codes})") from None
+                continue
+            done.append(Episode(**raw))
+            if on_episode is not None:
+                on_episode(done[-1])
+    finally:
+        for p in procs:
+            p.join(timeout=10.0)
+            if p.is_alive():
+                p.terminate()
+    return sorted(done, key=lambda e: e.episode)
+
+
+def mean_interval(values: Iterable[float]) -> dict[str, float]:
+    """Mean, standard deviation and a 95% Student-t confidence interval of the mean."""
+    v = [float(x) for x in values]
+    n = len(v)
+    mean = sum(v) / n if n else math.nan
+    sd = math.sqrt(sum((x - mean) ** 2 for x in v) / (n - 1)) if n > 1 else 0.0
+    t = _T975[n - 2] if 2 <= n <= len(_T975) + 1 else Z975
+    half = t * sd / math.sqrt(n) if n > 1 else 0.0
+    return {"mean": mean, "sd": sd, "ci_low": mean - half, "ci_high": mean + half, "n": n}
+
+
+def rate_interval(successes: int, n: int) -> dict[str, float]:
+    """A proportion with its 95% Wilson score interval."""
+    if n == 0:
+        return {"mean": math.nan, "ci_low": math.nan, "ci_high": math.nan, "n": 0}
+    p = successes / n
+    z2 = Z975**2
+    centre = (p + z2 / (2 * n)) / (1 + z2 / n)
+    half = Z975 * math.sqrt(p * (1 - p) / n + z2 / (4 * n * n)) / (1 + z2 / n)
+    return {
+        "mean": p,
+        "ci_low": max(0.0, centre - half),
+        "ci_high": min(1.0, centre + half),
+        "n": n,
+    }
+
+
+def team_figures(e: Episode) -> dict[str, dict[str, float]]:
+    """Per team, this episode's figures (TEAM_FIGURES): sums over its slots, means of rates."""
+    out: dict[str, dict[str, float]] = {}
+    for team in dict.fromkeys(s["team"] for s in e.slots.values()):
+        rows = [s for s in e.slots.values() if s["team"] == team]
+        shots = sum(r["shots"] for r in rows)
+        out[team] = {
+            "win": float(e.winner == team),
+            "kills": float(sum(r["kills"] for r in rows)),
+            "deaths": float(sum(r["deaths"] for r in rows)),
+            "task_time_s": e.task_time_s,
+            "survival_s": sum(r["survival_s"] for r in rows) / len(rows),
+            "survival_rate": sum(bool(r["survived"]) for r in rows) / len(rows),
+            "ammo_used": float(sum(r["ammo_used"] for r in rows)),
+            "accuracy": sum(r["hits"] for r in rows) / shots if shots else 0.0,
+            "rooms_cleared": float(max(r["rooms_cleared"] for r in rows)),
+        }
+    return out
+
+
+def summarise(episodes: list[Episode]) -> dict[str, Any]:
+    """Per team: each figure's mean with a 95% confidence interval; outcome counts."""
+    per_episode = [team_figures(e) for e in episodes]
+    teams = list(per_episode[0]) if per_episode else []
+    summary: dict[str, Any] = {"episodes": len(episodes), "outcomes": {}, "teams": {}}
+    for e in episodes:
+        summary["outcomes"][e.outcome] = summary["outcomes"].get(e.outcome, 0) + 1
+    for team in teams:
+        rows = [f[team] for f in per_episode]
+        figures = {}
+        for name, kind in TEAM_FIGURES:
+            values = [r[name] for r in rows]
+            if kind == "rate" and name == "win":
+                figures[name] = rate_interval(int(sum(values)), len(values))
+            else:
+                figures[name] = mean_interval(values)
+                if kind == "rate" or name == "accuracy":  # fractions stay within [0, 1]
+                    f = figures[name]
+                    f["ci_low"], f["ci_high"] = max(0.0, f["ci_low"]), min(1.0, f["ci_high"])
+        policies = sorted(
+            {s["policy"] for e in episodes for s in e.slots.values() if s["team"] == team}
+        )
+        summary["teams"][team] = {"policies": policies, "figures": figures}
+    return summary
+
+
+def episode_table(e: Episode) -> str:
+    """One episode as a text table, one row per slot."""
+    head = f"episode {e.episode} (seed {e.seed}): {e.outcome}"
+    head += f", winner {e.winner}" if e.winner else ""
+    head += f", {e.task_time_s:.1f} s"
+    cols = ("slot", "policy", "kills", "deaths", "alive", "survival_s", "shots", "hits", "rooms")
+    rows = [
+        (
+            name,
+            s["policy"],
+            str(s["kills"]),
+            str(s["deaths"]),
+            "yes" if s["survived"] else "no",
+            f"{s['survival_s']:.1f}",
+            str(s["shots"]),
+            str(s["hits"]),
+            str(s["rooms_cleared"]),
+        )
+        for name, s in e.slots.items()
+    ]
+    return head + "\n" + _table(cols, rows)
+
+
+def summary_table(summary: dict[str, Any]) -> str:
+    """The summary as a text table: one row per team and figure, mean [95% CI]."""
+    lines = [
+        f"summary over {summary['episodes']} episodes: "
+        + ", ".join(f"{k} {v}" for k, v in sorted(summary["outcomes"].items()))
+    ]
+    rows = []
+    for team, t in summary["teams"].items():
+        for name, _ in TEAM_FIGURES:
+            f = t["figures"][name]
+            rows.append(
+                (
+                    team,
+                    name,
+                    f"{f['mean']:.3g}",
+                    f"[{f['ci_low']:.3g}, {f['ci_high']:.3g}]",
+                )
+            )
+    return lines[0] + "\n" + _table(("team", "figure", "mean", "95% CI"), rows)
+
+
+def _table(cols: tuple[str, ...], rows: list[tuple[str, ...]]) -> str:
+    widths = [
+        max(len(c), *(len(r[i]) for r in rows)) if rows else len(c) for i, c in enumerate(cols)
+    ]
+    fmt = "  ".join(f"{{:<{w}}}" for w in widths)
+    return "\n".join(
+        [fmt.format(*cols), fmt.format(*("-" * w for w in widths))] + [fmt.format(*r) for r in rows]
+    )
+
+
+def write_json(path: Path, header: dict[str, Any], episodes: list[Episode], summary: dict) -> Path:
+    """The run's header (scenario, seeds, policies), every episode and the summary, as JSON."""
+    doc = header | {"summary": summary, "episodes": [asdict(e) for e in episodes]}
+    return atomic_write_text(Path(path), json.dumps(doc, indent=2, allow_nan=True) + "\n")
+
+
+def write_csv(path: Path, episodes: list[Episode]) -> Path:
+    """One row per episode and slot: episode, seed, outcome, winner, task time, slot metrics."""
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(
+        [
+            "episode",
+            "seed",
+            "outcome",
+            "winner",
+            "task_time_s",
+            "slot",
+            "team",
+            "policy",
+            *SLOT_METRICS,
+        ]
+    )
+    for e in episodes:
+        for name, s in e.slots.items():
+            w.writerow(
+                [
+                    e.episode,
+                    e.seed,
+                    e.outcome,
+                    e.winner,
+                    f"{e.task_time_s:.4f}",
+                    name,
+                    s["team"],
+                    s["policy"],
+                    *(s[k] for k in SLOT_METRICS),
+                ]
+            )
+    return atomic_write_text(Path(path), buf.getvalue())
