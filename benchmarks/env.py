@@ -25,6 +25,7 @@ from tqdm import tqdm
 import hpsp.platform.env as hpsp_env
 from hpsp.platform.fileio import atomic_write_text
 
+WARM_UP_S = 1.5
 CASES = {
     "render+audio": {},
     "render only": {"audio": False},
@@ -37,8 +38,11 @@ def steps_per_second(env_id: str, overrides: dict, seconds: float, seed: int = 0
     env = gym.make(env_id, **overrides)
     rng = np.random.default_rng(seed)
     env.reset(seed=seed)
-    for _ in range(10):  # warm-up: contexts, caches
-        env.step(rng.integers(0, env.action_space.nvec))
+    warm = time.perf_counter()
+    while time.perf_counter() - warm < WARM_UP_S:  # GL contexts, sound caches: steady state
+        _, _, term, trunc, _ = env.step(rng.integers(0, env.action_space.nvec))
+        if term or trunc:
+            env.reset()
     steps, start = 0, time.perf_counter()
     while time.perf_counter() - start < seconds:
         _, _, term, trunc, _ = env.step(rng.integers(0, env.action_space.nvec))

@@ -16,6 +16,7 @@ GRAVITY = 9.81
 PROBE_OFFSETS = ((0.0, 0.0), (0.2, 0.0), (-0.2, 0.0), (0.0, 0.2), (0.0, -0.2))
 PROBE_REACH_M = 0.6  # below the feet: further than this the body is airborne
 PROBE_TOP_M = B.MAX_STEP_M + 0.05  # the probes fan out from this high above the feet
+FLAT_REUSE_M = 0.1  # on flat ground a probe serves until the body has moved this far
 UPPER_MASS_KG = B.MASS_UPPER_KG + B.MASS_HEAD_KG
 
 
@@ -34,6 +35,7 @@ class BodyState:
     ground_z: float = 0.0
     ground_geom: int = -1  # geom under the feet (its material: world.geom_material)
     probed_xy: tuple[float, float] | None = None  # where the ground was last probed
+    flat: bool = False  # every probe ray met the same height there
     pitch_target: float = 0.0
     turn_goal: float | None = None
 
@@ -60,12 +62,13 @@ class Locomotion:
         self._fan = (fan / np.linalg.norm(fan, axis=1)[:, None]).ravel()
         self._geomid = np.zeros(len(PROBE_OFFSETS), dtype=np.int32)
         self._dist = np.zeros(len(PROBE_OFFSETS))
+        self.last_flat = False
         self._origin = np.zeros(3)
         self._cutoff = (PROBE_TOP_M + PROBE_REACH_M) / float(np.min(-self._fan_dz))
 
     def init_episode(self, sim) -> None:
         for a, st in zip(self.world.agents, self.states, strict=True):
-            st.grounded, st.ground_z, st.probed_xy = True, a.spawn.pos[2], None
+            st.grounded, st.ground_z, st.probed_xy, st.flat = True, a.spawn.pos[2], None, False
             st.pitch_target, st.turn_goal = 0.0, None
 
     def ground_height(
@@ -88,11 +91,14 @@ class Locomotion:
             len(PROBE_OFFSETS),
             self._cutoff,
         )
-        best, best_k = -math.inf, -1
+        best, best_k, lowest = -math.inf, -1, math.inf
         top = o[2]
         for k, (dist, dz) in enumerate(zip(self._dist.tolist(), self._fan_dz_list, strict=True)):
-            if dist >= 0 and top + dist * dz > best:
-                best, best_k = top + dist * dz, k
+            h = top + dist * dz if dist >= 0 else -math.inf
+            lowest = min(lowest, h)
+            if h > best:
+                best, best_k = h, k
+        self.last_flat = best - lowest < 1e-3
         if best_k < 0 or best < z - PROBE_REACH_M:
             return None, -1
         return best, int(self._geomid[best_k])
@@ -106,16 +112,16 @@ class Locomotion:
             q, v, u = a.qpos, a.dof, a.actuator
             x, y, z = data.qpos[q["x"]], data.qpos[q["y"]], data.qpos[q["z"]]
             yaw = data.qpos[q["yaw"]]
-            still = (
-                st.grounded
-                and abs(data.qvel[v["x"]]) + abs(data.qvel[v["y"]]) + abs(data.qvel[v["z"]]) < 1e-3
-                and (x, y) == st.probed_xy
-            )
-            if still:  # the ground under a body standing still has not moved
+            reuse = False
+            if st.grounded and st.probed_xy is not None and abs(data.qvel[v["z"]]) < 0.05:
+                moved = math.hypot(x - st.probed_xy[0], y - st.probed_xy[1])
+                # Standing still, or walking on ground that was flat all round the last probe.
+                reuse = moved == 0.0 or (st.flat and moved < FLAT_REUSE_M)
+            if reuse:
                 ground = st.ground_z
             else:
                 ground, st.ground_geom = self.ground_height(data, x, y, z)
-                st.probed_xy = (x, y)
+                st.probed_xy, st.flat = (x, y), self.last_flat
             st.grounded = ground is not None and z - ground < 0.08
             st.ground_z = ground if ground is not None else -math.inf
             # Legs: hold the feet on the ground (plus the spring's static sag), or let go.

@@ -17,7 +17,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         "run",
         help="run episodes of a scenario with any mix of policies and summarise them",
         description="Runs episodes of a scenario (seeds SEED, SEED+1, ...) with the policies "
-        "given per slot, prints a table per episode and a summary with 95%% confidence "
+        "given per slot, prints a table per episode and a summary with 95% confidence "
         "intervals, and writes episodes.csv and results.json. 'fsm' is a defender in a slot "
         "that starts inside a room and a clearer in one that starts outside the building.",
     )
