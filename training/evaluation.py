@@ -239,10 +239,10 @@ def summarise(episodes: list[Episode]) -> dict[str, Any]:
             if kind == "rate" and name == "win":
                 figures[name] = rate_interval(int(sum(values)), len(values))
             else:
-                figures[name] = mean_interval(values)
+                figures[name] = f = mean_interval(values)
+                f["ci_low"] = max(0.0, f["ci_low"])  # every figure is a count, a time or a share
                 if kind == "rate" or name == "accuracy":  # fractions stay within [0, 1]
-                    f = figures[name]
-                    f["ci_low"], f["ci_high"] = max(0.0, f["ci_low"]), min(1.0, f["ci_high"])
+                    f["ci_high"] = min(1.0, f["ci_high"])
         policies = sorted(
             {s["policy"] for e in episodes for s in e.slots.values() if s["team"] == team}
         )
