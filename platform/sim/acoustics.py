@@ -56,6 +56,7 @@ class SoundPath:
         onset_sample: sample at which the source emitted.
         arrival_samples: samples at which the sound reaches the (left, right) ear.
         gains: sample gain at the (left, right) ear for the waveform's unit peak.
+        elevation_rad: direction of the source above the head's horizontal plane.
     """
 
     event: Event
@@ -70,6 +71,7 @@ class SoundPath:
     onset_sample: int
     arrival_samples: tuple[int, int]
     gains: tuple[float, float]
+    elevation_rad: float = 0.0
 
 
 class Occluders:
@@ -385,6 +387,7 @@ class Acoustics:
         ahead = rel[:, 0] * cos_y + rel[:, 1] * sin_y
         to_left = -rel[:, 0] * sin_y + rel[:, 1] * cos_y
         azimuth = np.arctan2(to_left, ahead)
+        elevation = np.arctan2(rel[:, 2], np.hypot(rel[:, 0], rel[:, 1]))
         behind = np.maximum(0.0, -ahead / safe)
         # Ears at +-half the head width along its left axis: d^2 = r^2 -+ 2 h (rel . left) + h^2.
         half = HEAD_WIDTH_M / 2
@@ -427,6 +430,7 @@ class Acoustics:
             gain_left,
             gain_right,
             bank_index,
+            elevation,
         )
         for p, (e, k, tick, row) in enumerate(
             zip(
@@ -437,7 +441,7 @@ class Acoustics:
                 strict=True,
             )
         ):
-            r, az, yw, lo, fc, lv, t0, a_l, a_r, g_l, g_r, bi = row
+            r, az, yw, lo, fc, lv, t0, a_l, a_r, g_l, g_r, bi, el = row
             if self._mixed[k]:
                 take = (
                     zlib.crc32(
@@ -462,6 +466,7 @@ class Acoustics:
                     t0,
                     (a_l, a_r),
                     (g_l, g_r),
+                    el,
                 )
             )
         for k in range(n_l):

@@ -18,6 +18,7 @@ MUFFLED_BLUR_FACTOR = 2.5  # low-passed sound through a wall is much harder to p
 FRONT_BACK_CONFUSION = 0.04  # chance of hearing a sound mirrored front to back
 MUFFLED_FRONT_BACK_CONFUSION = 0.15
 LEVEL_ERROR_DB = 1.5
+ELEVATION_BLUR_RAD = math.radians(15.0)
 
 
 @dataclass(frozen=True)
@@ -34,6 +35,8 @@ class HeardSound:
         bearing_rad: perceived direction in the world (yaw about +z).
         level_db: perceived level at the head (game dB).
         muffled: it came through walls (its sound is dull).
+        elevation_rad: perceived direction above the head's horizontal plane (people place
+            sounds up and down far less well than left and right: about 15 degrees of error).
     """
 
     tick: int
@@ -45,6 +48,7 @@ class HeardSound:
     bearing_rad: float
     level_db: float
     muffled: bool
+    elevation_rad: float = 0.0
 
 
 def _wrap(angle: float) -> float:
@@ -131,6 +135,9 @@ class Hearing:
                     bearing_rad=_wrap(p.yaw_rad + heard_az),
                     level_db=p.level_db + LEVEL_ERROR_DB * g_lv,
                     muffled=muffled,
+                    elevation_rad=p.elevation_rad
+                    if own
+                    else p.elevation_rad + ELEVATION_BLUR_RAD * float(self.rng.standard_normal()),
                 )
             )
         return out

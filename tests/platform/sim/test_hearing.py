@@ -116,3 +116,16 @@ def test_own_sounds_are_marked_and_errors_are_seeded(open_world):
     assert a[0].own and not a[1].own
     with pytest.raises(ValueError, match="not a listener"):
         Hearing(Acoustics(open_world)).heard(3)
+
+
+def test_a_sound_from_above_is_heard_above_and_one_below_below(open_world):
+    # 4 m away and 3 m up or down: 37 degrees, heard within the 15 degree elevation blur.
+    up = Event(0, "shot", (HEAD[0] + 4.0, HEAD[1], HEAD[2] + 3.0), source=1, weapon="rifle")
+    down = Event(0, "shot", (HEAD[0] + 4.0, HEAD[1], HEAD[2] - 3.0), source=1, weapon="rifle")
+    true_rad = math.atan2(3.0, 4.0)
+    for seed in range(5):
+        (heard_up,) = listen(open_world, [up], seed=seed)
+        (heard_down,) = listen(open_world, [down], seed=seed)
+        assert abs(heard_up.elevation_rad - true_rad) < 3 * math.radians(15.0)
+        assert abs(heard_down.elevation_rad + true_rad) < 3 * math.radians(15.0)
+    assert sum(listen(open_world, [up], seed=s)[0].elevation_rad > 0 for s in range(20)) >= 19
