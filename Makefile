@@ -30,7 +30,8 @@ format: $(STAMP)
 	$(BIN)/ruff check --fix .
 
 bench: $(STAMP)
-	$(BIN)/python benchmarks/world.py --out benchmarks/world.json
+	$(BIN)/pip install --quiet -e '.[bench]'
+	for b in world combat sound fsm env; do $(BIN)/python benchmarks/$$b.py --out benchmarks/$$b.json || exit 1; done
 
 clean:
 	rm -rf $(VENV) runs build *.egg-info
