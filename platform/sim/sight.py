@@ -121,14 +121,12 @@ class Sight:
             & (np.abs(local[..., 0]) <= depth * tan_v * self.aspect)
             & (np.abs(local[..., 1]) <= depth * tan_v)
         )
-        for a, o in enumerate(living):
-            for b, t in enumerate(living):
-                if o == t:
-                    continue
-                for z in range(geoms.shape[1]):
-                    if inside[a, b, z] and self.clear_line(data, eyes[a], points[b, z]):
-                        out[o, t] = z
-                        break
+        inside[np.arange(len(living)), np.arange(len(living))] = False  # nobody sees themself
+        for a, b in zip(*np.nonzero(inside.any(axis=2)), strict=True):
+            for z in np.flatnonzero(inside[a, b]).tolist():
+                if self.clear_line(data, eyes[a], points[b, z]):
+                    out[living[a], living[b]] = z
+                    break
         return out
 
     def aim_point(self, data: mujoco.MjData, target: int, zone_index: int) -> np.ndarray:
