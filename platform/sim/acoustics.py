@@ -15,6 +15,7 @@ import numpy as np
 
 from hpsp.platform.fileio import atomic_write_bytes
 from hpsp.platform.sim.events import Event
+from hpsp.platform.sim.reverb import Reverb
 from hpsp.platform.sim.sounds import (
     FULL_SCALE_DB,
     SILENT_KINDS,
@@ -208,6 +209,7 @@ class Acoustics:
         bank: a shared ``SoundBank`` (its rate must match), to share the synthesis cache.
         mixed: listeners whose audio is mixed (default: all). The others still get their
             ``paths`` (what ``Hearing`` reads) but no samples, which saves most of the cost.
+        reverb: add each room's reverberant tail (``reverb.py``) for listeners indoors.
     """
 
     def __init__(
@@ -220,6 +222,7 @@ class Acoustics:
         record: bool = False,
         bank: SoundBank | None = None,
         mixed: Sequence[int] | None = None,
+        reverb: bool = True,
     ):
         self.rate_hz = check_rate(rate_hz)
         if not isinstance(frame_skip, int) or not 1 <= frame_skip <= 64:
@@ -243,6 +246,8 @@ class Acoustics:
         self.substep_s = float(world.model.opt.timestep)
         self.ring_samples = 1 << math.ceil(math.log2(RING_S * self.rate_hz + self.step_samples))
         self.occluders = Occluders(world)
+        self.reverb = Reverb(world, self.rate_hz, seed) if reverb else None
+        self._energy: dict[tuple[str, int], float] = {}
         model = world.model
         self.head_body = np.array(
             [
@@ -416,6 +421,7 @@ class Acoustics:
             substep * self.substep_s * self.rate_hz
         ).astype(np.int64)
         arr_left, arr_right = onset + lag_left, onset + lag_right
+        rooms = self.reverb.room_of(start) if self.reverb is not None else None
         new: list[list[SoundPath]] = [[] for _ in range(n_l)]
         columns = (
             dist,
@@ -449,9 +455,14 @@ class Acoustics:
                     )
                     % TAKES_PER_SOUND
                 )
-                wave_ = self.bank.filtered(sound_key(e.kind, e.weapon, e.material), take, bi)
+                key = sound_key(e.kind, e.weapon, e.material)
+                wave_ = self.bank.filtered(key, take, bi)
                 self._add(k, 0, wave_, a_l, g_l)
                 self._add(k, 1, wave_, a_r, g_r)
+                if rooms is not None and rooms[p] >= 0:
+                    self._add_tail(
+                        int(rooms[p]), key, take, src_rows[p], source_db[p], lo, k, min(a_l, a_r)
+                    )
             new[k].append(
                 SoundPath(
                     e,
@@ -472,6 +483,29 @@ class Acoustics:
         for k in range(n_l):
             self.paths[k].extend(new[k])
         return new
+
+    def _add_tail(
+        self,
+        room: int,
+        key: str,
+        take: int,
+        source,
+        source_db: float,
+        loss_db: float,
+        k: int,
+        arrival: int,
+    ) -> None:
+        """The listener's room answers with its diffuse tail, as much energy as Sabine says."""
+        energy = self._energy.get((key, take))
+        if energy is None:
+            w = self.bank.waveform(key, take)
+            energy = self._energy[(key, take)] = float(np.dot(w, w))
+        level = self.reverb.level_db(room, np.asarray(source), source_db, loss_db)
+        gain = 10.0 ** ((level - FULL_SCALE_DB) / 20.0) * math.sqrt(energy)
+        tail = self.reverb.tail(room)
+        start = arrival + self.reverb.predelay_samples
+        self._add(k, 0, tail[0], start, gain)
+        self._add(k, 1, tail[1], start, gain)
 
     def _add(self, k: int, ch: int, wave_: np.ndarray, start: int, gain: float) -> None:
         r = self.ring_samples
