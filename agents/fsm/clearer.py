@@ -5,15 +5,28 @@ States and transitions, in the order they are checked (the first that holds is t
     * (not fallback) -> fallback   hit while under evade_health: back off to the last room
     * (not engage) -> engage       an enemy in view (not while mid-reload)
     engage -> reload               magazine empty, or low with nobody in view
+    engage -> peek                 lost contact while looking into a room: peek again, wait
     engage -> hunt                 the enemy out of sight for a moment: go where it was seen
     sweep|scan -> check            a sound of a fight, or steps close by: turn to it
     check -> sweep                 looked that way
     hunt -> sweep                  there and looked around, or gave up
-    sweep -> scan                  inside the room it was heading for
+    sweep -> peek                  near the point to look into the next room from
+    peek -> enter                  looked in (held the aim past a reaction time), or gave up
+    sweep|enter -> scan            inside the room it was heading for
+    enter -> sweep                 cannot get in
     scan -> reload                 looked all round, magazine low (reload between rooms)
     scan -> sweep                  looked all round: on to the next room
     reload -> sweep                reloaded
     fallback -> sweep              held the fallback position long enough
+
+Looking into a room (peek), as a room-clearer does before stepping through a doorway: from a
+point outside, on a line from the room's centre (where a defender posts) out through the
+doorway, as far back as the space outside allows, the clearer crouches, turns in whole turn
+steps to the heading along that line and edges onto it, so that a defender at its post comes
+into sight with the aim already on it, at a range where a standing defender's level aim passes
+over a crouched head. In a fight it crouches beyond arm's length and fires at the zone its
+level sight line meets (the torso of a standing target when crouched). Everything it uses is
+in ``Perception``: the plan's rooms and doorways, its own heading, what it sees and hears.
 
 The sweep plan: the rooms of the entrance floor first, then the next floors up (and down), each
 floor's rooms visited nearest first along the navigation graph from where the clearer is. A
@@ -24,6 +37,7 @@ starts again (defenders move), until the episode ends with no defender left.
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -31,9 +45,12 @@ from hpsp.agents.fsm import skills as S
 from hpsp.agents.fsm.core import ANY, State, StateMachine, Transition
 from hpsp.agents.fsm.profiles import Profile
 from hpsp.platform.env.perception import Perception
+from hpsp.platform.env.spaces import ACTION_NAMES
 from hpsp.platform.sim.steering import wrap_angle
+from hpsp.platform.world.plan import Doorway, Room
 
 Vec3 = tuple[float, float, float]
+TURN_BRANCH = ACTION_NAMES.index("turn")
 LOST_CONTACT_S = 0.6
 SCAN_S = 1.9  # one full turn at 200 deg/s
 CHECK_S = 1.0
@@ -41,6 +58,90 @@ HUNT_S = 8.0
 FALLBACK_HOLD_S = 8.0
 ENTERED_M = 1.5  # this close to a room's centre (inside it) and the clearer scans
 COVER_DOOR_M = 3.0  # nearer than this to the doorway of a room not yet cleared: face into it
+# Looking into a room before going in: from a point on the line from the room's centre out
+# through the doorway, as far back as the space outside allows (a standing defender's level aim
+# passes over a crouched head from about 4 m on), crouched, heading fixed in whole turn steps
+# and the point slid along the line so that the heading looks at the centre exactly.
+PEEK_NEAR_M = 1.5  # from the doorway, the least distance of a peek point worth stopping at
+PEEK_FAR_M = 3.5  # from the doorway, the most
+PEEK_WALL_M = 0.45  # clearance of the peek point from the walls of the space outside
+PEEK_SLOW_M = 1.2  # this far from the peek point: crouch and edge in
+PEEK_JAMB_M = 0.12  # the sight line's clearance from a jamb
+WALL_M = 0.2  # about how thick an interior wall is
+PEEK_AT_M = 0.12  # at the peek point
+PEEK_HOLD_S = 0.5  # at the peek point, aimed: a defender at its post is in sight by then
+PEEK_WAIT_S = 4.0  # after a fight from the peek point: the defender comes back into view
+PEEK_GIVE_UP_S = 10.0
+CROUCH_FIGHT_M = 1.8  # farther than this a fight is fought crouched
+TORSO_RADIUS_M = 0.19
+HEAD_TO_TORSO_M = (0.12, 0.7)  # a level sight line this far under a standing head meets the torso
+
+
+@dataclass(frozen=True)
+class Peek:
+    """Where the clearer looks into a room from before going in (see ``Clearer._peek_point``)."""
+
+    centre: Vec3  # the room's centre, where its defender is likeliest to stand
+    point: Vec3  # where to stand, outside the doorway
+    heading: float  # the heading there, towards the centre
+    door: Doorway  # the way in
+
+
+def _point_behind(door: Doorway, outside: Room, centre: Vec3, back_rad: float) -> Vec3 | None:
+    """The point farthest back (PEEK_NEAR_M to PEEK_FAR_M past the doorway) in ``outside`` on the
+    ray from ``centre`` along ``back_rad``, if the ray passes through ``door``'s opening."""
+    cx, cy = centre[0], centre[1]
+    ux, uy = math.cos(back_rad), math.sin(back_rad)
+    along, across = (uy, ux) if door.wall_axis == "x" else (ux, uy)  # normal, tangent parts
+    if abs(along) < 0.3:
+        return None  # too flat to see through the opening
+    wall = door.center[1] - cy if door.wall_axis == "x" else door.center[0] - cx
+    t = wall / along
+    if t <= 0:
+        return None
+    offset = t * across - (door.center[0] - cx if door.wall_axis == "x" else door.center[1] - cy)
+    clear = door.width / 2 - PEEK_JAMB_M - WALL_M * abs(across / along)
+    if abs(offset) > clear:
+        return None
+    best = None
+    back = t + PEEK_NEAR_M
+    while back <= t + PEEK_FAR_M + 1e-9:
+        x, y = cx + ux * back, cy + uy * back
+        if outside.contains(x, y, PEEK_WALL_M):
+            best = (x, y, door.center[2])
+        back += 0.1
+    return best
+
+
+class Marksman(S.Gunner):
+    """The clearer's gunner: the ``Gunner``'s reaction, aim error and bursts, but it fires at the
+    zone its sight line meets (the torso when crouched against a standing target), crouches for
+    a fight at range, and keeps still when the aim is on, so that spread stays at its least."""
+
+    def reacting(self, p: Perception, target: S.SeenAgent) -> bool:
+        """Whether ``target`` is a new contact whose reaction time has not yet passed."""
+        fresh = target.index != self.target or p.time_s - self.last_seen_s > 1.0
+        return fresh or p.time_s < self.react_at_s - 1e-9
+
+    def engage(self, p: Perception, target: S.SeenAgent, crouch: bool = False) -> np.ndarray:
+        crouch = crouch or target.distance_m > CROUCH_FIGHT_M
+        a = super().engage(p, target, crouch)
+        if a[TURN_BRANCH] != S.NONE or p.time_s < self.react_at_s - 1e-9:
+            return a
+        # Where the sight line passes the target: under its head (the torso) or through it.
+        dist = max(target.distance_m, 0.3)
+        below_m = target.pos[2] - (p.eye[2] + dist * math.tan(p.pitch + self.offset[1]))
+        lo, hi = HEAD_TO_TORSO_M
+        radius = TORSO_RADIUS_M if lo < below_m < hi else S.HEAD_RADIUS_M
+        err = wrap_angle(target.azimuth_rad + self.offset[0])
+        tol = math.atan2(radius, dist)
+        strafe = S.NONE
+        if abs(err) > 0.6 * tol:
+            strafe = S.LEFT if err > 0 else S.RIGHT
+        ready = p.time_s >= self.pause_until_s - 1e-9 and not p.reloading and p.magazine > 0
+        fire = ready and abs(err) < 1.2 * tol
+        a = S.with_branch(a, "strafe", strafe)
+        return S.with_branch(a, "weapon", S.ATTACK) if fire else a
 
 
 class Clearer:
@@ -54,7 +155,7 @@ class Clearer:
     def __init__(self, profile: Profile, rng: np.random.Generator):
         self.profile = profile
         self.rng = rng
-        self.gunner = S.Gunner(
+        self.gunner = Marksman(
             profile.reaction_time_s,
             math.radians(profile.aim_error_deg),
             profile.burst_rounds,
@@ -64,6 +165,8 @@ class Clearer:
         self.mover = S.Mover(rng)
         st = [
             State("sweep", self._sweep, self._enter_sweep),
+            State("peek", self._peek, self._enter_peek),
+            State("enter", self._enter, self._enter_enter),
             State("scan", self._scan),
             State("engage", self._engage),
             State("hunt", self._hunt, self._enter_hunt),
@@ -75,12 +178,18 @@ class Clearer:
             Transition(ANY, "fallback", self._badly_hurt, "badly hurt"),
             Transition(ANY, "engage", self._enemy_ready, "contact"),
             Transition("engage", "reload", self._engage_reload, "magazine low"),
+            Transition("engage", "peek", self._lost_contact_at_peek, "lost contact: peek again"),
             Transition("engage", "hunt", self._lost_contact, "lost contact"),
             Transition("sweep", "check", self._heard_something, "heard"),
             Transition("scan", "check", self._heard_something, "heard"),
             Transition("check", "sweep", lambda p: self._in_state_for(p, CHECK_S), "checked"),
             Transition("hunt", "sweep", self._hunted, "nothing found"),
+            Transition("sweep", "peek", self._at_peek, "near the doorway"),
+            Transition("peek", "enter", self._peeked, "room looked into"),
+            Transition("peek", "enter", lambda p: self._in_state_for(p, PEEK_GIVE_UP_S), "gave up"),
             Transition("sweep", "scan", self._entered, "entered room"),
+            Transition("enter", "scan", self._entered, "entered room"),
+            Transition("enter", "sweep", self._entry_failed, "cannot get in"),
             Transition("scan", "reload", self._scanned_and_low, "reload between rooms"),
             Transition("scan", "sweep", lambda p: self._in_state_for(p, SCAN_S), "room scanned"),
             Transition("reload", "sweep", self._reloaded, "reloaded"),
@@ -108,6 +217,9 @@ class Clearer:
         self.state_since_s = 0.0
         self.look_until_s = math.inf
         self.rooms: list = []
+        self.peek: Peek | None = None
+        self.peek_settled_s = math.inf
+        self.peek_contact = False  # a fight since the peek began
 
     @property
     def state(self) -> str:
@@ -207,6 +319,24 @@ class Clearer:
         node = p.nav.nodes[self.target_room].pos
         return self.mover.done or math.dist(node[:2], p.pos[:2]) < ENTERED_M
 
+    def _at_peek(self, p: Perception) -> bool:
+        if self.peek is None:
+            return False
+        point = self.peek.point
+        if abs(point[2] - p.pos[2]) > 1.0:
+            return False
+        return math.dist(point[:2], p.pos[:2]) < PEEK_SLOW_M
+
+    def _peeked(self, p: Perception) -> bool:
+        hold = PEEK_WAIT_S if self.peek_contact else PEEK_HOLD_S
+        return p.time_s - self.peek_settled_s >= hold - 1e-9
+
+    def _lost_contact_at_peek(self, p: Perception) -> bool:
+        return self.peek is not None and self._lost_contact(p)
+
+    def _entry_failed(self, p: Perception) -> bool:
+        return self.mover.failed or (self.mover.done and not self._entered(p))
+
     def _scanned_and_low(self, p: Perception) -> bool:
         low = p.magazine < self.profile.reload_below * p.magazine_size and p.ammo > p.magazine
         return low and self._in_state_for(p, SCAN_S)
@@ -225,10 +355,49 @@ class Clearer:
             self.target_room = ""
         if not self.target_room:
             self.target_room = self.next_room(p)
-        if self.target_room:
+            self.peek = self._peek_point(p, self.target_room) if self.target_room else None
+            self.peek_contact = False
+        if self.peek is not None and not self._at_peek(p):
+            self.mover.to_point(p, self.peek.point)
+        elif self.target_room:
             self.mover.to_node(p, self.target_room)
         else:
             self.mover.clear()
+
+    def _peek_point(self, p: Perception, room_name: str) -> Peek | None:
+        """Where to look into ``room_name`` from before going in, or None when the way in is
+        not through a doorway or the space outside leaves no room to stand back.
+
+        The heading is the whole number of turn steps from the present one nearest the bearing
+        from the doorway to the room's centre (the heading only changes in whole steps); the
+        point is on the line through the centre at that heading, as far back as the space
+        outside the doorway allows, when that line passes through the doorway; else on the line
+        through the doorway's middle, and the aim has to be finished in the fight.
+        """
+        start = S.nearest_node(p.nav, p.plan, p.pos)
+        try:
+            path = S.shortest_path(p.nav, start, room_name)
+        except ValueError:
+            return None
+        if len(path) < 2 or p.nav.nodes[path[-2]].kind != "doorway":
+            return None
+        door = next((d for d in p.plan.doorways if d.name == path[-2]), None)
+        if door is None:
+            return None
+        outside = next(
+            (r for r in p.plan.rooms if r.name in door.connects and r.name != room_name), None
+        )
+        if outside is None:
+            return None
+        centre = p.nav.nodes[room_name].pos
+        to_door = math.atan2(door.center[1] - centre[1], door.center[0] - centre[0])
+        step = S.turn_step_rad(p)
+        heading = wrap_angle(p.yaw + step * round(wrap_angle(to_door + math.pi - p.yaw) / step))
+        for back_rad in (wrap_angle(heading + math.pi), to_door):
+            point = _point_behind(door, outside, centre, back_rad)
+            if point is not None:
+                return Peek(centre, point, heading, door)
+        return None
 
     def _sweep(self, p: Perception) -> np.ndarray:
         if self.target_room in self.visited and not self._entered(p):
@@ -261,14 +430,42 @@ class Clearer:
         c = p.nav.nodes[best].pos
         return math.atan2(c[1] - p.pos[1], c[0] - p.pos[0])
 
+    def _enter_peek(self, p: Perception) -> None:
+        self.mover.clear()
+        self.peek_settled_s = math.inf
+        if not self.peek_contact:  # the heading has drifted a little since it was planned
+            self.peek = self._peek_point(p, self.target_room) or self.peek
+
+    def _peek(self, p: Perception) -> np.ndarray:
+        """Crouched, turns to the peek heading (whole steps) and edges to the peek point; holds
+        there, its sight on the room's centre."""
+        pk = self.peek
+        turn = S.face(p, pk.heading)
+        if turn == S.NONE and math.dist(pk.point[:2], p.pos[:2]) < PEEK_AT_M:
+            self.peek_settled_s = min(self.peek_settled_s, p.time_s)
+            return S.action(stance=S.CROUCH, look=S.level_look(p))
+        a = S.move_facing(p, pk.point, pk.heading)
+        return S.with_branch(a, "stance", S.CROUCH)
+
+    def _enter_enter(self, p: Perception) -> None:
+        self.peek, self.peek_contact = None, False
+        self.mover.to_node(p, self.target_room)
+
+    def _enter(self, p: Perception) -> np.ndarray:
+        return self.mover.step(p, self._cover_bearing(p))
+
     def _scan(self, p: Perception) -> np.ndarray:
-        return S.action(turn=S.LEFT, look=S.level_look(p))
+        return S.action(turn=S.LEFT, look=S.level_look(p), stance=S.CROUCH)
 
     def _engage(self, p: Perception) -> np.ndarray:
         enemy = S.closest_enemy(p)
         if enemy is None:
             return self._face_threat(p)
-        return self.gunner.engage(p, enemy)
+        a = self.gunner.engage(p, enemy)
+        self.peek_contact = self.peek is not None
+        if self.peek is not None and self.gunner.reacting(p, enemy):
+            return self._peek(p)  # the planned last steps on, until it reacts
+        return a
 
     def _face_threat(self, p: Perception, stance: int = S.NONE) -> np.ndarray:
         if self.threat is None:
@@ -294,7 +491,8 @@ class Clearer:
         self.checked_at_s = p.time_s
 
     def _check(self, p: Perception) -> np.ndarray:
-        return S.action(turn=S.face(p, self.sound_bearing), look=S.level_look(p))
+        turn = S.face(p, self.sound_bearing)
+        return S.action(turn=turn, look=S.level_look(p), stance=S.CROUCH)
 
     def _reload(self, p: Perception) -> np.ndarray:
         weapon = S.RELOAD if not p.reloading and p.magazine < p.magazine_size else S.NONE
