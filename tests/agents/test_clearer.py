@@ -62,6 +62,43 @@ def test_the_clearer_engages_an_enemy_in_view():
     assert m.combat.counters[0].hits > 0 and m.combat.health[1] < 100.0
 
 
+def test_the_clearer_looks_into_a_room_crouched_with_its_aim_on_the_defender_first():
+    # A normal defender at its post in the middle of room f0_s1 (x 10.3-15.7, y 0.3-6.5),
+    # facing its doorway (x 11.7, y 6.6); the clearer comes along the corridor from the west
+    # with every other room already cleared. It must see the defender for the first time from
+    # its peek point outside the doorway: crouched, more than 4 m away (where the defender's
+    # level aim passes over a crouched head) and with the aim within half a turn step (no turn
+    # needed), and win the fight without being hit.
+    raw = tomllib.loads(asset_path("scenarios/building-clearance.toml").read_text())
+    raw["slots"] = [
+        {"name": "blue_0", "team": "blue", "policy": "fsm-clearer", "spawn": "entrance"},
+        {"name": "red_0", "team": "red", "policy": "fsm-defender:normal", "spawn": "f0_s0"},
+    ]
+    m = Match(scenario_from_dict(raw, render=False, audio=False))
+    m.reset(1)
+    m.combat.respawn(m.sim, 1, (12.98, 3.4, 0.0), math.atan2(6.6 - 3.4, 11.71 - 12.98))
+    m.combat.respawn(m.sim, 0, (7.5, 8.0, 0.0), 0.0)
+    m.step({})
+    clearer = m.policies["blue_0"].behaviour
+    clearer.visited = {r.name for r in clearer.rooms} - {"f0_s1"}
+    clearer.target_room = ""
+    clearer.machine.go("sweep", m.perception("blue_0"))
+    for _ in range(60):
+        if m.visibility()[0, 1] >= 0:
+            break
+        m.step({})
+    p = m.perception("blue_0")
+    assert m.policies["blue_0"].state == "clearer:peek"
+    assert p.crouched and len(p.enemies_in_view) == 1
+    seen = p.enemies_in_view[0]
+    assert seen.distance_m > 4.0 and abs(seen.azimuth_rad) < B.TURN_RATE_RADPS * m.step_s / 2
+    for _ in range(40):
+        if m.done:
+            break
+        m.step({})
+    assert m.outcome == "success" and m.combat.health[0] == 100.0
+
+
 @pytest.mark.slow
 def test_fifty_episodes_against_normal_defenders_both_sides_score_and_outcomes_vary():
     s = load_scenario(
