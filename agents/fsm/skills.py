@@ -258,6 +258,14 @@ class Gunner:
         step = turn_step_rad(p)
         tol = math.atan2(HEAD_RADIUS_M, max(target.distance_m, 0.3))
         look = look_towards(el_err, look_step_rad(p))
+        # A look step (0.3 rad) is too coarse for a low target at range: drop to its level.
+        v_tol = math.atan2(HEAD_RADIUS_M, max(target.distance_m, 0.3))
+        if (
+            (look == NONE and el_err < -v_tol and not p.crouched)
+            or crouch
+            or (p.crouched and el_err < v_tol)
+        ):
+            stance = CROUCH
         turn = turn_towards(err, step)
         strafe = NONE
         if turn == NONE and abs(err) > tol:

@@ -157,3 +157,17 @@ def test_the_defender_does_not_react_to_an_enemy_it_cannot_perceive():
     assert set(hidden_states) == {"defender:guard"}
     assert len(hidden) == 80
     assert all((a == b).all() for a, b in zip(hidden, away, strict=True))
+
+
+def test_a_crouched_enemy_at_range_makes_the_defender_drop_to_its_level_and_hit_it():
+    m = match()
+    place(m, "red_0", 1.5, 3.4, 0.0)
+    place(m, "blue_0", 9.5, 3.4, math.pi)  # 8 m away, crouched: below a level sight line
+    crouch = action_from_names(stance="crouch")
+    crouched_red = []
+    for _ in range(40):
+        m.step({"blue_0": crouch})
+        crouched_red.append(m.perception("red_0").crouched)
+    red, blue = m.index["red_0"], m.index["blue_0"]
+    assert any(crouched_red), "a look step is too coarse: it crouches to aim low"
+    assert m.combat.counters[red].hits > 0 and m.combat.health[blue] < 100.0
