@@ -46,11 +46,20 @@ def inside_spawns(plan, n: int) -> list[str]:
 
 
 def bench(
-    world, bank: SoundBank, listeners: int, sources: int, load: str, steps: int, seed: int
+    world,
+    bank: SoundBank,
+    listeners: int,
+    sources: int,
+    load: str,
+    steps: int,
+    seed: int,
+    reverb: bool = True,
 ) -> float:
     """Mean milliseconds per listener per agent step."""
     rng = np.random.default_rng(seed)
-    ac = Acoustics(world, rate_hz=bank.rate_hz, listeners=list(range(listeners)), bank=bank)
+    ac = Acoustics(
+        world, rate_hz=bank.rate_hz, listeners=list(range(listeners)), bank=bank, reverb=reverb
+    )
     sim = Simulation(world, [ac])
     rooms = [r for r in world.plan.rooms if r.kind in ("room", "corridor", "hall")]
     picks = rng.integers(0, len(rooms), sources)
@@ -140,13 +149,18 @@ def main() -> None:
     for load in ("sounding", "firing"):
         for listeners in (1, 4):
             for sources in (1, 10, 50):
-                runs = [
-                    bench(world, bank, listeners, sources, load, args.steps, args.seed + r)
-                    for r in range(args.repeats)
-                ]
-                key = f"{load}_{sources}_sources_{listeners}_listeners_ms_per_listener_step"
-                result[key] = round(statistics.median(runs), 4)
-                result[key.replace("_ms_", "_best_ms_")] = round(min(runs), 4)
+                for reverb in (True, False):  # side by side: what the rooms' tails cost
+                    runs = [
+                        bench(
+                            world, bank, listeners, sources, load, args.steps, args.seed + r, reverb
+                        )
+                        for r in range(args.repeats)
+                    ]
+                    key = f"{load}_{sources}_sources_{listeners}_listeners_ms_per_listener_step"
+                    if not reverb:
+                        key = key.replace(f"{load}_", f"{load}_dry_", 1)
+                    result[key] = round(statistics.median(runs), 4)
+                    result[key.replace("_ms_", "_best_ms_")] = round(min(runs), 4)
     text = json.dumps(result, indent=2)
     print(text)
     if args.out:

@@ -38,6 +38,10 @@ MERGE_GAP_M = 0.05  # boxes closer than this along a path are one obstruction
 LIMITER_KNEE = 0.5  # the soft limiter is the identity below this amplitude
 TICKS_PER_SECOND = 35
 RING_S = 4.0  # the ring holds this much future: longer sounds are cut there
+REVERB_BLOCK = 35  # samples per step of the tail's envelope (every rate's tick is a multiple)
+REVERB_CHUNK = 256  # envelope blocks per closed-form step (keeps the powers in range)
+REVERB_SILENT = 1e-12  # tail power (sample units) below which a room has fallen silent
+REVERB_FLOOR_DB = FULL_SCALE_DB - 80.0  # tails quieter than -80 dBFS (inaudible) are not added
 
 
 @dataclass(frozen=True)
@@ -174,6 +178,31 @@ class Occluders:
         return merged
 
 
+def _ring_take(ring: np.ndarray, a: int, b: int, clear: bool = True) -> np.ndarray:
+    """A copy of ring[a:b] with indices taken modulo its length (zeroed there if ``clear``)."""
+    n = len(ring)
+    a0, b0 = a % n, a % n + (b - a)
+    if b0 <= n:
+        out = ring[a0:b0].copy()
+        if clear:
+            ring[a0:b0] = 0.0
+        return out
+    out = np.concatenate([ring[a0:], ring[: b0 - n]])
+    if clear:
+        ring[a0:] = 0.0
+        ring[: b0 - n] = 0.0
+    return out
+
+
+def _ring_add(ring: np.ndarray, a: int, values: np.ndarray) -> None:
+    """ring[a : a + len(values)] += values, wrapping round."""
+    n, m = len(ring), len(values)
+    first = min(m, n - a)
+    ring[a : a + first] += values[:first]
+    if m > first:
+        ring[: m - first] += values[first:]
+
+
 def soft_limit(x: np.ndarray, knee: float = LIMITER_KNEE) -> np.ndarray:
     """Identity below ``knee``; above it a tanh curve that approaches, and never passes, 1."""
     a = np.abs(x)
@@ -248,6 +277,7 @@ class Acoustics:
         self.occluders = Occluders(world)
         self.reverb = Reverb(world, self.rate_hz, seed) if reverb else None
         self._energy: dict[tuple[str, int], float] = {}
+        self._powers: dict[tuple[float, int], np.ndarray] = {}
         model = world.model
         self.head_body = np.array(
             [
@@ -264,6 +294,9 @@ class Acoustics:
                 raise ValueError(f"mixed listener {i} is not a listener; listeners: {listeners}")
         self._mixed = [agent in mixed for agent in listeners]
         self._ring = np.zeros((len(listeners), 2, self.ring_samples), dtype=np.float32)
+        self._rev_in = np.zeros((len(listeners), self.ring_samples))  # tail power impulses
+        self._rev_power = np.zeros(len(listeners))
+        self._rev_until = np.zeros(len(listeners), dtype=np.int64)
         self.end_sample = 0
         self.paths: list[list[SoundPath]] = [[] for _ in listeners]
         self._history: list[list[np.ndarray]] = [[] for _ in listeners]
@@ -280,6 +313,9 @@ class Acoustics:
 
     def init_episode(self, sim) -> None:
         self._ring[:] = 0.0
+        self._rev_in[:] = 0.0
+        self._rev_power[:] = 0.0
+        self._rev_until[:] = 0
         self.end_sample = 0
         for k in range(len(self.listeners)):
             self.paths[k] = []
@@ -338,6 +374,7 @@ class Acoustics:
         if self._pending:
             batch, self._pending = self._pending, []
             self._propagate(data, batch)
+        self._synthesize_reverb(data)
         if self.record:
             start = self._recorded_until
             if self.end_sample > start:
@@ -495,17 +532,71 @@ class Acoustics:
         k: int,
         arrival: int,
     ) -> None:
-        """The listener's room answers with its diffuse tail, as much energy as Sabine says."""
+        """The listener's room answers: its tail gains as much energy as Sabine says."""
         energy = self._energy.get((key, take))
         if energy is None:
             w = self.bank.waveform(key, take)
             energy = self._energy[(key, take)] = float(np.dot(w, w))
-        level = self.reverb.level_db(room, np.asarray(source), source_db, loss_db)
-        gain = 10.0 ** ((level - FULL_SCALE_DB) / 20.0) * math.sqrt(energy)
-        tail = self.reverb.tail(room)
-        start = arrival + self.reverb.predelay_samples
-        self._add(k, 0, tail[0], start, gain)
-        self._add(k, 1, tail[1], start, gain)
+        level = self.reverb.level_db(room, source, source_db, loss_db)
+        if level < REVERB_FLOOR_DB:
+            return
+        tail_energy = 10.0 ** ((level - FULL_SCALE_DB) / 10.0) * energy
+        at = max(arrival + self.reverb.predelay_samples, int(self._rev_until[k]))
+        self._rev_in[k, at % self.ring_samples] += tail_energy * (
+            1.0 - self.reverb.power_decay(room)
+        )
+
+    def _synthesize_reverb(self, data: mujoco.MjData | None) -> None:
+        """Writes every mixed listener's tail into its ring up to ``end_sample``.
+
+        The envelope is stepped in blocks of ``REVERB_BLOCK`` samples (1.6 ms at 22050 Hz):
+        a diffuse tail has no detail finer than that, and the cost falls with the block.
+        """
+        if self.reverb is None or data is None:
+            return
+        r, blk = self.ring_samples, REVERB_BLOCK
+        noise = self.reverb.noise
+        rooms = None
+        for k, mixed in enumerate(self._mixed):
+            a, b = int(self._rev_until[k]), self.end_sample
+            if not mixed or b <= a:
+                continue
+            self._rev_until[k] = b
+            x = _ring_take(self._rev_in[k], a, b)
+            power = float(self._rev_power[k])
+            if power < REVERB_SILENT and not x.any():
+                self._rev_power[k] = 0.0
+                continue
+            if rooms is None:
+                rooms = self.reverb.room_of(data.xpos[self.head_body])
+            decay = self.reverb.power_decay(int(rooms[k])) ** blk if rooms[k] >= 0 else 0.0
+            xb = x.reshape(-1, blk).sum(axis=1)  # tick boundaries are multiples of 35 samples
+            p = np.empty(len(xb))
+            for c0 in range(0, len(xb), REVERB_CHUNK):  # p[n] = decay p[n-1] + x[n]
+                c1 = min(len(xb), c0 + REVERB_CHUNK)
+                if decay > 0.0:
+                    scale = self._decay_powers(decay, c1 - c0)
+                    p[c0:c1] = (decay * power + np.cumsum(xb[c0:c1] / scale)) * scale
+                else:
+                    p[c0:c1] = xb[c0:c1]
+                power = float(p[c1 - 1])
+            self._rev_power[k] = power
+            amp = np.repeat(np.sqrt(p).astype(np.float32), blk)  # per-sample power per block
+            n = noise.shape[1]
+            for ch in range(2):
+                tail = amp * _ring_take(noise[ch], a % n, a % n + (b - a), clear=False)
+                _ring_add(self._ring[k, ch], a % r, tail)
+
+    def _decay_powers(self, decay: float, n: int) -> np.ndarray:
+        """decay ** arange(n), cached (a room's decay repeats step after step)."""
+        key = (decay, n)
+        out = self._powers.get(key)
+        if out is None:
+            out = decay ** np.arange(n) if decay > 0.0 else np.ones(n)
+            if len(self._powers) > 64:
+                self._powers.clear()
+            self._powers[key] = out
+        return out
 
     def _add(self, k: int, ch: int, wave_: np.ndarray, start: int, gain: float) -> None:
         r = self.ring_samples
@@ -537,8 +628,7 @@ class Acoustics:
         k = self._listener_slot(listener)
         if not self._mixed[k]:
             raise ValueError(f"agent {listener} listens but its audio is not mixed (see mixed=)")
-        if self._pending:
-            self.flush()
+        self.flush()
         return soft_limit(self._read(k, self.end_sample - self.step_samples, self.step_samples))
 
     def episode_audio(self, listener: int) -> np.ndarray:

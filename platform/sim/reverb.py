@@ -20,9 +20,8 @@ from hpsp.platform.world.compile import World
 
 SABINE_S_PER_M = 0.161
 MIN_RT60_S, MAX_RT60_S = 0.1, 3.0
-MAX_TAIL_S = 1.5  # longer tails are cut (their last part is 40 dB down or more)
 PREDELAY_S = 0.012  # the first reflections come this long after the direct sound
-RT60_BUCKETS = 24  # tails are synthesised for this many RT60 values, log-spaced
+NOISE_SAMPLES = 1 << 16  # the tail's noise repeats after this many samples (3 s at 22050 Hz)
 TAIL_CUTOFF_HZ = 4000.0  # walls and air absorb the highs: the tail is duller than the source
 PERIMETER_STEP_M = 0.5
 
@@ -128,7 +127,13 @@ def _wall_absorption(room, height, centre, half, absorb) -> float:
 
 
 class Reverb:
-    """Finds listeners' rooms and supplies unit-energy tails for their RT60."""
+    """Finds listeners' rooms; gives their decay and the noise their tails are made of.
+
+    The mixer keeps, per listener, the tail's power envelope: each sound adds its tail energy
+    times (1 - decay) as an impulse, the envelope decays by ``power_decay`` per sample, and the
+    tail is the noise scaled by the envelope's square root. The cost per step is the same for
+    one sound or fifty.
+    """
 
     def __init__(self, world: World, rate_hz: int, seed: int = 0):
         self.rate_hz = int(rate_hz)
@@ -136,8 +141,9 @@ class Reverb:
         self.rooms = room_acoustics(world)
         self._lo = np.array([r.lo for r in self.rooms]).reshape(-1, 3)
         self._hi = np.array([r.hi for r in self.rooms]).reshape(-1, 3)
-        self._buckets = np.geomspace(MIN_RT60_S, MAX_RT60_S, RT60_BUCKETS)
-        self._tails: dict[int, np.ndarray] = {}
+        self._noise: np.ndarray | None = None
+        self._gain_db = [r.diffuse_gain_db for r in self.rooms]
+        self._decay = [math.exp(-math.log(1e6) / (r.rt60_s * self.rate_hz)) for r in self.rooms]
         self.predelay_samples = round(PREDELAY_S * self.rate_hz)
 
     def room_of(self, points: np.ndarray) -> np.ndarray:
@@ -148,26 +154,30 @@ class Reverb:
         inside = inside.all(axis=2)
         return np.where(inside.any(axis=1), inside.argmax(axis=1), -1)
 
-    def level_db(self, room: int, source: np.ndarray, source_db: float, loss_db: float) -> float:
+    def level_db(self, room: int, source, source_db: float, loss_db: float) -> float:
         """Level of the room's diffuse tail for a source of ``source_db`` at 1 m."""
         r = self.rooms[room]
-        outside = np.maximum(np.maximum(self._lo[room] - source, source - self._hi[room]), 0.0)
-        dist = float(np.linalg.norm(outside))
-        if dist == 0.0:
-            loss_db = 0.0
-        return source_db - loss_db - 20.0 * math.log10(max(dist, 1.0)) + r.diffuse_gain_db
+        d2 = 0.0
+        for s, lo, hi in zip(source, r.lo, r.hi, strict=True):
+            gap = lo - s if s < lo else s - hi if s > hi else 0.0
+            d2 += gap * gap
+        if d2 == 0.0:  # the source is in the room: its walls are not in the way
+            return source_db + self._gain_db[room]
+        return source_db - loss_db - 10.0 * math.log10(max(d2, 1.0)) + self._gain_db[room]
 
-    def tail(self, room: int) -> np.ndarray:
-        """float32 (2, n): decorrelated decaying noise with the room's RT60, unit energy each."""
-        b = int(np.abs(self._buckets - self.rooms[room].rt60_s).argmin())
-        if b not in self._tails:
-            rt60 = float(self._buckets[b])
-            n = round(min(MAX_TAIL_S, rt60) * self.rate_hz)
-            rng = np.random.default_rng([self.seed, b])
-            t = np.arange(n) / self.rate_hz
-            noise = rng.standard_normal((2, n)) * np.exp(-math.log(1000.0) * t / rt60)
+    def power_decay(self, room: int) -> float:
+        """Factor by which the tail's power falls per sample: 60 dB per RT60."""
+        return self._decay[room]
+
+    @property
+    def noise(self) -> np.ndarray:
+        """float32 (2, NOISE_SAMPLES): two decorrelated unit-variance noises, low-passed."""
+        if self._noise is None:
+            rng = np.random.default_rng([self.seed, 7])
+            n = NOISE_SAMPLES
             f = np.fft.rfftfreq(n, 1.0 / self.rate_hz)
-            out = np.fft.irfft(np.fft.rfft(noise, axis=1) / (1.0 + 1j * f / TAIL_CUTOFF_HZ), n)
-            out /= np.sqrt((out**2).sum(axis=1, keepdims=True))
-            self._tails[b] = out.astype(np.float32)
-        return self._tails[b]
+            white = rng.standard_normal((2, n))
+            out = np.fft.irfft(np.fft.rfft(white, axis=1) / (1.0 + 1j * f / TAIL_CUTOFF_HZ), n)
+            out /= out.std(axis=1, keepdims=True)
+            self._noise = out.astype(np.float32)
+        return self._noise
