@@ -8,7 +8,6 @@ more through the ``hpsp.policies`` entry-point group, whose entries are factorie
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from importlib.metadata import entry_points
 from typing import Any, Protocol, runtime_checkable
@@ -17,7 +16,7 @@ import numpy as np
 
 from hpsp.platform.env.perception import Perception
 from hpsp.platform.env.spaces import ACTION_SIZES, action_from_names
-from hpsp.platform.sim.steering import PathFollower, wrap_angle
+from hpsp.platform.sim.steering import PathFollower
 from hpsp.platform.world import body as B
 
 ENTRY_POINT_GROUP = "hpsp.policies"
@@ -187,24 +186,3 @@ def make_policy(name: str, context: PolicyContext) -> Policy:
     if not isinstance(policy, Policy) or policy.reads not in ("perception", "observation"):
         raise ValueError(f"policy '{name}' does not follow the hpsp Policy protocol")
     return policy
-
-
-def bearing_to(p0, p1) -> float:
-    """World yaw of the direction from p0 to p1."""
-    return math.atan2(p1[1] - p0[1], p1[0] - p0[0])
-
-
-__all__ = [
-    "BUILTIN_POLICIES",
-    "ENTRY_POINT_GROUP",
-    "IdlePolicy",
-    "Policy",
-    "PolicyContext",
-    "RandomPolicy",
-    "ScriptedPolicy",
-    "StrafePolicy",
-    "available_policies",
-    "bearing_to",
-    "make_policy",
-    "wrap_angle",
-]
