@@ -318,3 +318,23 @@ class Plan:
             nav=nav,
             entrance=data["entrance"],
         )
+
+
+def open_ground(size: float = 20.0, surfaces=(), floors: int = 1, doorways=()) -> Plan:
+    """A square of concrete ground under the sky with the given extra surfaces and doorways.
+
+    The small hand-made world of tests, demos and benchmarks: no walls unless given.
+    """
+    ground = Surface(
+        "ground", "ground", (size / 2, size / 2, -0.1), (size / 2, size / 2, 0.1), "concrete", 0
+    )
+    return Plan(
+        kind="arena",
+        seed=0,
+        params={},
+        floor_height=3.0,
+        floors=floors,
+        bounds=(0.0, 0.0, size, size),
+        surfaces=[ground, *surfaces],
+        doorways=list(doorways),
+    )

@@ -16,7 +16,7 @@ from hpsp.platform.sim.simulation import Simulation
 from hpsp.platform.sim.sounds import SUPPORTED_RATES_HZ
 from hpsp.platform.world.body import AgentSpec
 from hpsp.platform.world.compile import compile_plan
-from hpsp.platform.world.plan import Plan, Surface
+from hpsp.platform.world.plan import Surface, open_ground
 
 DEMO_TICKS = 70  # 2 s per example
 LISTENER_POS = (10.0, 10.0, 0.0)  # standing, facing +x
@@ -47,16 +47,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def _scene(surfaces=(), floors: int = 1):
-    ground = Surface("ground", "ground", (10, 10, -0.1), (10, 10, 0.1), "concrete", 0)
-    plan = Plan(
-        kind="arena",
-        seed=0,
-        params={},
-        floor_height=3.0,
-        floors=floors,
-        bounds=(0, 0, 20, 20),
-        surfaces=[ground, *surfaces],
-    )
+    plan = open_ground(20.0, surfaces, floors)
     return compile_plan(plan, [AgentSpec("listener", LISTENER_POS, 0.0)])
 
 

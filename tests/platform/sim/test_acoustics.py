@@ -21,23 +21,13 @@ from hpsp.platform.sim.footsteps import Footsteps, stride_m
 from hpsp.platform.sim.simulation import Simulation
 from hpsp.platform.world.body import AgentSpec
 from hpsp.platform.world.compile import compile_plan
-from hpsp.platform.world.plan import Door, Doorway, Plan, Surface
+from hpsp.platform.world.plan import Door, Doorway, Surface, open_ground
 
 HEAD = (10.0, 10.0, 1.62)  # the listener stands at (10, 10) facing +x; the head is 1.62 m up
 
 
 def arena(surfaces=(), floors=1, doors=(), agents=None):
-    ground = Surface("ground", "ground", (10, 10, -0.1), (10, 10, 0.1), "concrete", 0)
-    plan = Plan(
-        kind="arena",
-        seed=0,
-        params={},
-        floor_height=3.0,
-        floors=floors,
-        bounds=(0, 0, 20, 20),
-        surfaces=[ground, *surfaces],
-        doorways=list(doors),
-    )
+    plan = open_ground(20.0, surfaces, floors, doors)
     agents = agents or [AgentSpec("listener", (10.0, 10.0, 0.0), 0.0)]
     return compile_plan(plan, agents)
 

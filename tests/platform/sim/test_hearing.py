@@ -14,22 +14,13 @@ from hpsp.platform.sim.hearing import BLUR_SIDE_RAD, Hearing
 from hpsp.platform.sim.simulation import Simulation
 from hpsp.platform.world.body import AgentSpec
 from hpsp.platform.world.compile import compile_plan
-from hpsp.platform.world.plan import Plan, Surface
+from hpsp.platform.world.plan import Surface, open_ground
 
 HEAD = (10.0, 10.0, 1.62)
 
 
 def world_with(surfaces=(), floors=1):
-    ground = Surface("ground", "ground", (10, 10, -0.1), (10, 10, 0.1), "concrete", 0)
-    plan = Plan(
-        kind="arena",
-        seed=0,
-        params={},
-        floor_height=3.0,
-        floors=floors,
-        bounds=(0, 0, 20, 20),
-        surfaces=[ground, *surfaces],
-    )
+    plan = open_ground(20.0, surfaces, floors)
     return compile_plan(plan, [AgentSpec("listener", (10.0, 10.0, 0.0), 0.0)])
 
 
