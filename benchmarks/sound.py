@@ -149,7 +149,7 @@ def main() -> None:
     for load in ("sounding", "firing"):
         for listeners in (1, 4):
             for sources in (1, 10, 50):
-                for reverb in (True, False):  # side by side: what the rooms' tails cost
+                for reverb in (False, True):  # side by side: what the rooms' tails add
                     runs = [
                         bench(
                             world, bank, listeners, sources, load, args.steps, args.seed + r, reverb
@@ -157,8 +157,8 @@ def main() -> None:
                         for r in range(args.repeats)
                     ]
                     key = f"{load}_{sources}_sources_{listeners}_listeners_ms_per_listener_step"
-                    if not reverb:
-                        key = key.replace(f"{load}_", f"{load}_dry_", 1)
+                    if reverb:
+                        key = key.replace(f"{load}_", f"{load}_reverb_", 1)
                     result[key] = round(statistics.median(runs), 4)
                     result[key.replace("_ms_", "_best_ms_")] = round(min(runs), 4)
     text = json.dumps(result, indent=2)

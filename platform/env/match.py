@@ -135,6 +135,7 @@ class Match:
             seed=layout_seed,
             listeners=range(len(agents)),
             mixed=mixed,
+            reverb=s.observation.reverb,
             bank=self._bank,  # synthesised sounds survive a new layout
         )
         self._bank = self.acoustics.bank

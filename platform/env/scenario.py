@@ -46,6 +46,7 @@ class ObservationSpec:
     audio_rate: int = 22050
     depth: bool = False
     render: bool = True  # render the first-person rgb (zeros when off)
+    reverb: bool = True  # rooms ring (Sabine tails) in the learners' audio
 
 
 @dataclass(frozen=True)

@@ -238,7 +238,8 @@ class Acoustics:
         bank: a shared ``SoundBank`` (its rate must match), to share the synthesis cache.
         mixed: listeners whose audio is mixed (default: all). The others still get their
             ``paths`` (what ``Hearing`` reads) but no samples, which saves most of the cost.
-        reverb: add each room's reverberant tail (``reverb.py``) for listeners indoors.
+        reverb: add each room's reverberant tail (``reverb.py``) for listeners indoors; off by
+            default here, on in scenarios (``[observation] reverb``).
     """
 
     def __init__(
@@ -251,7 +252,7 @@ class Acoustics:
         record: bool = False,
         bank: SoundBank | None = None,
         mixed: Sequence[int] | None = None,
-        reverb: bool = True,
+        reverb: bool = False,
     ):
         self.rate_hz = check_rate(rate_hz)
         if not isinstance(frame_skip, int) or not 1 <= frame_skip <= 64:

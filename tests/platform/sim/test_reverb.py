@@ -62,7 +62,7 @@ def test_rt60_follows_sabine_from_the_materials_table():
     assert room_acoustics(compile_plan(room_plan("brick", ceiling=False))) == []
 
 
-def tail_energy(world, reverb=True):
+def tail_energy(world, reverb=True):  # scenarios turn reverb on; Acoustics' default is off
     ac = Acoustics(world, reverb=reverb, record=True)
     sim = Simulation(world, [ac])
     sim.events.start_tick()
