@@ -102,7 +102,7 @@ def bench(
                         tuple(pos[j]),
                         source=int(j),
                         weapon="rifle",
-                        substep=int(rng.integers(0, 5)),
+                        substep=int(rng.integers(0, world.substeps)),
                     )
                 )
             sim.tick += 1

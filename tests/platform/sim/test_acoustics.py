@@ -257,7 +257,7 @@ def test_fifty_simultaneous_shots_stay_within_full_scale(open_world):
     events = [
         shot(
             (HEAD[0] + 1.5 * math.cos(a), HEAD[1] + 1.5 * math.sin(a), HEAD[2]),
-            substep=int(rng.integers(0, 5)),
+            substep=int(rng.integers(0, open_world.substeps)),
             weapon="rifle",
             source=i,
         )
