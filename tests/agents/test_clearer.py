@@ -116,6 +116,7 @@ def test_fifty_episodes_against_normal_defenders_both_sides_score_and_outcomes_v
     assert len({round(e.task_time_s, 1) for e in episodes}) >= 25
     outcomes = collections.Counter(e.outcome for e in episodes)
     print("clearer kills per episode:", collections.Counter(blue_kills), "outcomes:", outcomes)
+    assert outcomes["success"] >= 1 and outcomes["failure"] >= 1, "outcomes vary with the seed"
 
 
 def test_fsm_agents_keep_to_the_limits_of_their_bodies():

@@ -20,7 +20,7 @@ def hpsp(*args):
 def test_run_plays_episodes_prints_tables_and_writes_json_and_csv(tmp_path):
     out = hpsp(
         "run", "building-clearance", "--episodes", "2", "--seed", "5", "--time-limit", "30",
-        "--slot", "blue_0=fsm", "--slot", "red=fsm:hard", "--slot", "red_5=idle",
+        "--slot", "blue_0=fsm", "--slot", "red=fsm:hard", "--slot", "red_2=idle",
         "--out", str(tmp_path), "--workers", "2",
     )  # fmt: skip
     assert out.returncode == 0, out.stderr
@@ -29,7 +29,7 @@ def test_run_plays_episodes_prints_tables_and_writes_json_and_csv(tmp_path):
     assert str(tmp_path / "results.json") in out.stdout
     doc = json.loads((tmp_path / "results.json").read_text())
     assert doc["policies"]["blue_0"] == "fsm" and doc["policies"]["red_0"] == "fsm:hard"
-    assert doc["policies"]["red_5"] == "idle"
+    assert doc["policies"]["red_2"] == "idle"
     assert [e["seed"] for e in doc["episodes"]] == [5, 6]
     blue = doc["summary"]["teams"]["blue"]["figures"]
     for name in ("kills", "deaths", "task_time_s", "survival_s", "ammo_used", "rooms_cleared"):
@@ -37,7 +37,7 @@ def test_run_plays_episodes_prints_tables_and_writes_json_and_csv(tmp_path):
         assert f["ci_low"] <= f["mean"] <= f["ci_high"]
     assert 0.0 <= blue["win"]["ci_low"] <= blue["win"]["ci_high"] <= 1.0
     rows = list(csv.DictReader((tmp_path / "episodes.csv").open()))
-    assert len(rows) == 2 * 7 and {r["slot"] for r in rows} >= {"blue_0", "red_5"}
+    assert len(rows) == 2 * 4 and {r["slot"] for r in rows} >= {"blue_0", "red_2"}
     assert all(float(r["task_time_s"]) <= 30.0 + 4 / 35 for r in rows)  # within a step
 
 

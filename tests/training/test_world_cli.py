@@ -99,7 +99,7 @@ def test_demo_runs_building_clearance_writes_both_worlds_and_says_where(tmp_path
     assert results["policies"]["blue_0"] == "fsm-clearer"
     assert results["policies"]["red_0"] == "fsm-defender"
     assert len(results["episodes"]) == 2
-    assert (run_dir / "episodes.csv").read_text().count("\n") == 1 + 2 * 7
+    assert (run_dir / "episodes.csv").read_text().count("\n") == 1 + 2 * 4
     for kind in ("building", "arena"):
         assert (tmp_path / "demo" / kind / f"{kind}_0.xml").exists()
         assert (tmp_path / "demo" / kind / f"{kind}_first_person.png").exists()

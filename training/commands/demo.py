@@ -17,7 +17,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "demo",
         help="run the demo on built-in defaults and say where its files are",
-        description="Runs a few episodes of building clearance, the FSM clearer against six "
+        description="Runs a few episodes of building clearance, the FSM clearer against three "
         "FSM defenders, prints each episode's table and the summary and writes them as JSON and "
         "CSV; then builds the building and the arena (seed 0) and writes their MJCF, plans, "
         "floor plans, GLB and first-person views.",
