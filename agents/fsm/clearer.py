@@ -144,7 +144,7 @@ class Marksman(S.Gunner):
         return S.with_branch(a, "weapon", S.ATTACK) if fire else a
 
 
-class Clearer:
+class Clearer(S.Behaviour):
     """The clearer's state machine over ``Perception``; ``act`` returns an action.
 
     Args:
@@ -230,23 +230,14 @@ class Clearer:
             self.rooms = [r for r in p.plan.rooms if r.kind == "room" and r.name in p.nav.nodes]
             self.room_names = {r.name for r in self.rooms}
             self.start_floor = S.floor_of(p.plan, p.pos[2])
-        if p.health < self.last_health - 1e-6:
-            self.hit_at_s = p.time_s
-        self.last_health = p.health
+        self.track(p)
         room = S.room_at(p.plan, p.pos)
         if room is not None and room.kind == "room" and room.name not in self.visited:
             self.visited.add(room.name)
             self.visit_order.append(room.name)
             self.last_room_node = room.name
-        enemy = S.closest_enemy(p)
-        if enemy is not None:
-            self.threat, self.threat_seen_s = enemy.pos, p.time_s
         self._listen(p)
-        before = self.machine.state
-        a = self.machine.step(p, p.tick)
-        if self.machine.state != before:
-            self.state_since_s = p.time_s
-        return a
+        return self.step_machine(p)
 
     def _listen(self, p: Perception) -> None:
         for h in p.heard:

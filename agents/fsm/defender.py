@@ -36,7 +36,7 @@ EVADE_RANGE_M = 12.0  # the farthest it runs for cover
 LOOK_AROUND_S = 2.0  # a full turn at 200 deg/s takes 1.8 s
 
 
-class Defender:
+class Defender(S.Behaviour):
     """A defender's state machine over ``Perception``; ``act`` returns an action.
 
     Args:
@@ -109,18 +109,9 @@ class Defender:
     def act(self, p: Perception) -> np.ndarray:
         if self.post is None:
             self._take_post(p)
-        if p.health < self.last_health - 1e-6:
-            self.hit_at_s = p.time_s
-        self.last_health = p.health
-        enemy = S.closest_enemy(p)
-        if enemy is not None:
-            self.threat, self.threat_seen_s = enemy.pos, p.time_s
+        self.track(p)
         self._listen(p)
-        before = self.machine.state
-        a = self.machine.step(p, p.tick)
-        if self.machine.state != before:
-            self.state_since_s = p.time_s
-        return a
+        return self.step_machine(p)
 
     # --- perception bookkeeping ---------------------------------------------------------------
 

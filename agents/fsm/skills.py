@@ -11,6 +11,7 @@ from __future__ import annotations
 import heapq
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -185,6 +186,33 @@ def sound_point(p: Perception, bearing_rad: float, distance_m: float) -> Vec3:
     x = p.pos[0] + distance_m * c
     y = p.pos[1] + distance_m * s
     return (min(max(x, xmin + 0.5), xmax - 0.5), min(max(y, ymin + 0.5), ymax - 0.5), p.pos[2])
+
+
+class Behaviour:
+    """What the defender and the clearer share: hits taken, the last threat seen, and stepping
+    their machine (``state_since_s`` is when its current state began)."""
+
+    machine: Any
+    last_health: float
+    hit_at_s: float
+    threat: Vec3 | None
+    threat_seen_s: float
+    state_since_s: float
+
+    def track(self, p: Perception) -> None:
+        if p.health < self.last_health - 1e-6:
+            self.hit_at_s = p.time_s
+        self.last_health = p.health
+        enemy = closest_enemy(p)
+        if enemy is not None:
+            self.threat, self.threat_seen_s = enemy.pos, p.time_s
+
+    def step_machine(self, p: Perception) -> np.ndarray:
+        before = self.machine.state
+        a = self.machine.step(p, p.tick)
+        if self.machine.state != before:
+            self.state_since_s = p.time_s
+        return a
 
 
 class Gunner:
