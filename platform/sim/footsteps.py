@@ -47,6 +47,10 @@ class Footsteps:
             self._door_geom.append(gid)
             self._door_material.append(world.materials.materials[world.geom_material[gid]].name)
         self._door_dof = np.array(dofs, dtype=np.int64)
+        self._vel_adr = np.array([[a.dof[k] for k in "xyz"] for a in world.agents], dtype=int)
+        self._pos_adr = np.array([[a.qpos[k] for k in "xyz"] for a in world.agents], dtype=int)
+        names = [m.name for m in world.materials.materials]
+        self._geom_material_name = [names[k] if k >= 0 else "" for k in world.geom_material]
         self._reset()
 
     def _reset(self) -> None:
@@ -63,23 +67,16 @@ class Footsteps:
         data, world = sim.data, self.world
         tick = sim.tick - 1
         last = world.substeps - 1
-        mats = world.materials.materials
-        for i, a in enumerate(world.agents):
+        vel = data.qvel[self._vel_adr].tolist()  # (n, 3) for every body at once
+        pos = data.qpos[self._pos_adr].tolist()
+        for i in range(self.n):
             if not sim.alive[i]:
                 continue
             st = sim.locomotion.states[i]
-            vx, vy, vz = (float(data.qvel[a.dof[k]]) for k in ("x", "y", "z"))
-            feet = (
-                float(data.qpos[a.qpos["x"]]),
-                float(data.qpos[a.qpos["y"]]),
-                float(data.qpos[a.qpos["z"]]),
-            )
+            vx, vy, vz = vel[i]
+            feet = tuple(pos[i])
             gid = st.ground_geom
-            material = (
-                mats[world.geom_material[gid]].name
-                if gid >= 0 and world.geom_material[gid] >= 0
-                else ""
-            )
+            material = self._geom_material_name[gid] if gid >= 0 else ""
             if st.grounded and not self._was_grounded[i]:
                 if self._fall_speed[i] >= LAND_SPEED_MPS:
                     sim.events.add(

@@ -16,7 +16,7 @@ GRAVITY = 9.81
 PROBE_OFFSETS = ((0.0, 0.0), (0.2, 0.0), (-0.2, 0.0), (0.0, 0.2), (0.0, -0.2))
 PROBE_REACH_M = 0.6  # below the feet: further than this the body is airborne
 PROBE_TOP_M = B.MAX_STEP_M + 0.05  # the probes fan out from this high above the feet
-FLAT_REUSE_M = 0.1  # on flat ground a probe serves until the body has moved this far
+FLAT_REUSE_M = 0.15  # on flat ground a probe serves until the body has moved this far
 UPPER_MASS_KG = B.MASS_UPPER_KG + B.MASS_HEAD_KG
 
 
