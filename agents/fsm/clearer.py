@@ -155,13 +155,7 @@ class Clearer(S.Behaviour):
     def __init__(self, profile: Profile, rng: np.random.Generator):
         self.profile = profile
         self.rng = rng
-        self.gunner = Marksman(
-            profile.reaction_time_s,
-            math.radians(profile.aim_error_deg),
-            profile.burst_rounds,
-            profile.burst_pause_s,
-            rng,
-        )
+        self.gunner = Marksman.from_profile(profile, rng)
         self.mover = S.Mover(rng)
         st = [
             State("sweep", self._sweep, self._enter_sweep),

@@ -47,13 +47,7 @@ class Defender(S.Behaviour):
     def __init__(self, profile: Profile, rng: np.random.Generator):
         self.profile = profile
         self.rng = rng
-        self.gunner = S.Gunner(
-            profile.reaction_time_s,
-            math.radians(profile.aim_error_deg),
-            profile.burst_rounds,
-            profile.burst_pause_s,
-            rng,
-        )
+        self.gunner = S.Gunner.from_profile(profile, rng)
         self.mover = S.Mover(rng)
         st = [
             State("guard", self._guard, self._enter_guard),

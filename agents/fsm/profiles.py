@@ -5,7 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
-from hpsp.platform.world.tables import Field, TableError, asset_path, load_table
+from hpsp.platform.world.tables import Field, TableError, asset_path, find_asset, load_table
 
 PROFILE_FIELDS = (
     Field("reaction_time_s", float, 0.0, 3.0),
@@ -47,16 +47,7 @@ def load_profile(name_or_path: str | Path) -> Profile:
         ValueError: an unknown profile name (listing those that exist) or a missing file.
         TableError: a missing, unknown or out-of-range field (naming the file and the field).
     """
-    path = Path(name_or_path)
-    if path.suffix != ".toml":
-        path = asset_path(f"fsm/{name_or_path}.toml")
-        if not path.exists():
-            raise ValueError(
-                f"unknown FSM profile '{name_or_path}'; profiles: {profile_names()} "
-                "(or give the path of a .toml file)"
-            )
-    if not path.exists():
-        raise ValueError(f"FSM profile file '{path}' does not exist")
+    path = find_asset("fsm", name_or_path, "FSM profile", "profiles")
     table = load_table(str(path), path, PROFILE_FIELDS)
     if set(table) != {PROFILE_TABLE}:
         raise TableError(

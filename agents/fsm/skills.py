@@ -245,6 +245,17 @@ class Gunner:
         self.rng = rng
         self.reset()
 
+    @classmethod
+    def from_profile(cls, profile, rng: np.random.Generator) -> Gunner:
+        """A gunner with a profile's reaction time, aim error and bursts."""
+        return cls(
+            profile.reaction_time_s,
+            math.radians(profile.aim_error_deg),
+            profile.burst_rounds,
+            profile.burst_pause_s,
+            rng,
+        )
+
     def reset(self) -> None:
         self.target = -1
         self.last_seen_s = -math.inf

@@ -9,7 +9,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from hpsp.platform.world.tables import asset_path
+from hpsp.platform.world.tables import asset_path, find_asset
 
 WORLD_KINDS = ("arena", "building", "range")
 GOALS = ("none", "clear", "targets")
@@ -115,16 +115,10 @@ def load_scenario(name_or_path: str | Path, **overrides: Any) -> Scenario:
     Raises:
         ScenarioError: an unknown scenario, key or value; the message names it.
     """
-    path = Path(name_or_path)
-    if path.suffix != ".toml":
-        path = asset_path(f"scenarios/{name_or_path}.toml")
-        if not path.exists():
-            raise ScenarioError(
-                f"unknown scenario '{name_or_path}'; shipped scenarios: {scenario_names()} "
-                "(or give the path of a .toml file)"
-            )
-    if not path.exists():
-        raise ScenarioError(f"scenario file '{path}' does not exist")
+    try:
+        path = find_asset("scenarios", name_or_path, "scenario", "shipped scenarios")
+    except ValueError as e:
+        raise ScenarioError(str(e)) from None
     with open(path, "rb") as f:
         try:
             raw = tomllib.load(f)

@@ -31,6 +31,26 @@ def asset_path(name: str) -> Path:
     return Path(str(resources.files("hpsp.assets").joinpath(name)))
 
 
+def find_asset(folder: str, name_or_path: str | Path, what: str, listing: str) -> Path:
+    """A shipped ``assets/<folder>/<name>.toml`` by name, or a user's ``.toml`` file by path.
+
+    Raises:
+        ValueError: an unknown name (listing the shipped ones) or a missing file.
+    """
+    path = Path(name_or_path)
+    if path.suffix != ".toml":
+        names = sorted(p.stem for p in asset_path(folder).glob("*.toml"))
+        path = asset_path(f"{folder}/{name_or_path}.toml")
+        if not path.exists():
+            raise ValueError(
+                f"unknown {what} '{name_or_path}'; {listing}: {names} (or give the path of a "
+                ".toml file)"
+            )
+    if not path.exists():
+        raise ValueError(f"{what} file '{path}' does not exist")
+    return path
+
+
 def load_table(
     table: str, path: Path | None, fields: tuple[Field, ...]
 ) -> dict[str, dict[str, Any]]:
