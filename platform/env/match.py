@@ -6,6 +6,7 @@ import logging
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
+from functools import partial
 from typing import Any
 
 import numpy as np
@@ -506,12 +507,20 @@ class Match:
             magazine_size=int(w.spec.magazine_size),
             reloading=bool(w.reloading),
             seen=tuple(seen),
-            heard=tuple(self.hearing.heard(i)),
             nav=self.plan.nav,
             plan=self.plan,
             tick_s=self.world.tick_s,
             frame_skip=self.scenario.frame_skip,
+            hear=partial(self._heard, i, self.sim.tick),
         )
+
+    def _heard(self, i: int, tick: int) -> list:
+        if tick != self.sim.tick:
+            raise RuntimeError(
+                f"the perception of tick {tick} was asked what it heard at tick {self.sim.tick}: "
+                "read Perception.heard in the step it was given"
+            )
+        return self.hearing.heard(i)
 
     def render_view(self, width: int = 320, height: int = 240, slot: str | None = None):
         """A third-person view behind ``slot`` (default: the first learned slot)."""

@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from functools import cached_property
 
 from hpsp.platform.sim.hearing import HeardSound
 from hpsp.platform.world.plan import NavGraph, Plan
@@ -59,11 +61,18 @@ class Perception:
     magazine_size: int
     reloading: bool
     seen: tuple[SeenAgent, ...]
-    heard: tuple[HeardSound, ...]
     nav: NavGraph
     plan: Plan
     tick_s: float
     frame_skip: int
+    # What ``heard`` reads, called once when first asked for: hearing is worked out only for
+    # agents that listen.
+    hear: Callable[[], Sequence[HeardSound]] = field(default=tuple, repr=False, compare=False)
+
+    @cached_property
+    def heard(self) -> tuple[HeardSound, ...]:
+        """Sounds heard during the last agent step, in the order they were made."""
+        return tuple(self.hear())
 
     @property
     def enemies_in_view(self) -> tuple[SeenAgent, ...]:

@@ -236,8 +236,8 @@ class Acoustics:
         listeners: agent indices that listen (default: every agent).
         record: keep every tick's samples so that ``episode_audio`` returns the whole episode.
         bank: a shared ``SoundBank`` (its rate must match), to share the synthesis cache.
-        mixed: listeners whose audio is mixed (default: all). The others still get their
-            ``paths`` (what ``Hearing`` reads) but no samples, which saves most of the cost.
+        mixed: listeners whose audio is mixed (default: all). The others get no samples, and
+            their ``paths`` (what ``Hearing`` reads) are traced only when asked for.
         reverb: add each room's reverberant tail (``reverb.py``) for listeners indoors; off by
             default here, on in scenarios (``[observation] reverb``).
     """
@@ -299,7 +299,10 @@ class Acoustics:
         self._rev_power = np.zeros(len(listeners))
         self._rev_until = np.zeros(len(listeners), dtype=np.int64)
         self.end_sample = 0
-        self.paths: list[list[SoundPath]] = [[] for _ in listeners]
+        self._paths: list[list[SoundPath]] = [[] for _ in listeners]
+        # The step's propagated batches; unmixed listeners trace them when first asked.
+        self._step_batches: list[tuple] = []
+        self._traced_upto = [0] * len(listeners)
         self._history: list[list[np.ndarray]] = [[] for _ in listeners]
         self._recorded_until = 0
         self._pending: list[tuple] = []
@@ -318,8 +321,8 @@ class Acoustics:
         self._rev_power[:] = 0.0
         self._rev_until[:] = 0
         self.end_sample = 0
+        self._new_step()
         for k in range(len(self.listeners)):
-            self.paths[k] = []
             self._history[k] = []
         self._recorded_until = 0
         self._pending = []
@@ -328,7 +331,7 @@ class Acoustics:
     def after_tick(self, sim) -> None:
         tick = sim.tick - 1  # the tick that has just run
         if tick % self.frame_skip == 0:
-            self.paths = [[] for _ in self.listeners]
+            self._new_step()
         end = sim.tick * self.tick_samples
         if self._pending and self._pending[0][0] * self.tick_samples < end - self.step_samples:
             self.flush(sim.data)  # never let a pending sound start before the window
@@ -340,6 +343,11 @@ class Acoustics:
         if sim.tick % self.frame_skip == 0:
             self.flush(sim.data)
         self._data = sim.data
+
+    def _new_step(self) -> None:
+        self._paths = [[] for _ in self.listeners]
+        self._step_batches = []
+        self._traced_upto = [0] * len(self.listeners)
 
     def _advance(self, end_sample: int) -> None:
         """Moves the ring to end at ``end_sample``, clearing what falls out of the window."""
@@ -374,7 +382,12 @@ class Acoustics:
         data = data if data is not None else self._data
         if self._pending:
             batch, self._pending = self._pending, []
-            self._propagate(data, batch)
+            self._step_batches += batch
+            mixed = [k for k, m in enumerate(self._mixed) if m]
+            if mixed:
+                self._propagate(data, batch, mixed)
+                for k in mixed:
+                    self._traced_upto[k] = len(self._step_batches)
         self._synthesize_reverb(data)
         if self.record:
             start = self._recorded_until
@@ -383,42 +396,63 @@ class Acoustics:
                     self._history[k].append(self._read(k, start, self.end_sample - start))
                 self._recorded_until = self.end_sample
 
+    def paths(self, listener: int) -> list[SoundPath]:
+        """How each sound of the last agent step reached a listener (what ``Hearing`` reads).
+
+        Mixed listeners have theirs traced with their audio; the others' are traced here, when
+        first asked for, from the head poses recorded at each tick (doors as they stand now).
+        """
+        k = self._listener_slot(listener)
+        if self._pending:
+            self.flush()
+        done = self._traced_upto[k]
+        if done < len(self._step_batches):
+            self._propagate(self._data, self._step_batches[done:], [k])
+            self._traced_upto[k] = len(self._step_batches)
+        return self._paths[k]
+
     def hear(
         self, data: mujoco.MjData, events: Sequence[Event], tick: int
     ) -> list[list[SoundPath]]:
         """Propagates events of ``tick`` from the listeners' current head poses, now.
 
-        Returns the new ``SoundPath`` per listener (also appended to ``paths``). For events fed
-        by hand; in a ``Simulation``, ``after_tick`` does this.
+        Returns the new ``SoundPath`` per listener (also in ``paths``). For events fed by hand;
+        in a ``Simulation``, ``after_tick`` does this.
         """
         events = [e for e in events if e.kind not in SILENT_KINDS]
         if not events:
             return [[] for _ in self.listeners]
         heads = data.xpos[self.head_body].copy()
-        return self._propagate(data, [(tick, events, heads, data.qpos[self.yaw_qpos].copy())])
+        batch = [(tick, events, heads, data.qpos[self.yaw_qpos].copy())]
+        return self._propagate(data, batch, range(len(self.listeners)))
 
-    def _propagate(self, data: mujoco.MjData, batch: list[tuple]) -> list[list[SoundPath]]:
+    def _propagate(
+        self, data: mujoco.MjData, batch: list[tuple], slots: Sequence[int]
+    ) -> list[list[SoundPath]]:
+        """Traces the batch's events to the listeners in ``slots``, mixing the mixed ones."""
         n_l = len(self.listeners)
         # Pairs ordered by batch entry, then listener, then event.
-        pair_event, pair_listener, pair_tick, pair_count = [], [], [], []
-        head_rows, src_rows = [], []
+        pair_event, pair_listener, pair_tick, pair_take = [], [], [], []
+        src_rows, start_rows, yaw_rows = [], [], []
         c = SOURCE_CLEARANCE_M
-        for tick, events, heads, _yaw in batch:
+        for tick, events, heads, yaws in batch:
             n_e = len(events)
             src = [
                 (e.pos[0] + c * e.normal[0], e.pos[1] + c * e.normal[1], e.pos[2] + c * e.normal[2])
                 for e in events
             ]
-            for k in range(n_l):
+            heads, yaws = heads.tolist(), yaws.tolist()
+            for k in slots:
                 pair_event += events
                 pair_listener += [k] * n_e
                 pair_tick += [tick] * n_e
-                pair_count += [n_e] * n_e
+                pair_take += range(n_e)
                 src_rows += src
-            head_rows.append((heads, n_e))
-        start = np.concatenate([np.repeat(h, n_e, axis=0) for h, n_e in head_rows])
-        rel = np.array(src_rows, dtype=float) - start
-        yaw = np.concatenate([np.repeat(y, len(ev)) for _, ev, _, y in batch])
+                start_rows += [heads[k]] * n_e
+                yaw_rows += [yaws[k]] * n_e
+        start = np.array(start_rows)
+        rel = np.array(src_rows) - start
+        yaw = np.array(yaw_rows)
         n_p = len(pair_event)
         dist = np.sqrt(np.einsum("pj,pj->p", rel, rel))
         safe = np.maximum(dist, 1e-9)
@@ -488,9 +522,7 @@ class Acoustics:
             r, az, yw, lo, fc, lv, t0, a_l, a_r, g_l, g_r, bi, el = row
             if self._mixed[k]:
                 take = (
-                    zlib.crc32(
-                        f"{e.kind}:{e.source}:{tick}:{e.substep}:{p % pair_count[p]}".encode()
-                    )
+                    zlib.crc32(f"{e.kind}:{e.source}:{tick}:{e.substep}:{pair_take[p]}".encode())
                     % TAKES_PER_SOUND
                 )
                 key = sound_key(e.kind, e.weapon, e.material)
@@ -518,8 +550,8 @@ class Acoustics:
                     el,
                 )
             )
-        for k in range(n_l):
-            self.paths[k].extend(new[k])
+        for k in slots:
+            self._paths[k].extend(new[k])
         return new
 
     def _add_tail(

@@ -214,8 +214,7 @@ class Combat:
             d.qpos[a.qpos[joint]] = value
             d.qvel[a.dof[joint]] = 0.0
         d.ctrl[a.actuator["lift"]] = z
-        st = sim.locomotion.states[agent]
-        st.pitch_target, st.turn_goal, st.grounded, st.ground_z = 0.0, None, True, z
+        sim.locomotion.place(agent, z)
         self._revive(agent)
         self.health[agent], self.armour[agent] = cfg.start_health, cfg.start_armour
         for w in self.arsenal[agent]:
@@ -346,7 +345,7 @@ class Combat:
         sigma = spread_deg(
             spec,
             speed_mps=math.hypot(d.qvel[v["x"]], d.qvel[v["y"]]),
-            airborne=not sim.locomotion.states[i].grounded,
+            airborne=not sim.locomotion.grounded[i],
             yaw_rate_radps=float(d.qvel[v["yaw"]]),
             crouch_fraction=-float(d.qpos[q["crouch"]]) / body.CROUCH_DROP_M,
             zoomed=zoomed,

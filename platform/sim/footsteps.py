@@ -69,15 +69,16 @@ class Footsteps:
         last = world.substeps - 1
         vel = data.qvel[self._vel_adr].tolist()  # (n, 3) for every body at once
         pos = data.qpos[self._pos_adr].tolist()
+        loco = sim.locomotion
+        grounded, ground_geom = loco.grounded.tolist(), loco.ground_geom.tolist()
         for i in range(self.n):
             if not sim.alive[i]:
                 continue
-            st = sim.locomotion.states[i]
             vx, vy, vz = vel[i]
             feet = tuple(pos[i])
-            gid = st.ground_geom
+            gid = ground_geom[i]
             material = self._geom_material_name[gid] if gid >= 0 else ""
-            if st.grounded and not self._was_grounded[i]:
+            if grounded[i] and not self._was_grounded[i]:
                 if self._fall_speed[i] >= LAND_SPEED_MPS:
                     sim.events.add(
                         Event(
@@ -91,11 +92,11 @@ class Footsteps:
                         )
                     )
                 self._walked_m[i] = 0.0
-            elif not st.grounded and self._was_grounded[i] and vz > JUMP_SPEED_MPS:
+            elif not grounded[i] and self._was_grounded[i] and vz > JUMP_SPEED_MPS:
                 sim.events.add(
                     Event(tick, "jump", feet, source=i, material=material, amount=vz, substep=last)
                 )
-            if st.grounded:
+            if grounded[i]:
                 self._fall_speed[i] = 0.0
                 speed = math.hypot(vx, vy)
                 if speed >= MIN_STEP_SPEED_MPS:
@@ -115,7 +116,7 @@ class Footsteps:
                         )
             else:
                 self._fall_speed[i] = max(self._fall_speed[i], -vz)
-            self._was_grounded[i] = st.grounded
+            self._was_grounded[i] = grounded[i]
         if not self._door_names:
             return
         omega = np.abs(data.qvel[self._door_dof])

@@ -59,8 +59,10 @@ class Hearing:
     """A System that turns the mixer's sound paths into ``HeardSound`` lists per listener.
 
     Register it after ``Acoustics``. ``heard(listener)`` lists what the listener heard during
-    the last agent step. The errors come from an explicit generator seeded by ``seed``, apart
-    from the audio, so the audio buffers never depend on them.
+    the last agent step; it is worked out when first asked for in a step (an agent that never
+    listens costs nothing). The errors come from a generator per listener seeded by ``seed``
+    and the listener, apart from the audio, so the audio buffers never depend on them and one
+    listener's errors do not depend on who else listens.
 
     Args:
         acoustics: the mixer whose propagation this reads (its listeners are the hearers).
@@ -72,38 +74,40 @@ class Hearing:
         self.acoustics = acoustics
         self.seed = int(seed)
         self.threshold_db = float(threshold_db)
-        self.rng = np.random.default_rng(self.seed)
-        self._heard: dict[int, list[HeardSound]] = {i: [] for i in acoustics.listeners}
-        self._tick = -1
+        self._heard: dict[int, list[HeardSound]] = {}
+        self._rngs: dict[int, np.random.Generator] = {}
 
     def init_episode(self, sim) -> None:
-        self.rng = np.random.default_rng(self.seed)
-        for i in self._heard:
-            self._heard[i] = []
-        self._tick = -1
+        self._heard = {}
+        self._rngs = {}
 
     def after_tick(self, sim) -> None:
-        ac = self.acoustics
-        if sim.tick % ac.frame_skip == 0:
-            ac.flush(sim.data)
-            for k, i in enumerate(ac.listeners):
-                self._heard[i] = self.perceive(ac.paths[k])
+        if sim.tick % self.acoustics.frame_skip == 0:
+            self._heard = {}  # a new agent step: worked out again when asked for
 
     def heard(self, listener: int) -> list[HeardSound]:
         """Sounds the listener heard in the last agent step, in the order they were made."""
-        try:
-            return list(self._heard[listener])
-        except KeyError:
-            raise ValueError(
-                f"agent {listener} is not a listener; listeners: {sorted(self._heard)}"
-            ) from None
+        out = self._heard.get(listener)
+        if out is None:
+            if listener not in self.acoustics.listeners:
+                raise ValueError(
+                    f"agent {listener} is not a listener; listeners: "
+                    f"{sorted(self.acoustics.listeners)}"
+                )
+            rng = self._rngs.get(listener)
+            if rng is None:
+                rng = self._rngs[listener] = np.random.default_rng((self.seed, listener))
+            out = self._heard[listener] = self.perceive(self.acoustics.paths(listener), rng)
+        return list(out)
 
-    def perceive(self, paths: Sequence) -> list[HeardSound]:
+    def perceive(self, paths: Sequence, rng: np.random.Generator | None = None) -> list[HeardSound]:
         """``HeardSound`` for each audible ``SoundPath``, with realistic direction and level error.
 
         The azimuth blur grows from the front to the sides, and for muffled or faint sounds;
-        front-back confusions mirror the direction about the interaural axis.
+        front-back confusions mirror the direction about the interaural axis. ``rng`` draws
+        the errors (default: a generator seeded by ``seed``).
         """
+        rng = np.random.default_rng(self.seed) if rng is None else rng
         out = []
         for p in paths:
             if p.level_db < self.threshold_db:
@@ -116,8 +120,8 @@ class Hearing:
             faint = max(0.0, 1.0 - (p.level_db - self.threshold_db) / 20.0)
             blur *= (MUFFLED_BLUR_FACTOR if muffled else 1.0) * (1.0 + 2.0 * faint)
             confusion = MUFFLED_FRONT_BACK_CONFUSION if muffled else FRONT_BACK_CONFUSION
-            u_flip = self.rng.random()
-            g_az, g_lv = self.rng.standard_normal(2).tolist()
+            u_flip = rng.random()
+            g_az, g_lv = rng.standard_normal(2).tolist()
             if own:
                 heard_az = az
             else:
@@ -137,7 +141,7 @@ class Hearing:
                     muffled=muffled,
                     elevation_rad=p.elevation_rad
                     if own
-                    else p.elevation_rad + ELEVATION_BLUR_RAD * float(self.rng.standard_normal()),
+                    else p.elevation_rad + ELEVATION_BLUR_RAD * float(rng.standard_normal()),
                 )
             )
         return out

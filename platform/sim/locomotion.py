@@ -3,10 +3,10 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 
 import mujoco
 import numpy as np
+from numba import njit
 
 from hpsp.platform.sim.commands import AgentCommand
 from hpsp.platform.world import body as B
@@ -17,27 +17,33 @@ PROBE_OFFSETS = ((0.0, 0.0), (0.2, 0.0), (-0.2, 0.0), (0.0, 0.2), (0.0, -0.2))
 PROBE_REACH_M = 0.6  # below the feet: further than this the body is airborne
 PROBE_TOP_M = B.MAX_STEP_M + 0.05  # the probes fan out from this high above the feet
 FLAT_REUSE_M = 0.15  # on flat ground a probe serves until the body has moved this far
+GROUNDED_M = 0.08  # feet within this of the ground stand on it
 UPPER_MASS_KG = B.MASS_UPPER_KG + B.MASS_HEAD_KG
+LIFT_SAG_M = B.MASS_KG * GRAVITY / B.LIFT_KP  # the leg spring's static compression
+CROUCH_SAG_M = UPPER_MASS_KG * GRAVITY / 6000.0
+# Columns of the command rows the kernel reads (``command_rows``).
+COMMAND_FIELDS = ("forward", "strafe", "turn", "look", "jump", "crouch", "turn180", "run")
+_JOINT_COLUMNS = ("x", "y", "z", "yaw")
+_DOF_COLUMNS = ("x", "y", "z")
+_ACTUATOR_COLUMNS = ("lift", "crouch", "jump", "vx", "vy", "turn", "pitch")
 
 
-def _clamp(value: float, limit: float) -> float:
-    return -limit if value < -limit else limit if value > limit else value
+def _addresses(tables: list[dict[str, int]], columns: tuple[str, ...]) -> np.ndarray:
+    """(agents, columns) int64 addresses from each agent's name -> address table."""
+    rows = [[t[k] for k in columns] for t in tables]
+    return np.array(rows, dtype=np.int64).reshape(len(rows), len(columns))
 
 
-def _unit(value: float) -> float:
-    """A command in [-1, 1] (plain floats: numpy's clip costs microseconds per call)."""
-    return _clamp(float(value), 1.0)
-
-
-@dataclass
-class BodyState:
-    grounded: bool = True
-    ground_z: float = 0.0
-    ground_geom: int = -1  # geom under the feet (its material: world.geom_material)
-    probed_xy: tuple[float, float] | None = None  # where the ground was last probed
-    flat: bool = False  # every probe ray met the same height there
-    pitch_target: float = 0.0
-    turn_goal: float | None = None
+def command_rows(commands, alive: np.ndarray) -> np.ndarray:
+    """(n, len(COMMAND_FIELDS)) floats from one AgentCommand (or None) per body."""
+    idle = AgentCommand()
+    rows = [
+        (c.forward, c.strafe, c.turn, c.look, c.jump, c.crouch, c.turn180, c.run)
+        for c in (
+            c if (c is not None and ok) else idle for c, ok in zip(commands, alive, strict=True)
+        )
+    ]
+    return np.array(rows, dtype=float).reshape(len(rows), len(COMMAND_FIELDS))
 
 
 class Locomotion:
@@ -47,126 +53,240 @@ class Locomotion:
     feet on the highest ground found by a fan of five downward rays (the step-up assist of DESIGN.md
     section 3), pushing only, so bodies fall off ledges and land softly. The colliders start
     22 cm above the feet, so steps and thresholds pass under them while walls still stop them.
+
+    Every body is handled in one compiled call per tick. The rays are cast against the walkable
+    surfaces (geom group 5: floors, stairs, landings, ground), which are static axis-aligned
+    boxes, so the kernel tests them itself with the slab method; on ground that was flat all
+    round the last probe, the probe serves until the body has moved ``FLAT_REUSE_M``.
+
+    Per-body state (arrays indexed by agent): ``grounded``, ``ground_z``, ``ground_geom`` (geom
+    under the feet: its material is ``world.geom_material``), ``pitch_target``, ``turn_goal``
+    (nan when not in a quick turn).
     """
 
     def __init__(self, world: World):
         self.world = world
-        self.states = [BodyState() for _ in world.agents]
-        self._groups = np.zeros(mujoco.mjNGROUP, dtype=np.uint8)
-        self._groups[B.GROUP_WALKABLE] = 1
-        # Five rays in one call, fanning down from above the feet so that they meet the floor
-        # at the probe offsets (nearer in on higher ground: 12 cm out on a 17 cm step).
+        n = len(world.agents)
+        model = world.model
+        walk = np.flatnonzero(model.geom_group == B.GROUP_WALKABLE)
+        data = mujoco.MjData(model)
+        mujoco.mj_kinematics(model, data)
+        rot = data.geom_xmat[walk].reshape(-1, 3, 3)
+        aligned = np.all(np.abs(np.abs(rot) - np.eye(3)[None]) < 1e-9, axis=(1, 2))
+        if not (
+            np.all(model.geom_type[walk] == mujoco.mjtGeom.mjGEOM_BOX)
+            and np.all(model.geom_bodyid[walk] == 0)
+            and aligned.all()
+        ):
+            raise ValueError("walkable geoms (group 5) must be static axis-aligned boxes")
+        half = np.abs(np.einsum("gij,gj->gi", rot, model.geom_size[walk]))
+        self._box_lo = np.ascontiguousarray(data.geom_xpos[walk] - half)
+        self._box_hi = np.ascontiguousarray(data.geom_xpos[walk] + half)
+        self._box_geom = walk.astype(np.int64)
+        # Five rays fanning down from above the feet so that they meet the floor at the probe
+        # offsets (nearer in on higher ground: 12 cm out on a 17 cm step).
         fan = np.array([(dx, dy, -PROBE_TOP_M) for dx, dy in PROBE_OFFSETS])
-        self._fan_dz = fan[:, 2] / np.linalg.norm(fan, axis=1)  # height lost per metre of ray
-        self._fan_dz_list = self._fan_dz.tolist()
-        self._fan = (fan / np.linalg.norm(fan, axis=1)[:, None]).ravel()
-        self._geomid = np.zeros(len(PROBE_OFFSETS), dtype=np.int32)
-        self._dist = np.zeros(len(PROBE_OFFSETS))
-        self.last_flat = False
-        self._origin = np.zeros(3)
-        self._cutoff = (PROBE_TOP_M + PROBE_REACH_M) / float(np.min(-self._fan_dz))
+        self._fan = np.ascontiguousarray(fan / np.linalg.norm(fan, axis=1)[:, None])
+        self._cutoff = (PROBE_TOP_M + PROBE_REACH_M) / float(np.min(-self._fan[:, 2]))
+        # Boxes further than this sideways from the feet cannot meet a ray of the fan.
+        self._reach = (
+            self._cutoff
+            * float(np.max(np.hypot(fan[:, 0], fan[:, 1]) / np.linalg.norm(fan, axis=1)))
+            + 0.01
+        )
+        agents = world.agents
+        self._qpos = _addresses([a.qpos for a in agents], _JOINT_COLUMNS)
+        self._dof = _addresses([a.dof for a in agents], _DOF_COLUMNS)
+        self._act = _addresses([a.actuator for a in agents], _ACTUATOR_COLUMNS)
+        self.grounded = np.ones(n, dtype=bool)
+        self.ground_z = np.zeros(n)
+        self.ground_geom = np.full(n, -1, dtype=np.int64)
+        self.pitch_target = np.zeros(n)
+        self.turn_goal = np.full(n, np.nan)
+        self._probed_xy = np.zeros((n, 2))
+        self._probed = np.zeros(n, dtype=bool)
+        self._flat = np.zeros(n, dtype=bool)
 
     def init_episode(self, sim) -> None:
-        for a, st in zip(self.world.agents, self.states, strict=True):
-            st.grounded, st.ground_z, st.probed_xy, st.flat = True, a.spawn.pos[2], None, False
-            st.pitch_target, st.turn_goal = 0.0, None
+        for i, a in enumerate(self.world.agents):
+            self.place(i, a.spawn.pos[2])
+
+    def place(self, agent: int, z: float) -> None:
+        """Resets a body's state after it was put down with its feet at height ``z``."""
+        self.grounded[agent], self.ground_z[agent] = True, z
+        self.pitch_target[agent], self.turn_goal[agent] = 0.0, np.nan
+        self._probed[agent], self._flat[agent] = False, False
 
     def ground_height(
         self, data: mujoco.MjData, x: float, y: float, z: float
     ) -> tuple[float | None, int]:
         """Height and geom of the highest ground within reach under feet at (x, y, z)."""
-        o = self._origin
-        o[0], o[1], o[2] = x, y, z + PROBE_TOP_M
-        mujoco.mj_multiRay(
-            self.world.model,
-            data,
-            o,
-            self._fan,
-            self._groups,
-            1,
-            -1,
-            self._geomid,
-            self._dist,
-            None,
-            len(PROBE_OFFSETS),
-            self._cutoff,
+        best, geom, _ = _probe(
+            self._box_lo, self._box_hi, self._fan, x, y, z + PROBE_TOP_M, self._cutoff, self._reach
         )
-        best, best_k, lowest = -math.inf, -1, math.inf
-        top = o[2]
-        for k, (dist, dz) in enumerate(zip(self._dist.tolist(), self._fan_dz_list, strict=True)):
-            h = top + dist * dz if dist >= 0 else -math.inf
-            lowest = min(lowest, h)
-            if h > best:
-                best, best_k = h, k
-        self.last_flat = best - lowest < 1e-3
-        if best_k < 0 or best < z - PROBE_REACH_M:
+        if geom < 0 or best < z - PROBE_REACH_M:
             return None, -1
-        return best, int(self._geomid[best_k])
+        return best, int(self._box_geom[geom])
 
     def before_tick(self, sim) -> None:
-        data, tick = sim.data, self.world.tick_s
-        for a, st, cmd, alive in zip(
-            self.world.agents, self.states, sim.commands, sim.alive, strict=True
-        ):
-            cmd = cmd if (cmd is not None and alive) else AgentCommand()
-            q, v, u = a.qpos, a.dof, a.actuator
-            x, y, z = data.qpos[q["x"]], data.qpos[q["y"]], data.qpos[q["z"]]
-            yaw = data.qpos[q["yaw"]]
-            reuse = False
-            if st.grounded and st.probed_xy is not None and abs(data.qvel[v["z"]]) < 0.05:
-                moved = math.hypot(x - st.probed_xy[0], y - st.probed_xy[1])
-                # Standing still, or walking on ground that was flat all round the last probe.
-                reuse = moved == 0.0 or (st.flat and moved < FLAT_REUSE_M)
-            if reuse:
-                ground = st.ground_z
-            else:
-                ground, st.ground_geom = self.ground_height(data, x, y, z)
-                st.probed_xy, st.flat = (x, y), self.last_flat
-            st.grounded = ground is not None and z - ground < 0.08
-            st.ground_z = ground if ground is not None else -math.inf
-            # Legs: hold the feet on the ground (plus the spring's static sag), or let go.
-            data.ctrl[u["lift"]] = (
-                ground + B.MASS_KG * GRAVITY / B.LIFT_KP if ground is not None else z - 10.0
+        data = sim.data
+        _tick(
+            data.qpos,
+            data.qvel,
+            data.ctrl,
+            self._qpos,
+            self._dof,
+            self._act,
+            command_rows(sim.commands, sim.alive),
+            self.world.tick_s,
+            self.grounded,
+            self.ground_z,
+            self.ground_geom,
+            self.pitch_target,
+            self.turn_goal,
+            self._probed_xy,
+            self._probed,
+            self._flat,
+            self._box_lo,
+            self._box_hi,
+            self._box_geom,
+            self._fan,
+            self._cutoff,
+            self._reach,
+        )
+
+
+@njit(cache=True)
+def _probe(lo, hi, fan, ox, oy, oz, cutoff, reach):
+    """Highest hit of the ray fan from (ox, oy, oz) on the boxes: (height, box, lowest height).
+
+    Like ``mj_ray`` on a box: the entry distance, or the exit distance from inside it; rays
+    longer than ``cutoff`` miss; boxes further than ``reach`` sideways are skipped. Box -1 and
+    height -inf when every ray misses.
+    """
+    best, best_box, lowest = -math.inf, -1, math.inf
+    for k in range(fan.shape[0]):
+        d0, d1, d2 = fan[k, 0], fan[k, 1], fan[k, 2]
+        t_hit, box = math.inf, -1
+        for b in range(lo.shape[0]):
+            if lo[b, 0] > ox + reach or hi[b, 0] < ox - reach:
+                continue
+            if lo[b, 1] > oy + reach or hi[b, 1] < oy - reach:
+                continue
+            t0, t1 = -math.inf, math.inf
+            miss = False
+            for axis in range(3):
+                o = ox if axis == 0 else oy if axis == 1 else oz
+                d = d0 if axis == 0 else d1 if axis == 1 else d2
+                if abs(d) < 1e-12:
+                    if o < lo[b, axis] or o > hi[b, axis]:
+                        miss = True
+                        break
+                    continue
+                ta = (lo[b, axis] - o) / d
+                tb = (hi[b, axis] - o) / d
+                if ta > tb:
+                    ta, tb = tb, ta
+                t0 = max(t0, ta)
+                t1 = min(t1, tb)
+            if miss or t0 > t1 or t1 < 0.0:
+                continue
+            t = t0 if t0 >= 0.0 else t1
+            if t <= cutoff and t < t_hit:  # the first box of equal distance, as mj_ray
+                t_hit, box = t, b
+        h = oz + t_hit * d2 if box >= 0 else -math.inf
+        lowest = min(lowest, h)
+        if h > best:
+            best, best_box = h, box
+    return best, best_box, lowest
+
+
+@njit(cache=True)
+def _clamp(value, limit):
+    return -limit if value < -limit else limit if value > limit else value
+
+
+@njit(cache=True)
+def _tick(
+    qpos,
+    qvel,
+    ctrl,
+    qadr,
+    dadr,
+    uadr,
+    cmd,
+    tick_s,
+    grounded,
+    ground_z,
+    ground_geom,
+    pitch_target,
+    turn_goal,
+    probed_xy,
+    probed,
+    flat,
+    box_lo,
+    box_hi,
+    box_geom,
+    fan,
+    cutoff,
+    reach,
+):
+    for i in range(qadr.shape[0]):
+        x, y, z, yaw = qpos[qadr[i, 0]], qpos[qadr[i, 1]], qpos[qadr[i, 2]], qpos[qadr[i, 3]]
+        forward, strafe = _clamp(cmd[i, 0], 1.0), _clamp(cmd[i, 1], 1.0)
+        turn, look = _clamp(cmd[i, 2], 1.0), _clamp(cmd[i, 3], 1.0)
+        jump, crouched, turn180, run = cmd[i, 4] != 0, cmd[i, 5] != 0, cmd[i, 6] != 0, cmd[i, 7]
+        reuse = False
+        if grounded[i] and probed[i] and abs(qvel[dadr[i, 2]]) < 0.05:
+            moved = math.hypot(x - probed_xy[i, 0], y - probed_xy[i, 1])
+            # Standing still, or walking on ground that was flat all round the last probe.
+            reuse = moved == 0.0 or (flat[i] and moved < FLAT_REUSE_M)
+        if reuse:
+            ground = ground_z[i]
+            on_ground = True
+        else:
+            best, box, lowest = _probe(box_lo, box_hi, fan, x, y, z + PROBE_TOP_M, cutoff, reach)
+            on_ground = box >= 0 and best >= z - PROBE_REACH_M
+            ground = best
+            ground_geom[i] = box_geom[box] if on_ground else -1
+            probed_xy[i, 0], probed_xy[i, 1] = x, y
+            probed[i], flat[i] = True, best - lowest < 1e-3
+        grounded[i] = on_ground and z - ground < GROUNDED_M
+        ground_z[i] = ground if on_ground else -math.inf
+        # Legs: hold the feet on the ground (plus the spring's static sag), or let go.
+        ctrl[uadr[i, 0]] = ground + LIFT_SAG_M if on_ground else z - 10.0
+        ctrl[uadr[i, 1]] = (-B.CROUCH_DROP_M if crouched else 0.0) + CROUCH_SAG_M
+        ctrl[uadr[i, 2]] = 1.0 if (jump and grounded[i] and not crouched) else 0.0
+        # Horizontal drive in the body frame, rotated to the world.
+        if grounded[i]:
+            speed = (
+                B.CROUCH_SPEED_MPS
+                if crouched
+                else B.RUN_SPEED_MPS
+                if run != 0
+                else B.WALK_SPEED_MPS
             )
-            crouched = bool(cmd.crouch)
-            data.ctrl[u["crouch"]] = (
-                -B.CROUCH_DROP_M if crouched else 0.0
-            ) + UPPER_MASS_KG * GRAVITY / 6000.0
-            data.ctrl[u["jump"]] = 1.0 if (cmd.jump and st.grounded and not crouched) else 0.0
-            # Horizontal drive in the body frame, rotated to the world.
-            if st.grounded:
-                speed = (
-                    B.CROUCH_SPEED_MPS
-                    if crouched
-                    else B.RUN_SPEED_MPS
-                    if cmd.run
-                    else B.WALK_SPEED_MPS
-                )
-                f = _unit(cmd.forward)
-                s = _unit(cmd.strafe)
-                f *= B.BACKWARD_FACTOR if f < 0 else 1.0
-                norm = max(1.0, math.hypot(f, s))
-                vf, vs = speed * f / norm, speed * s / norm
-                c, sn = math.cos(yaw), math.sin(yaw)
-                data.ctrl[u["vx"]] = c * vf - sn * vs
-                data.ctrl[u["vy"]] = sn * vf + c * vs
-            else:  # no grip in the air: keep the momentum
-                data.ctrl[u["vx"]] = data.qvel[v["x"]]
-                data.ctrl[u["vy"]] = data.qvel[v["y"]]
-            # Turning, the quick 180, and looking.
-            if cmd.turn180 and st.turn_goal is None:
-                st.turn_goal = yaw + math.pi
-            if st.turn_goal is not None:
-                err = st.turn_goal - yaw
-                if abs(err) < 0.01:
-                    st.turn_goal = None
-                    rate = _unit(cmd.turn) * B.TURN_RATE_RADPS
-                else:
-                    rate = _clamp(err / (2 * tick), B.QUICK_TURN_RATE_RADPS)
+            f = forward * (B.BACKWARD_FACTOR if forward < 0 else 1.0)
+            norm = max(1.0, math.hypot(f, strafe))
+            vf, vs = speed * f / norm, speed * strafe / norm
+            c, sn = math.cos(yaw), math.sin(yaw)
+            ctrl[uadr[i, 3]] = c * vf - sn * vs
+            ctrl[uadr[i, 4]] = sn * vf + c * vs
+        else:  # no grip in the air: keep the momentum
+            ctrl[uadr[i, 3]] = qvel[dadr[i, 0]]
+            ctrl[uadr[i, 4]] = qvel[dadr[i, 1]]
+        # Turning, the quick 180, and looking.
+        if turn180 and math.isnan(turn_goal[i]):
+            turn_goal[i] = yaw + math.pi
+        rate = turn * B.TURN_RATE_RADPS
+        if not math.isnan(turn_goal[i]):
+            err = turn_goal[i] - yaw
+            if abs(err) < 0.01:
+                turn_goal[i] = math.nan
             else:
-                rate = _unit(cmd.turn) * B.TURN_RATE_RADPS
-            data.ctrl[u["turn"]] = rate
-            st.pitch_target = _clamp(
-                st.pitch_target + _unit(cmd.look) * B.LOOK_RATE_RADPS * tick, B.PITCH_LIMIT_RAD
-            )
-            data.ctrl[u["pitch"]] = st.pitch_target
+                rate = _clamp(err / (2 * tick_s), B.QUICK_TURN_RATE_RADPS)
+        ctrl[uadr[i, 5]] = rate
+        pitch_target[i] = _clamp(
+            pitch_target[i] + look * B.LOOK_RATE_RADPS * tick_s, B.PITCH_LIMIT_RAD
+        )
+        ctrl[uadr[i, 6]] = pitch_target[i]

@@ -11,6 +11,7 @@ from typing import Any
 from hpsp.platform.world.materials import MaterialTable, default_materials
 
 Vec3 = tuple[float, float, float]
+PATH_CACHE_SIZE = 4096  # shortest paths kept per graph
 
 SURFACE_KINDS = (
     "ground",
@@ -157,6 +158,9 @@ class NavGraph:
     nodes: dict[str, NavNode] = field(default_factory=dict)
     edges: list[NavEdge] = field(default_factory=list)
     _adjacency: dict | None = field(default=None, init=False, repr=False, compare=False)
+    # Derived from the adjacency and dropped with it: components and shortest paths asked for.
+    _components: dict = field(default_factory=dict, init=False, repr=False, compare=False)
+    _paths: dict = field(default_factory=dict, init=False, repr=False, compare=False)
 
     def add_node(self, node_id: str, pos: Vec3, kind: str, floor: int, room: str) -> str:
         if node_id in self.nodes:
@@ -180,21 +184,35 @@ class NavGraph:
                 adj[e.a].append((e.b, e.length))
                 adj[e.b].append((e.a, e.length))
             self._adjacency = adj
+            self._components.clear()
+            self._paths.clear()
         return self._adjacency
 
     def reachable(self, start: str) -> set[str]:
+        """Every node connected to ``start`` (itself included)."""
         adj = self.neighbours()
-        seen, todo = {start}, [start]
-        while todo:
-            for nxt, _ in adj[todo.pop()]:
-                if nxt not in seen:
-                    seen.add(nxt)
-                    todo.append(nxt)
-        return seen
+        component = self._components.get(start)
+        if component is None:
+            seen, todo = {start}, [start]
+            while todo:
+                for nxt, _ in adj[todo.pop()]:
+                    if nxt not in seen:
+                        seen.add(nxt)
+                        todo.append(nxt)
+            component = frozenset(seen)
+            for node in component:
+                self._components[node] = component
+        return set(component)
 
     def shortest_path(self, start: str, goal: str) -> list[str]:
-        """Dijkstra over edge lengths; raises ValueError if the goal is unreachable."""
+        """Dijkstra over edge lengths; raises ValueError if the goal is unreachable.
+
+        Paths are cached (bots ask for the same ones over and over) until the graph changes.
+        """
         adj = self.neighbours()
+        cached = self._paths.get((start, goal))
+        if cached is not None:
+            return list(cached)
         dist, prev = {start: 0.0}, {}
         heap = [(0.0, start)]
         while heap:
@@ -203,6 +221,9 @@ class NavGraph:
                 path = [goal]
                 while path[-1] != start:
                     path.append(prev[path[-1]])
+                if len(self._paths) >= PATH_CACHE_SIZE:
+                    self._paths.clear()
+                self._paths[(start, goal)] = tuple(path[::-1])
                 return path[::-1]
             if d > dist[node]:
                 continue

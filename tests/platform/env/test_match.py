@@ -166,3 +166,18 @@ def test_defenders_start_in_rooms_and_the_learner_at_the_entrance():
     first = [m._pos(j) for j in range(1, len(m.slot_names))]
     m.reset(seed=4)
     assert [m._pos(j) for j in range(1, len(m.slot_names))] != first, "posts vary by seed"
+
+
+def test_a_perception_hears_the_shot_of_its_step_and_refuses_to_be_read_later():
+    m = range_match()
+    m.reset(seed=0)
+    place(m, "blue_0", 3.0, 5.0, math.pi)  # fires away from the target, which faces it
+    place(m, "target", 9.0, 5.0, math.pi)
+    m.step({"blue_0": FIRE})
+    p = m.perception("target")
+    shots = [h for h in p.heard if h.kind == "shot"]
+    assert shots and not shots[0].own and abs(shots[0].azimuth_rad) < math.radians(30)
+    late = m.perception("target")
+    m.step({"blue_0": IDLE})
+    with pytest.raises(RuntimeError, match=r"read Perception\.heard in the step"):
+        late.heard  # noqa: B018

@@ -109,7 +109,7 @@ def test_jump_rises_about_half_a_metre_and_lands():
         sim.step()
         heights.append(pose(sim)[2])
     assert max(heights) == pytest.approx(B.JUMP_SPEED_MPS**2 / (2 * 9.81), abs=0.1)
-    assert abs(heights[-1]) < 0.03 and sim.locomotion.states[0].grounded
+    assert abs(heights[-1]) < 0.03 and sim.locomotion.grounded[0]
     assert not sim.new_warnings()
 
 
@@ -156,3 +156,51 @@ def test_dead_bodies_ignore_commands():
     sim.alive[0] = False
     run(sim, 35, AgentCommand(forward=1, turn=1))
     assert np.linalg.norm(pose(sim)[:2] - (20, 20)) < 0.01
+
+
+def test_the_compiled_ground_probe_agrees_with_mujocos_rays_on_stairs_and_floors():
+    """The kernel's slab test must find what mj_multiRay finds on the walkable group."""
+    from hpsp.platform.sim.locomotion import PROBE_REACH_M, PROBE_TOP_M, Locomotion
+    from hpsp.platform.world import generate_building
+
+    world = compile_plan(generate_building(1), [])
+    loco = Locomotion(world)
+    data = world.make_data()
+    groups = np.zeros(mujoco.mjNGROUP, dtype=np.uint8)
+    groups[B.GROUP_WALKABLE] = 1
+    fan, cutoff = loco._fan, loco._cutoff
+    geomid, dist = np.zeros(len(fan), np.int32), np.zeros(len(fan))
+    rng = np.random.default_rng(0)
+    stair = world.plan.stairwells[0]
+    # Half the points over the stair core (risers, landings), half anywhere in the building.
+    xmin, ymin, xmax, ymax = world.plan.bounds
+    pts = np.concatenate(
+        [
+            rng.uniform([stair.xmin, stair.ymin, 0.0], [stair.xmax, stair.ymax, 12.0], (300, 3)),
+            rng.uniform([xmin - 2, ymin - 2, -0.5], [xmax + 2, ymax + 2, 13.0], (300, 3)),
+        ]
+    )
+
+    def spans(geom, height):
+        centre, half = data.geom_xpos[geom][2], world.model.geom_size[geom][2]
+        return centre - half - 1e-9 <= height <= centre + half + 1e-9
+
+    hits = 0
+    for x, y, z in pts:
+        origin = np.array([x, y, z + PROBE_TOP_M])
+        mujoco.mj_multiRay(
+            world.model, data, origin, fan.ravel(), groups, 1, -1, geomid, dist, None, len(fan),
+            cutoff,
+        )  # fmt: skip
+        h = np.where(dist >= 0, origin[2] + dist * fan[:, 2], -np.inf)
+        k = int(np.argmax(h))
+        want = (None, -1) if h[k] == -np.inf or h[k] < z - PROBE_REACH_M else (h[k], geomid[k])
+        got = loco.ground_height(data, x, y, z)
+        if want[0] is None:
+            assert got == (None, -1)
+        else:
+            hits += 1
+            assert got[0] == pytest.approx(want[0], abs=1e-9)
+            # Where two boxes meet along the ray (a shared face), either may be the first hit.
+            assert got[1] == want[1] or spans(got[1], got[0])
+    assert hits > 200

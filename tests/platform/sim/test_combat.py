@@ -52,7 +52,7 @@ def aim(sim, agent, point):
         d.qpos[q["pitch"]] = math.atan2(
             point[2] - eye[2], math.hypot(point[0] - eye[0], point[1] - eye[1])
         )
-    sim.locomotion.states[agent].pitch_target = d.qpos[q["pitch"]]
+    sim.locomotion.pitch_target[agent] = d.qpos[q["pitch"]]
     mujoco.mj_forward(sim.model, d)
 
 

@@ -120,3 +120,34 @@ def test_a_sound_from_above_is_heard_above_and_one_below_below(open_world):
         assert abs(heard_up.elevation_rad - true_rad) < 3 * math.radians(15.0)
         assert abs(heard_down.elevation_rad + true_rad) < 3 * math.radians(15.0)
     assert sum(listen(open_world, [up], seed=s)[0].elevation_rad > 0 for s in range(20)) >= 19
+
+
+def test_hearing_is_worked_out_for_who_asks_and_does_not_depend_on_who_else_does():
+    plan = open_ground(20.0)
+    world = compile_plan(
+        plan, [AgentSpec("a", (10.0, 10.0, 0.0), 0.0), AgentSpec("b", (12.0, 10.0, 0.0), 0.0)]
+    )
+    shots = [
+        Event(0, "shot", (10.0, 18.0, 1.6), source=1, weapon="rifle", substep=k) for k in (0, 1)
+    ]
+
+    def heard(ask_a_first):
+        ac = Acoustics(world, listeners=[0, 1], mixed=[])
+        hearing = Hearing(ac, seed=3)
+        sim = Simulation(world, [ac, hearing])
+        for t in range(4):
+            sim.events.start_tick()
+            for e in shots if t == 0 else []:
+                sim.events.add(e)
+            sim.tick = t + 1
+            ac.after_tick(sim)
+            hearing.after_tick(sim)
+        traced_before = list(ac._traced_upto)
+        first = hearing.heard(0) if ask_a_first else None
+        return traced_before, first, hearing.heard(1)
+
+    traced, _, alone = heard(False)
+    assert traced == [0, 0]  # nobody asked: nothing was traced
+    _, a, b = heard(True)
+    assert len(alone) == 2 and b == alone
+    assert [h.azimuth_rad for h in a] != [h.azimuth_rad for h in b]
