@@ -29,8 +29,10 @@ from hpsp.platform.world.textures import texture_png
 TICK_S = 1.0 / 35.0  # ViZDoom's tic: one control tick
 DEFAULT_SUBSTEPS = 3
 DOOR_MASS_KG = 25.0  # a hollow-core leaf, whatever its facing
-DOOR_DAMPING = 6.0
-DOOR_FRICTIONLOSS = 1.5
+# Viscous hinge damping only: dry friction (MuJoCo's frictionloss) would add a constraint row
+# per door to every physics step, about a third of the building's step for 28 doors. A pushed
+# leaf slows with a time constant of about half a second and a leaf at rest stays at rest.
+DOOR_DAMPING = 12.0
 
 
 @dataclass(frozen=True)
@@ -267,7 +269,6 @@ def _add_door(spec: mujoco.MjSpec, door, materials: MaterialTable) -> None:
         type=mujoco.mjtJoint.mjJNT_HINGE,
         axis=[0, 0, 1],
         damping=DOOR_DAMPING,
-        frictionloss=DOOR_FRICTIONLOSS,
     )
     hinge.range = [-door.swing_rad, door.swing_rad]
     hinge.limited = mujoco.mjtLimited.mjLIMITED_TRUE
