@@ -416,6 +416,8 @@ class Mover:
                 if self.nodes:
                     self.banned = self.banned | {self.nodes[k]}
                 self._plan(p, self._goal_node, self._point, True)
+                if self.done:  # no way round
+                    return action()
             self._unstick_steps = 4
             self._unstick_dir = LEFT if self.rng.random() < 0.5 else RIGHT
             self._progress = _Progress(p.pos, p.time_s)

@@ -142,7 +142,9 @@ class Match:
         self._bank = self.acoustics.bank
         self.hearing = Hearing(self.acoustics)
         self.sim = Simulation(world, [self.combat, self.footsteps, self.acoustics, self.hearing])
-        self.sight = Sight(world, s.observation.width / s.observation.height)
+        self.sight = Sight(
+            world, s.observation.width / s.observation.height, self.acoustics.occluders
+        )
         self._rooms = [r for r in plan.rooms if r.kind == "room"]
         self._xyz_adr = np.array([[a.qpos[k] for k in "xyz"] for a in world.agents])
         self._vis_key = None

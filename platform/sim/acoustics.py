@@ -15,6 +15,7 @@ import numpy as np
 
 from hpsp.platform.fileio import atomic_write_bytes
 from hpsp.platform.sim.events import Event
+from hpsp.platform.sim.occlusion import Occluders
 from hpsp.platform.sim.reverb import Reverb
 from hpsp.platform.sim.sounds import (
     FULL_SCALE_DB,
@@ -25,7 +26,6 @@ from hpsp.platform.sim.sounds import (
     sound_key,
 )
 from hpsp.platform.sim.sounds import level_db as event_level_db
-from hpsp.platform.world.body import STATIC_GROUPS
 from hpsp.platform.world.compile import TICK_S, World
 
 SPEED_OF_SOUND_MPS = 343.0
@@ -34,7 +34,6 @@ ILD_MAX_DB = 6.0  # broadband level difference between the ears for a source at 
 BEHIND_CUTOFF_HZ = 2500.0  # the pinnae's shadow: low-pass for a source straight behind
 MIN_DISTANCE_M = 0.3  # closer than this the inverse-distance law stops rising
 SOURCE_CLEARANCE_M = 0.02  # a source on a surface (an impact) sits this far off it
-MERGE_GAP_M = 0.05  # boxes closer than this along a path are one obstruction
 LIMITER_KNEE = 0.5  # the soft limiter is the identity below this amplitude
 TICKS_PER_SECOND = 35
 RING_S = 4.0  # the ring holds this much future: longer sounds are cut there
@@ -77,105 +76,6 @@ class SoundPath:
     arrival_samples: tuple[int, int]
     gains: tuple[float, float]
     elevation_rad: float = 0.0
-
-
-class Occluders:
-    """The collision boxes (static surfaces and door leaves) that sound paths are traced through.
-
-    Every path of a tick is traced at once: one vectorised slab test of all segments against all
-    boxes, which finds every box a segment crosses (``mj_ray`` stops at the first). Static boxes
-    are tested as fixed axis-aligned boxes; door leaves in their current pose, as they swing.
-    """
-
-    def __init__(self, world: World):
-        model = world.model
-        ids = np.flatnonzero(
-            np.isin(model.geom_group, STATIC_GROUPS)
-            & (model.geom_type == mujoco.mjtGeom.mjGEOM_BOX)
-            & (world.geom_material >= 0)
-        )
-        # Static: on the world body, and not rotated (plan surfaces are axis-aligned boxes).
-        data = mujoco.MjData(model)
-        mujoco.mj_kinematics(model, data)
-        rot = data.geom_xmat[ids].reshape(-1, 3, 3)
-        aligned = np.all(np.abs(np.abs(rot) - np.eye(3)[None]) < 1e-9, axis=(1, 2))
-        static = (model.geom_bodyid[ids] == 0) & aligned
-        self.static_ids = ids[static]
-        self.moving_ids = ids[~static]
-        self.geom_ids = np.concatenate([self.static_ids, self.moving_ids])
-        half = np.abs(np.einsum("gij,gj->gi", rot[static], model.geom_size[self.static_ids]))
-        centre = data.geom_xpos[self.static_ids]
-        # Per axis, contiguous, float32 (a tenth of a millimetre at 100 m): (3, boxes).
-        self.static_lo = np.ascontiguousarray((centre - half).T, dtype=np.float32)
-        self.static_hi = np.ascontiguousarray((centre + half).T, dtype=np.float32)
-        self.moving_half = model.geom_size[self.moving_ids].copy()
-        mats = world.materials.materials
-        material_index = world.geom_material[self.geom_ids]
-        self.loss_db = np.array([mats[i].transmission_loss_db for i in material_index])
-        self.inv_cutoff2 = np.array(
-            [1.0 / mats[i].transmission_cutoff_hz ** 2 for i in material_index]
-        )
-        self.names = [mats[i].name for i in material_index]
-        self.loss_list = self.loss_db.tolist()
-        self.inv_cutoff2_list = self.inv_cutoff2.tolist()
-
-    def crossings(
-        self, data: mujoco.MjData, starts: np.ndarray, ends: np.ndarray
-    ) -> list[list[int]]:
-        """For each segment start->end (P, 3), the occluder rows it crosses, in order from start.
-
-        A row indexes ``loss_db``, ``inv_cutoff2`` and ``names``. Boxes that touch or overlap
-        along a path (a wall meeting a slab) count as one obstruction, represented by the one
-        with the highest transmission loss.
-        """
-        d = ends - starts
-        length = np.sqrt(np.einsum("pj,pj->p", d, d))
-        d = np.where(np.abs(d) < 1e-12, 1e-12, d)
-        inv = (1.0 / d).astype(np.float32)[:, :, None]
-        s32 = starts.astype(np.float32)[:, :, None]
-        # (paths, axis, boxes): the boxes contiguous, the axis reduced over a middle dimension.
-        t1 = (self.static_lo[None] - s32) * inv
-        t2 = (self.static_hi[None] - s32) * inv
-        t_in = np.minimum(t1, t2).max(axis=1)
-        t_out = np.maximum(t1, t2).min(axis=1)
-        if len(self.moving_ids):
-            n_m = len(self.moving_ids)
-            centre = data.geom_xpos[self.moving_ids]
-            rot = data.geom_xmat[self.moving_ids].reshape(n_m, 3, 3)
-            # The segment in each leaf's frame: local = R^T (p - c), as rows (p - c) @ R.
-            rot_cols = rot.transpose(1, 0, 2).reshape(3, n_m * 3)
-            o = (starts @ rot_cols).reshape(-1, n_m, 3) - (centre[:, None, :] @ rot)[:, 0, :]
-            dl = (d @ rot_cols).reshape(-1, n_m, 3)
-            dl = np.where(np.abs(dl) < 1e-12, 1e-12, dl)
-            m1 = (-self.moving_half - o) / dl
-            m2 = (self.moving_half - o) / dl
-            t_in = np.concatenate([t_in, np.minimum(m1, m2).max(axis=2)], axis=1, dtype=float)
-            t_out = np.concatenate([t_out, np.maximum(m1, m2).min(axis=2)], axis=1, dtype=float)
-        else:
-            t_in, t_out = t_in.astype(float), t_out.astype(float)
-        np.maximum(t_in, 0.0, out=t_in)
-        np.minimum(t_out, 1.0, out=t_out)
-        hit = (t_out - t_in) * length[:, None] > 1e-3
-        out: list[list[int]] = [[] for _ in range(len(starts))]
-        for p, r in zip(*np.nonzero(hit), strict=True):
-            out[p].append(int(r))
-        for p, rows in enumerate(out):
-            if len(rows) > 1:
-                out[p] = self._merge(rows, t_in[p], t_out[p], MERGE_GAP_M / max(length[p], 1e-9))
-        return out
-
-    def _merge(self, rows: list[int], t_in: np.ndarray, t_out: np.ndarray, gap: float) -> list[int]:
-        merged: list[int] = []
-        end = -1.0
-        for r in sorted(rows, key=lambda r: (t_in[r], r)):
-            if merged and t_in[r] <= end + gap:
-                if self.loss_db[r] > self.loss_db[merged[-1]]:
-                    merged[-1] = r
-                end = max(end, t_out[r])
-            else:
-                merged.append(r)
-                end = t_out[r]
-        return merged
 
 
 def _ring_take(ring: np.ndarray, a: int, b: int, clear: bool = True) -> np.ndarray:
@@ -453,13 +353,12 @@ class Acoustics:
         start = np.array(start_rows)
         rel = np.array(src_rows) - start
         yaw = np.array(yaw_rows)
-        n_p = len(pair_event)
         dist = np.sqrt(np.einsum("pj,pj->p", rel, rel))
         safe = np.maximum(dist, 1e-9)
         # Trace from the head, always in the open, to just short of the source, which may sit on
         # a surface.
         trace_end = start + rel * (1.0 - np.minimum(SOURCE_CLEARANCE_M / safe, 0.5))[:, None]
-        crossed = self.occluders.crossings(data, start, trace_end)
+        crossed, loss, inv2_walls = self.occluders.crossings(data, start, trace_end)
         cos_y, sin_y = np.cos(yaw), np.sin(yaw)
         ahead = rel[:, 0] * cos_y + rel[:, 1] * sin_y
         to_left = -rel[:, 0] * sin_y + rel[:, 1] * cos_y
@@ -473,13 +372,7 @@ class Acoustics:
         lag_left = np.rint(np.sqrt(base - 2 * half * to_left) * per_m).astype(np.int64)
         lag_right = np.rint(np.sqrt(base + 2 * half * to_left) * per_m).astype(np.int64)
         occ = self.occluders
-        loss_l, inv2_l = [0.0] * n_p, [0.0] * n_p
-        for p, rows in enumerate(crossed):
-            for r in rows:
-                loss_l[p] += occ.loss_list[r]
-                inv2_l[p] += occ.inv_cutoff2_list[r]
-        loss = np.array(loss_l)
-        inv2 = (behind / BEHIND_CUTOFF_HZ) ** 2 + np.array(inv2_l)
+        inv2 = (behind / BEHIND_CUTOFF_HZ) ** 2 + inv2_walls
         with np.errstate(divide="ignore"):
             cutoff = np.where(inv2 > 0, 1.0 / np.sqrt(inv2), np.inf)
         bank_index = self.bank.lowpass_indices(cutoff)

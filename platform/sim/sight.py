@@ -6,11 +6,13 @@ import math
 
 import mujoco
 import numpy as np
+from numba import njit
 
-from hpsp.platform.world.body import STATIC_GROUPS
+from hpsp.platform.sim.occlusion import Occluders, segment_clear
 from hpsp.platform.world.compile import World
 
 MAX_SIGHT_M = 80.0
+MIN_DEPTH_M = 0.05  # nearer than this in front of the eye is not seen
 AIM_POINTS = ("head", "torso")  # a body is seen when one of these is in view and unobstructed
 
 
@@ -20,46 +22,33 @@ class Sight:
     A target is visible when its head or torso centre lies within the observer's camera
     frustum (vertical fovy, horizontal from the image aspect) and the straight line from the
     eye to it crosses no opaque surface or door; glass panes (material alpha < 1) do not block.
+    Lines are traced through the world's boxes (``Occluders``); the whole who-sees-whom matrix
+    is one compiled call.
     """
 
-    def __init__(self, world: World, aspect: float = 1.0):
+    def __init__(self, world: World, aspect: float = 1.0, occluders: Occluders | None = None):
         self.world = world
         self.aspect = float(aspect)
+        self.occluders = occluders or Occluders(world)
         m = world.model
-        self._groups = np.zeros(mujoco.mjNGROUP, dtype=np.uint8)
-        self._groups[list(STATIC_GROUPS)] = 1
-        self._geomid = np.zeros(1, dtype=np.int32)
-        transparent = np.zeros(m.ngeom, dtype=bool)
-        for g in range(m.ngeom):
-            mat = world.geom_material[g]
-            transparent[g] = mat >= 0 and world.materials.materials[mat].rgba[3] < 1.0
-        self._transparent = transparent
-        self._targets = [
-            [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, f"{a.name}/{z}") for z in AIM_POINTS]
-            for a in world.agents
-        ]
+        self._targets = np.array(
+            [
+                [
+                    mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, f"{a.name}/{z}")
+                    for z in AIM_POINTS
+                ]
+                for a in world.agents
+            ],
+            dtype=np.int64,
+        ).reshape(len(world.agents), len(AIM_POINTS))
+        self._cams = np.array([a.camera_id for a in world.agents], dtype=np.int64)
+        self._tan_v = np.tan(np.radians(m.cam_fovy[self._cams]) / 2)
 
     def clear_line(self, data: mujoco.MjData, p0: np.ndarray, p1: np.ndarray) -> bool:
         """Whether nothing opaque lies on the segment p0-p1."""
-        vec = np.asarray(p1, float) - np.asarray(p0, float)
-        length = float(np.linalg.norm(vec))
-        if length < 1e-9:
-            return True
-        direction = vec / length
-        start = np.asarray(p0, float).copy()
-        travelled = 0.0
-        for _ in range(8):  # at most a few panes between two people
-            dist = mujoco.mj_ray(
-                self.world.model, data, start, direction, self._groups, 1, -1, self._geomid
-            )
-            if dist < 0 or travelled + dist >= length:
-                return True
-            if not self._transparent[self._geomid[0]]:
-                return False
-            step = dist + 0.03  # past the pane (2 cm thick)
-            start = start + direction * step
-            travelled += step
-        return False
+        p0 = np.asarray(p0, dtype=float).reshape(1, 3)
+        p1 = np.asarray(p1, dtype=float).reshape(1, 3)
+        return bool(self.occluders.clear(data, p0, p1)[0])
 
     def in_view(self, data: mujoco.MjData, observer: int, points: np.ndarray) -> np.ndarray:
         """Which of ``points`` (n, 3) lie inside the observer's camera frustum (walls aside)."""
@@ -70,7 +59,7 @@ class Sight:
         tan_v = math.tan(math.radians(self.world.model.cam_fovy[a.camera_id]) / 2)
         tan_h = tan_v * self.aspect
         return (
-            (depth > 0.05)
+            (depth > MIN_DEPTH_M)
             & (depth <= MAX_SIGHT_M)
             & (np.abs(local[:, 0]) <= depth * tan_h)
             & (np.abs(local[:, 1]) <= depth * tan_v)
@@ -82,7 +71,7 @@ class Sight:
         """The first visible aim point (head, then torso) of each target that can be seen."""
         if not targets:
             return {}
-        geoms = np.array([self._targets[t] for t in targets])  # (n, 2)
+        geoms = self._targets[targets]  # (n, zones)
         points = data.geom_xpos[geoms.ravel()]
         inside = self.in_view(data, observer, points).reshape(geoms.shape)
         eye = data.cam_xpos[self.world.agents[observer].camera_id]
@@ -96,38 +85,23 @@ class Sight:
         return out
 
     def matrix(self, data: mujoco.MjData, alive: np.ndarray) -> np.ndarray:
-        """Who sees whom among living agents: (n, n) index of the aim point seen, or -1.
-
-        One vectorised frustum test for every pair, then rays only for pairs in view.
-        """
-        m, agents = self.world.model, self.world.agents
-        n = len(agents)
-        out = np.full((n, n), -1, dtype=np.int64)
-        living = np.flatnonzero(alive)
-        if len(living) < 2:
-            return out
-        cams = np.array([agents[i].camera_id for i in living])
-        rot = data.cam_xmat[cams].reshape(-1, 3, 3)
-        eyes = data.cam_xpos[cams]
-        geoms = np.array([self._targets[t] for t in living])  # (k, zones)
-        points = data.geom_xpos[geoms]  # (k, zones, 3)
-        # local[o, t, z] = R_o^T (p_tz - eye_o)
-        local = np.einsum("oji,otzj->otzi", rot, points[None] - eyes[:, None, None, :])
-        depth = -local[..., 2]
-        tan_v = np.tan(np.radians(m.cam_fovy[cams]) / 2)[:, None, None]
-        inside = (
-            (depth > 0.05)
-            & (depth <= MAX_SIGHT_M)
-            & (np.abs(local[..., 0]) <= depth * tan_v * self.aspect)
-            & (np.abs(local[..., 1]) <= depth * tan_v)
+        """Who sees whom among living agents: (n, n) index of the aim point seen, or -1."""
+        occ = self.occluders
+        centre, rot = occ._moving(data)
+        return _matrix(
+            data.cam_xpos[self._cams],
+            data.cam_xmat[self._cams],
+            self._tan_v,
+            self.aspect,
+            data.geom_xpos[self._targets],
+            np.asarray(alive, dtype=np.bool_),
+            occ.static_lo,
+            occ.static_hi,
+            centre,
+            rot,
+            occ.moving_half,
+            occ.transparent,
         )
-        inside[np.arange(len(living)), np.arange(len(living))] = False  # nobody sees themself
-        for a, b in zip(*np.nonzero(inside.any(axis=2)), strict=True):
-            for z in np.flatnonzero(inside[a, b]).tolist():
-                if self.clear_line(data, eyes[a], points[b, z]):
-                    out[living[a], living[b]] = z
-                    break
-        return out
 
     def aim_point(self, data: mujoco.MjData, target: int, zone_index: int) -> np.ndarray:
         """World position of a target's aim point (0 head, 1 torso)."""
@@ -136,3 +110,39 @@ class Sight:
     def sees(self, data: mujoco.MjData, observer: int, target: int) -> np.ndarray | None:
         """The first visible aim point (head, then torso) of ``target``, or None."""
         return self.visible(data, observer, [target]).get(target)
+
+
+@njit(cache=True)
+def _matrix(eyes, cam_rot, tan_v, aspect, points, alive, lo, hi, centre, rot, half, transparent):
+    """(n, n) zone seen or -1: the frustum test, then a line of sight for each zone in view."""
+    n, zones = points.shape[0], points.shape[1]
+    out = np.full((n, n), -1, dtype=np.int64)
+    n_b = lo.shape[0] + centre.shape[0]
+    t_in, t_out = np.empty(n_b), np.empty(n_b)
+    local = np.empty(3)
+    for a in range(n):
+        if not alive[a]:
+            continue
+        r = cam_rot[a]
+        for b in range(n):
+            if b == a or not alive[b]:
+                continue
+            for z in range(zones):
+                p = points[b, z]
+                for k in range(3):  # local = R^T (p - eye): cameras look along -z
+                    local[k] = (
+                        r[k] * (p[0] - eyes[a, 0])
+                        + r[3 + k] * (p[1] - eyes[a, 1])
+                        + r[6 + k] * (p[2] - eyes[a, 2])
+                    )
+                depth = -local[2]
+                if not (
+                    MIN_DEPTH_M < depth <= MAX_SIGHT_M
+                    and abs(local[0]) <= depth * tan_v[a] * aspect
+                    and abs(local[1]) <= depth * tan_v[a]
+                ):
+                    continue
+                if segment_clear(eyes[a], p, lo, hi, centre, rot, half, transparent, t_in, t_out):
+                    out[a, b] = z
+                    break
+    return out

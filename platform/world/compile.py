@@ -31,8 +31,9 @@ DEFAULT_SUBSTEPS = 3
 DOOR_MASS_KG = 25.0  # a hollow-core leaf, whatever its facing
 # Viscous hinge damping only: dry friction (MuJoCo's frictionloss) would add a constraint row
 # per door to every physics step, about a third of the building's step for 28 doors. A pushed
-# leaf slows with a time constant of about half a second and a leaf at rest stays at rest.
-DOOR_DAMPING = 12.0
+# leaf slows with a time constant of about a second and a leaf at rest stays at rest.
+DOOR_DAMPING = 6.0
+DOOR_STOP_SOLREF = (0.02, 4.0)  # an overdamped door stop: a flung leaf stays open, not rebounds
 
 
 @dataclass(frozen=True)
@@ -272,6 +273,7 @@ def _add_door(spec: mujoco.MjSpec, door, materials: MaterialTable) -> None:
     )
     hinge.range = [-door.swing_rad, door.swing_rad]
     hinge.limited = mujoco.mjtLimited.mjLIMITED_TRUE
+    hinge.solref_limit = DOOR_STOP_SOLREF
     hinge.armature = 0.2
     half = [w / 2 if dx else t / 2, w / 2 if dy else t / 2, h / 2]
     pos = [dx * w / 2, dy * w / 2, h / 2]
