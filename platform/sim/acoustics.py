@@ -12,6 +12,7 @@ from pathlib import Path
 
 import mujoco
 import numpy as np
+from numba import njit
 
 from hpsp.platform.fileio import atomic_write_bytes
 from hpsp.platform.sim.events import Event
@@ -76,6 +77,94 @@ class SoundPath:
     arrival_samples: tuple[int, int]
     gains: tuple[float, float]
     elevation_rad: float = 0.0
+
+
+# Columns of the per-pair numbers ``_pair_columns`` computes (a row per event and listener).
+C_DIST, C_AZIMUTH, C_LOSS, C_CUTOFF, C_LEVEL, C_ONSET = range(6)
+C_ARRIVAL_L, C_ARRIVAL_R, C_GAIN_L, C_GAIN_R, C_ELEVATION = range(6, 11)
+
+
+class _Traced:
+    """One traced batch: its (event, listener) pairs and their numbers, until read as paths."""
+
+    def __init__(self, events, listeners, yaws, crossed, rows):
+        self.events, self.listeners, self.yaws = events, listeners, yaws
+        self.crossed, self.rows = crossed, rows
+
+    def paths(self, ac: Acoustics, k: int) -> list[SoundPath]:
+        names, agent = ac.occluders.names, ac.listeners[k]
+        return [
+            SoundPath(
+                e,
+                agent,
+                row[C_DIST],
+                row[C_AZIMUTH],
+                yaw,
+                tuple(names[i] for i in crossed),
+                row[C_LOSS],
+                row[C_CUTOFF],
+                row[C_LEVEL],
+                int(row[C_ONSET]),
+                (int(row[C_ARRIVAL_L]), int(row[C_ARRIVAL_R])),
+                (row[C_GAIN_L], row[C_GAIN_R]),
+                row[C_ELEVATION],
+            )
+            for e, listener, yaw, crossed, row in zip(
+                self.events, self.listeners, self.yaws, self.crossed, self.rows, strict=True
+            )
+            if listener == k
+        ]
+
+
+@njit(cache=True)
+def _trace_ends(start, source):
+    """Where each path's trace stops: just short of the source, which may sit on a surface."""
+    out = np.empty_like(start)
+    for p in range(start.shape[0]):
+        r = source[p] - start[p]
+        dist = max(math.sqrt(r[0] * r[0] + r[1] * r[1] + r[2] * r[2]), 1e-9)
+        out[p] = start[p] + r * (1.0 - min(SOURCE_CLEARANCE_M / dist, 0.5))
+    return out
+
+
+@njit(cache=True)
+def _pair_columns(start, source, yaw, source_db, loss, inv2_walls, onset, per_m):
+    """The numbers of each path (columns ``C_*``): direction, delays, gains, low-pass."""
+    out = np.empty((start.shape[0], 11))
+    half = HEAD_WIDTH_M / 2
+    for p in range(start.shape[0]):
+        rx, ry, rz = (
+            source[p, 0] - start[p, 0],
+            source[p, 1] - start[p, 1],
+            source[p, 2] - start[p, 2],
+        )
+        dist = math.sqrt(rx * rx + ry * ry + rz * rz)
+        safe = max(dist, 1e-9)
+        c, s = math.cos(yaw[p]), math.sin(yaw[p])
+        ahead = rx * c + ry * s
+        to_left = -rx * s + ry * c
+        behind = max(0.0, -ahead / safe)
+        # Ears at +-half the head width along its left axis: d^2 = r^2 -+ 2 h (rel . left) + h^2.
+        base = dist * dist + half * half
+        lag_l = np.rint(math.sqrt(base - 2 * half * to_left) * per_m)
+        lag_r = np.rint(math.sqrt(base + 2 * half * to_left) * per_m)
+        inv2 = (behind / BEHIND_CUTOFF_HZ) ** 2 + inv2_walls[p]
+        cutoff = 1.0 / math.sqrt(inv2) if inv2 > 0 else math.inf
+        level = source_db[p] - loss[p] - 20.0 * math.log10(max(dist, MIN_DISTANCE_M))
+        amp = 10.0 ** ((level - FULL_SCALE_DB) / 20.0)
+        ild = 10.0 ** (0.5 * ILD_MAX_DB * to_left / safe / 20.0)
+        out[p, C_DIST] = dist
+        out[p, C_AZIMUTH] = math.atan2(to_left, ahead)
+        out[p, C_LOSS] = loss[p]
+        out[p, C_CUTOFF] = cutoff
+        out[p, C_LEVEL] = level
+        out[p, C_ONSET] = onset[p]
+        out[p, C_ARRIVAL_L] = onset[p] + lag_l
+        out[p, C_ARRIVAL_R] = onset[p] + lag_r
+        out[p, C_GAIN_L] = amp * ild
+        out[p, C_GAIN_R] = amp / ild
+        out[p, C_ELEVATION] = math.atan2(rz, math.hypot(rx, ry))
+    return out
 
 
 def _ring_take(ring: np.ndarray, a: int, b: int, clear: bool = True) -> np.ndarray:
@@ -200,6 +289,7 @@ class Acoustics:
         self._rev_until = np.zeros(len(listeners), dtype=np.int64)
         self.end_sample = 0
         self._paths: list[list[SoundPath]] = [[] for _ in listeners]
+        self._traced: list[list[_Traced]] = [[] for _ in listeners]  # not yet made SoundPaths
         # The step's propagated batches; unmixed listeners trace them when first asked.
         self._step_batches: list[tuple] = []
         self._traced_upto = [0] * len(listeners)
@@ -246,6 +336,7 @@ class Acoustics:
 
     def _new_step(self) -> None:
         self._paths = [[] for _ in self.listeners]
+        self._traced = [[] for _ in self.listeners]
         self._step_batches = []
         self._traced_upto = [0] * len(self.listeners)
 
@@ -309,6 +400,10 @@ class Acoustics:
         if done < len(self._step_batches):
             self._propagate(self._data, self._step_batches[done:], [k])
             self._traced_upto[k] = len(self._step_batches)
+        traced = self._traced[k]
+        if traced:  # records become SoundPath objects only when somebody reads them
+            self._paths[k] += [path for t in traced for path in t.paths(self, k)]
+            traced.clear()
         return self._paths[k]
 
     def hear(
@@ -324,13 +419,17 @@ class Acoustics:
             return [[] for _ in self.listeners]
         heads = data.xpos[self.head_body].copy()
         batch = [(tick, events, heads, data.qpos[self.yaw_qpos].copy())]
-        return self._propagate(data, batch, range(len(self.listeners)))
+        slots = range(len(self.listeners))
+        traced = self._propagate(data, batch, slots)
+        for k in slots:
+            self._traced[k].clear()
+        new = [traced.paths(self, k) for k in slots]
+        for k in slots:
+            self._paths[k] += new[k]
+        return new
 
-    def _propagate(
-        self, data: mujoco.MjData, batch: list[tuple], slots: Sequence[int]
-    ) -> list[list[SoundPath]]:
+    def _propagate(self, data: mujoco.MjData, batch: list[tuple], slots: Sequence[int]) -> _Traced:
         """Traces the batch's events to the listeners in ``slots``, mixing the mixed ones."""
-        n_l = len(self.listeners)
         # Pairs ordered by batch entry, then listener, then event.
         pair_event, pair_listener, pair_tick, pair_take = [], [], [], []
         src_rows, start_rows, yaw_rows = [], [], []
@@ -350,102 +449,54 @@ class Acoustics:
                 src_rows += src
                 start_rows += [heads[k]] * n_e
                 yaw_rows += [yaws[k]] * n_e
-        start = np.array(start_rows)
-        rel = np.array(src_rows) - start
-        yaw = np.array(yaw_rows)
-        dist = np.sqrt(np.einsum("pj,pj->p", rel, rel))
-        safe = np.maximum(dist, 1e-9)
-        # Trace from the head, always in the open, to just short of the source, which may sit on
-        # a surface.
-        trace_end = start + rel * (1.0 - np.minimum(SOURCE_CLEARANCE_M / safe, 0.5))[:, None]
-        crossed, loss, inv2_walls = self.occluders.crossings(data, start, trace_end)
-        cos_y, sin_y = np.cos(yaw), np.sin(yaw)
-        ahead = rel[:, 0] * cos_y + rel[:, 1] * sin_y
-        to_left = -rel[:, 0] * sin_y + rel[:, 1] * cos_y
-        azimuth = np.arctan2(to_left, ahead)
-        elevation = np.arctan2(rel[:, 2], np.hypot(rel[:, 0], rel[:, 1]))
-        behind = np.maximum(0.0, -ahead / safe)
-        # Ears at +-half the head width along its left axis: d^2 = r^2 -+ 2 h (rel . left) + h^2.
-        half = HEAD_WIDTH_M / 2
-        base = dist * dist + half * half
-        per_m = self.rate_hz / SPEED_OF_SOUND_MPS
-        lag_left = np.rint(np.sqrt(base - 2 * half * to_left) * per_m).astype(np.int64)
-        lag_right = np.rint(np.sqrt(base + 2 * half * to_left) * per_m).astype(np.int64)
-        occ = self.occluders
-        inv2 = (behind / BEHIND_CUTOFF_HZ) ** 2 + inv2_walls
-        with np.errstate(divide="ignore"):
-            cutoff = np.where(inv2 > 0, 1.0 / np.sqrt(inv2), np.inf)
-        bank_index = self.bank.lowpass_indices(cutoff)
-        source_db = np.array([event_level_db(e.kind, e.weapon, e.amount) for e in pair_event])
-        level = source_db - loss - 20.0 * np.log10(np.maximum(dist, MIN_DISTANCE_M))
-        amp = 10.0 ** ((level - FULL_SCALE_DB) / 20.0)
-        ild = 10.0 ** (0.5 * ILD_MAX_DB * to_left / safe / 20.0)
-        gain_left, gain_right = amp * ild, amp / ild
-        substep = np.array([e.substep for e in pair_event])
-        onset = np.array(pair_tick) * self.tick_samples + np.rint(
-            substep * self.substep_s * self.rate_hz
-        ).astype(np.int64)
-        arr_left, arr_right = onset + lag_left, onset + lag_right
-        rooms = self.reverb.room_of(start) if self.reverb is not None else None
-        new: list[list[SoundPath]] = [[] for _ in range(n_l)]
-        columns = (
-            dist,
-            azimuth,
-            yaw,
-            loss,
-            cutoff,
-            level,
-            onset,
-            arr_left,
-            arr_right,
-            gain_left,
-            gain_right,
-            bank_index,
-            elevation,
+        start, source = np.array(start_rows), np.array(src_rows)
+        crossed, loss, inv2_walls = self.occluders.crossings(
+            data, start, _trace_ends(start, source)
         )
-        for p, (e, k, tick, row) in enumerate(
-            zip(
-                pair_event,
-                pair_listener,
-                pair_tick,
-                zip(*(c.tolist() for c in columns), strict=True),
-                strict=True,
-            )
-        ):
-            r, az, yw, lo, fc, lv, t0, a_l, a_r, g_l, g_r, bi, el = row
-            if self._mixed[k]:
+        source_db = [event_level_db(e.kind, e.weapon, e.amount) for e in pair_event]
+        bank = self.bank
+        onset = [
+            t * self.tick_samples + round(e.substep * self.substep_s * self.rate_hz)
+            for t, e in zip(pair_tick, pair_event, strict=True)
+        ]
+        cols = _pair_columns(
+            start,
+            source,
+            np.array(yaw_rows),
+            np.array(source_db),
+            loss,
+            inv2_walls,
+            np.array(onset, dtype=float),
+            self.rate_hz / SPEED_OF_SOUND_MPS,
+        )
+        traced = _Traced(pair_event, pair_listener, yaw_rows, crossed, cols.tolist())
+        if any(self._mixed[k] for k in slots):
+            rooms = self.reverb.room_of(start) if self.reverb is not None else None
+            for p, (e, k, row) in enumerate(
+                zip(pair_event, pair_listener, traced.rows, strict=True)
+            ):
+                if not self._mixed[k]:
+                    continue
+                a_l, a_r, g_l, g_r = row[C_ARRIVAL_L : C_GAIN_R + 1]
                 take = (
-                    zlib.crc32(f"{e.kind}:{e.source}:{tick}:{e.substep}:{pair_take[p]}".encode())
+                    zlib.crc32(
+                        f"{e.kind}:{e.source}:{pair_tick[p]}:{e.substep}:{pair_take[p]}".encode()
+                    )
                     % TAKES_PER_SOUND
                 )
                 key = sound_key(e.kind, e.weapon, e.material)
-                wave_ = self.bank.filtered(key, take, bi)
+                wave_ = bank.filtered(key, take, bank.lowpass_index(row[C_CUTOFF]))
+                a_l, a_r = int(a_l), int(a_r)
                 self._add(k, 0, wave_, a_l, g_l)
                 self._add(k, 1, wave_, a_r, g_r)
                 if rooms is not None and rooms[p] >= 0:
                     self._add_tail(
-                        int(rooms[p]), key, take, src_rows[p], source_db[p], lo, k, min(a_l, a_r)
-                    )
-            new[k].append(
-                SoundPath(
-                    e,
-                    self.listeners[k],
-                    r,
-                    az,
-                    yw,
-                    tuple(occ.names[i] for i in crossed[p]),
-                    lo,
-                    fc,
-                    lv,
-                    t0,
-                    (a_l, a_r),
-                    (g_l, g_r),
-                    el,
-                )
-            )
+                        int(rooms[p]), key, take, src_rows[p], source_db[p], row[C_LOSS], k,
+                        min(a_l, a_r),
+                    )  # fmt: skip
         for k in slots:
-            self._paths[k].extend(new[k])
-        return new
+            self._traced[k].append(traced)
+        return traced
 
     def _add_tail(
         self,

@@ -172,6 +172,7 @@ class Combat:
             for g in a.collider_geoms
         }
         self._fovy = np.array([m.cam_fovy[a.camera_id] for a in world.agents], dtype=float)
+        self._camera_fovy = self._fovy.tolist()  # what each camera's fovy is set to now
 
     # --- scenario API -------------------------------------------------------------------------
 
@@ -312,8 +313,9 @@ class Combat:
     # --- internals ----------------------------------------------------------------------------
 
     def _set_zoom(self, a, i: int, zoomed: bool) -> None:
-        fovy = self.weapon(i).spec.zoom_fovy_deg if zoomed else self._fovy[i]
-        if self.world.model.cam_fovy[a.camera_id] != fovy:
+        fovy = self.weapon(i).spec.zoom_fovy_deg if zoomed else float(self._fovy[i])
+        if self._camera_fovy[i] != fovy:  # a plain list: reading the model costs microseconds
+            self._camera_fovy[i] = fovy
             self.world.model.cam_fovy[a.camera_id] = fovy
 
     def _revive(self, i: int) -> None:

@@ -5,13 +5,14 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 
-@dataclass
+@dataclass(frozen=True)
 class AgentCommand:
     """One tick's command for one agent, whatever drives it (learned, FSM, scripted).
 
     forward, strafe and turn are in [-1, 1] (+ is forward, left, counter-clockwise); look in
     [-1, 1] (+ up). jump and turn180 act on the tick they are set; crouch and zoom hold while
-    set; attack holds the trigger; reload starts a reload.
+    set; attack holds the trigger; reload starts a reload. Frozen: to change what an agent
+    does, pass a new command (the simulation reads each command object once).
     """
 
     forward: float = 0.0

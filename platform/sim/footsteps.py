@@ -6,6 +6,7 @@ import math
 
 import mujoco
 import numpy as np
+from numba import njit
 
 from hpsp.platform.sim.events import Event
 from hpsp.platform.world.compile import World
@@ -19,6 +20,7 @@ DOOR_SPEED_RADPS = 0.6  # a door that starts swinging faster than this creaks
 DOOR_QUIET_S = 0.5  # a door makes one sound per swing: it must rest this long in between
 
 
+@njit(cache=True)
 def stride_m(speed_mps: float) -> float:
     """Length of one footstep at a speed: footsteps come at speed / stride per second."""
     return STRIDE_BASE_M + STRIDE_PER_MPS * speed_mps
@@ -47,8 +49,13 @@ class Footsteps:
             self._door_geom.append(gid)
             self._door_material.append(world.materials.materials[world.geom_material[gid]].name)
         self._door_dof = np.array(dofs, dtype=np.int64)
-        self._vel_adr = np.array([[a.dof[k] for k in "xyz"] for a in world.agents], dtype=int)
-        self._pos_adr = np.array([[a.qpos[k] for k in "xyz"] for a in world.agents], dtype=int)
+        n = len(world.agents)
+        self._vel_adr = np.array([[a.dof[k] for k in "xyz"] for a in world.agents], int).reshape(
+            n, 3
+        )
+        self._pos_adr = np.array([[a.qpos[k] for k in "xyz"] for a in world.agents], int).reshape(
+            n, 3
+        )
         names = [m.name for m in world.materials.materials]
         self._geom_material_name = [names[k] if k >= 0 else "" for k in world.geom_material]
         self._reset()
@@ -67,72 +74,91 @@ class Footsteps:
         data, world = sim.data, self.world
         tick = sim.tick - 1
         last = world.substeps - 1
-        vel = data.qvel[self._vel_adr].tolist()  # (n, 3) for every body at once
-        pos = data.qpos[self._pos_adr].tolist()
         loco = sim.locomotion
-        grounded, ground_geom = loco.grounded.tolist(), loco.ground_geom.tolist()
-        for i in range(self.n):
-            if not sim.alive[i]:
-                continue
-            vx, vy, vz = vel[i]
-            feet = tuple(pos[i])
-            gid = ground_geom[i]
-            material = self._geom_material_name[gid] if gid >= 0 else ""
-            if grounded[i] and not self._was_grounded[i]:
-                if self._fall_speed[i] >= LAND_SPEED_MPS:
-                    sim.events.add(
-                        Event(
-                            tick,
-                            "land",
-                            feet,
-                            source=i,
-                            material=material,
-                            amount=self._fall_speed[i],
-                            substep=last,
-                        )
-                    )
-                self._walked_m[i] = 0.0
-            elif not grounded[i] and self._was_grounded[i] and vz > JUMP_SPEED_MPS:
-                sim.events.add(
-                    Event(tick, "jump", feet, source=i, material=material, amount=vz, substep=last)
-                )
-            if grounded[i]:
-                self._fall_speed[i] = 0.0
-                speed = math.hypot(vx, vy)
-                if speed >= MIN_STEP_SPEED_MPS:
-                    self._walked_m[i] += speed * world.tick_s
-                    if self._walked_m[i] >= stride_m(speed):
-                        self._walked_m[i] -= stride_m(speed)
-                        sim.events.add(
-                            Event(
-                                tick,
-                                "footstep",
-                                feet,
-                                source=i,
-                                material=material,
-                                amount=speed,
-                                substep=last,
-                            )
-                        )
-            else:
-                self._fall_speed[i] = max(self._fall_speed[i], -vz)
-            self._was_grounded[i] = grounded[i]
-        if not self._door_names:
+        found = _detect(
+            data.qvel,
+            self._vel_adr,
+            sim.alive,
+            loco.grounded,
+            self._walked_m,
+            self._was_grounded,
+            self._fall_speed,
+            self._door_dof,
+            self._door_moving,
+            self._door_rest_s,
+            world.tick_s,
+        )
+        if not len(found):
             return
-        omega = np.abs(data.qvel[self._door_dof])
-        moving = omega > DOOR_SPEED_RADPS
-        starts = moving & ~self._door_moving & (self._door_rest_s >= DOOR_QUIET_S)
-        for j in np.flatnonzero(starts):
-            pos = tuple(float(v) for v in data.geom_xpos[self._door_geom[j]])
-            sim.events.add(
-                Event(
+        for kind, i, amount in found.tolist():
+            i = int(i)
+            if kind == DOOR:
+                pos = tuple(data.geom_xpos[self._door_geom[i]].tolist())
+                event = Event(
                     tick,
                     "door",
                     pos,
-                    material=self._door_material[j],
-                    amount=float(omega[j]),
+                    material=self._door_material[i],
+                    amount=amount,
                     substep=last,
                 )
-            )
-        self._door_rest_s = np.where(moving, 0.0, self._door_rest_s + world.tick_s)
-        self._door_moving = moving
+            else:
+                gid = int(loco.ground_geom[i])
+                event = Event(
+                    tick,
+                    KINDS[int(kind)],
+                    tuple(data.qpos[self._pos_adr[i]].tolist()),
+                    source=i,
+                    material=self._geom_material_name[gid] if gid >= 0 else "",
+                    amount=amount,
+                    substep=last,
+                )
+            sim.events.add(event)
+
+
+LAND, JUMP, FOOTSTEP, DOOR = range(4)
+KINDS = ("land", "jump", "footstep", "door")
+
+
+@njit(cache=True)
+def _detect(
+    qvel, vel_adr, alive, grounded, walked, was_grounded, fall_speed, door_dof, door_moving,
+    door_rest, tick_s,
+):  # fmt: skip
+    """This tick's (kind, body or door, amount) rows, in body order then door order."""
+    out = np.empty((2 * vel_adr.shape[0] + door_dof.shape[0], 3))
+    n = 0
+    for i in range(vel_adr.shape[0]):
+        if not alive[i]:
+            continue
+        vx, vy, vz = qvel[vel_adr[i, 0]], qvel[vel_adr[i, 1]], qvel[vel_adr[i, 2]]
+        if grounded[i] and not was_grounded[i]:
+            if fall_speed[i] >= LAND_SPEED_MPS:
+                out[n, 0], out[n, 1], out[n, 2] = LAND, i, fall_speed[i]
+                n += 1
+            walked[i] = 0.0
+        elif not grounded[i] and was_grounded[i] and vz > JUMP_SPEED_MPS:
+            out[n, 0], out[n, 1], out[n, 2] = JUMP, i, vz
+            n += 1
+        if grounded[i]:
+            fall_speed[i] = 0.0
+            speed = math.hypot(vx, vy)
+            if speed >= MIN_STEP_SPEED_MPS:
+                walked[i] += speed * tick_s
+                stride = stride_m(speed)
+                if walked[i] >= stride:
+                    walked[i] -= stride
+                    out[n, 0], out[n, 1], out[n, 2] = FOOTSTEP, i, speed
+                    n += 1
+        else:
+            fall_speed[i] = max(fall_speed[i], -vz)
+        was_grounded[i] = grounded[i]
+    for j in range(door_dof.shape[0]):
+        omega = abs(qvel[door_dof[j]])
+        moving = omega > DOOR_SPEED_RADPS
+        if moving and not door_moving[j] and door_rest[j] >= DOOR_QUIET_S:
+            out[n, 0], out[n, 1], out[n, 2] = DOOR, j, omega
+            n += 1
+        door_rest[j] = 0.0 if moving else door_rest[j] + tick_s
+        door_moving[j] = moving
+    return out[:n]

@@ -106,6 +106,8 @@ class Locomotion:
         self._probed_xy = np.zeros((n, 2))
         self._probed = np.zeros(n, dtype=bool)
         self._flat = np.zeros(n, dtype=bool)
+        self._rows_for: tuple | None = None
+        self._rows = command_rows([], np.zeros(0, dtype=bool))
 
     def init_episode(self, sim) -> None:
         for i, a in enumerate(self.world.agents):
@@ -128,6 +130,20 @@ class Locomotion:
             return None, -1
         return best, int(self._box_geom[geom])
 
+    def _command_rows(self, commands: list, alive: np.ndarray) -> np.ndarray:
+        """``command_rows``, reused while the same (frozen) commands drive the same bodies."""
+        key = alive.tobytes()
+        cached = self._rows_for
+        if (
+            cached is None
+            or cached[0] != key
+            or len(cached[1]) != len(commands)
+            or any(a is not b for a, b in zip(cached[1], commands, strict=True))
+        ):
+            self._rows = command_rows(commands, alive)
+            self._rows_for = (key, list(commands))
+        return self._rows
+
     def before_tick(self, sim) -> None:
         data = sim.data
         _tick(
@@ -137,7 +153,7 @@ class Locomotion:
             self._qpos,
             self._dof,
             self._act,
-            command_rows(sim.commands, sim.alive),
+            self._command_rows(sim.commands, sim.alive),
             self.world.tick_s,
             self.grounded,
             self.ground_z,

@@ -305,14 +305,6 @@ class SoundBank:
         )
         return min(max(k, 0), len(self.lowpass_cutoffs_hz) - 1)
 
-    def lowpass_indices(self, cutoffs_hz: np.ndarray) -> np.ndarray:
-        """``lowpass_index`` of each cutoff in an array (inf: unfiltered, -1)."""
-        top = self.lowpass_cutoffs_hz[-1] * 2 ** (0.5 / self.LOWPASS_STEPS_PER_OCTAVE)
-        c = np.asarray(cutoffs_hz, dtype=float)  # positive; inf for no filter
-        k = np.rint(self.LOWPASS_STEPS_PER_OCTAVE * np.log2(c / self.LOWPASS_BASE_HZ))
-        k = np.clip(k, 0, len(self.lowpass_cutoffs_hz) - 1)
-        return np.where(c > top, -1, k).astype(np.int64)
-
     def filtered(self, key: str, take: int, lowpass_index: int) -> np.ndarray:
         """The waveform through the bank's one-pole low-pass ``lowpass_index`` (-1: unfiltered)."""
         if lowpass_index < 0:

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 
@@ -85,7 +87,7 @@ def test_the_low_pass_bank_dulls_without_shifting_the_start():
     assert dull[0] != 0.0  # a causal filter: the sound still starts at sample 0
     assert bank.filtered("shot:rifle", 0, -1) is raw
     assert bank.lowpass_index(1e6) == -1
-    np.testing.assert_array_equal(bank.lowpass_indices(np.array([400.0, np.inf])), [k, -1])
+    assert bank.lowpass_index(math.inf) == -1
 
 
 def test_the_disk_cache_round_trips_and_the_memory_cache_reuses(tmp_path):
