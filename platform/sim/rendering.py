@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import mujoco
@@ -80,12 +81,65 @@ def make_renderer(
 
 
 def scene_option() -> mujoco.MjvOption:
-    """Shows visual geometry and bodies; hides collision boxes and colliders."""
+    """Shows visual geometry and bodies; hides collision boxes, colliders and sites."""
     opt = mujoco.MjvOption()
     opt.geomgroup[:] = 0
     opt.geomgroup[GROUP_HITZONE] = 1
     opt.geomgroup[GROUP_VISUAL] = 1
+    opt.sitegroup[:] = 0  # muzzles and the like: markers, not things anyone sees
     return opt
+
+
+class BodyCulling:
+    """Leaves out of a first-person frame the bodies that lie wholly outside its view.
+
+    Each draw costs software GL about as much as its pixels do, so bodies behind or beside the
+    camera are taken out of the scene (their geoms' alpha set to 0, which ``mjv_updateScene``
+    skips) while it is built, then put back: the image is the same. A body is kept unless the
+    sphere round all its visible geoms is outside the view frustum. The observer's own head,
+    which holds the camera, is never drawn.
+    """
+
+    def __init__(self, world: World):
+        m = world.model
+        shown = np.isin(m.geom_group, (GROUP_HITZONE, GROUP_VISUAL))
+        root = m.body_rootid[m.geom_bodyid]
+        per_agent = [np.flatnonzero(shown & (root == a.body_id)) for a in world.agents]
+        width = max((len(g) for g in per_agent), default=0)
+        # (agents, geoms), padded with each agent's first geom so the arrays stay rectangular.
+        self.geoms = np.array(
+            [np.resize(g, width) if len(g) else np.zeros(width, int) for g in per_agent], int
+        ).reshape(len(per_agent), width)
+        self.rbound = m.geom_rbound[self.geoms]
+        self.alpha = m.geom_rgba[self.geoms, 3].copy()
+        self.heads = np.array(
+            [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, f"{a.name}/head") for a in world.agents]
+        )
+        self.cameras = [a.camera_id for a in world.agents]
+        self.model = m
+
+    def hide(self, data: mujoco.MjData, observer: int, aspect: float) -> None:
+        """Sets alpha 0 on what the observer's camera cannot show (``show`` undoes it)."""
+        m, camera = self.model, self.cameras[observer]
+        pos = data.geom_xpos[self.geoms]  # (agents, geoms, 3)
+        centre = pos.mean(axis=1)
+        radius = (np.linalg.norm(pos - centre[:, None], axis=2) + self.rbound).max(axis=1)
+        local = (centre - data.cam_xpos[camera]) @ data.cam_xmat[camera].reshape(3, 3)
+        depth = -local[:, 2]  # cameras look along -z
+        tan_v = math.tan(math.radians(m.cam_fovy[camera]) / 2)
+        tan_h = tan_v * aspect
+        # Outside when behind the eye, or past a side plane of the frustum by the radius.
+        out = (
+            (depth < -radius)
+            | (np.abs(local[:, 0]) - depth * tan_h > radius * math.hypot(1.0, tan_h))
+            | (np.abs(local[:, 1]) - depth * tan_v > radius * math.hypot(1.0, tan_v))
+        )
+        out[observer] = False
+        m.geom_rgba[self.geoms[out], 3] = 0.0
+        m.geom_rgba[self.heads[observer], 3] = 0.0
+
+    def show(self) -> None:
+        self.model.geom_rgba[self.geoms, 3] = self.alpha
 
 
 class Camera:
@@ -98,6 +152,8 @@ class Camera:
         self.profile = profile
         self.renderer = make_renderer(world.model, width, height, profile)
         self.option = scene_option()
+        self.aspect = width / height
+        self.culling = BodyCulling(world)
         self._depth: mujoco.Renderer | None = None
 
     def _scene(self, data: mujoco.MjData, camera) -> None:
@@ -107,14 +163,21 @@ class Camera:
         flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = self.profile.reflections
         flags[mujoco.mjtRndFlag.mjRND_SKYBOX] = False
 
+    def _eye_scene(self, data: mujoco.MjData, agent: int) -> None:
+        self.culling.hide(data, agent, self.aspect)
+        try:
+            self._scene(data, self.world.agents[agent].camera_id)
+        finally:
+            self.culling.show()
+
     def first_person(self, data: mujoco.MjData, agent: int) -> np.ndarray:
         """The agent's eye view as uint8 (H, W, 3)."""
-        self._scene(data, self.world.agents[agent].camera_id)
+        self._eye_scene(data, agent)
         return self.renderer.render()
 
     def depth(self, data: mujoco.MjData, agent: int) -> np.ndarray:
         """The agent's eye depth in metres as float32 (H, W), from the GL depth buffer."""
-        self._scene(data, self.world.agents[agent].camera_id)
+        self._eye_scene(data, agent)
         self.renderer.enable_depth_rendering()
         try:
             return self.renderer.render().astype(np.float32)

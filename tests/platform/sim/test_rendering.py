@@ -75,3 +75,37 @@ def test_a_missing_gl_backend_names_the_packages_to_install():
     )
     assert out.returncode != 0
     assert "libosmesa6" in out.stderr and "libegl1 libgl1-mesa-dri" in out.stderr
+
+
+def test_leaving_out_bodies_outside_the_view_changes_no_pixel():
+    import mujoco
+
+    from hpsp.platform.world import generate_arena
+    from hpsp.platform.world.body import AgentSpec
+
+    plan = generate_arena(1)
+    rng = np.random.default_rng(0)
+    spawns = [s for s in plan.spawns][:8]
+    world = compile_plan(plan, [AgentSpec(f"a{i}", s.pos, s.yaw) for i, s in enumerate(spawns)])
+    sim = Simulation(world)
+    cam = Camera(world, 84, 84, FAST)
+    culled = 0
+    for trial in range(40):  # bodies clustered round the observer, facing every way
+        q = sim.data.qpos
+        for i, a in enumerate(world.agents):
+            if i:
+                q[a.qpos["x"]] = q[world.agents[0].qpos["x"]] + rng.uniform(-4, 4)
+                q[a.qpos["y"]] = q[world.agents[0].qpos["y"]] + rng.uniform(-4, 4)
+            q[a.qpos["yaw"]] = rng.uniform(-math.pi, math.pi)
+            q[a.qpos["pitch"]] = rng.uniform(-0.6, 0.6) if i == 0 else 0.0
+        mujoco.mj_forward(world.model, sim.data)
+        img = cam.first_person(sim.data, 0)
+        before = world.model.geom_rgba.copy()
+        cam.culling.hide(sim.data, 0, cam.aspect)
+        culled += int((world.model.geom_rgba[:, 3] == 0).sum() - (before[:, 3] == 0).sum())
+        cam.culling.show()
+        np.testing.assert_array_equal(world.model.geom_rgba, before)  # put back as it was
+        cam._scene(sim.data, world.agents[0].camera_id)  # the same view, nothing left out
+        np.testing.assert_array_equal(img, cam.renderer.render(), err_msg=f"trial {trial}")
+    assert culled > 40 * 4, "bodies behind the camera were left out"
+    cam.close()
