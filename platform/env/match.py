@@ -49,6 +49,20 @@ class SlotRecord:
     survived_s: float = 0.0
 
 
+@dataclass
+class _Frame:
+    """Bodies' state as plain numbers (lists by agent), shared by one state's perceptions."""
+
+    vis: np.ndarray  # (n, n) aim point seen or -1
+    pos: list  # feet (x, y, z)
+    pose: list  # (yaw, pitch, crouch)
+    vel: list  # (vx, vy, vz)
+    eye: list  # camera position
+    aim: list  # aim points (zones, 3) per agent
+    time_s: float
+    time_left_s: float
+
+
 class Match:
     """Runs a scenario: builds its world, places its slots, steps them all together.
 
@@ -146,8 +160,15 @@ class Match:
             world, s.observation.width / s.observation.height, self.acoustics.occluders
         )
         self._rooms = [r for r in plan.rooms if r.kind == "room"]
+        self._room_boxes = np.array([(r.xmin, r.xmax, r.ymin, r.ymax, r.z) for r in self._rooms])
         self._xyz_adr = np.array([[a.qpos[k] for k in "xyz"] for a in world.agents])
+        self._pose_adr = np.array(
+            [[a.qpos[k] for k in ("yaw", "pitch", "crouch")] for a in world.agents]
+        )
+        self._vel_adr = np.array([[a.dof[k] for k in "xyz"] for a in world.agents])
+        self._cam_ids = np.array([a.camera_id for a in world.agents])
         self._vis_key = None
+        self._frame_key = None
         self._layout_seed = layout_seed
 
     def _placements(self, plan: Plan, rng: np.random.Generator):
@@ -221,6 +242,7 @@ class Match:
         self.cleared: dict[str, set[str]] = {t: set() for t in set(self.teams)}
         self.outcome = "running"
         self._vis_key = None
+        self._frame_key = None
         self.steps = 0
         self.done = False
         self._update_rooms()
@@ -304,7 +326,7 @@ class Match:
 
     def _respawns(self) -> None:
         s = self.scenario
-        if not s.respawn:
+        if not s.respawn or self.sim.alive.all():
             return
         delay = round(s.respawn_delay_s * 35)
         for i in np.flatnonzero(~self.sim.alive):
@@ -352,14 +374,20 @@ class Match:
     def _update_rooms(self) -> dict[str, int]:
         """Rooms a team has entered while no living enemy is inside become cleared."""
         rooms = self._rooms
-        xyz = self.sim.data.qpos[self._xyz_adr]  # (n, 3)
         where = {}
-        for i in np.flatnonzero(self.sim.alive):
-            x, y, z = xyz[i].tolist()
-            for r in rooms:
-                if r.xmin <= x <= r.xmax and r.ymin <= y <= r.ymax and abs(z - r.z) < 1.5:
-                    where[int(i)] = r.name
-                    break
+        if rooms:
+            xyz = self.sim.data.qpos[self._xyz_adr]  # (n, 3)
+            box = self._room_boxes  # (rooms, 5): xmin, xmax, ymin, ymax, z
+            inside = (
+                (xyz[:, None, 0] >= box[:, 0])
+                & (xyz[:, None, 0] <= box[:, 1])
+                & (xyz[:, None, 1] >= box[:, 2])
+                & (xyz[:, None, 1] <= box[:, 3])
+                & (np.abs(xyz[:, None, 2] - box[:, 4]) < 1.5)
+                & self.sim.alive[:, None]
+            )
+            for i, r in zip(*np.nonzero(inside), strict=True):
+                where.setdefault(int(i), rooms[r].name)  # the first room that holds it
         new = {}
         for team, cleared in self.cleared.items():
             members = [i for i in where if self.teams[i] == team]
@@ -462,29 +490,46 @@ class Match:
             out["audio"] = np.zeros((2, self.audio_samples), np.float32)
         return dict(sorted(out.items()))
 
+    def _frame(self) -> _Frame:
+        """Every body's state now as plain numbers, read once per state for all perceptions."""
+        d, sim = self.sim.data, self.sim
+        key = (sim.tick, d.qpos.tobytes(), sim.alive.tobytes())
+        if self._frame_key != key:
+            pose = d.qpos[self._pose_adr].tolist()
+            self._frame_cache = _Frame(
+                vis=self.visibility(),
+                pos=[tuple(p) for p in d.qpos[self._xyz_adr].tolist()],
+                pose=pose,
+                vel=[tuple(v) for v in d.qvel[self._vel_adr].tolist()],
+                eye=d.cam_xpos[self._cam_ids].tolist(),
+                aim=d.geom_xpos[self.sight._targets].tolist(),
+                time_s=sim.time_s,
+                time_left_s=self.time_left_s(),
+            )
+            self._frame_key = key
+        return self._frame_cache
+
     def perception(self, slot: str) -> Perception:
         i = self.index[slot]
-        a, d = self.world.agents[i], self.sim.data
-        q, v = a.qpos, a.dof
-        eye = d.cam_xpos[a.camera_id].copy()
-        yaw, pitch = float(d.qpos[q["yaw"]]), float(d.qpos[q["pitch"]])
+        f, alive = self._frame(), bool(self.sim.alive[i])
+        eye = f.eye[i]
+        yaw, pitch, crouch = f.pose[i]
         seen = []
-        if self.sim.alive[i]:
-            vis = self.visibility()
-            for j in np.flatnonzero(vis[i] >= 0):
-                point = self.sight.aim_point(d, j, vis[i, j])
-                delta = point - eye
-                bearing = math.atan2(delta[1], delta[0])
+        if alive:
+            for j in np.flatnonzero(f.vis[i] >= 0).tolist():
+                point = f.aim[j][int(f.vis[i, j])]
+                dx, dy, dz = point[0] - eye[0], point[1] - eye[1], point[2] - eye[2]
+                bearing = math.atan2(dy, dx)
                 seen.append(
                     SeenAgent(
-                        int(j),
+                        j,
                         self.teams[j],
                         self.teams[j] != self.teams[i],
-                        tuple(point.tolist()),
-                        float(np.linalg.norm(delta)),
+                        tuple(point),
+                        math.sqrt(dx * dx + dy * dy + dz * dz),
                         bearing,
                         wrap_angle(bearing - yaw),
-                        math.atan2(delta[2], math.hypot(delta[0], delta[1])),
+                        math.atan2(dz, math.hypot(dx, dy)),
                     )
                 )
         w = self.combat.weapon(i)
@@ -493,21 +538,21 @@ class Match:
             index=i,
             team=self.teams[i],
             tick=self.sim.tick,
-            time_s=self.sim.time_s,
-            time_left_s=self.time_left_s(),
-            alive=bool(self.sim.alive[i]),
-            pos=self._pos(i),
-            eye=tuple(eye.tolist()),
+            time_s=f.time_s,
+            time_left_s=f.time_left_s,
+            alive=alive,
+            pos=f.pos[i],
+            eye=tuple(eye),
             yaw=wrap_angle(yaw),
             pitch=pitch,
-            velocity=(float(d.qvel[v["x"]]), float(d.qvel[v["y"]]), float(d.qvel[v["z"]])),
-            crouched=bool(d.qpos[q["crouch"]] < -0.25),
+            velocity=f.vel[i],
+            crouched=crouch < -0.25,
             health=float(self.combat.health[i]),
             armour=float(self.combat.armour[i]),
-            ammo=int(w.ammo_left),
-            magazine=int(w.magazine),
-            magazine_size=int(w.spec.magazine_size),
-            reloading=bool(w.reloading),
+            ammo=w.ammo_left,
+            magazine=w.magazine,
+            magazine_size=w.spec.magazine_size,
+            reloading=w.reloading,
             seen=tuple(seen),
             nav=self.plan.nav,
             plan=self.plan,

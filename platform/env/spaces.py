@@ -19,7 +19,6 @@ ACTION_BRANCHES: tuple[tuple[str, tuple[str, ...]], ...] = (
 )
 ACTION_NAMES = tuple(name for name, _ in ACTION_BRANCHES)
 ACTION_SIZES = tuple(len(values) for _, values in ACTION_BRANCHES)
-_SIZES = np.array(ACTION_SIZES)
 _SHAPE = (len(ACTION_SIZES),)
 
 FEATURE_NAMES = (
@@ -68,8 +67,7 @@ def check_action(action, space: gym.spaces.MultiDiscrete, who: str = "action") -
         isinstance(action, np.ndarray)
         and action.shape == _SHAPE
         and action.dtype.kind in "iu"
-        and (action >= 0).all()
-        and (action < _SIZES).all()
+        and all(0 <= v < n for v, n in zip(action.tolist(), ACTION_SIZES, strict=True))
     ):
         return action.astype(np.int64, copy=False)
     try:
@@ -91,35 +89,47 @@ def check_action(action, space: gym.spaces.MultiDiscrete, who: str = "action") -
     return a.astype(np.int64)
 
 
+_COMMANDS: dict[tuple[int, ...], AgentCommand] = {}  # one frozen command per action: 1,944
+
+
 def action_to_command(action: np.ndarray) -> AgentCommand:
-    """Maps a MultiDiscrete action onto one tick's AgentCommand."""
-    move, strafe, turn, look, stance, zoom, weapon = (int(v) for v in action)
-    sign = {0: 0.0, 1: 1.0, 2: -1.0}
-    return AgentCommand(
-        forward=sign[move],
-        strafe=sign[strafe],
-        turn=sign[turn],
-        look=sign[look],
-        jump=stance == 1,
-        crouch=stance == 2,
-        turn180=stance == 3,
-        zoom=zoom == 1,
-        attack=weapon == 1,
-        reload=weapon == 2,
-    )
+    """Maps a MultiDiscrete action onto one tick's AgentCommand (the same object each time)."""
+    key = tuple(action.tolist()) if isinstance(action, np.ndarray) else tuple(map(int, action))
+    command = _COMMANDS.get(key)
+    if command is None:
+        move, strafe, turn, look, stance, zoom, weapon = key
+        sign = {0: 0.0, 1: 1.0, 2: -1.0}
+        command = _COMMANDS[key] = AgentCommand(
+            forward=sign[move],
+            strafe=sign[strafe],
+            turn=sign[turn],
+            look=sign[look],
+            jump=stance == 1,
+            crouch=stance == 2,
+            turn180=stance == 3,
+            zoom=zoom == 1,
+            attack=weapon == 1,
+            reload=weapon == 2,
+        )
+    return command
+
+
+_VALUE_INDEX = {key: {v: k for k, v in enumerate(values)} for key, values in ACTION_BRANCHES}
+_BRANCH_INDEX = {key: k for k, key in enumerate(ACTION_NAMES)}
 
 
 def action_from_names(**values: str) -> np.ndarray:
     """An action from branch=value names, e.g. ``action_from_names(move="forward")``."""
-    out = np.zeros(len(ACTION_BRANCHES), dtype=np.int64)
+    out = [0] * len(ACTION_BRANCHES)
     for key, value in values.items():
-        if key not in ACTION_NAMES:
+        index = _VALUE_INDEX.get(key)
+        if index is None:
             raise ValueError(f"unknown action branch '{key}'; branches: {list(ACTION_NAMES)}")
-        names = dict(ACTION_BRANCHES)[key]
-        if value not in names:
+        if value not in index:
+            names = tuple(index)
             raise ValueError(f"action branch '{key}' has no value '{value}'; values: {names}")
-        out[ACTION_NAMES.index(key)] = names.index(value)
-    return out
+        out[_BRANCH_INDEX[key]] = index[value]
+    return np.array(out, dtype=np.int64)
 
 
 # The paper's single categorical action: a listed set of combinations (MDSL-A Table 5).

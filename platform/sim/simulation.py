@@ -93,12 +93,15 @@ class Simulation:
 
     def new_warnings(self) -> dict[str, int]:
         """MuJoCo warnings raised since the last call (name -> count); empty when all is well."""
-        out = {}
-        for i, name in enumerate(WARNING_NAMES):
-            n = int(self.data.warning[i].number)
-            if n > self._warning_counts[i]:
-                out[name] = n - self._warning_counts[i]
-            self._warning_counts[i] = n
+        counts = self.data.warning.number.tolist()
+        if counts == self._warning_counts:
+            return {}
+        out = {
+            name: n - seen
+            for name, n, seen in zip(WARNING_NAMES, counts, self._warning_counts, strict=True)
+            if n > seen
+        }
+        self._warning_counts = counts
         return out
 
     def _call(self, hook: str) -> None:
