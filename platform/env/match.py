@@ -10,6 +10,7 @@ from functools import partial
 from typing import Any
 
 import numpy as np
+from numba import njit
 
 from hpsp.platform.env import spaces
 from hpsp.platform.env.perception import Perception, SeenAgent
@@ -160,7 +161,10 @@ class Match:
             world, s.observation.width / s.observation.height, self.acoustics.occluders
         )
         self._rooms = [r for r in plan.rooms if r.kind == "room"]
-        self._room_boxes = np.array([(r.xmin, r.xmax, r.ymin, r.ymax, r.z) for r in self._rooms])
+        self._respawn_pool = [p for p in plan.spawns if self._in_pool(p, "any")]
+        self._room_boxes = np.array(
+            [(r.xmin, r.xmax, r.ymin, r.ymax, r.z) for r in self._rooms], dtype=float
+        ).reshape(len(self._rooms), 5)
         self._xyz_adr = np.array([[a.qpos[k] for k in "xyz"] for a in world.agents])
         self._pose_adr = np.array(
             [[a.qpos[k] for k in ("yaw", "pitch", "crouch")] for a in world.agents]
@@ -331,7 +335,7 @@ class Match:
         delay = round(s.respawn_delay_s * 35)
         for i in np.flatnonzero(~self.sim.alive):
             if self.sim.tick - self.combat.death_tick[i] >= delay:
-                pool = [p for p in self.plan.spawns if self._in_pool(p, "any")]
+                pool = self._respawn_pool
                 spawn = pool[int(self.rng.integers(len(pool)))]
                 self.combat.respawn(self.sim, int(i), spawn.pos, spawn.yaw)
 
@@ -374,20 +378,8 @@ class Match:
     def _update_rooms(self) -> dict[str, int]:
         """Rooms a team has entered while no living enemy is inside become cleared."""
         rooms = self._rooms
-        where = {}
-        if rooms:
-            xyz = self.sim.data.qpos[self._xyz_adr]  # (n, 3)
-            box = self._room_boxes  # (rooms, 5): xmin, xmax, ymin, ymax, z
-            inside = (
-                (xyz[:, None, 0] >= box[:, 0])
-                & (xyz[:, None, 0] <= box[:, 1])
-                & (xyz[:, None, 1] >= box[:, 2])
-                & (xyz[:, None, 1] <= box[:, 3])
-                & (np.abs(xyz[:, None, 2] - box[:, 4]) < 1.5)
-                & self.sim.alive[:, None]
-            )
-            for i, r in zip(*np.nonzero(inside), strict=True):
-                where.setdefault(int(i), rooms[r].name)  # the first room that holds it
+        found = _room_of(self.sim.data.qpos, self._xyz_adr, self.sim.alive, self._room_boxes)
+        where = {i: rooms[r].name for i, r in enumerate(found.tolist()) if r >= 0}
         new = {}
         for team, cleared in self.cleared.items():
             members = [i for i in where if self.teams[i] == team]
@@ -453,19 +445,20 @@ class Match:
         return (float(d[q["x"]]), float(d[q["y"]]), float(d[q["z"]]))
 
     def features(self, i: int) -> np.ndarray:
-        a, d = self.world.agents[i], self.sim.data
-        q, v = a.qpos, a.dof
+        f = self._frame()
         c, w = self.combat.counters[i], self.combat.weapon(i)
+        (x, y, z), (vx, vy, vz), (yaw, pitch, crouch) = f.pos[i], f.vel[i], f.pose[i]
+        command = self.sim.commands[i]
         values = {
             "kills": c.kills, "hits": c.hits, "health": self.combat.health[i],
             "armor": self.combat.armour[i], "ammo": w.ammo_left,
-            "pos_x": d.qpos[q["x"]], "pos_y": d.qpos[q["y"]], "pos_z": d.qpos[q["z"]],
-            "yaw": wrap_angle(d.qpos[q["yaw"]]), "pitch": d.qpos[q["pitch"]], "roll": 0.0,
-            "vel_x": d.qvel[v["x"]], "vel_y": d.qvel[v["y"]], "vel_z": d.qvel[v["z"]],
+            "pos_x": x, "pos_y": y, "pos_z": z,
+            "yaw": wrap_angle(yaw), "pitch": pitch, "roll": 0.0,
+            "vel_x": vx, "vel_y": vy, "vel_z": vz,
             "magazine": w.magazine, "reloading": float(w.reloading),
-            "zoomed": float(bool(self.sim.commands[i] and self.sim.commands[i].zoom)),
-            "crouched": float(d.qpos[q["crouch"]] < -0.25), "deaths": c.deaths,
-            "time_left_s": self.time_left_s(),
+            "zoomed": float(bool(command and command.zoom)),
+            "crouched": float(crouch < -0.25), "deaths": c.deaths,
+            "time_left_s": f.time_left_s,
         }  # fmt: skip
         return np.array([values[k] for k in spaces.FEATURE_NAMES], dtype=np.float32)
 
@@ -602,3 +595,19 @@ class Match:
             if cam is not None:
                 cam.close()
         self._camera = self._view = None
+
+
+@njit(cache=True)
+def _room_of(qpos, xyz_adr, alive, boxes):
+    """The first room (xmin, xmax, ymin, ymax, floor z rows) that holds each living body, or -1."""
+    out = np.full(xyz_adr.shape[0], -1, dtype=np.int64)
+    for i in range(xyz_adr.shape[0]):
+        if not alive[i]:
+            continue
+        x, y, z = qpos[xyz_adr[i, 0]], qpos[xyz_adr[i, 1]], qpos[xyz_adr[i, 2]]
+        for r in range(boxes.shape[0]):
+            b = boxes[r]
+            if b[0] <= x <= b[1] and b[2] <= y <= b[3] and abs(z - b[4]) < 1.5:
+                out[i] = r
+                break
+    return out

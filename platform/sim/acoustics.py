@@ -283,8 +283,10 @@ class Acoustics:
             if i not in self._slot:
                 raise ValueError(f"mixed listener {i} is not a listener; listeners: {listeners}")
         self._mixed = [agent in mixed for agent in listeners]
-        self._ring = np.zeros((len(listeners), 2, self.ring_samples), dtype=np.float32)
-        self._rev_in = np.zeros((len(listeners), self.ring_samples))  # tail power impulses
+        # Rings only for mixed listeners (by listener slot): the others have no samples.
+        mixed_slots = [k for k, m in enumerate(self._mixed) if m]
+        self._ring = {k: np.zeros((2, self.ring_samples), dtype=np.float32) for k in mixed_slots}
+        self._rev_in = {k: np.zeros(self.ring_samples) for k in mixed_slots}  # tail impulses
         self._rev_power = np.zeros(len(listeners))
         self._rev_until = np.zeros(len(listeners), dtype=np.int64)
         self.end_sample = 0
@@ -306,8 +308,10 @@ class Acoustics:
     # -- System hooks ---------------------------------------------------------------------------
 
     def init_episode(self, sim) -> None:
-        self._ring[:] = 0.0
-        self._rev_in[:] = 0.0
+        for ring in self._ring.values():
+            ring[:] = 0.0
+        for impulses in self._rev_in.values():
+            impulses[:] = 0.0
         self._rev_power[:] = 0.0
         self._rev_until[:] = 0
         self.end_sample = 0
@@ -345,15 +349,16 @@ class Acoustics:
         n, r = self.step_samples, self.ring_samples
         old = self.end_sample - n
         new = end_sample - n
-        if new - old >= r:
-            self._ring[:] = 0.0
-        elif new > old:
-            a, b = old % r, new % r
-            if a < b:
-                self._ring[:, :, a:b] = 0.0
-            else:
-                self._ring[:, :, a:] = 0.0
-                self._ring[:, :, :b] = 0.0
+        for ring in self._ring.values():
+            if new - old >= r:
+                ring[:] = 0.0
+            elif new > old:
+                a, b = old % r, new % r
+                if a < b:
+                    ring[:, a:b] = 0.0
+                else:
+                    ring[:, a:] = 0.0
+                    ring[:, :b] = 0.0
         self.end_sample = end_sample
 
     # -- Propagation ----------------------------------------------------------------------------
@@ -383,7 +388,7 @@ class Acoustics:
         if self.record:
             start = self._recorded_until
             if self.end_sample > start:
-                for k in range(len(self.listeners)):
+                for k in self._ring:
                     self._history[k].append(self._read(k, start, self.end_sample - start))
                 self._recorded_until = self.end_sample
 
@@ -519,7 +524,7 @@ class Acoustics:
             return
         tail_energy = 10.0 ** ((level - FULL_SCALE_DB) / 10.0) * energy
         at = max(arrival + self.reverb.predelay_samples, int(self._rev_until[k]))
-        self._rev_in[k, at % self.ring_samples] += tail_energy * (
+        self._rev_in[k][at % self.ring_samples] += tail_energy * (
             1.0 - self.reverb.power_decay(room)
         )
 
@@ -562,7 +567,7 @@ class Acoustics:
             n = noise.shape[1]
             for ch in range(2):
                 tail = amp * _ring_take(noise[ch], a % n, a % n + (b - a), clear=False)
-                _ring_add(self._ring[k, ch], a % r, tail)
+                _ring_add(self._ring[k][ch], a % r, tail)
 
     def _decay_powers(self, decay: float, n: int) -> np.ndarray:
         """decay ** arange(n), cached (a room's decay repeats step after step)."""
@@ -583,7 +588,7 @@ class Acoustics:
             return
         a = start % r
         first = min(n, r - a)
-        ring = self._ring[k, ch]
+        ring = self._ring[k][ch]
         ring[a : a + first] += np.float32(gain) * wave_[:first]
         if n > first:
             ring[: n - first] += np.float32(gain) * wave_[first:n]
@@ -594,8 +599,8 @@ class Acoustics:
         r = self.ring_samples
         a = start % r
         if a + n <= r:
-            return self._ring[k, :, a : a + n].copy()
-        return np.concatenate([self._ring[k, :, a:], self._ring[k, :, : n - (r - a)]], axis=1)
+            return self._ring[k][:, a : a + n].copy()
+        return np.concatenate([self._ring[k][:, a:], self._ring[k][:, : n - (r - a)]], axis=1)
 
     def audio(self, listener: int) -> np.ndarray:
         """The listener's float32 (2, N) buffer in [-1, 1] for the last ``frame_skip`` ticks.
@@ -613,6 +618,8 @@ class Acoustics:
         if not self.record:
             raise ValueError("episode_audio needs Acoustics(record=True)")
         k = self._listener_slot(listener)
+        if not self._mixed[k]:
+            raise ValueError(f"agent {listener} listens but its audio is not mixed (see mixed=)")
         self.flush()
         if not self._history[k]:
             return np.zeros((2, 0), dtype=np.float32)

@@ -7,6 +7,7 @@ from dataclasses import dataclass
 
 import mujoco
 import numpy as np
+from numba import njit
 
 from hpsp.platform.glsetup import SYSTEM_PACKAGES_HINT
 from hpsp.platform.world.body import GROUP_HITZONE, GROUP_VISUAL
@@ -121,25 +122,49 @@ class BodyCulling:
     def hide(self, data: mujoco.MjData, observer: int, aspect: float) -> None:
         """Sets alpha 0 on what the observer's camera cannot show (``show`` undoes it)."""
         m, camera = self.model, self.cameras[observer]
-        pos = data.geom_xpos[self.geoms]  # (agents, geoms, 3)
-        centre = pos.mean(axis=1)
-        radius = (np.linalg.norm(pos - centre[:, None], axis=2) + self.rbound).max(axis=1)
-        local = (centre - data.cam_xpos[camera]) @ data.cam_xmat[camera].reshape(3, 3)
-        depth = -local[:, 2]  # cameras look along -z
         tan_v = math.tan(math.radians(m.cam_fovy[camera]) / 2)
-        tan_h = tan_v * aspect
-        # Outside when behind the eye, or past a side plane of the frustum by the radius.
-        out = (
-            (depth < -radius)
-            | (np.abs(local[:, 0]) - depth * tan_h > radius * math.hypot(1.0, tan_h))
-            | (np.abs(local[:, 1]) - depth * tan_v > radius * math.hypot(1.0, tan_v))
-        )
-        out[observer] = False
-        m.geom_rgba[self.geoms[out], 3] = 0.0
+        out = _outside_view(
+            data.geom_xpos, self.geoms, self.rbound, data.cam_xpos[camera],
+            data.cam_xmat[camera], tan_v, tan_v * aspect, observer,
+        )  # fmt: skip
+        if out.any():
+            m.geom_rgba[self.geoms[out], 3] = 0.0
         m.geom_rgba[self.heads[observer], 3] = 0.0
 
     def show(self) -> None:
         self.model.geom_rgba[self.geoms, 3] = self.alpha
+
+
+@njit(cache=True)
+def _outside_view(geom_xpos, geoms, rbound, eye, cam_mat, tan_v, tan_h, observer):
+    """Which agents' spheres (round all their visible geoms) lie outside the view frustum."""
+    n, g = geoms.shape
+    out = np.zeros(n, dtype=np.bool_)
+    sec_h, sec_v = math.sqrt(1.0 + tan_h * tan_h), math.sqrt(1.0 + tan_v * tan_v)
+    for a in range(n):
+        if a == observer or g == 0:
+            continue
+        c = np.zeros(3)
+        for k in range(g):
+            c += geom_xpos[geoms[a, k]]
+        c /= g
+        radius = 0.0
+        for k in range(g):
+            p = geom_xpos[geoms[a, k]]
+            d = math.sqrt((p[0] - c[0]) ** 2 + (p[1] - c[1]) ** 2 + (p[2] - c[2]) ** 2)
+            radius = max(radius, d + rbound[a, k])
+        r = c - eye
+        # local = R^T (c - eye), R row-major; cameras look along -z.
+        lx = cam_mat[0] * r[0] + cam_mat[3] * r[1] + cam_mat[6] * r[2]
+        ly = cam_mat[1] * r[0] + cam_mat[4] * r[1] + cam_mat[7] * r[2]
+        depth = -(cam_mat[2] * r[0] + cam_mat[5] * r[1] + cam_mat[8] * r[2])
+        # Outside when behind the eye, or past a side plane of the frustum by the radius.
+        out[a] = (
+            depth < -radius
+            or abs(lx) - depth * tan_h > radius * sec_h
+            or abs(ly) - depth * tan_v > radius * sec_v
+        )
+    return out
 
 
 class Camera:

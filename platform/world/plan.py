@@ -205,18 +205,26 @@ class NavGraph:
         return set(component)
 
     def shortest_path(self, start: str, goal: str) -> list[str]:
-        """Dijkstra over edge lengths; raises ValueError if the goal is unreachable.
+        """A shortest path by edge length (A*); raises ValueError if the goal is unreachable.
 
-        Paths are cached (bots ask for the same ones over and over) until the graph changes.
+        Edges are straight segments, so the straight line to the goal never overestimates what
+        is left (shrunk by a thousandth for the edge lengths' rounding). Paths are cached until
+        the graph changes: bots ask for the same ones over and over.
         """
         adj = self.neighbours()
         cached = self._paths.get((start, goal))
         if cached is not None:
             return list(cached)
+        target = self.nodes[goal].pos
+        nodes = self.nodes
+
+        def ahead(node: str) -> float:
+            return 0.999 * math.dist(nodes[node].pos, target)
+
         dist, prev = {start: 0.0}, {}
-        heap = [(0.0, start)]
+        heap = [(ahead(start), 0.0, start)]
         while heap:
-            d, node = heapq.heappop(heap)
+            _, d, node = heapq.heappop(heap)
             if node == goal:
                 path = [goal]
                 while path[-1] != start:
@@ -231,7 +239,7 @@ class NavGraph:
                 nd = d + length
                 if nd < dist.get(nxt, math.inf):
                     dist[nxt], prev[nxt] = nd, node
-                    heapq.heappush(heap, (nd, nxt))
+                    heapq.heappush(heap, (nd + ahead(nxt), nd, nxt))
         raise ValueError(f"navigation node '{goal}' is not reachable from '{start}'")
 
     def nearest(self, pos: Vec3, floor: int | None = None) -> str:
