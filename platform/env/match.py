@@ -54,7 +54,7 @@ class SlotRecord:
 class _Frame:
     """Bodies' state as plain numbers (lists by agent), shared by one state's perceptions."""
 
-    vis: np.ndarray  # (n, n) aim point seen or -1
+    vis: list  # (n, n) aim point seen or -1
     pos: list  # feet (x, y, z)
     pose: list  # (yaw, pitch, crouch)
     vel: list  # (vx, vy, vz)
@@ -490,7 +490,7 @@ class Match:
         if self._frame_key != key:
             pose = d.qpos[self._pose_adr].tolist()
             self._frame_cache = _Frame(
-                vis=self.visibility(),
+                vis=self.visibility().tolist(),
                 pos=[tuple(p) for p in d.qpos[self._xyz_adr].tolist()],
                 pose=pose,
                 vel=[tuple(v) for v in d.qvel[self._vel_adr].tolist()],
@@ -509,8 +509,10 @@ class Match:
         yaw, pitch, crouch = f.pose[i]
         seen = []
         if alive:
-            for j in np.flatnonzero(f.vis[i] >= 0).tolist():
-                point = f.aim[j][int(f.vis[i, j])]
+            for j, zone in enumerate(f.vis[i]):
+                if zone < 0:
+                    continue
+                point = f.aim[j][zone]
                 dx, dy, dz = point[0] - eye[0], point[1] - eye[1], point[2] - eye[2]
                 bearing = math.atan2(dy, dx)
                 seen.append(

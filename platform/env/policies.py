@@ -140,7 +140,8 @@ class ScriptedPolicy:
             return action_from_names(weapon="reload")
         if self.follower is None or self.follower.done:
             start = p.nav.nearest(p.pos, None)
-            goal = str(self.rng.choice(sorted(p.nav.reachable(start))))
+            nodes = p.nav.component(start)
+            goal = nodes[int(self.rng.integers(len(nodes)))]
             path = p.nav.shortest_path(start, goal)
             self.follower = PathFollower([p.nav.nodes[n].pos for n in path])
         cmd = self.follower.command(p.pos, p.yaw, self.tick_s * self.frame_skip)

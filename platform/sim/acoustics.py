@@ -193,14 +193,25 @@ def _ring_add(ring: np.ndarray, a: int, values: np.ndarray) -> None:
 
 
 def soft_limit(x: np.ndarray, knee: float = LIMITER_KNEE) -> np.ndarray:
-    """Identity below ``knee``; above it a tanh curve that approaches, and never passes, 1."""
-    a = np.abs(x)
-    over = a > knee
-    if over.any():
-        span = 1.0 - knee
-        y = knee + span * np.tanh((a[over] - knee) / span)
-        x[over] = np.copysign(np.minimum(y, 1.0), x[over])
+    """Identity below ``knee``; above it a tanh curve that approaches, and never passes, 1.
+
+    In place (and returned); one compiled pass over the samples.
+    """
+    if not x.flags.c_contiguous:
+        x[...] = soft_limit(np.ascontiguousarray(x), knee)
+        return x
+    _soft_limit(x.reshape(-1), float(knee))
     return x
+
+
+@njit(cache=True)
+def _soft_limit(x, knee):
+    span = 1.0 - knee
+    for k in range(x.shape[0]):
+        a = abs(x[k])
+        if a > knee:
+            y = min(knee + span * math.tanh((a - knee) / span), 1.0)
+            x[k] = y if x[k] > 0 else -y
 
 
 class Acoustics:

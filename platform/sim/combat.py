@@ -172,7 +172,7 @@ class Combat:
             for g in a.collider_geoms
         }
         self._fovy = np.array([m.cam_fovy[a.camera_id] for a in world.agents], dtype=float)
-        self._camera_fovy = self._fovy.tolist()  # what each camera's fovy is set to now
+        self._zoomed = [False] * n  # whether each camera is set to its weapon's zoom now
 
     # --- scenario API -------------------------------------------------------------------------
 
@@ -254,19 +254,21 @@ class Combat:
 
     def before_tick(self, sim) -> None:
         tick, kinematics_fresh = sim.tick, False
+        alive = sim.alive.tolist()
         for i, a in enumerate(self.world.agents):
-            if not sim.alive[i]:
+            if not alive[i]:
                 continue
             cmd = sim.commands[i]
-            w = self.weapon(i)
-            if w.reload_due(tick):
+            w = self.arsenal[i][self.selected[i]]
+            if w.reload_done_tick >= 0 and w.reload_due(tick):
                 w.finish_reload()
                 self._event(sim, "reload_end", i, a, w)
+                self.counters[i].ammo_left = w.ammo_left
             if cmd is None:
                 self._set_zoom(a, i, False)
                 self._clicked[i] = False
                 continue
-            self._set_zoom(a, i, bool(cmd.zoom))
+            self._set_zoom(a, i, cmd.zoom)
             if cmd.reload and w.start_reload(tick):
                 self._event(sim, "reload_start", i, a, w)
             if cmd.attack and not w.reloading:
@@ -282,10 +284,10 @@ class Combat:
                         # After mj_step the positions lag qpos by one substep; bring them level.
                         mujoco.mj_kinematics(sim.model, sim.data)
                         kinematics_fresh = True
-                    self._fire(sim, i, a, w, bool(cmd.zoom))
-            if not cmd.attack:
+                    self._fire(sim, i, a, w, cmd.zoom)
+                    self.counters[i].ammo_left = w.ammo_left
+            elif not cmd.attack:
                 self._clicked[i] = False
-            self.counters[i].ammo_left = w.ammo_left
 
     def after_substep(self, sim) -> None:
         b = self.ballistics
@@ -313,10 +315,11 @@ class Combat:
     # --- internals ----------------------------------------------------------------------------
 
     def _set_zoom(self, a, i: int, zoomed: bool) -> None:
+        if zoomed == self._zoomed[i]:  # plain lists: reading the model costs microseconds
+            return
+        self._zoomed[i] = zoomed
         fovy = self.weapon(i).spec.zoom_fovy_deg if zoomed else float(self._fovy[i])
-        if self._camera_fovy[i] != fovy:  # a plain list: reading the model costs microseconds
-            self._camera_fovy[i] = fovy
-            self.world.model.cam_fovy[a.camera_id] = fovy
+        self.world.model.cam_fovy[a.camera_id] = fovy
 
     def _revive(self, i: int) -> None:
         m, a = self.world.model, self.world.agents[i]

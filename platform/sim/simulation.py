@@ -42,6 +42,7 @@ class Simulation:
         self.data = world.make_data()
         self.locomotion = Locomotion(world)
         self.systems: list[System] = [self.locomotion, *systems]
+        self._hooks: dict[str, list] = {}
         self.commands: list = [None] * len(world.agents)
         self.alive = np.ones(len(world.agents), dtype=bool)  # combat clears it on death
         self.events = EventLog()
@@ -56,6 +57,14 @@ class Simulation:
 
     def add_system(self, system: System) -> None:
         self.systems.append(system)
+        self._hooks.clear()
+
+    def _hooks_of(self, hook: str) -> list:
+        """The systems' bound ``hook`` methods in order (looked up once)."""
+        found = self._hooks.get(hook)
+        if found is None:
+            found = self._hooks[hook] = [getattr(s, hook) for s in self.systems if hasattr(s, hook)]
+        return found
 
     def reset(self) -> None:
         self.world.reset(self.data)
@@ -81,15 +90,18 @@ class Simulation:
                 )
             self.commands = list(commands)
         self.events.start_tick()
-        self._call("before_tick")
-        substep_hooks = [s.after_substep for s in self.systems if hasattr(s, "after_substep")]
+        for hook in self._hooks_of("before_tick"):
+            hook(self)
+        substep_hooks = self._hooks_of("after_substep")
+        model, data = self.model, self.data
         for i in range(self.world.substeps):
             self.substep = i
-            mujoco.mj_step(self.model, self.data)
+            mujoco.mj_step(model, data)
             for hook in substep_hooks:
                 hook(self)
         self.tick += 1
-        self._call("after_tick")
+        for hook in self._hooks_of("after_tick"):
+            hook(self)
 
     def new_warnings(self) -> dict[str, int]:
         """MuJoCo warnings raised since the last call (name -> count); empty when all is well."""
@@ -105,7 +117,5 @@ class Simulation:
         return out
 
     def _call(self, hook: str) -> None:
-        for s in self.systems:
-            fn = getattr(s, hook, None)
-            if fn is not None:
-                fn(self)
+        for fn in self._hooks_of(hook):
+            fn(self)

@@ -8,6 +8,8 @@ import math
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
+import numpy as np
+
 from hpsp.platform.world.materials import MaterialTable, default_materials
 
 Vec3 = tuple[float, float, float]
@@ -161,12 +163,14 @@ class NavGraph:
     # Derived from the adjacency and dropped with it: components and shortest paths asked for.
     _components: dict = field(default_factory=dict, init=False, repr=False, compare=False)
     _paths: dict = field(default_factory=dict, init=False, repr=False, compare=False)
+    _tables: dict = field(default_factory=dict, init=False, repr=False, compare=False)
 
     def add_node(self, node_id: str, pos: Vec3, kind: str, floor: int, room: str) -> str:
         if node_id in self.nodes:
             raise ValueError(f"duplicate navigation node '{node_id}'")
         self.nodes[node_id] = NavNode(node_id, tuple(float(v) for v in pos), kind, floor, room)
         self._adjacency = None
+        self._tables.clear()
         return node_id
 
     def connect(self, a: str, b: str) -> None:
@@ -186,10 +190,15 @@ class NavGraph:
             self._adjacency = adj
             self._components.clear()
             self._paths.clear()
+            self._tables.clear()
         return self._adjacency
 
     def reachable(self, start: str) -> set[str]:
         """Every node connected to ``start`` (itself included)."""
+        return set(self.component(start))
+
+    def component(self, start: str) -> tuple[str, ...]:
+        """The nodes connected to ``start`` (itself included), sorted; cached."""
         adj = self.neighbours()
         component = self._components.get(start)
         if component is None:
@@ -199,10 +208,10 @@ class NavGraph:
                     if nxt not in seen:
                         seen.add(nxt)
                         todo.append(nxt)
-            component = frozenset(seen)
+            component = tuple(sorted(seen))
             for node in component:
                 self._components[node] = component
-        return set(component)
+        return component
 
     def shortest_path(self, start: str, goal: str) -> list[str]:
         """A shortest path by edge length (A*); raises ValueError if the goal is unreachable.
@@ -243,8 +252,20 @@ class NavGraph:
         raise ValueError(f"navigation node '{goal}' is not reachable from '{start}'")
 
     def nearest(self, pos: Vec3, floor: int | None = None) -> str:
-        cands = [n for n in self.nodes.values() if floor is None or n.floor == floor]
-        return min(cands, key=lambda n: math.dist(n.pos, pos)).id
+        """The node nearest to ``pos`` (on ``floor`` if given); the first of equals."""
+        key = (len(self.nodes), floor)
+        table = self._tables.get(key)
+        if table is None:
+            cands = [n for n in self.nodes.values() if floor is None or n.floor == floor]
+            table = self._tables[key] = (
+                [n.id for n in cands],
+                np.array([n.pos for n in cands], dtype=float).reshape(len(cands), 3),
+            )
+        ids, points = table
+        if not ids:
+            raise ValueError(f"no navigation node on floor {floor}")
+        d = points - np.asarray(pos, dtype=float)
+        return ids[int(np.argmin(np.einsum("ij,ij->i", d, d)))]
 
 
 @dataclass
