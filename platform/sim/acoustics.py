@@ -206,12 +206,19 @@ def soft_limit(x: np.ndarray, knee: float = LIMITER_KNEE) -> np.ndarray:
 
 @njit(cache=True)
 def _soft_limit(x, knee):
-    span = 1.0 - knee
+    # Find the loud samples first: with the tanh inside the test, the compiler evaluates it for
+    # every sample.
+    loud = np.empty(x.shape[0], dtype=np.int64)
+    n = 0
     for k in range(x.shape[0]):
-        a = abs(x[k])
-        if a > knee:
-            y = min(knee + span * math.tanh((a - knee) / span), 1.0)
-            x[k] = y if x[k] > 0 else -y
+        if abs(x[k]) > knee:
+            loud[n] = k
+            n += 1
+    span = 1.0 - knee
+    for j in range(n):
+        k = loud[j]
+        y = min(knee + span * math.tanh((abs(x[k]) - knee) / span), 1.0)
+        x[k] = y if x[k] > 0 else -y
 
 
 class Acoustics:
