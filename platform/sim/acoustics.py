@@ -167,6 +167,21 @@ def _pair_columns(start, source, yaw, source_db, loss, inv2_walls, onset, per_m)
     return out
 
 
+@njit(cache=True)
+def _mix(ring, ch, wave, start, gain, limit):
+    n = min(wave.shape[0], limit - start)
+    if n <= 0 or gain == 0.0:
+        return
+    g = np.float32(gain)
+    r = ring.shape[1]
+    j = start % r
+    for i in range(n):
+        ring[ch, j] += g * wave[i]
+        j += 1
+        if j == r:
+            j = 0
+
+
 def _ring_take(ring: np.ndarray, a: int, b: int, clear: bool = True) -> np.ndarray:
     """A copy of ring[a:b] with indices taken modulo its length (zeroed there if ``clear``)."""
     n = len(ring)
@@ -599,17 +614,15 @@ class Acoustics:
         return out
 
     def _add(self, k: int, ch: int, wave_: np.ndarray, start: int, gain: float) -> None:
-        r = self.ring_samples
-        stop = min(start + len(wave_), self.end_sample - self.step_samples + r)
-        n = stop - start
-        if n <= 0 or gain == 0.0:
-            return
-        a = start % r
-        first = min(n, r - a)
-        ring = self._ring[k][ch]
-        ring[a : a + first] += np.float32(gain) * wave_[:first]
-        if n > first:
-            ring[: n - first] += np.float32(gain) * wave_[first:n]
+        """ring[start:] += gain * wave for one ear, cut where the ring's window ends."""
+        _mix(
+            self._ring[k],
+            ch,
+            wave_,
+            start,
+            gain,
+            self.end_sample - self.step_samples + self.ring_samples,
+        )
 
     # -- Mixing ---------------------------------------------------------------------------------
 

@@ -10,6 +10,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+from numba import njit
 
 from hpsp.platform.fileio import atomic_write_bytes
 
@@ -283,7 +284,6 @@ class SoundBank:
             np.arange(n + 1) / self.LOWPASS_STEPS_PER_OCTAVE
         )
         self._waves: dict[tuple[str, int], np.ndarray] = {}
-        self._spectra: dict[tuple[str, int], tuple[np.ndarray, int]] = {}
         self._filtered: dict[tuple[str, int, int], np.ndarray] = {}
 
     def waveform(self, key: str, take: int = 0) -> np.ndarray:
@@ -312,14 +312,9 @@ class SoundBank:
         k = (key, take % TAKES_PER_SOUND, lowpass_index)
         out = self._filtered.get(k)
         if out is None:
-            spec, n = self._spectrum(key, take)
             fc = self.lowpass_cutoffs_hz[lowpass_index]
             a = 1.0 - math.exp(-2.0 * math.pi * fc / self.rate_hz)
-            w = np.exp(-2j * np.pi * np.fft.rfftfreq(len(spec) * 2 - 2))
-            # The exact response of y[n] = y[n-1] + a (x[n] - y[n-1]); the zero padding of the
-            # spectrum keeps the filter's tail from wrapping round.
-            y = np.fft.irfft(spec * (a / (1.0 - (1.0 - a) * w)), len(spec) * 2 - 2)[:n]
-            out = y.astype(np.float32)
+            out = _one_pole(self.waveform(key, take), a)
             out.setflags(write=False)
             self._filtered[k] = out
         return out
@@ -333,14 +328,6 @@ class SoundBank:
             for take in range(TAKES_PER_SOUND):
                 for k in range(-1, len(self.lowpass_cutoffs_hz)):
                     self.filtered(key, take, k)
-
-    def _spectrum(self, key: str, take: int) -> tuple[np.ndarray, int]:
-        k = (key, take % TAKES_PER_SOUND)
-        if k not in self._spectra:
-            wave = self.waveform(*k).astype(np.float64)
-            pad = 1 << math.ceil(math.log2(len(wave) + self.rate_hz // 20))
-            self._spectra[k] = (np.fft.rfft(wave, pad), len(wave))
-        return self._spectra[k]
 
     def _load_or_synthesize(self, key: str, take: int) -> np.ndarray:
         if self.cache_dir is None:
@@ -362,3 +349,14 @@ class SoundBank:
         except OSError:
             pass  # a read-only cache only costs the synthesis next time
         return wave
+
+
+@njit(cache=True)
+def _one_pole(x, a):
+    """y[n] = y[n-1] + a (x[n] - y[n-1]) from rest, in float64, as float32."""
+    out = np.empty(x.shape[0], dtype=np.float32)
+    y = 0.0
+    for n in range(x.shape[0]):
+        y += a * (x[n] - y)
+        out[n] = y
+    return out
