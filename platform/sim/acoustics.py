@@ -322,6 +322,7 @@ class Acoustics:
         self._rev_in = {k: np.zeros(self.ring_samples) for k in mixed_slots}  # tail impulses
         self._rev_power = np.zeros(len(listeners))
         self._rev_until = np.zeros(len(listeners), dtype=np.int64)
+        self._rev_last = [-1] * len(listeners)  # sample of the latest tail impulse written
         self.end_sample = 0
         self._paths: list[list[SoundPath]] = [[] for _ in listeners]
         self._traced: list[list[_Traced]] = [[] for _ in listeners]  # not yet made SoundPaths
@@ -347,6 +348,7 @@ class Acoustics:
             impulses[:] = 0.0
         self._rev_power[:] = 0.0
         self._rev_until[:] = 0
+        self._rev_last = [-1] * len(self.listeners)
         self.end_sample = 0
         self._new_step()
         for k in range(len(self.listeners)):
@@ -560,6 +562,7 @@ class Acoustics:
         self._rev_in[k][at % self.ring_samples] += tail_energy * (
             1.0 - self.reverb.power_decay(room)
         )
+        self._rev_last[k] = max(self._rev_last[k], at)
 
     def _synthesize_reverb(self, data: mujoco.MjData | None) -> None:
         """Writes every mixed listener's tail into its ring up to ``end_sample``.
@@ -577,11 +580,11 @@ class Acoustics:
             if not mixed or b <= a:
                 continue
             self._rev_until[k] = b
-            x = _ring_take(self._rev_in[k], a, b)
             power = float(self._rev_power[k])
-            if power < REVERB_SILENT and not x.any():
+            if power < REVERB_SILENT and self._rev_last[k] < a:  # silent, and nothing came in
                 self._rev_power[k] = 0.0
                 continue
+            x = _ring_take(self._rev_in[k], a, b)
             if rooms is None:
                 rooms = self.reverb.room_of(data.xpos[self.head_body])
             decay = self.reverb.power_decay(int(rooms[k])) ** blk if rooms[k] >= 0 else 0.0

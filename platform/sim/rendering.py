@@ -97,8 +97,8 @@ class BodyCulling:
     Each draw costs software GL about as much as its pixels do, so bodies behind or beside the
     camera are taken out of the scene (their geoms' alpha set to 0, which ``mjv_updateScene``
     skips) while it is built, then put back: the image is the same. A body is kept unless the
-    sphere round all its visible geoms is outside the view frustum. The observer's own head,
-    which holds the camera, is never drawn.
+    sphere round all its visible geoms is outside the view frustum; of the observer's own body,
+    each geom outside it is left out, and its head, which holds the camera, is never drawn.
     """
 
     def __init__(self, world: World):
@@ -136,13 +136,34 @@ class BodyCulling:
 
 
 @njit(cache=True)
+def _outside(c, radius, eye, cam_mat, tan_h, tan_v):
+    """Whether a sphere lies wholly outside the view frustum (behind it or past a side)."""
+    r = c - eye
+    # local = R^T (c - eye), R row-major; cameras look along -z.
+    lx = cam_mat[0] * r[0] + cam_mat[3] * r[1] + cam_mat[6] * r[2]
+    ly = cam_mat[1] * r[0] + cam_mat[4] * r[1] + cam_mat[7] * r[2]
+    depth = -(cam_mat[2] * r[0] + cam_mat[5] * r[1] + cam_mat[8] * r[2])
+    return (
+        depth < -radius
+        or abs(lx) - depth * tan_h > radius * math.sqrt(1.0 + tan_h * tan_h)
+        or abs(ly) - depth * tan_v > radius * math.sqrt(1.0 + tan_v * tan_v)
+    )
+
+
+@njit(cache=True)
 def _outside_view(geom_xpos, geoms, rbound, eye, cam_mat, tan_v, tan_h, observer):
-    """Which agents' spheres (round all their visible geoms) lie outside the view frustum."""
+    """(agents, geoms) mask of what lies outside the view: whole bodies, judged by the sphere
+    round all their visible geoms, and the observer's own geoms one by one."""
     n, g = geoms.shape
-    out = np.zeros(n, dtype=np.bool_)
-    sec_h, sec_v = math.sqrt(1.0 + tan_h * tan_h), math.sqrt(1.0 + tan_v * tan_v)
+    out = np.zeros((n, g), dtype=np.bool_)
     for a in range(n):
-        if a == observer or g == 0:
+        if g == 0:
+            continue
+        if a == observer:
+            for k in range(g):
+                out[a, k] = _outside(
+                    geom_xpos[geoms[a, k]], rbound[a, k], eye, cam_mat, tan_h, tan_v
+                )
             continue
         c = np.zeros(3)
         for k in range(g):
@@ -153,17 +174,8 @@ def _outside_view(geom_xpos, geoms, rbound, eye, cam_mat, tan_v, tan_h, observer
             p = geom_xpos[geoms[a, k]]
             d = math.sqrt((p[0] - c[0]) ** 2 + (p[1] - c[1]) ** 2 + (p[2] - c[2]) ** 2)
             radius = max(radius, d + rbound[a, k])
-        r = c - eye
-        # local = R^T (c - eye), R row-major; cameras look along -z.
-        lx = cam_mat[0] * r[0] + cam_mat[3] * r[1] + cam_mat[6] * r[2]
-        ly = cam_mat[1] * r[0] + cam_mat[4] * r[1] + cam_mat[7] * r[2]
-        depth = -(cam_mat[2] * r[0] + cam_mat[5] * r[1] + cam_mat[8] * r[2])
-        # Outside when behind the eye, or past a side plane of the frustum by the radius.
-        out[a] = (
-            depth < -radius
-            or abs(lx) - depth * tan_h > radius * sec_h
-            or abs(ly) - depth * tan_v > radius * sec_v
-        )
+        if _outside(c, radius, eye, cam_mat, tan_h, tan_v):
+            out[a, :] = True
     return out
 
 
