@@ -5,7 +5,7 @@ from __future__ import annotations
 import logging
 import math
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from functools import partial
 from typing import Any
 
@@ -108,6 +108,9 @@ class Match:
             obs.width, obs.height, self.audio_samples, obs.depth
         )
         self.action_space = spaces.action_space()
+        self._weights = {
+            f.name: getattr(scenario.rewards, f.name) for f in fields(scenario.rewards)
+        }
         self.episodes = 0
         self.blowups = 0
         self.world: World | None = None
@@ -291,9 +294,14 @@ class Match:
                     policy.act(obs), self.action_space, f"action of policy for slot '{name}'"
                 )
             commands.append(spaces.action_to_command(action))
-        before = {
-            self.index[n]: self.combat.counters[self.index[n]].as_dict() for n in self.learned
-        }
+        before = {}
+        for n in self.learned:
+            c = self.combat.counters[self.index[n]]
+            before[self.index[n]] = {
+                "kills": c.kills,
+                "deaths": c.deaths,
+                "damage_taken": c.damage_taken,
+            }
         events = []
         for _ in range(self.scenario.frame_skip):
             self.sim.step(commands)
@@ -310,9 +318,9 @@ class Match:
         for name in self.learned:
             i = self.index[name]
             terms = self._reward_terms(i, events, before[i], newly_cleared, outcome)
-            w = self.scenario.rewards
-            rewards[name] = float(sum(getattr(w, k) * v for k, v in terms.items()))
-            info = {f"reward_{k}": getattr(w, k) * v for k, v in terms.items()}
+            w = self._weights
+            info = {f"reward_{k}": w[k] * v for k, v in terms.items()}
+            rewards[name] = float(sum(info.values()))
             info["events"] = [e for e in events if i in (e.source, e.target)]
             dead_for_good = not self.sim.alive[i] and not self.scenario.respawn
             terminated[name] = outcome in ("success", "failure") or dead_for_good

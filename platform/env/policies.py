@@ -16,7 +16,7 @@ import numpy as np
 
 from hpsp.platform.env.perception import Perception
 from hpsp.platform.env.spaces import ACTION_SIZES, action_from_names
-from hpsp.platform.sim.steering import PathFollower
+from hpsp.platform.sim.steering import PathFollower, steer
 from hpsp.platform.world import body as B
 
 ENTRY_POINT_GROUP = "hpsp.policies"
@@ -144,12 +144,13 @@ class ScriptedPolicy:
             goal = nodes[int(self.rng.integers(len(nodes)))]
             path = p.nav.shortest_path(start, goal)
             self.follower = PathFollower([p.nav.nodes[n].pos for n in path])
-        cmd = self.follower.command(p.pos, p.yaw, self.tick_s * self.frame_skip)
-        turn = "left" if cmd.turn > 0.3 else "right" if cmd.turn < -0.3 else "none"
         look = "down" if p.pitch > 0.1 else "up" if p.pitch < -0.1 else "none"
-        return action_from_names(
-            move="forward" if cmd.forward > 0 else "none", turn=turn, look=look
-        )
+        w = self.follower.waypoint(p.pos)
+        if w is None:
+            return action_from_names(look=look)
+        forward, turn_rate = steer(p.pos, p.yaw, w, self.tick_s * self.frame_skip)
+        turn = "left" if turn_rate > 0.3 else "right" if turn_rate < -0.3 else "none"
+        return action_from_names(move="forward" if forward > 0 else "none", turn=turn, look=look)
 
 
 def _builtin(kind: str, arg: str | None, ctx: PolicyContext) -> Policy | None:

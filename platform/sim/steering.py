@@ -16,13 +16,17 @@ def wrap_angle(a: float) -> float:
     return math.atan2(math.sin(a), math.cos(a))
 
 
-def steer_to(pos: Vec3, yaw: float, target: Vec3, tick_s: float, run: bool = True) -> AgentCommand:
-    """One tick's command towards ``target``: turn towards it, move when roughly facing it."""
+def steer(pos: Vec3, yaw: float, target: Vec3, tick_s: float) -> tuple[float, float]:
+    """(forward, turn) towards ``target``: turn towards it, move when roughly facing it."""
     dx, dy = target[0] - pos[0], target[1] - pos[1]
     err = wrap_angle(math.atan2(dy, dx) - yaw)
     max_turn = B.TURN_RATE_RADPS * tick_s
-    turn = max(-1.0, min(1.0, err / max_turn))
-    forward = 1.0 if abs(err) < 0.6 else 0.0
+    return (1.0 if abs(err) < 0.6 else 0.0), max(-1.0, min(1.0, err / max_turn))
+
+
+def steer_to(pos: Vec3, yaw: float, target: Vec3, tick_s: float, run: bool = True) -> AgentCommand:
+    """One tick's command towards ``target``: turn towards it, move when roughly facing it."""
+    forward, turn = steer(pos, yaw, target, tick_s)
     return AgentCommand(forward=forward, turn=turn, run=run)
 
 
@@ -39,13 +43,18 @@ class PathFollower:
     def done(self) -> bool:
         return self.index >= len(self.waypoints)
 
-    def command(self, pos: Vec3, yaw: float, tick_s: float) -> AgentCommand:
+    def waypoint(self, pos: Vec3) -> Vec3 | None:
+        """The waypoint to head for from ``pos`` (passing those reached), None once done."""
         while not self.done:
             w = self.waypoints[self.index]
             if math.hypot(w[0] - pos[0], w[1] - pos[1]) < self.reach_m and abs(w[2] - pos[2]) < 1.0:
                 self.index += 1
             else:
-                break
-        if self.done:
+                return w
+        return None
+
+    def command(self, pos: Vec3, yaw: float, tick_s: float) -> AgentCommand:
+        w = self.waypoint(pos)
+        if w is None:
             return AgentCommand()
-        return steer_to(pos, yaw, self.waypoints[self.index], tick_s, self.run)
+        return steer_to(pos, yaw, w, tick_s, self.run)
