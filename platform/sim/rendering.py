@@ -26,6 +26,9 @@ class RenderProfile:
     numstacks: int
     shadows: bool
     reflections: bool
+    # "nearest": the nearest texel of the nearest mipmap level (about an eighth off a software
+    # GL frame at 84x84); "trilinear": MuJoCo's default blend of texels and levels.
+    texture_filter: str = "trilinear"
 
 
 FAST = RenderProfile(
@@ -37,6 +40,7 @@ FAST = RenderProfile(
     numstacks=6,
     shadows=False,
     reflections=False,
+    texture_filter="nearest",
 )
 PRETTY = RenderProfile(
     "pretty",
@@ -70,7 +74,7 @@ def make_renderer(
     g = model.vis.global_
     g.offwidth, g.offheight = max(g.offwidth, width), max(g.offheight, height)
     try:
-        return mujoco.Renderer(model, height=height, width=width)
+        renderer = mujoco.Renderer(model, height=height, width=width)
     except Exception as e:  # the GL backends raise a variety of errors
         raise RenderError(
             f"{SYSTEM_PACKAGES_HINT}; import hpsp before mujoco so MUJOCO_GL defaults to egl "
@@ -79,6 +83,24 @@ def make_renderer(
     finally:
         for f, v in zip(fields, saved, strict=True):
             setattr(q, f, v)
+    if profile.texture_filter == "nearest":
+        _nearest_texels(renderer)
+    return renderer
+
+
+def _nearest_texels(renderer: mujoco.Renderer) -> None:
+    """Sets the renderer's 2D textures to sample the nearest texel of the nearest mipmap."""
+    ctx = getattr(renderer, "_mjr_context", None)  # MuJoCo's context, current after creation
+    if ctx is None or not ctx.ntexture:
+        return
+    from OpenGL import GL  # PyOpenGL, which mujoco's EGL and OSMesa backends use
+
+    for k in range(ctx.ntexture):
+        if ctx.textureType[k] != mujoco.mjtTexture.mjTEXTURE_2D:
+            continue
+        GL.glBindTexture(GL.GL_TEXTURE_2D, int(ctx.texture[k]))
+        GL.glTexParameteri(GL.GL_TEXTURE_2D, GL.GL_TEXTURE_MIN_FILTER, GL.GL_NEAREST_MIPMAP_NEAREST)
+        GL.glTexParameteri(GL.GL_TEXTURE_2D, GL.GL_TEXTURE_MAG_FILTER, GL.GL_NEAREST)
 
 
 def scene_option() -> mujoco.MjvOption:

@@ -109,3 +109,21 @@ def test_leaving_out_bodies_outside_the_view_changes_no_pixel():
         np.testing.assert_array_equal(img, cam.renderer.render(), err_msg=f"trial {trial}")
     assert culled > 40 * 4, "bodies behind the camera were left out"
     cam.close()
+
+
+def test_the_fast_profile_samples_the_nearest_texel_and_the_pretty_one_blends():
+    from OpenGL import GL
+
+    from hpsp.platform.sim.rendering import PRETTY
+
+    world = compile_plan(generate_building(0), [])
+    for profile, want in (
+        (FAST, GL.GL_NEAREST_MIPMAP_NEAREST),
+        (PRETTY, GL.GL_LINEAR_MIPMAP_LINEAR),
+    ):
+        r = make_renderer(world.model, 84, 84, profile)
+        ctx = r._mjr_context
+        assert ctx.ntexture > 0
+        GL.glBindTexture(GL.GL_TEXTURE_2D, int(ctx.texture[0]))
+        assert GL.glGetTexParameteriv(GL.GL_TEXTURE_2D, GL.GL_TEXTURE_MIN_FILTER) == want
+        r.close()
