@@ -214,25 +214,51 @@ class Camera:
         self.aspect = width / height
         self.culling = BodyCulling(world)
         self._depth: mujoco.Renderer | None = None
+        flags = self.renderer.scene.flags  # kept by the scene from frame to frame
+        flags[mujoco.mjtRndFlag.mjRND_SHADOW] = profile.shadows
+        flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = profile.reflections
+        flags[mujoco.mjtRndFlag.mjRND_SKYBOX] = False
+        # Each agent's eye as a fixed camera, made once; the image buffer, reused.
+        self._eyes = []
+        for a in world.agents:
+            cam = mujoco.MjvCamera()
+            cam.type, cam.fixedcamid = mujoco.mjtCamera.mjCAMERA_FIXED, a.camera_id
+            self._eyes.append(cam)
+        self._pixels = np.empty((height, width, 3), dtype=np.uint8)
 
     def _scene(self, data: mujoco.MjData, camera) -> None:
-        self.renderer.update_scene(data, camera=camera, scene_option=self.option)
-        flags = self.renderer.scene.flags
-        flags[mujoco.mjtRndFlag.mjRND_SHADOW] = self.profile.shadows
-        flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = self.profile.reflections
-        flags[mujoco.mjtRndFlag.mjRND_SKYBOX] = False
+        if isinstance(camera, mujoco.MjvCamera):
+            mujoco.mjv_updateScene(
+                self.world.model, data, self.option, None, camera,
+                mujoco.mjtCatBit.mjCAT_ALL, self.renderer.scene,
+            )  # fmt: skip
+        else:
+            self.renderer.update_scene(data, camera=camera, scene_option=self.option)
+
+    def _rgb(self) -> np.ndarray:
+        """The scene as RGB: MuJoCo's render and read-back without the wrapper's per-call work
+        (the wrapper itself where its internals differ)."""
+        r = self.renderer
+        ctx, rect = getattr(r, "_mjr_context", None), getattr(r, "_rect", None)
+        gl = getattr(r, "_gl_context", None)
+        if ctx is None or rect is None or gl is None:
+            return r.render()
+        gl.make_current()
+        mujoco.mjr_render(rect, r.scene, ctx)
+        mujoco.mjr_readPixels(self._pixels, None, rect, ctx)
+        return self._pixels[::-1].copy()  # GL rows run bottom-up
 
     def _eye_scene(self, data: mujoco.MjData, agent: int) -> None:
         self.culling.hide(data, agent, self.aspect)
         try:
-            self._scene(data, self.world.agents[agent].camera_id)
+            self._scene(data, self._eyes[agent])
         finally:
             self.culling.show()
 
     def first_person(self, data: mujoco.MjData, agent: int) -> np.ndarray:
         """The agent's eye view as uint8 (H, W, 3)."""
         self._eye_scene(data, agent)
-        return self.renderer.render()
+        return self._rgb()
 
     def depth(self, data: mujoco.MjData, agent: int) -> np.ndarray:
         """The agent's eye depth in metres as float32 (H, W), from the GL depth buffer."""
@@ -246,7 +272,7 @@ class Camera:
     def view(self, data: mujoco.MjData, camera: mujoco.MjvCamera) -> np.ndarray:
         """A free (third-person) view."""
         self._scene(data, camera)
-        return self.renderer.render()
+        return self._rgb()
 
     def close(self) -> None:
         self.renderer.close()
