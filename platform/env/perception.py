@@ -5,6 +5,7 @@ from __future__ import annotations
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from functools import cached_property
+from typing import NamedTuple
 
 from hpsp.platform.sim.hearing import HeardSound
 from hpsp.platform.world.plan import NavGraph, Plan
@@ -12,8 +13,7 @@ from hpsp.platform.world.plan import NavGraph, Plan
 Vec3 = tuple[float, float, float]
 
 
-@dataclass(frozen=True)
-class SeenAgent:
+class SeenAgent(NamedTuple):
     """Another body in view with a clear line of sight (through glass, not through walls).
 
     Attributes:
@@ -37,9 +37,13 @@ class SeenAgent:
     elevation_rad: float
 
 
-@dataclass(frozen=True)
+@dataclass
 class Perception:
-    """One agent step of a slot's perception; FSM agents see the world only through this."""
+    """One agent step of a slot's perception; FSM agents see the world only through this.
+
+    A snapshot made for one policy call: read it, do not change it (it is a plain dataclass
+    because a frozen one costs four times as much to make, for every scripted agent every step).
+    """
 
     slot: str
     index: int
