@@ -374,6 +374,8 @@ class Acoustics:
         self._data = sim.data
 
     def _new_step(self) -> None:
+        if not self._step_batches and not any(self._paths):  # a quiet step: nothing to clear
+            return
         self._paths = [[] for _ in self.listeners]
         self._traced = [[] for _ in self.listeners]
         self._step_batches = []

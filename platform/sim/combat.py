@@ -289,6 +289,10 @@ class Combat:
             elif not cmd.attack:
                 self._clicked[i] = False
 
+    def substeps_busy(self) -> bool:
+        """Whether rounds are in flight (the substeps then need ``after_substep``)."""
+        return self.ballistics.count > 0
+
     def after_substep(self, sim) -> None:
         b = self.ballistics
         if b.count == 0:

@@ -22,7 +22,9 @@ class System(Protocol):
     """A part of the simulation called by the stepper. Every hook is optional.
 
     Order within a tick: ``before_tick`` for every system (in registration order), then for each
-    physics substep ``mj_step`` followed by ``after_substep``, then ``after_tick``.
+    physics substep ``mj_step`` followed by ``after_substep``, then ``after_tick``. A system with
+    ``after_substep`` may also have ``substeps_busy()``: when every such system says False after
+    ``before_tick``, the tick's substeps run in one ``mj_step`` call without the hooks.
     """
 
     def init_episode(self, sim: Simulation) -> None: ...
@@ -60,10 +62,14 @@ class Simulation:
         self._hooks.clear()
 
     def _hooks_of(self, hook: str) -> list:
-        """The systems' bound ``hook`` methods in order (looked up once)."""
+        """The systems' bound ``hook`` methods in order (looked up once); for
+        ``after_substep``, (method, the system's ``substeps_busy`` or None) pairs."""
         found = self._hooks.get(hook)
         if found is None:
-            found = self._hooks[hook] = [getattr(s, hook) for s in self.systems if hasattr(s, hook)]
+            found = [getattr(s, hook) for s in self.systems if hasattr(s, hook)]
+            if hook == "after_substep":
+                found = [(h, getattr(h.__self__, "substeps_busy", None)) for h in found]
+            self._hooks[hook] = found
         return found
 
     def reset(self) -> None:
@@ -92,13 +98,19 @@ class Simulation:
         self.events.start_tick()
         for hook in self._hooks_of("before_tick"):
             hook(self)
-        substep_hooks = self._hooks_of("after_substep")
+        substep_hooks = [
+            h for h, busy in self._hooks_of("after_substep") if busy is None or busy()
+        ]
         model, data = self.model, self.data
-        for i in range(self.world.substeps):
-            self.substep = i
-            mujoco.mj_step(model, data)
-            for hook in substep_hooks:
-                hook(self)
+        if substep_hooks:
+            for i in range(self.world.substeps):
+                self.substep = i
+                mujoco.mj_step(model, data)
+                for hook in substep_hooks:
+                    hook(self)
+        else:  # nothing to do between substeps this tick (no round in flight)
+            self.substep = self.world.substeps - 1
+            mujoco.mj_step(model, data, self.world.substeps)
         self.tick += 1
         for hook in self._hooks_of("after_tick"):
             hook(self)
