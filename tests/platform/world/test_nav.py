@@ -1,6 +1,7 @@
 """Navigation graph queries: connected components and shortest paths."""
 
 import heapq
+import itertools
 import math
 
 import numpy as np
@@ -36,7 +37,7 @@ def test_paths_are_shortest_and_connected_and_cached(generate):
         a, b = (str(x) for x in rng.choice(ids, 2, replace=False))
         path = nav.shortest_path(a, b)
         assert path[0] == a and path[-1] == b
-        walked = sum(lengths[(u, v)] for u, v in zip(path, path[1:], strict=False))
+        walked = sum(lengths[(u, v)] for u, v in itertools.pairwise(path))
         assert walked == pytest.approx(dijkstra_length(nav, a, b), abs=1e-9)
         assert nav.shortest_path(a, b) == path  # the cached copy is the same path
         assert b in nav.reachable(a)
