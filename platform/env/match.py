@@ -303,6 +303,7 @@ class Match:
                 "damage_taken": c.damage_taken,
             }
         events = []
+        commands = tuple(commands)
         for _ in range(self.scenario.frame_skip):
             self.sim.step(commands)
             events += self.sim.events.tick_events
@@ -338,7 +339,7 @@ class Match:
 
     def _respawns(self) -> None:
         s = self.scenario
-        if not s.respawn or self.sim.alive.all():
+        if not s.respawn or False not in self.sim.alive.tolist():
             return
         delay = round(s.respawn_delay_s * 35)
         for i in np.flatnonzero(~self.sim.alive):

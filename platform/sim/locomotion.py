@@ -130,18 +130,23 @@ class Locomotion:
             return None, -1
         return best, int(self._box_geom[geom])
 
-    def _command_rows(self, commands: list, alive: np.ndarray) -> np.ndarray:
+    def _command_rows(self, commands: tuple, alive: np.ndarray) -> np.ndarray:
         """``command_rows``, reused while the same (frozen) commands drive the same bodies."""
         key = alive.tobytes()
         cached = self._rows_for
         if (
             cached is None
             or cached[0] != key
-            or len(cached[1]) != len(commands)
-            or any(a is not b for a, b in zip(cached[1], commands, strict=True))
+            or (
+                cached[1] is not commands
+                and (
+                    len(cached[1]) != len(commands)
+                    or any(a is not b for a, b in zip(cached[1], commands, strict=True))
+                )
+            )
         ):
             self._rows = command_rows(commands, alive)
-            self._rows_for = (key, list(commands))
+            self._rows_for = (key, commands)
         return self._rows
 
     def before_tick(self, sim) -> None:

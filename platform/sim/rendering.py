@@ -145,16 +145,13 @@ class BodyCulling:
         """Sets alpha 0 on what the observer's camera cannot show (``show`` undoes it)."""
         m, camera = self.model, self.cameras[observer]
         tan_v = math.tan(math.radians(m.cam_fovy[camera]) / 2)
-        out = _outside_view(
-            data.geom_xpos, self.geoms, self.rbound, data.cam_xpos[camera],
-            data.cam_xmat[camera], tan_v, tan_v * aspect, observer,
+        _hide_outside_view(
+            m.geom_rgba, data.geom_xpos, self.geoms, self.rbound, data.cam_xpos[camera],
+            data.cam_xmat[camera], tan_v, tan_v * aspect, observer, self.heads[observer],
         )  # fmt: skip
-        if out.any():
-            m.geom_rgba[self.geoms[out], 3] = 0.0
-        m.geom_rgba[self.heads[observer], 3] = 0.0
 
     def show(self) -> None:
-        self.model.geom_rgba[self.geoms, 3] = self.alpha
+        _set_alpha(self.model.geom_rgba, self.geoms, self.alpha)
 
 
 @njit(cache=True)
@@ -170,6 +167,25 @@ def _outside(c, radius, eye, cam_mat, tan_h, tan_v):
         or abs(lx) - depth * tan_h > radius * math.sqrt(1.0 + tan_h * tan_h)
         or abs(ly) - depth * tan_v > radius * math.sqrt(1.0 + tan_v * tan_v)
     )
+
+
+@njit(cache=True)
+def _set_alpha(rgba, geoms, alpha):
+    for a in range(geoms.shape[0]):
+        for k in range(geoms.shape[1]):
+            rgba[geoms[a, k], 3] = alpha[a, k]
+
+
+@njit(cache=True)
+def _hide_outside_view(rgba, geom_xpos, geoms, rbound, eye, cam_mat, tan_v, tan_h, observer, head):
+    """Sets alpha 0 on what lies outside the view: whole bodies, judged by the sphere round all
+    their visible geoms, and the observer's own geoms one by one; and on the observer's head."""
+    out = _outside_view(geom_xpos, geoms, rbound, eye, cam_mat, tan_v, tan_h, observer)
+    for a in range(geoms.shape[0]):
+        for k in range(geoms.shape[1]):
+            if out[a, k]:
+                rgba[geoms[a, k], 3] = 0.0
+    rgba[head, 3] = 0.0
 
 
 @njit(cache=True)

@@ -45,7 +45,7 @@ class Simulation:
         self.locomotion = Locomotion(world)
         self.systems: list[System] = [self.locomotion, *systems]
         self._hooks: dict[str, list] = {}
-        self.commands: list = [None] * len(world.agents)
+        self.commands: tuple = (None,) * len(world.agents)
         self.alive = np.ones(len(world.agents), dtype=bool)  # combat clears it on death
         self.events = EventLog()
         self.substep = 0  # index of the physics substep being run within the tick
@@ -75,7 +75,7 @@ class Simulation:
     def reset(self) -> None:
         self.world.reset(self.data)
         self.tick = 0
-        self.commands = [None] * len(self.world.agents)
+        self.commands = (None,) * len(self.world.agents)
         self.alive[:] = True
         self.events.clear()
         self._warning_counts = [0] * len(WARNING_NAMES)
@@ -87,20 +87,19 @@ class Simulation:
         Events recorded during the tick are in ``self.events.tick_events`` until the next step.
         """
         if commands is None:
-            self.commands = [None] * len(self.world.agents)
-        else:
-            if len(commands) != len(self.world.agents):
-                raise ValueError(
-                    f"commands must have one entry per agent ({len(self.world.agents)}), "
-                    f"got {len(commands)}"
-                )
-            self.commands = list(commands)
+            commands = (None,) * len(self.world.agents)
+        elif len(commands) != len(self.world.agents):
+            raise ValueError(
+                f"commands must have one entry per agent ({len(self.world.agents)}), "
+                f"got {len(commands)}"
+            )
+        # A tuple (of frozen commands) is kept as it is: the same one passed tick after tick
+        # lets the systems reuse what they made of it.
+        self.commands = commands if type(commands) is tuple else tuple(commands)
         self.events.start_tick()
         for hook in self._hooks_of("before_tick"):
             hook(self)
-        substep_hooks = [
-            h for h, busy in self._hooks_of("after_substep") if busy is None or busy()
-        ]
+        substep_hooks = [h for h, busy in self._hooks_of("after_substep") if busy is None or busy()]
         model, data = self.model, self.data
         if substep_hooks:
             for i in range(self.world.substeps):
