@@ -169,17 +169,18 @@ def _pair_columns(start, source, yaw, source_db, loss, inv2_walls, onset, per_m)
 
 @njit(cache=True)
 def _mix(ring, ch, wave, start, gain, limit):
+    """ring[ch, start:] += gain * wave, wrapping round, cut at ``limit`` (absolute samples)."""
     n = min(wave.shape[0], limit - start)
     if n <= 0 or gain == 0.0:
         return
     g = np.float32(gain)
     r = ring.shape[1]
-    j = start % r
-    for i in range(n):
-        ring[ch, j] += g * wave[i]
-        j += 1
-        if j == r:
-            j = 0
+    a = start % r
+    first = min(n, r - a)  # two contiguous runs the compiler can vectorise
+    for i in range(first):
+        ring[ch, a + i] += g * wave[i]
+    for i in range(n - first):
+        ring[ch, i] += g * wave[first + i]
 
 
 def _ring_take(ring: np.ndarray, a: int, b: int, clear: bool = True) -> np.ndarray:

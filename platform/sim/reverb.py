@@ -15,6 +15,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 from hpsp.platform.world.compile import World
 
@@ -147,12 +148,8 @@ class Reverb:
         self.predelay_samples = round(PREDELAY_S * self.rate_hz)
 
     def room_of(self, points: np.ndarray) -> np.ndarray:
-        """Index into ``rooms`` of the room holding each point (n, 3), or -1."""
-        if not self.rooms:
-            return np.full(len(points), -1)
-        inside = (points[:, None, :] >= self._lo[None]) & (points[:, None, :] <= self._hi[None])
-        inside = inside.all(axis=2)
-        return np.where(inside.any(axis=1), inside.argmax(axis=1), -1)
+        """Index into ``rooms`` of the (first) room holding each point (n, 3), or -1."""
+        return _room_of(np.ascontiguousarray(points, dtype=float), self._lo, self._hi)
 
     def level_db(self, room: int, source, source_db: float, loss_db: float) -> float:
         """Level of the room's diffuse tail for a source of ``source_db`` at 1 m."""
@@ -181,3 +178,18 @@ class Reverb:
             out /= out.std(axis=1, keepdims=True)
             self._noise = out.astype(np.float32)
         return self._noise
+
+
+@njit(cache=True)
+def _room_of(points, lo, hi):
+    out = np.full(points.shape[0], -1, dtype=np.int64)
+    for p in range(points.shape[0]):
+        for r in range(lo.shape[0]):
+            if (
+                lo[r, 0] <= points[p, 0] <= hi[r, 0]
+                and lo[r, 1] <= points[p, 1] <= hi[r, 1]
+                and lo[r, 2] <= points[p, 2] <= hi[r, 2]
+            ):
+                out[p] = r
+                break
+    return out
