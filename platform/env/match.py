@@ -454,22 +454,20 @@ class Match:
         return (float(d[q["x"]]), float(d[q["y"]]), float(d[q["z"]]))
 
     def features(self, i: int) -> np.ndarray:
+        """The game features of ``spaces.FEATURE_NAMES``, in that order."""
         f = self._frame()
         c, w = self.combat.counters[i], self.combat.weapon(i)
         (x, y, z), (vx, vy, vz), (yaw, pitch, crouch) = f.pos[i], f.vel[i], f.pose[i]
         command = self.sim.commands[i]
-        values = {
-            "kills": c.kills, "hits": c.hits, "health": self.combat.health[i],
-            "armor": self.combat.armour[i], "ammo": w.ammo_left,
-            "pos_x": x, "pos_y": y, "pos_z": z,
-            "yaw": wrap_angle(yaw), "pitch": pitch, "roll": 0.0,
-            "vel_x": vx, "vel_y": vy, "vel_z": vz,
-            "magazine": w.magazine, "reloading": float(w.reloading),
-            "zoomed": float(bool(command and command.zoom)),
-            "crouched": float(crouch < -0.25), "deaths": c.deaths,
-            "time_left_s": f.time_left_s,
-        }  # fmt: skip
-        return np.array([values[k] for k in spaces.FEATURE_NAMES], dtype=np.float32)
+        return np.array(
+            [
+                c.kills, c.hits, self.combat.health[i], self.combat.armour[i], w.ammo_left,
+                x, y, z, wrap_angle(yaw), pitch, 0.0, vx, vy, vz,
+                w.magazine, float(w.reloading), float(bool(command and command.zoom)),
+                float(crouch < -0.25), c.deaths, f.time_left_s,
+            ],
+            dtype=np.float32,
+        )  # fmt: skip
 
     def observation(self, slot: str) -> dict[str, np.ndarray]:
         i = self.index[slot]

@@ -181,3 +181,22 @@ def test_a_perception_hears_the_shot_of_its_step_and_refuses_to_be_read_later():
     m.step({"blue_0": IDLE})
     with pytest.raises(RuntimeError, match=r"read Perception\.heard in the step"):
         late.heard  # noqa: B018
+
+
+def test_features_read_what_their_names_say():
+    from hpsp.platform.env.spaces import FEATURE_NAMES
+
+    m = range_match()
+    m.reset(seed=0)
+    place(m, "blue_0", 3.0, 5.0, 0.5)
+    for _ in range(3):  # the crouch takes a few ticks
+        m.step({"blue_0": action_from_names(stance="crouch", zoom="on")})
+    f = dict(zip(FEATURE_NAMES, m.observation("blue_0")["features"].tolist(), strict=True))
+    i = m.index["blue_0"]
+    w = m.combat.weapon(i)
+    assert f["pos_x"] == pytest.approx(3.0, abs=0.05) and f["pos_y"] == pytest.approx(5.0, abs=0.05)
+    assert f["yaw"] == pytest.approx(0.5, abs=0.05) and f["roll"] == 0.0
+    assert f["health"] == m.combat.health[i] and f["ammo"] == w.ammo_left
+    assert f["magazine"] == w.magazine and f["zoomed"] == 1.0 and f["crouched"] == 1.0
+    assert f["time_left_s"] == pytest.approx(m.time_left_s(), abs=1e-3)
+    assert f["kills"] == f["deaths"] == f["hits"] == 0.0
