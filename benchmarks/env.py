@@ -1,10 +1,13 @@
 """Environment benchmark: agent steps per second for each registered id, against ViZDoom.
 
-Every case runs in this one process pinned to one core (DESIGN.md section 7): frame skip 4,
+Everything runs in this one process pinned to one core (DESIGN.md section 7): frame skip 4,
 84x84, with rendering and audio on and off. When vizdoom is installed
 (``pip install 'hpsp[bench]'``) its deathmatch.cfg at 160x120, frame skip 4 with the audio
-buffer on runs in the same process for the ratio. A cProfile of the arena with everything on
-says where the time goes. Prints JSON (and writes it with --out).
+buffer on is measured in the same process, interleaved with the hpsp cases: every round times
+ViZDoom, then each case, then ViZDoom again, and a case's ratio for the round is its rate over
+the mean of the two ViZDoom rates around it. These machines are shared and their speed drifts
+within seconds, so the medians over rounds are reported (with the spread). A cProfile of the
+arena with everything on says where the time goes. Prints JSON (and writes it with --out).
 """
 
 from __future__ import annotations
@@ -15,6 +18,7 @@ import json
 import os
 import platform as stdlib_platform
 import pstats
+import statistics
 import time
 from pathlib import Path
 
@@ -34,58 +38,69 @@ CASES = {
 }
 
 
-def steps_per_second(env_id: str, overrides: dict, seconds: float, seed: int = 0) -> float:
-    env = gym.make(env_id, **overrides)
-    rng = np.random.default_rng(seed)
-    env.reset(seed=seed)
-    warm = time.perf_counter()
-    while time.perf_counter() - warm < WARM_UP_S:  # GL contexts, sound caches: steady state
-        _, _, term, trunc, _ = env.step(rng.integers(0, env.action_space.nvec))
-        if term or trunc:
-            env.reset()
-    steps, start = 0, time.perf_counter()
-    while time.perf_counter() - start < seconds:
-        _, _, term, trunc, _ = env.step(rng.integers(0, env.action_space.nvec))
-        steps += 1
-        if term or trunc:
-            env.reset()
-    rate = steps / (time.perf_counter() - start)
-    env.close()
-    return rate
+class HpspCase:
+    """One id with one set of overrides, made once and warmed up (GL contexts, sound caches)."""
+
+    def __init__(self, env_id: str, overrides: dict, seed: int = 0):
+        self.env = gym.make(env_id, **overrides)
+        self.rng = np.random.default_rng(seed)
+        self.env.reset(seed=seed)
+        self.rate(WARM_UP_S)
+
+    def rate(self, seconds: float) -> float:
+        env, rng, steps = self.env, self.rng, 0
+        start = time.perf_counter()
+        while time.perf_counter() - start < seconds:
+            _, _, term, trunc, _ = env.step(rng.integers(0, env.action_space.nvec))
+            steps += 1
+            if term or trunc:
+                env.reset()
+        return steps / (time.perf_counter() - start)
+
+    def close(self) -> None:
+        self.env.close()
 
 
-def vizdoom_steps_per_second(seconds: float, seed: int = 0) -> float | None:
-    try:
+class VizdoomCase:
+    """ViZDoom's deathmatch at 160x120, frame skip 4, audio buffer on; None if not installed."""
+
+    def __init__(self, seed: int = 0):
         import vizdoom as vzd
-    except ImportError:
-        return None
-    game = vzd.DoomGame()
-    game.load_config(os.path.join(vzd.scenarios_path, "deathmatch.cfg"))
-    game.set_window_visible(False)
-    game.set_screen_resolution(vzd.ScreenResolution.RES_160X120)
-    game.set_audio_buffer_enabled(True)
-    game.set_audio_sampling_rate(vzd.SamplingRate.SR_22050)
-    game.set_audio_buffer_size(4)
-    game.set_seed(seed)
-    game.init()
-    n = game.get_available_buttons_size()
-    rng = np.random.default_rng(seed)
-    steps, start = 0, time.perf_counter()
-    while time.perf_counter() - start < seconds:
-        if game.is_episode_finished():
-            game.new_episode()
-        game.make_action(rng.integers(0, 2, n).tolist(), 4)
-        game.get_state()
-        steps += 1
-    rate = steps / (time.perf_counter() - start)
-    game.close()
-    return rate
+
+        game = vzd.DoomGame()
+        game.load_config(os.path.join(vzd.scenarios_path, "deathmatch.cfg"))
+        game.set_window_visible(False)
+        game.set_screen_resolution(vzd.ScreenResolution.RES_160X120)
+        game.set_audio_buffer_enabled(True)
+        game.set_audio_sampling_rate(vzd.SamplingRate.SR_22050)
+        game.set_audio_buffer_size(4)
+        game.set_seed(seed)
+        game.init()
+        self.game, self.buttons = game, game.get_available_buttons_size()
+        self.rng = np.random.default_rng(seed)
+        self.rate(WARM_UP_S)
+
+    def rate(self, seconds: float) -> float:
+        game, steps = self.game, 0
+        start = time.perf_counter()
+        while time.perf_counter() - start < seconds:
+            if game.is_episode_finished():
+                game.new_episode()
+            game.make_action(self.rng.integers(0, 2, self.buttons).tolist(), 4)
+            game.get_state()
+            steps += 1
+        return steps / (time.perf_counter() - start)
+
+    def close(self) -> None:
+        self.game.close()
 
 
-def profile(env_id: str, steps: int, top: int = 12) -> list[dict]:
+def profile(env_id: str, steps: int, top: int = 15) -> list[dict]:
     env = gym.make(env_id)
     rng = np.random.default_rng(0)
     env.reset(seed=0)
+    for _ in range(200):  # past first-use work (kernels loaded, sounds synthesised)
+        env.step(rng.integers(0, env.action_space.nvec))
     prof = cProfile.Profile()
     prof.enable()
     for _ in range(steps):
@@ -107,15 +122,27 @@ def profile(env_id: str, steps: int, top: int = 12) -> list[dict]:
     ]
 
 
+def spread(values: list[float], digits: int) -> dict:
+    return {
+        "median": round(statistics.median(values), digits),
+        "min": round(min(values), digits),
+        "max": round(max(values), digits),
+    }
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
     parser.add_argument("--out", type=Path, help="also write the JSON here")
-    parser.add_argument("--seconds", type=float, default=4.0, help="timed seconds per case")
-    parser.add_argument("--profile-steps", type=int, default=300)
+    parser.add_argument("--seconds", type=float, default=1.0, help="timed seconds per case")
+    parser.add_argument("--rounds", type=int, default=5, help="interleaved rounds")
+    parser.add_argument("--profile-steps", type=int, default=1500)
     parser.add_argument("--no-pin", action="store_true")
     args = parser.parse_args()
+    for name in ("seconds", "rounds", "profile_steps"):
+        if getattr(args, name) <= 0:
+            parser.error(f"--{name.replace('_', '-')} must be positive")
     if not args.no_pin and hasattr(os, "sched_setaffinity"):
         os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})
     result: dict = {
@@ -125,21 +152,40 @@ def main() -> None:
             "pinned": not args.no_pin,
             "frame_skip": 4,
             "size": "84x84",
+            "seconds_per_case": args.seconds,
+            "rounds": args.rounds,
         }
     }
     jobs = [(env_id, case) for env_id in hpsp_env.ENV_IDS for case in CASES]
-    for env_id, case in tqdm(jobs, desc="hpsp", leave=False):
-        result.setdefault(env_id, {})[case] = round(
-            steps_per_second(env_id, CASES[case], args.seconds), 1
-        )
-    vz = vizdoom_steps_per_second(args.seconds)
-    result["vizdoom_deathmatch_160x120_audio"] = vz and round(vz, 1)
-    if vz:
-        result["ratio_to_vizdoom"] = {
-            env_id: {case: round(rate / vz, 3) for case, rate in cases.items()}
-            for env_id, cases in result.items()
-            if env_id in hpsp_env.ENV_IDS
-        }
+    cases = {job: HpspCase(job[0], CASES[job[1]]) for job in tqdm(jobs, desc="warm-up")}
+    try:
+        vizdoom: VizdoomCase | None = VizdoomCase()
+    except ImportError:
+        vizdoom = None
+    rates: dict = {job: [] for job in jobs}
+    ratios: dict = {job: [] for job in jobs}
+    vz_rates: list[float] = []
+    for _ in tqdm(range(args.rounds), desc="rounds"):
+        before = vizdoom.rate(args.seconds) if vizdoom else None
+        for job, case in cases.items():
+            rates[job].append(case.rate(args.seconds))
+            if vizdoom:
+                after = vizdoom.rate(args.seconds)
+                vz_rates.append(after)
+                ratios[job].append(rates[job][-1] / ((before + after) / 2))
+                before = after
+    for job, case in cases.items():
+        case.close()
+        env_id, name = job
+        result.setdefault(env_id, {})[name] = spread(rates[job], 1)
+    if vizdoom:
+        vizdoom.close()
+        result["vizdoom_deathmatch_160x120_audio"] = spread(vz_rates, 1)
+        result["ratio_to_vizdoom"] = {}
+        for (env_id, name), values in ratios.items():
+            result["ratio_to_vizdoom"].setdefault(env_id, {})[name] = spread(values, 3)
+    else:
+        result["vizdoom_deathmatch_160x120_audio"] = None
     result["profile_arena_render_audio"] = profile("hpsp/ArenaDeathmatch-v0", args.profile_steps)
     text = json.dumps(result, indent=2)
     print(text)

@@ -167,22 +167,6 @@ def _pair_columns(start, source, yaw, source_db, loss, inv2_walls, onset, per_m)
     return out
 
 
-@njit(cache=True)
-def _mix(ring, ch, wave, start, gain, limit):
-    """ring[ch, start:] += gain * wave, wrapping round, cut at ``limit`` (absolute samples)."""
-    n = min(wave.shape[0], limit - start)
-    if n <= 0 or gain == 0.0:
-        return
-    g = np.float32(gain)
-    r = ring.shape[1]
-    a = start % r
-    first = min(n, r - a)  # two contiguous runs the compiler can vectorise
-    for i in range(first):
-        ring[ch, a + i] += g * wave[i]
-    for i in range(n - first):
-        ring[ch, i] += g * wave[first + i]
-
-
 def _ring_take(ring: np.ndarray, a: int, b: int, clear: bool = True) -> np.ndarray:
     """A copy of ring[a:b] with indices taken modulo its length (zeroed there if ``clear``)."""
     n = len(ring)
@@ -621,14 +605,17 @@ class Acoustics:
 
     def _add(self, k: int, ch: int, wave_: np.ndarray, start: int, gain: float) -> None:
         """ring[start:] += gain * wave for one ear, cut where the ring's window ends."""
-        _mix(
-            self._ring[k],
-            ch,
-            wave_,
-            start,
-            gain,
-            self.end_sample - self.step_samples + self.ring_samples,
-        )
+        r = self.ring_samples
+        n = min(len(wave_), self.end_sample - self.step_samples + r - start)
+        if n <= 0 or gain == 0.0:
+            return
+        a = start % r
+        first = min(n, r - a)
+        ring = self._ring[k][ch]
+        g = np.float32(gain)
+        ring[a : a + first] += g * wave_[:first]  # numpy's vector loops beat a compiled one here
+        if n > first:
+            ring[: n - first] += g * wave_[first:n]
 
     # -- Mixing ---------------------------------------------------------------------------------
 

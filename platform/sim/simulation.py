@@ -66,9 +66,11 @@ class Simulation:
         ``after_substep``, (method, the system's ``substeps_busy`` or None) pairs."""
         found = self._hooks.get(hook)
         if found is None:
-            found = [getattr(s, hook) for s in self.systems if hasattr(s, hook)]
+            with_hook = [s for s in self.systems if hasattr(s, hook)]
             if hook == "after_substep":
-                found = [(h, getattr(h.__self__, "substeps_busy", None)) for h in found]
+                found = [(s.after_substep, getattr(s, "substeps_busy", None)) for s in with_hook]
+            else:
+                found = [getattr(s, hook) for s in with_hook]
             self._hooks[hook] = found
         return found
 
