@@ -139,10 +139,19 @@ def compile_plan(
             friction=list(m.friction),
             rgba=[*m.rgba[:3], 1.0],
         )
+    hidden = hidden_faces(
+        plan.surfaces, [materials[s.material].rgba[3] < 1.0 for s in plan.surfaces]
+    )
     for mat_name in used:
-        boxes = [s for s in plan.surfaces if s.material == mat_name]
-        if boxes:
-            _add_merged_mesh(spec, mat_name, boxes, materials[mat_name].texture_size_m)
+        picked = [k for k, s in enumerate(plan.surfaces) if s.material == mat_name]
+        if picked:
+            _add_merged_mesh(
+                spec,
+                mat_name,
+                [plan.surfaces[k] for k in picked],
+                hidden[picked],
+                materials[mat_name].texture_size_m,
+            )
     for door in plan.doors:
         _add_door(spec, door, materials)
     _add_lights(spec, plan)
@@ -208,13 +217,61 @@ def box_quads(center, half) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return np.array(verts), np.array(normals), np.array(tris, dtype=np.int64)
 
 
+def hidden_faces(surfaces: list[Surface], transparent: list[bool]) -> np.ndarray:
+    """(surfaces, 6) which faces (in ``box_quads`` order) can never be seen.
+
+    A face is hidden when the space just outside it is filled by another opaque box over the
+    whole face: the bottom of a wall standing on a slab, the end of a wall butting into
+    another, the face of a step against the next. Faces only touched in part stay.
+    """
+    n = len(surfaces)
+    out = np.zeros((n, 6), dtype=bool)
+    if n < 2:
+        return out
+    c = np.array([s.center for s in surfaces], dtype=float)
+    h = np.array([s.half_size for s in surfaces], dtype=float)
+    lo, hi = c - h, c + h
+    opaque = ~np.asarray(transparent, dtype=bool)
+    eps, tol = 1e-4, 1e-6
+    face = 0
+    for ax in range(3):
+        u, v = [a for a in range(3) if a != ax]
+        for sign in (-1.0, 1.0):
+            p = c[:, ax] + sign * h[:, ax]  # (faces,) plane of each box's face
+            near, far = (p - eps, p) if sign < 0 else (p, p + eps)
+            covered = (
+                (lo[None, :, ax] <= near[:, None] + tol)
+                & (far[:, None] <= hi[None, :, ax] + tol)
+                & (lo[None, :, u] <= lo[:, None, u] + tol)
+                & (hi[:, None, u] <= hi[None, :, u] + tol)
+                & (lo[None, :, v] <= lo[:, None, v] + tol)
+                & (hi[:, None, v] <= hi[None, :, v] + tol)
+                & opaque[None, :]
+            )  # (face's box, covering box)
+            np.fill_diagonal(covered, False)
+            out[:, face] = covered.any(axis=1)
+            face += 1
+    return out
+
+
 def _add_merged_mesh(
-    spec: mujoco.MjSpec, mat_name: str, boxes: list[Surface], tex_size: float
+    spec: mujoco.MjSpec,
+    mat_name: str,
+    boxes: list[Surface],
+    hidden: np.ndarray,
+    tex_size: float,
 ) -> None:
+    """One mesh of every visible box face of a material (``hidden`` (boxes, 6) left out)."""
     verts, normals, uvs, faces = [], [], [], []
     offset = 0
-    for s in boxes:
+    for s, skip in zip(boxes, hidden, strict=True):
+        if skip.all():
+            continue
         v, n, t = box_quads(s.center, s.half_size)
+        keep = np.repeat(~skip, 4)  # four corners a face, in box_quads order
+        remap = np.cumsum(keep) - 1
+        t = remap[t[np.repeat(~skip, 2)]]  # two triangles a face
+        v, n = v[keep], n[keep]
         axis = np.abs(n).argmax(axis=1)
         # Box projection: each face takes the two world axes it spans as texture coordinates.
         uv = np.empty((len(v), 2))
@@ -230,6 +287,8 @@ def _add_merged_mesh(
         uvs.append(uv)
         faces.append(t + offset)
         offset += len(v)
+    if not verts:
+        return
     v = np.concatenate(verts)
     f = np.concatenate(faces).ravel()
     mesh = spec.add_mesh(name=f"visual_{mat_name}")

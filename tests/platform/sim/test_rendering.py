@@ -127,3 +127,35 @@ def test_the_fast_profile_samples_the_nearest_texel_and_the_pretty_one_blends():
         GL.glBindTexture(GL.GL_TEXTURE_2D, int(ctx.texture[0]))
         assert GL.glGetTexParameteriv(GL.GL_TEXTURE_2D, GL.GL_TEXTURE_MIN_FILTER) == want
         r.close()
+
+
+def test_box_faces_hidden_inside_other_boxes_are_left_out_and_the_image_is_the_same(monkeypatch):
+    import mujoco
+
+    import hpsp.platform.world.compile as compile_module
+
+    plan = generate_building(2)
+    agents = agents_at_spawns(plan, [s.name for s in plan.spawns[:6]])
+    culled = compile_plan(plan, agents)
+    with monkeypatch.context() as mp:
+        mp.setattr(compile_module, "hidden_faces", lambda s, t: np.zeros((len(s), 6), bool))
+        full = compile_plan(plan, agents)
+    assert culled.model.mesh_facenum.sum() < 0.7 * full.model.mesh_facenum.sum()
+    cams = [Camera(w, 84, 84, FAST) for w in (culled, full)]
+    sims = [Simulation(w) for w in (culled, full)]
+    rng = np.random.default_rng(1)
+    changed = []
+    for trial in range(30):
+        yaw, pitch = rng.uniform(-math.pi, math.pi), rng.uniform(-1.0, 1.0)
+        for w, sim in zip((culled, full), sims, strict=True):
+            a = w.agents[trial % len(w.agents)]
+            sim.data.qpos[a.qpos["yaw"]], sim.data.qpos[a.qpos["pitch"]] = yaw, pitch
+            mujoco.mj_forward(w.model, sim.data)
+        i = trial % len(culled.agents)
+        a, b = (cam.first_person(sim.data, i) for cam, sim in zip(cams, sims, strict=True))
+        # MuJoCo re-centres each mesh on its own centroid, so the float32 vertices move by a
+        # rounding step: a few pixels on edges and texel borders may change, nothing more.
+        changed.append((a != b).any(axis=2).mean())
+    assert max(changed) < 0.01 and np.mean(changed) < 0.001, changed
+    for cam in cams:
+        cam.close()

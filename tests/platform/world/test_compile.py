@@ -94,3 +94,22 @@ def test_agent_names_must_be_unique():
     plan = generate_arena(0)
     with pytest.raises(ValueError, match="agent names must be unique"):
         compile_plan(plan, [AgentSpec("a", (5, 5, 0)), AgentSpec("a", (7, 7, 0))])
+
+
+def test_faces_hidden_by_neighbouring_boxes_are_found():
+    from hpsp.platform.world.compile import hidden_faces
+    from hpsp.platform.world.plan import Surface
+
+    slab = Surface("slab", "floor", (0.0, 0.0, -0.1), (5.0, 5.0, 0.1), "concrete", 0)
+    wall = Surface("wall", "wall", (0.0, 0.0, 1.5), (2.0, 0.1, 1.5), "brick", 0)
+    tee = Surface("tee", "wall", (0.0, 1.1, 1.5), (0.1, 1.0, 1.5), "brick", 0)  # ends on wall
+    pane = Surface("pane", "pane", (3.0, 0.0, 1.5), (0.02, 0.5, 0.5), "glass", 0)
+    boxes = [slab, wall, tee, pane]
+    hidden = hidden_faces(boxes, [False, False, False, True])
+    # Face order: -x, +x, -y, +y, -z, +z.
+    assert hidden[1].tolist() == [False, False, False, False, True, False]  # stands on the slab
+    assert hidden[2].tolist() == [False, False, True, False, True, False]  # and butts the wall
+    assert not hidden[0].any() and not hidden[3].any()
+    # Glass hides nothing: a box against a pane keeps its face.
+    behind = Surface("behind", "wall", (3.52, 0.0, 1.5), (0.5, 0.5, 0.5), "brick", 0)
+    assert not hidden_faces([pane, behind], [True, False])[1].any()
