@@ -193,7 +193,8 @@ def _ring_add(ring: np.ndarray, a: int, values: np.ndarray) -> None:
 
 
 def soft_limit(x: np.ndarray, knee: float = LIMITER_KNEE) -> np.ndarray:
-    """Identity below ``knee``; above it a tanh curve that approaches, and never passes, 1.
+    """Identity below ``knee``; above it knee + (1 - knee) t / (1 + t), t = (|x| - knee) / (1 -
+    knee): a curve with the identity's slope at the knee that approaches, and never passes, 1.
 
     In place (and returned); one compiled pass over the samples.
     """
@@ -206,19 +207,13 @@ def soft_limit(x: np.ndarray, knee: float = LIMITER_KNEE) -> np.ndarray:
 
 @njit(cache=True)
 def _soft_limit(x, knee):
-    # Find the loud samples first: with the tanh inside the test, the compiler evaluates it for
-    # every sample.
-    loud = np.empty(x.shape[0], dtype=np.int64)
-    n = 0
-    for k in range(x.shape[0]):
-        if abs(x[k]) > knee:
-            loud[n] = k
-            n += 1
     span = 1.0 - knee
-    for j in range(n):
-        k = loud[j]
-        y = min(knee + span * math.tanh((abs(x[k]) - knee) / span), 1.0)
-        x[k] = y if x[k] > 0 else -y
+    for k in range(x.shape[0]):
+        a = abs(x[k])
+        if a > knee:
+            t = (a - knee) / span
+            y = min(knee + span * t / (1.0 + t), 1.0)
+            x[k] = y if x[k] > 0 else -y
 
 
 class Acoustics:

@@ -344,3 +344,19 @@ def test_a_jump_and_its_landing_are_heard():
     assert kinds.index("jump") < kinds.index("land")
     land = next(e for e in sim.events.history if e.kind == "land")
     assert land.material == "concrete" and land.amount > 1.0
+
+
+def test_the_limiter_is_the_identity_below_its_knee_and_smooth_and_bounded_above():
+    from hpsp.platform.sim.acoustics import LIMITER_KNEE, soft_limit
+
+    x = np.linspace(-20.0, 20.0, 400001).astype(np.float32)
+    y = soft_limit(x.copy())
+    quiet = np.abs(x) <= LIMITER_KNEE
+    np.testing.assert_array_equal(y[quiet], x[quiet])
+    assert np.all(np.abs(y) < 1.0) and np.all(np.diff(y) >= 0)  # bounded, monotone
+    assert np.max(np.abs(np.diff(y))) < 2 * np.max(np.diff(x))  # no jump at the knee
+    t = (3.0 - LIMITER_KNEE) / (1 - LIMITER_KNEE)
+    want = -(LIMITER_KNEE + (1 - LIMITER_KNEE) * t / (1 + t))
+    assert soft_limit(np.array([[0.25, -3.0]], np.float32))[0].tolist() == pytest.approx(
+        [0.25, want], abs=1e-6
+    )
