@@ -3,9 +3,10 @@
 Everything runs in this one process pinned to one core (DESIGN.md section 7): frame skip 4,
 84x84, with rendering and audio on and off. When vizdoom is installed
 (``pip install 'hpsp[bench]'``) its deathmatch.cfg at 160x120, frame skip 4 with the audio
-buffer on is measured in the same process, interleaved with the hpsp cases: every round times
-ViZDoom, then each case, then ViZDoom again, and a case's ratio for the round is its rate over
-the mean of the two ViZDoom rates around it. These machines are shared and their speed drifts
+buffer on is measured in the same process, interleaved with the hpsp cases: one id at a time
+(its four cases made and warmed up), every round times ViZDoom, then each case with ViZDoom
+again after it, and a case's ratio for the round is its rate over the mean of the two ViZDoom
+rates around it. These machines are shared and their speed drifts
 within seconds, so the medians over rounds are reported (with the spread). A cProfile of the
 arena with everything on says where the time goes. Prints JSON (and writes it with --out).
 """
@@ -156,28 +157,30 @@ def main() -> None:
             "rounds": args.rounds,
         }
     }
-    jobs = [(env_id, case) for env_id in hpsp_env.ENV_IDS for case in CASES]
-    cases = {job: HpspCase(job[0], CASES[job[1]]) for job in tqdm(jobs, desc="warm-up")}
     try:
         vizdoom: VizdoomCase | None = VizdoomCase()
     except ImportError:
         vizdoom = None
-    rates: dict = {job: [] for job in jobs}
-    ratios: dict = {job: [] for job in jobs}
+    rates: dict = {}
+    ratios: dict = {}
     vz_rates: list[float] = []
-    for _ in tqdm(range(args.rounds), desc="rounds"):
-        before = vizdoom.rate(args.seconds) if vizdoom else None
-        for job, case in cases.items():
-            rates[job].append(case.rate(args.seconds))
-            if vizdoom:
-                after = vizdoom.rate(args.seconds)
-                vz_rates.append(after)
-                ratios[job].append(rates[job][-1] / ((before + after) / 2))
-                before = after
-    for job, case in cases.items():
-        case.close()
-        env_id, name = job
-        result.setdefault(env_id, {})[name] = spread(rates[job], 1)
+    # One id at a time (its four cases alive together, as in a worker), rounds interleaved.
+    for env_id in tqdm(hpsp_env.ENV_IDS, desc="ids"):
+        cases = {(env_id, name): HpspCase(env_id, CASES[name]) for name in CASES}
+        for job in cases:
+            rates[job], ratios[job] = [], []
+        for _ in range(args.rounds):
+            before = vizdoom.rate(args.seconds) if vizdoom else None
+            for job, case in cases.items():
+                rates[job].append(case.rate(args.seconds))
+                if vizdoom:
+                    after = vizdoom.rate(args.seconds)
+                    vz_rates.append(after)
+                    ratios[job].append(rates[job][-1] / ((before + after) / 2))
+                    before = after
+        for (env_id_, name), case in cases.items():
+            case.close()
+            result.setdefault(env_id_, {})[name] = spread(rates[(env_id_, name)], 1)
     if vizdoom:
         vizdoom.close()
         result["vizdoom_deathmatch_160x120_audio"] = spread(vz_rates, 1)
