@@ -3,9 +3,9 @@
 Runs building-clearance episodes, the FSM clearer against the scenario's FSM defenders (normal),
 and times every ``act`` call on the ``Perception`` the match built for it (the perception itself
 is the platform's cost and is timed apart; what an agent hears is worked out when its decision
-first reads it, so hearing counts in the decision). One decision covers an agent step of ``frame_skip`` ticks,
-so the cost per agent per tick is the decision cost over frame_skip. Prints JSON; ``--out``
-writes it. Target: under 0.1 ms per decision.
+first reads it, so hearing counts in the decision). One decision covers an agent step of
+``frame_skip`` ticks, so the cost per agent per tick is the decision cost over frame_skip.
+Prints JSON; ``--out`` writes it. Target: under 0.1 ms per decision.
 """
 
 from __future__ import annotations
