@@ -159,7 +159,10 @@ class Match:
         )
         self._bank = self.acoustics.bank
         self.hearing = Hearing(self.acoustics)
-        self.sim = Simulation(world, [self.combat, self.footsteps, self.acoustics, self.hearing])
+        # Steps hand their events on (rewards, info): no episode-long history to grow.
+        self.sim = Simulation(
+            world, [self.combat, self.footsteps, self.acoustics, self.hearing], keep_history=False
+        )
         self.sight = Sight(
             world, s.observation.width / s.observation.height, self.acoustics.occluders
         )

@@ -34,9 +34,13 @@ class System(Protocol):
 
 
 class Simulation:
-    """Steps a World in control ticks of 1/35 s, each ``world.substeps`` physics steps."""
+    """Steps a World in control ticks of 1/35 s, each ``world.substeps`` physics steps.
 
-    def __init__(self, world: World, systems: Sequence[System] = ()):
+    ``keep_history``: keep every event of the episode in ``events.history`` (each tick's are
+    in ``events.tick_events`` either way).
+    """
+
+    def __init__(self, world: World, systems: Sequence[System] = (), keep_history: bool = True):
         from hpsp.platform.sim.locomotion import Locomotion
 
         self.world = world
@@ -47,7 +51,7 @@ class Simulation:
         self._hooks: dict[str, list] = {}
         self.commands: tuple = (None,) * len(world.agents)
         self.alive = np.ones(len(world.agents), dtype=bool)  # combat clears it on death
-        self.events = EventLog()
+        self.events = EventLog(keep_history)  # history: every event of the episode
         self.substep = 0  # index of the physics substep being run within the tick
         self.tick = 0
         self._warning_counts = [0] * len(WARNING_NAMES)
