@@ -10,13 +10,14 @@ events) summed over a tick's substeps, plus the once-per-tick clean-up. Also tim
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import os
 import platform
 import statistics
 import sys
 import time
+
+from common import emit, pin_to_one_core  # benchmarks/common.py, beside this script
 
 
 def _rooms_points(plan, rng, n):
@@ -221,14 +222,10 @@ def main(argv: list[str] | None = None) -> int:
     counts = [int(c) for c in args.rounds.split(",") if c.strip()]
     if any(c < 0 for c in counts) or args.ticks < 1 or args.ray_samples < 1 or args.repeats < 1:
         parser.error("--rounds must be non-negative; --ticks, --ray-samples, --repeats positive")
-    if not args.no_pin and hasattr(os, "sched_setaffinity"):
-        os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})
+    if not args.no_pin:
+        pin_to_one_core()
     result = run(args.seed, args.ticks, counts, args.ray_samples, args.repeats)
-    text = json.dumps(result, indent=2)
-    print(text)
-    if args.out:
-        with open(args.out, "w") as f:
-            f.write(text + "\n")
+    emit(result, args.out)
     return 0
 
 

@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import argparse
 import cProfile
-import json
 import os
 import platform as stdlib_platform
 import pstats
@@ -25,10 +24,10 @@ from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
+from common import emit, pin_to_one_core  # benchmarks/common.py, beside this script
 from tqdm import tqdm
 
 import hpsp.platform.env as hpsp_env
-from hpsp.platform.fileio import atomic_write_text
 
 WARM_UP_S = 1.5
 CASES = {
@@ -144,8 +143,8 @@ def main() -> None:
     for name in ("seconds", "rounds", "profile_steps"):
         if getattr(args, name) <= 0:
             parser.error(f"--{name.replace('_', '-')} must be positive")
-    if not args.no_pin and hasattr(os, "sched_setaffinity"):
-        os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})
+    if not args.no_pin:
+        pin_to_one_core()
     result: dict = {
         "machine": {
             "cpu_count": os.cpu_count(),
@@ -190,10 +189,7 @@ def main() -> None:
     else:
         result["vizdoom_deathmatch_160x120_audio"] = None
     result["profile_arena_render_audio"] = profile("hpsp/ArenaDeathmatch-v0", args.profile_steps)
-    text = json.dumps(result, indent=2)
-    print(text)
-    if args.out:
-        atomic_write_text(args.out, text + "\n")
+    emit(result, args.out)
 
 
 if __name__ == "__main__":

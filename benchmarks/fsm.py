@@ -12,12 +12,13 @@ from __future__ import annotations
 
 import argparse
 import collections
-import json
 import os
 import platform
 import statistics
 import sys
 import time
+
+from common import emit  # benchmarks/common.py, beside this script
 
 
 def measure(episodes: int, seed: int) -> dict:
@@ -107,12 +108,7 @@ def main(argv: list[str] | None = None) -> int:
         "episodes": args.episodes,
         **measure(args.episodes, args.seed),
     }
-    text = json.dumps(result, indent=2)
-    print(text)
-    if args.out:
-        from hpsp.platform.fileio import atomic_write_text
-
-        atomic_write_text(args.out, text + "\n")
+    emit(result, args.out)
     return 0
 
 

@@ -18,7 +18,6 @@ core by default, as training workers are (DESIGN.md section 7).
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import os
 import platform as stdlib_platform
@@ -28,8 +27,8 @@ from pathlib import Path
 
 import mujoco
 import numpy as np
+from common import emit, pin_to_one_core  # benchmarks/common.py, beside this script
 
-from hpsp.platform.fileio import atomic_write_text
 from hpsp.platform.sim.acoustics import Acoustics
 from hpsp.platform.sim.events import Event
 from hpsp.platform.sim.simulation import Simulation
@@ -127,8 +126,8 @@ def main() -> None:
     parser.add_argument("--rate", type=int, default=22050, help="11025, 22050 or 44100")
     parser.add_argument("--no-pin", action="store_true", help="do not pin to one core")
     args = parser.parse_args()
-    if not args.no_pin and hasattr(os, "sched_setaffinity"):
-        os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})
+    if not args.no_pin:
+        pin_to_one_core()
     plan = generate_building(args.seed)
     world = compile_plan(plan, agents_at_spawns(plan, inside_spawns(plan, 4)))
     result = {
@@ -161,10 +160,7 @@ def main() -> None:
                         key = key.replace(f"{load}_", f"{load}_reverb_", 1)
                     result[key] = round(statistics.median(runs), 4)
                     result[key.replace("_ms_", "_best_ms_")] = round(min(runs), 4)
-    text = json.dumps(result, indent=2)
-    print(text)
-    if args.out:
-        atomic_write_text(args.out, text + "\n")
+    emit(result, args.out)
 
 
 if __name__ == "__main__":

@@ -7,16 +7,15 @@ workers are (DESIGN.md section 7). Compare numbers from the same run only.
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import platform as stdlib_platform
 import statistics
 import time
 from pathlib import Path
 
+from common import emit, pin_to_one_core  # benchmarks/common.py, beside this script
 from tqdm import tqdm
 
-from hpsp.platform.fileio import atomic_write_text
 from hpsp.platform.sim import AgentCommand, Simulation
 from hpsp.platform.sim.rendering import FAST, Camera
 from hpsp.platform.world import generate_arena, generate_building
@@ -109,8 +108,8 @@ def main() -> None:
     args = parser.parse_args()
     import mujoco  # after hpsp, which chooses the offscreen GL backend
 
-    if not args.no_pin and hasattr(os, "sched_setaffinity"):
-        os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})
+    if not args.no_pin:
+        pin_to_one_core()
     result = {
         "machine": {
             "cpu_count": os.cpu_count(),
@@ -130,10 +129,7 @@ def main() -> None:
         result[kind]["render_vs_bare"] = (
             result[kind]["render_84_fast_ms"] / result["bare_render_84_fast_ms"]
         )
-    text = json.dumps(result, indent=2)
-    print(text)
-    if args.out:
-        atomic_write_text(args.out, text + "\n")
+    emit(result, args.out)
 
 
 if __name__ == "__main__":
