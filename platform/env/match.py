@@ -10,7 +10,6 @@ from functools import partial
 from typing import Any
 
 import numpy as np
-from numba import njit
 
 from hpsp.platform.env import spaces
 from hpsp.platform.env.perception import Perception, SeenAgent
@@ -20,6 +19,7 @@ from hpsp.platform.sim.acoustics import Acoustics
 from hpsp.platform.sim.combat import Combat, CombatConfig
 from hpsp.platform.sim.footsteps import Footsteps
 from hpsp.platform.sim.hearing import Hearing
+from hpsp.platform.sim.occlusion import containing_box
 from hpsp.platform.sim.rendering import FAST, Camera, overview_camera
 from hpsp.platform.sim.sight import Sight
 from hpsp.platform.sim.simulation import Simulation
@@ -168,9 +168,13 @@ class Match:
         )
         self._rooms = [r for r in plan.rooms if r.kind == "room"]
         self._respawn_pool = [p for p in plan.spawns if self._in_pool(p, "any")]
-        self._room_boxes = np.array(
-            [(r.xmin, r.xmax, r.ymin, r.ymax, r.z) for r in self._rooms], dtype=float
-        ).reshape(len(self._rooms), 5)
+        # A body is in a room when its feet are within it and within 1.5 m of its floor.
+        self._room_lo = np.array(
+            [(r.xmin, r.ymin, r.z - 1.5) for r in self._rooms], dtype=float
+        ).reshape(-1, 3)
+        self._room_hi = np.array(
+            [(r.xmax, r.ymax, r.z + 1.5) for r in self._rooms], dtype=float
+        ).reshape(-1, 3)
         self._xyz_adr = np.array([[a.qpos[k] for k in "xyz"] for a in world.agents])
         self._pose_adr = np.array(
             [[a.qpos[k] for k in ("yaw", "pitch", "crouch")] for a in world.agents]
@@ -390,8 +394,10 @@ class Match:
     def _update_rooms(self) -> dict[str, int]:
         """Rooms a team has entered while no living enemy is inside become cleared."""
         rooms = self._rooms
-        found = _room_of(self.sim.data.qpos, self._xyz_adr, self.sim.alive, self._room_boxes)
-        where = {i: rooms[r].name for i, r in enumerate(found.tolist()) if r >= 0}
+        feet = self.sim.data.qpos[self._xyz_adr]
+        found = containing_box(feet, self._room_lo, self._room_hi).tolist()
+        alive = self.sim.alive.tolist()
+        where = {i: rooms[r].name for i, r in enumerate(found) if r >= 0 and alive[i]}
         new = {}
         for team, cleared in self.cleared.items():
             members = [i for i in where if self.teams[i] == team]
@@ -444,7 +450,7 @@ class Match:
 
     def visibility(self) -> np.ndarray:
         """Who sees whom now ((n, n) aim index or -1), computed once per state."""
-        key = (self.sim.tick, self.sim.data.qpos.tobytes(), self.sim.alive.tobytes())
+        key = self._state_key()
         if self._vis_key != key:
             self._vis = self.sight.matrix(self.sim.data, self.sim.alive)
             self._vis_key = key
@@ -493,10 +499,14 @@ class Match:
             out["audio"] = np.zeros((2, self.audio_samples), np.float32)
         return dict(sorted(out.items()))
 
+    def _state_key(self) -> tuple:
+        """What identifies the bodies' state: the caches of sight and of the snapshot key on it."""
+        return (self.sim.tick, self.sim.data.qpos.tobytes(), self.sim.alive.tobytes())
+
     def _frame(self) -> _Frame:
         """Every body's state now as plain numbers, read once per state for all perceptions."""
         d, sim = self.sim.data, self.sim
-        key = (sim.tick, d.qpos.tobytes(), sim.alive.tobytes())
+        key = self._state_key()
         if self._frame_key != key:
             pose = d.qpos[self._pose_adr].tolist()
             self._frame_cache = _Frame(
@@ -607,19 +617,3 @@ class Match:
             if cam is not None:
                 cam.close()
         self._camera = self._view = None
-
-
-@njit(cache=True)
-def _room_of(qpos, xyz_adr, alive, boxes):
-    """The first room (xmin, xmax, ymin, ymax, floor z rows) that holds each living body, or -1."""
-    out = np.full(xyz_adr.shape[0], -1, dtype=np.int64)
-    for i in range(xyz_adr.shape[0]):
-        if not alive[i]:
-            continue
-        x, y, z = qpos[xyz_adr[i, 0]], qpos[xyz_adr[i, 1]], qpos[xyz_adr[i, 2]]
-        for r in range(boxes.shape[0]):
-            b = boxes[r]
-            if b[0] <= x <= b[1] and b[2] <= y <= b[3] and abs(z - b[4]) < 1.5:
-                out[i] = r
-                break
-    return out

@@ -61,6 +61,19 @@ class Occluders:
     def _moving(self, data: mujoco.MjData) -> tuple[np.ndarray, np.ndarray]:
         return data.geom_xpos[self.moving_ids], data.geom_xmat[self.moving_ids]
 
+    def _boxes(self, data, starts, ends) -> tuple:
+        """The kernels' leading arguments: segments, static boxes, door leaves as they stand."""
+        centre, rot = self._moving(data)
+        return (
+            np.ascontiguousarray(starts, dtype=float),
+            np.ascontiguousarray(ends, dtype=float),
+            self.static_lo,
+            self.static_hi,
+            centre,
+            rot,
+            self.moving_half,
+        )
+
     def crossings(
         self, data: mujoco.MjData, starts: np.ndarray, ends: np.ndarray
     ) -> tuple[list[list[int]], np.ndarray, np.ndarray]:
@@ -70,34 +83,15 @@ class Occluders:
         obstruction, represented by the one with the highest transmission loss. Returns the
         rows per segment and, per segment, the summed ``loss_db`` and ``inv_cutoff2`` of them.
         """
-        centre, rot = self._moving(data)
         offsets, rows, loss, inv2 = _crossings(
-            np.ascontiguousarray(starts, dtype=float),
-            np.ascontiguousarray(ends, dtype=float),
-            self.static_lo,
-            self.static_hi,
-            centre,
-            rot,
-            self.moving_half,
-            self.loss_db,
-            self.inv_cutoff2,
+            *self._boxes(data, starts, ends), self.loss_db, self.inv_cutoff2
         )
         rows_list, offs = rows.tolist(), offsets.tolist()
         return [rows_list[offs[p] : offs[p + 1]] for p in range(len(offs) - 1)], loss, inv2
 
     def clear(self, data: mujoco.MjData, starts: np.ndarray, ends: np.ndarray) -> np.ndarray:
         """Whether each segment (P, 3) -> (P, 3) crosses no opaque box (glass lets sight by)."""
-        centre, rot = self._moving(data)
-        return _clear(
-            np.ascontiguousarray(starts, dtype=float),
-            np.ascontiguousarray(ends, dtype=float),
-            self.static_lo,
-            self.static_hi,
-            centre,
-            rot,
-            self.moving_half,
-            self.transparent,
-        )
+        return _clear(*self._boxes(data, starts, ends), self.transparent)
 
 
 @njit(cache=True)
@@ -210,4 +204,20 @@ def _clear(starts, ends, lo, hi, centre, rot, half, transparent):
         out[p] = segment_clear(
             starts[p], ends[p], lo, hi, centre, rot, half, transparent, t_in, t_out
         )
+    return out
+
+
+@njit(cache=True)
+def containing_box(points, lo, hi):
+    """Index of the first box [lo, hi] (rows) holding each point (n, 3), or -1."""
+    out = np.full(points.shape[0], -1, dtype=np.int64)
+    for p in range(points.shape[0]):
+        for r in range(lo.shape[0]):
+            if (
+                lo[r, 0] <= points[p, 0] <= hi[r, 0]
+                and lo[r, 1] <= points[p, 1] <= hi[r, 1]
+                and lo[r, 2] <= points[p, 2] <= hi[r, 2]
+            ):
+                out[p] = r
+                break
     return out

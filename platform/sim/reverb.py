@@ -15,8 +15,8 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from numba import njit
 
+from hpsp.platform.sim.occlusion import containing_box
 from hpsp.platform.world.compile import World
 
 SABINE_S_PER_M = 0.161
@@ -149,7 +149,7 @@ class Reverb:
 
     def room_of(self, points: np.ndarray) -> np.ndarray:
         """Index into ``rooms`` of the (first) room holding each point (n, 3), or -1."""
-        return _room_of(np.ascontiguousarray(points, dtype=float), self._lo, self._hi)
+        return containing_box(np.ascontiguousarray(points, dtype=float), self._lo, self._hi)
 
     def level_db(self, room: int, source, source_db: float, loss_db: float) -> float:
         """Level of the room's diffuse tail for a source of ``source_db`` at 1 m."""
@@ -178,18 +178,3 @@ class Reverb:
             out /= out.std(axis=1, keepdims=True)
             self._noise = out.astype(np.float32)
         return self._noise
-
-
-@njit(cache=True)
-def _room_of(points, lo, hi):
-    out = np.full(points.shape[0], -1, dtype=np.int64)
-    for p in range(points.shape[0]):
-        for r in range(lo.shape[0]):
-            if (
-                lo[r, 0] <= points[p, 0] <= hi[r, 0]
-                and lo[r, 1] <= points[p, 1] <= hi[r, 1]
-                and lo[r, 2] <= points[p, 2] <= hi[r, 2]
-            ):
-                out[p] = r
-                break
-    return out

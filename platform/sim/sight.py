@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import math
-
 import mujoco
 import numpy as np
 from numba import njit
@@ -44,45 +42,16 @@ class Sight:
         self._cams = np.array([a.camera_id for a in world.agents], dtype=np.int64)
         self._tan_v = np.tan(np.radians(m.cam_fovy[self._cams]) / 2)
 
-    def clear_line(self, data: mujoco.MjData, p0: np.ndarray, p1: np.ndarray) -> bool:
-        """Whether nothing opaque lies on the segment p0-p1."""
-        p0 = np.asarray(p0, dtype=float).reshape(1, 3)
-        p1 = np.asarray(p1, dtype=float).reshape(1, 3)
-        return bool(self.occluders.clear(data, p0, p1)[0])
-
-    def in_view(self, data: mujoco.MjData, observer: int, points: np.ndarray) -> np.ndarray:
-        """Which of ``points`` (n, 3) lie inside the observer's camera frustum (walls aside)."""
-        a = self.world.agents[observer]
-        rot = data.cam_xmat[a.camera_id].reshape(3, 3)
-        local = (np.atleast_2d(points) - data.cam_xpos[a.camera_id]) @ rot
-        depth = -local[:, 2]  # cameras look along -z
-        tan_v = math.tan(math.radians(self.world.model.cam_fovy[a.camera_id]) / 2)
-        tan_h = tan_v * self.aspect
-        return (
-            (depth > MIN_DEPTH_M)
-            & (depth <= MAX_SIGHT_M)
-            & (np.abs(local[:, 0]) <= depth * tan_h)
-            & (np.abs(local[:, 1]) <= depth * tan_v)
-        )
-
     def visible(
         self, data: mujoco.MjData, observer: int, targets: list[int]
     ) -> dict[int, np.ndarray]:
         """The first visible aim point (head, then torso) of each target that can be seen."""
         if not targets:
             return {}
-        geoms = self._targets[targets]  # (n, zones)
-        points = data.geom_xpos[geoms.ravel()]
-        inside = self.in_view(data, observer, points).reshape(geoms.shape)
-        eye = data.cam_xpos[self.world.agents[observer].camera_id]
-        out = {}
-        for k, t in enumerate(targets):
-            for z in range(geoms.shape[1]):
-                p = points[k * geoms.shape[1] + z]
-                if inside[k, z] and self.clear_line(data, eye, p):
-                    out[t] = p.copy()
-                    break
-        return out
+        among = np.zeros(len(self.world.agents), dtype=bool)
+        among[[observer, *targets]] = True
+        seen = self.matrix(data, among)[observer]
+        return {t: self.aim_point(data, t, int(seen[t])) for t in targets if seen[t] >= 0}
 
     def matrix(self, data: mujoco.MjData, alive: np.ndarray) -> np.ndarray:
         """Who sees whom among living agents: (n, n) index of the aim point seen, or -1."""

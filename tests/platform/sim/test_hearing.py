@@ -24,9 +24,8 @@ def world_with(surfaces=(), floors=1):
     return compile_plan(plan, [AgentSpec("listener", (10.0, 10.0, 0.0), 0.0)])
 
 
-def listen(world, events, seed=0, yaw=0.0, ticks=4):
-    ac = Acoustics(world)
-    hearing = Hearing(ac, seed=seed)
+def play(world, events, ac, hearing, yaw=0.0, ticks=4):
+    """Feeds ``events`` to the mixer and hearing as the first of ``ticks`` ticks, by hand."""
     sim = Simulation(world, [ac, hearing])
     sim.data.qpos[world.agents[0].qpos["yaw"]] = yaw
     mujoco.mj_forward(world.model, sim.data)
@@ -37,6 +36,12 @@ def listen(world, events, seed=0, yaw=0.0, ticks=4):
         sim.tick = t + 1
         ac.after_tick(sim)
         hearing.after_tick(sim)
+
+
+def listen(world, events, seed=0, yaw=0.0, ticks=4):
+    ac = Acoustics(world)
+    hearing = Hearing(ac, seed=seed)
+    play(world, events, ac, hearing, yaw, ticks)
     return hearing.heard(0)
 
 
@@ -134,14 +139,7 @@ def test_hearing_is_worked_out_for_who_asks_and_does_not_depend_on_who_else_does
     def heard(ask_a_first):
         ac = Acoustics(world, listeners=[0, 1], mixed=[])
         hearing = Hearing(ac, seed=3)
-        sim = Simulation(world, [ac, hearing])
-        for t in range(4):
-            sim.events.start_tick()
-            for e in shots if t == 0 else []:
-                sim.events.add(e)
-            sim.tick = t + 1
-            ac.after_tick(sim)
-            hearing.after_tick(sim)
+        play(world, shots, ac, hearing)
         traced_before = list(ac._traced_upto)
         first = hearing.heard(0) if ask_a_first else None
         return traced_before, first, hearing.heard(1)
