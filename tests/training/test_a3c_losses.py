@@ -52,3 +52,17 @@ def test_the_loss_weighs_log_probabilities_by_the_advantage_and_rewards_entropy(
     # is negative (the loss falls as it rises).
     assert logits[0].grad[0, 0] < 0 and logits[0].grad[1, 2] > 0
     assert values.grad[0] < 0, "the critic is pulled up towards the higher return"
+
+
+def test_returns_of_environments_side_by_side_are_each_columns_own():
+    g = torch.Generator().manual_seed(3)
+    T, B = 7, 4
+    rewards = torch.randn(T, B, generator=g)
+    terminated = torch.rand(T, B, generator=g) < 0.2
+    truncated = (torch.rand(T, B, generator=g) < 0.2) & ~terminated
+    next_values = torch.randn(T, B, generator=g)
+    both = n_step_returns(rewards, terminated, truncated, next_values, 0.9)
+    for b in range(B):
+        column = n_step_returns(rewards[:, b], terminated[:, b], truncated[:, b],
+                                next_values[:, b], 0.9)  # fmt: skip
+        assert torch.allclose(both[:, b], column)

@@ -11,13 +11,14 @@ from hpsp.agents.mdsl.network import MemoryDecisionNetwork, NetworkConfig
 from hpsp.training.a3c.worker import Worker
 
 
-def make_worker(time_limit_s=10.0, n_steps=12):
+def make_worker(time_limit_s=10.0, n_steps=12, num_envs=1):
     torch.manual_seed(0)
     return Worker(
         lambda: gym.make("hpsp/Basic-v0", time_limit_s=time_limit_s, render=False),
         lambda: MemoryDecisionNetwork(NetworkConfig(memory_steps=3)),
         seed=5,
         n_steps=n_steps,
+        num_envs=num_envs,
     )
 
 
@@ -34,11 +35,23 @@ def test_a_rollout_gives_a_finite_gradient_for_every_parameter():
 
 
 def test_an_episode_that_ends_is_handed_on_and_the_memory_starts_again():
-    w = make_worker(time_limit_s=1.0, n_steps=20)  # 9 steps to the time limit
+    w = make_worker(time_limit_s=1.0, n_steps=10)  # 9 steps to the time limit, then one more
     _, stats = w.rollout()
-    assert stats.steps == 9, "a rollout stops at the episode's end"
+    assert stats.steps == 10, "the environment was reset and went on"
     assert len(stats.finished) == 1 and stats.finished[0]["outcome"] == "timeout"
-    assert not w.memory.any()
+    assert not w.memory[:, :2].any(), "nothing of the last episode is remembered"
+    assert w.memory[:, 2].any(), "the new episode's first step is"
+    w.close()
+
+
+def test_environments_side_by_side_give_one_gradient_over_all_their_steps():
+    w = make_worker(time_limit_s=1.0, n_steps=10, num_envs=3)
+    posts = {tuple(env.unwrapped.match.position("target")) for env in w.envs}
+    assert len(posts) > 1, "seeded apart: the target stands on different posts"
+    grads, stats = w.rollout()
+    assert stats.steps == 30 and len(stats.finished) == 3
+    assert all(g is not None and torch.isfinite(g).all() for g in grads)
+    assert w.memory.shape[0] == 3 and not w.memory[:, :2].any()
     w.close()
 
 

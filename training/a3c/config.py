@@ -18,6 +18,7 @@ class A3CConfig:
 
     scenario: str = "basic"
     workers: Annotated[int, Check(1, 64)] = 2
+    envs_per_worker: Annotated[int, Check(1, 64)] = 1  # stepped side by side, inferred together
     frames: Annotated[int, Check(1, 10**10)] = 1_000_000
     seed: Annotated[int, Check(0, 2**31 - 1)] = 0
     n_steps: Annotated[int, Check(1, 1000)] = 20

@@ -23,23 +23,20 @@ def n_step_returns(
     step's return.
 
     Args:
-        rewards: (T,) reward of each step.
-        terminated, truncated: (T,) bools, as the environment returned them.
-        next_values: (T,) the critic's value of the state each step led to (read where needed).
+        rewards: (T,) or (T, B) reward of each step (B environments stepped side by side).
+        terminated, truncated: bools of the same shape, as the environments returned them.
+        next_values: the critic's value of the state each step led to (read where needed).
         gamma: the discount, in [0, 1].
     """
     if not 0.0 <= gamma <= 1.0:
         raise ValueError(f"gamma must be in [0, 1], got {gamma!r}")
     T = rewards.shape[0]
-    out = torch.empty(T, dtype=torch.float32)
-    running = torch.zeros(())
+    out = torch.empty(rewards.shape, dtype=torch.float32)
+    running = torch.zeros(rewards.shape[1:])
     for t in range(T - 1, -1, -1):
-        if terminated[t]:
-            tail = torch.zeros(())
-        elif truncated[t] or t == T - 1:
-            tail = next_values[t].detach().float()
-        else:
-            tail = running
+        cut = truncated[t] | (t == T - 1)
+        tail = torch.where(cut, next_values[t].detach().float(), running)
+        tail = torch.where(terminated[t], torch.zeros_like(tail), tail)
         running = rewards[t] + gamma * tail
         out[t] = running
     return out

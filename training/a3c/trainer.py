@@ -94,8 +94,9 @@ def _work(rank: int, incarnation: int, core, cfg: A3CConfig, shared: Shared, out
         value_coef=cfg.value_coef,
         entropy_coef=cfg.entropy_coef,
         max_grad_norm=cfg.max_grad_norm,
+        num_envs=cfg.envs_per_worker,
     )
-    frame_skip = worker.env.scenario.frame_skip
+    frame_skip = worker.frame_skip
     started = time.perf_counter()
     while not shared.stop.is_set() and shared.frames.value < cfg.frames:
         worker.pull(shared.net.state_dict())

@@ -25,20 +25,30 @@ class RolloutStats:
     finished: list[dict] = field(default_factory=list)  # episodes that ended: return, metrics
 
 
-def to_tensors(obs: dict[str, np.ndarray]) -> dict[str, torch.Tensor]:
-    """One observation as a batch of one."""
-    return {k: torch.as_tensor(v).unsqueeze(0) for k, v in obs.items() if k != "depth"}
+def to_tensors(observations: list[dict[str, np.ndarray]]) -> dict[str, torch.Tensor]:
+    """Observations of several environments as one batch."""
+    return {
+        k: torch.as_tensor(np.stack([o[k] for o in observations]))
+        for k in observations[0]
+        if k != "depth"
+    }
 
 
 class Worker:
-    """Steps one environment with a local network and turns n steps into gradients.
+    """Steps ``num_envs`` environments side by side with one local network, inferring their
+    actions in one batch, and turns n steps of all of them into one gradient.
+
+    An environment whose episode ends inside a rollout is reset and goes on (its memory starts
+    again); the return of its last step is cut there: bootstrapped from the final state's value
+    when the episode was truncated, zero when it terminated.
 
     Args:
-        make_env: builds the worker's Gymnasium environment (single learned slot).
+        make_env: builds one Gymnasium environment (single learned slot).
         make_net: builds a network of the global model's shape.
-        seed: the worker's seed (its environment's episodes and its action sampling).
-        n_steps: steps per rollout (the paper's t_max).
+        seed: the worker's seed (its environments' episodes and its action sampling).
+        n_steps: steps per rollout and environment (the paper's t_max).
         gamma, value_coef, entropy_coef, max_grad_norm: the A3C hyperparameters.
+        num_envs: environments stepped side by side (1 is the paper's A3C worker).
     """
 
     def __init__(
@@ -51,8 +61,11 @@ class Worker:
         value_coef: float = 0.5,
         entropy_coef: float = 0.01,
         max_grad_norm: float = 40.0,
+        num_envs: int = 1,
     ):
-        self.env = make_env()
+        if num_envs < 1:
+            raise ValueError(f"num_envs must be at least 1, got {num_envs}")
+        self.envs = [make_env() for _ in range(num_envs)]
         self.net = make_net()
         self.n_steps, self.gamma = n_steps, gamma
         self.value_coef, self.entropy_coef, self.max_grad_norm = (
@@ -61,60 +74,77 @@ class Worker:
             max_grad_norm,
         )
         self.generator = torch.Generator().manual_seed(seed)
-        self.obs, _ = self.env.reset(seed=seed)
-        self.memory = self.net.initial_memory(1)
-        self.episode_return = 0.0
+        # Environment k's episodes are seeded apart from its neighbours'.
+        self.obs = [env.reset(seed=seed + 7919 * k)[0] for k, env in enumerate(self.envs)]
+        self.memory = self.net.initial_memory(num_envs)
+        self.episode_returns = [0.0] * num_envs
+
+    @property
+    def frame_skip(self) -> int:
+        return self.envs[0].unwrapped.scenario.frame_skip
 
     def pull(self, state_dict: dict[str, torch.Tensor]) -> None:
         """Takes the global model's weights."""
         self.net.load_state_dict(state_dict)
 
+    def _value(self, observations: list[dict], memory: torch.Tensor) -> torch.Tensor:
+        with torch.no_grad():
+            return self.net(to_tensors(observations), memory).value
+
     def rollout(self) -> tuple[list[torch.Tensor | None], RolloutStats]:
-        """Runs up to ``n_steps`` steps and returns the gradients of the A3C loss (one tensor per
-        parameter, in ``parameters()`` order) and the rollout's statistics. A non-finite loss
-        gives no gradients (None) so that nothing of it reaches the global model."""
+        """Runs ``n_steps`` steps of every environment and returns the gradients of the A3C loss
+        (one tensor per parameter, in ``parameters()`` order) and the rollout's statistics. A
+        non-finite loss gives no gradients (None) so that nothing of it reaches the global
+        model."""
+        B = len(self.envs)
         logits_steps, values, actions = [], [], []
         rewards, terminated, truncated, next_values = [], [], [], []
         finished = []
         for _ in range(self.n_steps):
             out = self.net(to_tensors(self.obs), self.memory)
             action = torch.stack(
-                [
-                    torch.multinomial(branch.softmax(-1)[0], 1, generator=self.generator)[0]
-                    for branch in out.logits
-                ]
-            )
-            obs, reward, term, trunc, info = self.env.step(action.numpy().astype(np.int64))
+                [torch.multinomial(branch.softmax(-1), 1, generator=self.generator)[:, 0]
+                 for branch in out.logits], dim=1,
+            )  # fmt: skip
+            memory = out.memory
+            step_rewards = torch.zeros(B)
+            term, trunc = torch.zeros(B, dtype=torch.bool), torch.zeros(B, dtype=torch.bool)
+            final: dict[int, dict] = {}
+            for k, env in enumerate(self.envs):
+                obs, reward, t, u, info = env.step(action[k].numpy().astype(np.int64))
+                step_rewards[k], term[k], trunc[k] = float(reward), bool(t), bool(u)
+                self.episode_returns[k] += float(reward)
+                if info.get("died") or info.get("respawned"):
+                    memory = _forget(memory, k)  # as a ckpt policy forgets there
+                if t or u:
+                    finished.append({"return": self.episode_returns[k], **info.get("metrics", {})})
+                    self.episode_returns[k] = 0.0
+                    if u:
+                        final[k] = obs
+                    obs, _ = env.reset()
+                self.obs[k] = obs
+            step_next = torch.zeros(B)
+            if final:  # a truncated episode is bootstrapped from its final state
+                rows = list(final)
+                step_next[rows] = self._value([final[k] for k in rows], memory[rows])
+            for k in np.flatnonzero((term | trunc).numpy()):
+                memory = _forget(memory, int(k))
+            self.memory = memory
             logits_steps.append(out.logits)
-            values.append(out.value[0])
+            values.append(out.value)
             actions.append(action)
-            rewards.append(float(reward))
-            terminated.append(bool(term))
-            truncated.append(bool(trunc))
-            self.episode_return += float(reward)
-            self.memory = out.memory
-            if info.get("died") or info.get("respawned"):
-                self.memory = self.net.initial_memory(1)  # as a ckpt policy forgets there
-            if term or trunc:
-                with torch.no_grad():
-                    final = self.net(to_tensors(obs), self.memory).value[0] if trunc else 0.0
-                next_values.append(torch.as_tensor(final, dtype=torch.float32))
-                finished.append({"return": self.episode_return, **info.get("metrics", {})})
-                self.episode_return = 0.0
-                self.obs, _ = self.env.reset()
-                self.memory = self.net.initial_memory(1)
-                break
-            self.obs = obs
-            next_values.append(torch.zeros(()))
-        if not (terminated[-1] or truncated[-1]):
-            with torch.no_grad():
-                next_values[-1] = self.net(to_tensors(self.obs), self.memory).value[0]
-        T = len(rewards)
+            rewards.append(step_rewards)
+            terminated.append(term)
+            truncated.append(trunc)
+            next_values.append(step_next)
+        next_values[-1] = torch.where(
+            terminated[-1] | truncated[-1], next_values[-1], self._value(self.obs, self.memory)
+        )
         returns = n_step_returns(
-            torch.tensor(rewards),
-            torch.tensor(terminated),
-            torch.tensor(truncated),
-            torch.stack([torch.as_tensor(v, dtype=torch.float32) for v in next_values]),
+            torch.stack(rewards),
+            torch.stack(terminated),
+            torch.stack(truncated),
+            torch.stack(next_values),
             self.gamma,
         )
         logits = [
@@ -122,19 +152,31 @@ class Worker:
         ]
         parts = actor_critic_loss(
             logits,
-            torch.stack(actions),
-            torch.stack(values),
-            returns,
+            torch.cat(actions),
+            torch.cat(values),
+            returns.flatten(),
             self.value_coef,
             self.entropy_coef,
         )
+        steps = self.n_steps * B
         self.net.zero_grad()
         if not math.isfinite(float(parts.total.detach())):
-            return [None for _ in self.net.parameters()], RolloutStats(T, parts, math.nan, finished)
+            return [None for _ in self.net.parameters()], RolloutStats(
+                steps, parts, math.nan, finished
+            )
         parts.total.backward()
         norm = float(torch.nn.utils.clip_grad_norm_(self.net.parameters(), self.max_grad_norm))
         grads = [None if p.grad is None else p.grad.detach().clone() for p in self.net.parameters()]
-        return grads, RolloutStats(T, parts, norm, finished)
+        return grads, RolloutStats(steps, parts, norm, finished)
 
     def close(self) -> None:
-        self.env.close()
+        for env in self.envs:
+            env.close()
+
+
+def _forget(memory: torch.Tensor, row: int) -> torch.Tensor:
+    """The memory with environment ``row``'s past cleared (a new tensor: the old one may be in
+    the graph of this rollout)."""
+    keep = torch.ones(memory.shape[0], 1, 1)
+    keep[row] = 0.0
+    return memory * keep

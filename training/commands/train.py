@@ -25,6 +25,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--scenario", default=d.scenario, help=f"scenario (default {d.scenario})")
     p.add_argument("--workers", type=int, default=d.workers, help="worker processes, 1-64")
+    p.add_argument("--envs-per-worker", type=int, default=d.envs_per_worker,
+                   help="environments each worker steps side by side and infers together, 1-64 "
+                   f"(default {d.envs_per_worker})")  # fmt: skip
     p.add_argument("--frames", type=int, default=d.frames, help="ticks to train, frame skip "
                    f"counted (default {d.frames:,})")  # fmt: skip
     p.add_argument("--out", type=Path, default=Path("runs/train"), help="the run folder")
@@ -60,6 +63,7 @@ def config_from_args(args: argparse.Namespace):
     values = {
         "scenario": args.scenario,
         "workers": args.workers,
+        "envs_per_worker": args.envs_per_worker,
         "frames": args.frames,
         "seed": args.seed,
         "n_steps": args.n_steps,
