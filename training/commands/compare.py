@@ -1,0 +1,130 @@
+"""``hpsp compare``: two policies in one slot over the same seeds; paired differences, JSON, CSV."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+from typing import Any
+
+from hpsp.training.commands import UsageError, check_number, output_dir, refused_as
+from hpsp.training.commands.run import SLOT_HELP, parse_slots, prepare
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "compare",
+        help="compare two policies in one slot over the same seeds (paired)",
+        description="Plays TRIALS paired trials: trial k runs seed SEED+k once with policy A "
+        "in the slot given by --in and once with policy B, every other slot unchanged. Prints "
+        "each policy's kills, task time (a failure counts at the time limit), survival and "
+        "ammunition used with 95% intervals, and the differences B - A and (B - A) / A with "
+        "95% intervals from the paired trials; writes compare.json and compare.csv.",
+    )
+    p.add_argument("scenario", help="a shipped scenario name or the path of a .toml file")
+    p.add_argument(
+        "--in", dest="compared_slot", required=True, metavar="SLOT", help="the slot compared"
+    )
+    p.add_argument(
+        "--a", dest="policy_a", required=True, metavar="POLICY", help="policy A, the baseline"
+    )
+    p.add_argument("--b", dest="policy_b", required=True, metavar="POLICY", help="policy B")
+    p.add_argument("--trials", type=int, default=500, help="paired trials, >= 1 (default 500)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the first trial, >= 0")
+    p.add_argument(
+        "--slot",
+        action="append",
+        default=[],
+        metavar="SLOT=POLICY",
+        help=f"the other slots, as in hpsp run: {SLOT_HELP}",
+    )
+    p.add_argument("--workers", type=int, default=1, help="processes to run episodes in, >= 1")
+    p.add_argument("--time-limit", type=float, default=None, help="override time_limit_s")
+    p.add_argument("--out", type=Path, default=None, help="output folder (runs/compare/SCENARIO)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(func=run, prog=p.prog)
+
+
+def compare_scenario(
+    scenario: str,
+    slot: str,
+    policy_a: str,
+    policy_b: str,
+    others: dict[str, str] | None = None,
+    trials: int = 500,
+    seed: int = 0,
+    workers: int = 1,
+    time_limit_s: float | None = None,
+    out: Path | None = None,
+    progress: bool = True,
+) -> dict[str, Any]:
+    """Checks every input, plays the paired trials, prints the table, writes JSON and CSV.
+
+    Every input is checked, and ``out`` created, before the first episode, so a bad one costs
+    nothing; errors name the command-line option.
+
+    Args:
+        scenario: a shipped scenario name or the path of a .toml file.
+        slot: the slot compared (``blue_0``).
+        policy_a: the baseline's policy name.
+        policy_b: the other policy name.
+        others: policy per other slot or slot group, as ``hpsp run --slot`` takes them.
+        trials: paired trials, at least 1.
+        seed: seed of the first trial, at least 0.
+        workers: processes to play in, at least 1; the results do not depend on it.
+        time_limit_s: overrides the scenario's time limit.
+        out: output folder (default runs/compare/SCENARIO).
+        progress: show a progress bar.
+
+    Returns:
+        The comparison document (``hpsp.training.compare.compare``) and the paths written
+        (``json``, ``csv``).
+
+    Raises:
+        UsageError: a bad input, named as its command-line option; nothing is written.
+    """
+    from hpsp.platform.env.scenario import ScenarioError, load_scenario
+    from hpsp.training import compare as cmp
+
+    others = dict(others or {})
+    check_number("--trials", trials, 1)
+    check_number("--seed", seed, 0)
+    check_number("--workers", workers, 1)
+    with refused_as(None, ScenarioError):
+        s = load_scenario(scenario)
+    if slot not in s.slot_names:
+        raise UsageError(
+            f"--in must be one slot of '{s.name}', one of {s.slot_names}; got '{slot}'"
+        )
+    if slot in others:
+        raise UsageError(f"--slot {slot}: that slot is the one compared; give it --a and --b")
+    for option, policy in (("--a", policy_a), ("--b", policy_b)):
+        with refused_as(option, ValueError):  # make_policy's error for an unknown name
+            cmp.check_policy(policy, slot, s)
+    # Each side checked as hpsp run checks a run (other slots, learned slots, time limit);
+    # both then play with the same observation settings, the fuller if they differ.
+    sides = [prepare(scenario, others | {slot: p}, time_limit_s) for p in (policy_a, policy_b)]
+    base = max(sides, key=lambda v: (v.observation.render, v.observation.audio))
+    out = output_dir(out if out is not None else Path("runs/compare") / s.name)
+    print(f"playing {trials} trials with {policy_a} (A), then with {policy_b} (B), in {slot}")
+    doc = cmp.compare(base, slot, policy_a, policy_b, trials, seed, workers, progress)
+    print(cmp.compare_table(doc))
+    paths = cmp.write_compare(doc, out)
+    print(f"\ncomparison: {paths['json']}\ntrials: {paths['csv']}")
+    return {"comparison": doc} | paths
+
+
+def run(args: argparse.Namespace) -> int:
+    compare_scenario(
+        args.scenario,
+        args.compared_slot,
+        args.policy_a,
+        args.policy_b,
+        parse_slots(args.slot),
+        args.trials,
+        args.seed,
+        args.workers,
+        args.time_limit,
+        args.out,
+        progress=not args.no_progress,
+    )
+    return 0

@@ -1,0 +1,318 @@
+"""Paired comparison: two policies in one slot over the same seeds, with relative differences.
+
+Trial ``k`` plays seed ``seed + k`` (and layout ``k``) once with policy A in the slot and once
+with policy B, every other slot unchanged, so each trial is a pair that differs only in the
+policy (the paper's Figures 15-16: "33% less task time", "24.1% more lethality").
+
+Per policy, each figure gets a 95% interval as ``hpsp run``'s summary does (Student t for
+means, Wilson for rates). The relative difference of B against A, ``mean(B) / mean(A) - 1``,
+gets a 95% **paired bootstrap** percentile interval: whole trials are resampled, A and B
+together, ``BOOTSTRAP_RESAMPLES`` times from a generator seeded with ``BOOTSTRAP_SEED`` (so the
+same trials always give the same interval). Chosen over the delta method because the ratio of
+two means is skewed and bounded below at -100% for these non-negative figures, which the delta
+method's symmetric interval ignores (with few kills it reaches below -100%), and because
+resampling pairs keeps the correlation the pairing buys without a covariance formula. The
+absolute difference ``B - A`` gets the paired Student-t interval of the per-trial differences.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from hpsp.platform.env.scenario import Scenario, with_policies
+from hpsp.platform.fileio import atomic_write_text
+from hpsp.training.evaluation import Episode, _table, mean_interval, rate_interval, run_episodes
+
+SIDES = ("A", "B")
+# The figures compared, as (name, kind): a rate is a share of trials (Wilson interval).
+FIGURES = (
+    ("success", "rate"),
+    ("kills", "mean"),
+    ("task_time_s", "mean"),
+    ("survival_rate", "rate"),
+    ("survival_s", "mean"),
+    ("ammo_used", "mean"),
+)
+# The compared slot's own metrics copied into each trial's row.
+ROW_METRICS = (
+    "kills",
+    "deaths",
+    "survived",
+    "survival_s",
+    "shots",
+    "hits",
+    "ammo_used",
+    "damage_dealt",
+    "damage_taken",
+    "rooms_cleared",
+)
+ROW_COLUMNS = (
+    "trial",
+    "seed",
+    "side",
+    "policy",
+    "outcome",
+    "episode_time_s",
+    "task_time_s",
+    *ROW_METRICS,
+)
+BOOTSTRAP_RESAMPLES = 10_000
+BOOTSTRAP_SEED = 0
+_BOOTSTRAP_CHUNK = 1_000  # resamples drawn at once: 1,000 x 500 trials of indices is 4 MB
+
+
+def check_policy(policy: str, slot: str, scenario: Scenario) -> None:
+    """Builds ``policy`` for ``slot`` once, so that a bad name is refused before any episode.
+
+    Raises:
+        ValueError: an unknown policy or profile; the message lists the names that exist.
+    """
+    from hpsp.platform.env.policies import PolicyContext, make_policy
+    from hpsp.platform.timebase import TICK_S
+
+    team = dict(scenario.slot_specs())[slot].team
+    make_policy(policy, PolicyContext(slot, team, scenario.name, TICK_S, scenario.frame_skip))
+
+
+def counted_task_time_s(e: Episode, time_limit_s: float) -> float:
+    """The episode's task time: when it succeeded, else the time limit (DESIGN.md section 6:
+    a failed clearance must not score better for dying early)."""
+    return e.task_time_s if e.outcome == "success" else time_limit_s
+
+
+def trial_row(trial: int, side: str, e: Episode, slot: str, time_limit_s: float) -> dict:
+    """One trial of one side: the episode's outcome and times, the compared slot's metrics."""
+    s = e.slots[slot]
+    return {
+        "trial": trial,
+        "seed": e.seed,
+        "side": side,
+        "policy": s["policy"],
+        "outcome": e.outcome,
+        "episode_time_s": e.task_time_s,
+        "task_time_s": counted_task_time_s(e, time_limit_s),
+    } | {k: s[k] for k in ROW_METRICS}
+
+
+def figure_values(rows: list[dict]) -> dict[str, np.ndarray]:
+    """Per figure (FIGURES), its value in each of one side's trial rows, in trial order."""
+    columns = {
+        "success": [r["outcome"] == "success" for r in rows],
+        "kills": [r["kills"] for r in rows],
+        "task_time_s": [r["task_time_s"] for r in rows],
+        "survival_rate": [bool(r["survived"]) for r in rows],
+        "survival_s": [r["survival_s"] for r in rows],
+        "ammo_used": [r["ammo_used"] for r in rows],
+    }
+    return {name: np.asarray(columns[name], dtype=float) for name, _ in FIGURES}
+
+
+def figure_interval(kind: str, values: np.ndarray) -> dict[str, float]:
+    """A figure's mean with its 95% interval: Wilson for a rate, else Student t clipped at 0
+    (every figure is a count, a time or a share)."""
+    if kind == "rate":
+        return rate_interval(int(values.sum()), len(values))
+    f = mean_interval(values)
+    f["ci_low"] = max(0.0, f["ci_low"])
+    return f
+
+
+def relative_difference(
+    a: np.ndarray,
+    b: np.ndarray,
+    resamples: int = BOOTSTRAP_RESAMPLES,
+    seed: int = BOOTSTRAP_SEED,
+) -> dict[str, float]:
+    """``mean(b) / mean(a) - 1`` of paired non-negative values, with a 95% paired bootstrap
+    percentile interval (the module docstring says why).
+
+    A resample whose A mean is 0 counts as +inf when its B mean is not (a rise from nothing)
+    and as 0 when both are (no difference). The quantiles are read off the resamples' own
+    values (inverted CDF), so infinite ones need no interpolation.
+
+    Returns:
+        ``mean`` (the point estimate), ``ci_low``, ``ci_high`` and ``n``; all NaN where A's
+        mean is 0, with ``undefined`` saying so.
+    """
+    a = np.asarray(a, dtype=float)
+    b = np.asarray(b, dtype=float)
+    if a.shape != b.shape or a.ndim != 1 or len(a) < 1:
+        raise ValueError(f"a and b must be paired 1-D arrays, got shapes {a.shape}, {b.shape}")
+    if resamples < 1:
+        raise ValueError(f"resamples must be at least 1, got {resamples}")
+    n = len(a)
+    if a.mean() == 0:
+        nan = math.nan
+        return {"mean": nan, "ci_low": nan, "ci_high": nan, "n": n, "undefined": "mean of A is 0"}
+    rng = np.random.default_rng(seed)
+    ratios = []
+    for start in range(0, resamples, _BOOTSTRAP_CHUNK):
+        picks = rng.integers(0, n, size=(min(_BOOTSTRAP_CHUNK, resamples - start), n))
+        mean_a = a[picks].mean(axis=1)
+        mean_b = b[picks].mean(axis=1)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            ratio = mean_b / mean_a - 1.0
+        ratios.append(np.where(mean_a > 0, ratio, np.where(mean_b > 0, math.inf, 0.0)))
+    low, high = np.quantile(np.concatenate(ratios), [0.025, 0.975], method="inverted_cdf")
+    point = float(b.mean() / a.mean() - 1.0)
+    return {"mean": point, "ci_low": float(low), "ci_high": float(high), "n": n}
+
+
+def compare(
+    scenario: Scenario,
+    slot: str,
+    policy_a: str,
+    policy_b: str,
+    trials: int = 500,
+    seed: int = 0,
+    workers: int = 1,
+    progress: bool = False,
+) -> dict[str, Any]:
+    """Plays ``trials`` paired trials of ``slot`` with ``policy_a`` and with ``policy_b``.
+
+    Every input is checked, and both policies built once, before the first episode.
+
+    Args:
+        scenario: the scenario, every slot but ``slot`` already with the policy it keeps.
+        slot: one slot of it (``blue_0``), driven by A, then by B.
+        policy_a: the baseline's policy name (``fsm-clearer``); relative differences are
+            against it.
+        policy_b: the other policy name (``ckpt:models/clearer.pt``).
+        trials: pairs to play, at least 1: trial ``k`` uses seed ``seed + k`` on both sides.
+        seed: seed of the first trial.
+        workers: processes to play in, at least 1; the results do not depend on it.
+        progress: show a progress bar over the ``2 * trials`` episodes.
+
+    Returns:
+        The document ``write_compare`` stores: a header (scenario, slot, policies, trials,
+        seeds, time limit, the interval methods), ``summaries`` per side, ``differences`` per
+        figure (``absolute`` B - A and ``relative`` (B - A) / A, each with a 95% interval) and
+        one row per trial and side (``rows``).
+
+    Raises:
+        ValueError: an unknown slot or policy, trials or workers below 1; nothing is played.
+    """
+    from tqdm import tqdm
+
+    if slot not in scenario.slot_names:
+        raise ValueError(f"slot must be one of {scenario.slot_names}, got '{slot}'")
+    if trials < 1:
+        raise ValueError(f"trials must be at least 1, got {trials}")
+    if workers < 1:
+        raise ValueError(f"workers must be at least 1, got {workers}")
+    policies = dict(zip(SIDES, (policy_a, policy_b), strict=True))
+    variants = {side: with_policies(scenario, {slot: p}) for side, p in policies.items()}
+    for side, variant in variants.items():
+        for name, spec in variant.slot_specs():
+            if spec.policy == "learned":
+                raise ValueError(f"slot '{name}' is learned: give it a policy to compare {slot}")
+        try:
+            check_policy(policies[side], slot, variant)
+        except ValueError as e:
+            raise ValueError(f"policy_{side.lower()}: {e}") from e
+    limit_s = scenario.time_limit_s
+    bar = tqdm(total=2 * trials, unit="episode", disable=not progress, leave=False)
+    rows: dict[str, list[dict]] = {}
+    for side, variant in variants.items():
+        bar.set_description(f"{side} {policies[side]}")
+        played = run_episodes(variant, trials, seed, workers, on_episode=lambda _: bar.update(1))
+        rows[side] = [trial_row(k, side, e, slot, limit_s) for k, e in enumerate(played)]
+    bar.close()
+    values = {side: figure_values(rows[side]) for side in SIDES}
+    summaries = {}
+    for side in SIDES:
+        outcomes: dict[str, int] = {}
+        for r in rows[side]:
+            outcomes[r["outcome"]] = outcomes.get(r["outcome"], 0) + 1
+        figures = {name: figure_interval(kind, values[side][name]) for name, kind in FIGURES}
+        summaries[side] = {"policy": policies[side], "outcomes": outcomes, "figures": figures}
+    differences = {
+        name: {
+            "absolute": mean_interval(values["B"][name] - values["A"][name]),
+            "relative": relative_difference(values["A"][name], values["B"][name]),
+        }
+        for name, _ in FIGURES
+    }
+    others = {n: spec.policy for n, spec in scenario.slot_specs() if n != slot}
+    return {
+        "scenario": scenario.name,
+        "slot": slot,
+        "policies": policies,
+        "other_policies": others,
+        "trials": trials,
+        "seeds": [seed + k for k in range(trials)],
+        "time_limit_s": limit_s,
+        "intervals": {
+            "level": 0.95,
+            "per_policy": "Student t for means (low end clipped at 0), Wilson for rates",
+            "absolute": "paired Student t of the per-trial differences B - A",
+            "relative": f"paired bootstrap percentile, {BOOTSTRAP_RESAMPLES} resamples of "
+            f"whole trials, generator seed {BOOTSTRAP_SEED}",
+        },
+        "task_time": "the time of a success; any other outcome counts at the time limit",
+        "summaries": summaries,
+        "differences": differences,
+        "rows": [r for side in SIDES for r in rows[side]],
+    }
+
+
+def write_compare(doc: dict[str, Any], out: Path) -> dict[str, Path]:
+    """Writes ``out/compare.json`` (the whole document) and ``out/compare.csv`` (one row per
+    trial and side), each atomically.
+
+    Returns:
+        The paths written, as ``json`` and ``csv``.
+    """
+    out = Path(out)
+    json_path = atomic_write_text(
+        out / "compare.json", json.dumps(doc, indent=2, allow_nan=True) + "\n"
+    )
+    buf = io.StringIO()
+    w = csv.DictWriter(buf, ROW_COLUMNS, lineterminator="\n")
+    w.writeheader()
+    w.writerows(doc["rows"])
+    csv_path = atomic_write_text(out / "compare.csv", buf.getvalue())
+    return {"json": json_path, "csv": csv_path}
+
+
+def compare_table(doc: dict[str, Any]) -> str:
+    """The comparison as text: who is A and B, then per figure both sides' means with 95%
+    intervals, the difference B - A and the relative difference (B - A) / A."""
+    summaries = doc["summaries"]
+    lines = [
+        f"{doc['scenario']}, slot {doc['slot']}: {doc['trials']} paired trials from seed "
+        f"{doc['seeds'][0]}, time limit {doc['time_limit_s']:g} s",
+    ]
+    for side in SIDES:
+        outcomes = ", ".join(f"{k} {v}" for k, v in sorted(summaries[side]["outcomes"].items()))
+        lines.append(f"  {side} = {summaries[side]['policy']} ({outcomes})")
+    rows = []
+    for name, _ in FIGURES:
+        d = doc["differences"][name]
+        rows.append(
+            (
+                name,
+                *(_interval_text(summaries[side]["figures"][name]) for side in SIDES),
+                _interval_text(d["absolute"]),
+                _relative_text(d["relative"]),
+            )
+        )
+    cols = ("figure", "A mean [95% CI]", "B mean [95% CI]", "B - A [95% CI]", "(B - A) / A")
+    return "\n".join(lines) + "\n" + _table(cols, rows)
+
+
+def _interval_text(f: dict[str, float]) -> str:
+    return f"{f['mean']:.3g} [{f['ci_low']:.3g}, {f['ci_high']:.3g}]"
+
+
+def _relative_text(f: dict[str, float]) -> str:
+    if math.isnan(f["mean"]):
+        return f"n/a ({f['undefined']})"
+    return f"{f['mean']:+.1%} [{f['ci_low']:+.1%}, {f['ci_high']:+.1%}]"
