@@ -212,30 +212,46 @@ def read_encoders(path: str | os.PathLike) -> dict[str, Any]:
     return payload
 
 
+def encoder_modules(net: MemoryDecisionNetwork) -> list[nn.Module]:
+    """The encoders ``net`` has: the image encoder, and the audio encoder unless it hears none."""
+    return [net.image] if net.audio is None else [net.image, net.audio]
+
+
+def freeze_encoders(net: MemoryDecisionNetwork) -> MemoryDecisionNetwork:
+    """Sets ``requires_grad=False`` on ``net``'s encoder parameters, so backward gives them no
+    gradient (None) and an optimiser step leaves them alone; the rest still learns."""
+    for module in encoder_modules(net):
+        for p in module.parameters():
+            p.requires_grad_(False)
+    return net
+
+
 def load_encoders(
     net: MemoryDecisionNetwork, path: str | os.PathLike, freeze: bool = False
 ) -> MemoryDecisionNetwork:
     """Copies pretrained encoder weights (``hpsp pretrain``'s ``encoders.pt``) into ``net``.
 
     The image encoder always; the audio encoder when ``net`` has one (a ``use_audio=False``
-    network takes the image encoder alone). With ``freeze`` those encoder parameters get
-    ``requires_grad=False``, so gradients leave them as pretrained and the rest learns.
+    network takes the image encoder alone). With ``freeze``, ``freeze_encoders(net)`` after.
 
-    In a trainer, after the network is built and before its optimiser or workers exist::
+    In a trainer, once the global network is built and before its optimiser exists::
 
         net = MemoryDecisionNetwork(network_config(cfg, env))
-        load_encoders(net, Path(encoders_dir) / "encoders.pt", freeze=freeze_encoders)
+        load_encoders(net, Path(cfg.encoders) / "encoders.pt", freeze=cfg.freeze_encoders)
+
+    With ``freeze``, each A3C worker's local network needs ``freeze_encoders`` too: its weights
+    come by ``pull`` (a state dict carries no ``requires_grad``), and a gradient it pushes into a
+    frozen global parameter's ``.grad`` is stepped by torch's optimisers all the same.
 
     Raises:
         ValueError: the file is missing, unreadable or not an encoders file, or its encoders
             are shaped differently from ``net``'s config (the message names the field, the
-            file's value and the network's). ``net`` is left untouched.
+            file's value and the network's). ``net`` is then left untouched.
     """
     path = Path(path)
     payload = read_encoders(path)
     saved = payload.get("encoders", {})
-    wanted = encoder_config(net.cfg)
-    for name, value in wanted.items():
+    for name, value in encoder_config(net.cfg).items():
         have = saved.get(name)
         have = tuple(have) if isinstance(have, list) else have
         if have != value:
@@ -243,19 +259,14 @@ def load_encoders(
                 f"encoders file '{path}' was pretrained with {name}={have!r}, the network has "
                 f"{name}={value!r}: pretrain on the scenario the network is built for"
             )
-    encoders = [(net.image, payload["image"])]
-    if net.audio is not None:
-        encoders.append((net.audio, payload["audio"]))
-    for module, state in encoders:  # all checked before any is changed
-        module_keys = set(module.state_dict())
-        if set(state) != module_keys:
+    modules = encoder_modules(net)
+    states = [payload.get("image"), payload.get("audio")][: len(modules)]
+    for module, state in zip(modules, states, strict=True):  # all checked before any changes
+        if not isinstance(state, dict) or set(state) != set(module.state_dict()):
             raise ValueError(f"encoders file '{path}' holds other weights than the encoders")
-    for module, state in encoders:
+    for module, state in zip(modules, states, strict=True):
         module.load_state_dict(state)
-        if freeze:
-            for p in module.parameters():
-                p.requires_grad_(False)
-    return net
+    return freeze_encoders(net) if freeze else net
 
 
 __all__ = [
@@ -268,6 +279,8 @@ __all__ = [
     "Reconstruction",
     "decimated",
     "encoder_config",
+    "encoder_modules",
+    "freeze_encoders",
     "image_target",
     "load_encoders",
     "read_encoders",

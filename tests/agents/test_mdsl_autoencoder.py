@@ -134,6 +134,6 @@ def test_frozen_encoders_stay_as_pretrained_through_an_optimiser_step_while_the_
     assert encoders and rest
     params = dict(net.named_parameters())
     assert all(torch.equal(params[k], before[k]) for k in encoders)
-    assert all(not params[k].requires_grad for k in encoders)
+    assert all(not params[k].requires_grad and params[k].grad is None for k in encoders)
     changed = [k for k in rest if not torch.equal(params[k], before[k])]
     assert changed == rest
