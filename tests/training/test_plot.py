@@ -1,0 +1,261 @@
+"""Learning curves (``hpsp plot``): figures of hand-made run folders, smoothing, refusals."""
+
+from __future__ import annotations
+
+import csv
+import os
+import subprocess
+import sys
+import xml.etree.ElementTree as ET
+
+import numpy as np
+import pytest
+
+from hpsp.training.a3c.trainer import EPISODE_FIELDS
+from hpsp.training.plots import (
+    PlotInputError,
+    default_window,
+    moving_average,
+    plot_runs,
+    prepare,
+    read_run,
+)
+
+PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+
+
+def make_run(folder, rows, header=EPISODE_FIELDS):
+    """A run folder as hpsp train leaves it, with these episode rows (updates.csv left empty)."""
+    folder.mkdir(parents=True)
+    (folder / "config.json").write_text("{}\n")
+    (folder / "updates.csv").write_text("update,frames,worker\n")
+    with open(folder / "episodes.csv", "w", newline="") as f:
+        writer = csv.writer(f)
+        writer.writerow(header)
+        writer.writerows([row.get(name, "") for name in header] if isinstance(row, dict) else row
+                         for row in rows)  # fmt: skip
+    return folder
+
+
+def episodes(n, returns, start_frames=100, workers=2):
+    """n episodes of interleaved workers, episode i ending at frame (i + 1) * start_frames with
+    return returns(i) and a kill every third one."""
+    won = [i % 3 == 0 for i in range(n)]
+    return [
+        {
+            "frames": start_frames * (i + 1),
+            "worker": i % workers,
+            "return": returns(i),
+            "outcome": "win" if won[i] else "loss",
+            "kills": int(won[i]),
+            "deaths": 0,
+            "hits": 2,
+            "shots": 4,
+            "task_time_s": 7.5,
+        }
+        for i in range(n)
+    ]
+
+
+def curves_in_svg(path):
+    """The ids of the smoothed curves in an SVG, which must parse as XML."""
+    root = ET.parse(path).getroot()
+    return sorted(
+        g.get("id")
+        for g in root.iter("{http://www.w3.org/2000/svg}g")
+        if (g.get("id") or "").startswith("curve-")
+    )
+
+
+def hpsp(*args, cwd=None):
+    return subprocess.run(
+        [sys.executable, "-m", "hpsp.training.cli", *args], capture_output=True, text=True, cwd=cwd
+    )
+
+
+def test_the_moving_average_is_the_mean_of_each_full_window():
+    assert moving_average(np.array([1.0, 2.0, 3.0, 4.0, 5.0]), 2) == pytest.approx(
+        [1.5, 2.5, 3.5, 4.5]
+    )
+    assert moving_average(np.array([0.0, 0.0, 3.0, 3.0, 6.0]), 3) == pytest.approx([1, 2, 4])
+    assert moving_average(np.array([4.0, -2.0]), 1) == pytest.approx([4, -2])
+    assert moving_average(np.array([1.0, 2.0]), 3).size == 0
+    for bad in (0, -3, 2.5, True):
+        with pytest.raises(PlotInputError, match="smooth: must be a whole number at least 1"):
+            moving_average(np.ones(5), bad)
+
+
+def test_the_default_window_is_a_tenth_of_the_episodes_between_1_and_50():
+    assert [default_window(n) for n in (1, 9, 10, 120, 499, 500, 100_000)] == [
+        1,
+        1,
+        1,
+        12,
+        49,
+        50,
+        50,
+    ]
+
+
+def test_a_run_is_read_by_column_name_in_frame_order(tmp_path):
+    # Workers finish out of order; a later trainer may add columns in another order.
+    header = ("reward_kill", "return", "frames", "outcome", "worker")
+    rows = [(1.0, 0.5, 300, "win", 0), (0.0, -1.0, 100, "loss", 1), (2.0, 2.0, 200, "win", 0)]
+    log = read_run(make_run(tmp_path / "run", rows, header))
+    assert log.columns["frames"].tolist() == [100, 200, 300]
+    assert log.columns["return"].tolist() == [-1.0, 2.0, 0.5]
+    assert log.metrics == ("reward_kill", "return")  # outcome is text, worker an index
+
+
+def test_a_row_cut_short_while_the_run_writes_it_is_left_out_of_its_metric(tmp_path):
+    run = make_run(tmp_path / "live", episodes(20, lambda i: 1.0))
+    with open(run / "episodes.csv", "a") as f:
+        f.write("2200,1,0.")  # the trainer is writing this line
+    log = read_run(run)
+    frames, returns = log.curve("return")
+    assert returns.tolist() == [1.0] * 20 + [0.0]
+    frames, kills = log.curve("kills")
+    assert len(kills) == 20 and frames[-1] == 2000
+
+
+def test_two_runs_make_one_png_and_one_svg_with_a_curve_per_run_and_metric(tmp_path):
+    a = make_run(tmp_path / "runs" / "k0", episodes(120, lambda i: i / 100))
+    b = make_run(tmp_path / "runs" / "k5", episodes(80, lambda i: 1 - i / 100, start_frames=150))
+    out = tmp_path / "figs" / "curves.png"
+    paths = plot_runs([a, b], out, smooth=10)
+    assert paths == [out, tmp_path / "figs" / "curves.svg"]
+    assert out.read_bytes()[:8] == PNG_SIGNATURE
+    assert curves_in_svg(paths[1]) == [
+        "curve-kills-0",
+        "curve-kills-1",
+        "curve-return-0",
+        "curve-return-1",
+    ]
+    svg = paths[1].read_text()
+    assert "k0" in svg and "k5" in svg  # the legend names the runs by folder
+    assert sorted(os.listdir(out.parent)) == ["curves.png", "curves.svg"]  # no temporary left
+
+
+def test_the_curve_drawn_is_the_moving_average_of_the_runs_episodes(tmp_path):
+    run = make_run(tmp_path / "run", episodes(30, lambda i: float(i % 2)))
+    request = prepare([run], tmp_path / "c.png", metrics=["return"], smooth=2, labels=["mine"])
+    assert request.labels == ("mine",) and request.window_episodes == 2
+    frames, returns = request.logs[0].curve("return")
+    assert moving_average(returns, 2) == pytest.approx([0.5] * 29)
+    assert frames.tolist() == [100 * (i + 1) for i in range(30)]
+
+
+def test_the_same_runs_give_the_same_bytes(tmp_path):
+    run = make_run(tmp_path / "run", episodes(60, lambda i: np.sin(i / 5)))
+    first = [p.read_bytes() for p in plot_runs([run], tmp_path / "a" / "c.png")]
+    second = [p.read_bytes() for p in plot_runs([run], tmp_path / "b" / "c.png")]
+    assert first == second
+
+
+def test_runs_with_the_same_folder_name_are_told_apart_by_their_paths(tmp_path):
+    a = make_run(tmp_path / "a" / "run", episodes(20, lambda i: 0.0))
+    b = make_run(tmp_path / "b" / "run", episodes(20, lambda i: 1.0))
+    assert prepare([a, b], tmp_path / "c.png").labels == (str(a), str(b))
+
+
+@pytest.mark.parametrize(
+    ("change", "parameter", "phrase"),
+    [
+        ({"runs": ["nowhere"]}, "runs", "run 'nowhere' is not a folder"),
+        ({"runs": []}, "runs", "at least one run"),
+        ({"metrics": ["accuracy"]}, "metrics", "'accuracy' is not a numeric column"),
+        ({"metrics": ["outcome"]}, "metrics", "choose among return, kills, deaths"),
+        ({"metrics": ["frames"]}, "metrics", "'frames' is not a numeric column"),
+        ({"metrics": ["kills", "kills"]}, "metrics", "'kills' is given twice"),
+        ({"smooth": 0}, "smooth", "at least 1, got 0"),
+        ({"smooth": 41}, "smooth", "give at most 40"),
+        ({"labels": ["one", "two"]}, "labels", "2 labels for 1 runs"),
+        ({"out": "curves.jpg"}, "out", "must be a .png file"),
+    ],
+)
+def test_bad_input_is_refused_naming_the_parameter_and_nothing_is_written(
+    tmp_path, change, parameter, phrase
+):
+    run = make_run(tmp_path / "run", episodes(40, lambda i: 0.0))
+    before = sorted(p.name for p in tmp_path.rglob("*"))
+    kwargs = {"runs": [run], "out": tmp_path / "figs" / "curves.png"} | change
+    with pytest.raises(PlotInputError, match=phrase) as refused:
+        plot_runs(**kwargs)
+    assert refused.value.parameter == parameter
+    assert sorted(p.name for p in tmp_path.rglob("*")) == before
+
+
+def test_a_run_without_episodes_is_refused_by_name(tmp_path):
+    empty = make_run(tmp_path / "fresh", [])
+    notrun = tmp_path / "notrun"
+    notrun.mkdir()
+    nocolumn = make_run(tmp_path / "old", [(1, 2)], header=("step", "return"))
+    for run, phrase in [
+        (empty, f"run '{empty}' has no finished episodes"),
+        (notrun, f"run '{notrun}' has no episodes.csv"),
+        (nocolumn, f"run '{nocolumn}': episodes.csv has no numeric 'frames' column"),
+    ]:
+        with pytest.raises(PlotInputError, match=phrase):
+            read_run(run)
+
+
+def test_hpsp_plot_writes_the_figure_and_refuses_bad_options_by_name(tmp_path):
+    a = make_run(tmp_path / "k0", episodes(50, lambda i: i / 50))
+    b = make_run(tmp_path / "k3", episodes(50, lambda i: 0.5))
+    out = hpsp(
+        "plot",
+        str(a),
+        str(b),
+        "--out",
+        str(tmp_path / "figs" / "c.png"),
+        "--metric",
+        "return",
+        "--metric",
+        "hits",
+        "--label",
+        "zero",
+        "--label",
+        "three",
+        "--smooth",
+        "5",
+    )
+    assert out.returncode == 0, out.stderr
+    svg = tmp_path / "figs" / "c.svg"
+    assert (tmp_path / "figs" / "c.png").read_bytes()[:8] == PNG_SIGNATURE
+    assert curves_in_svg(svg) == [
+        "curve-hits-0",
+        "curve-hits-1",
+        "curve-return-0",
+        "curve-return-1",
+    ]
+    assert "zero" in svg.read_text() and "three" in svg.read_text()
+    assert str(svg) in out.stdout
+    for args, phrase in [
+        ((str(tmp_path / "nowhere"),), f"RUN: run '{tmp_path / 'nowhere'}' is not a folder"),
+        ((str(a), "--smooth", "0"), "--smooth: must be a whole number at least 1, got 0"),
+        ((str(a), "--smooth", "51"), "--smooth: 51 episodes is more than run"),
+        ((str(a), "--metric", "accuracy"), "--metric: 'accuracy' is not a numeric column"),
+        ((str(a), "--label", "x", "--label", "y"), "--label: give one label per run"),
+    ]:
+        refused = hpsp("plot", *args, "--out", str(tmp_path / "bad" / "c.png"))
+        lines = refused.stderr.strip().splitlines()
+        assert refused.returncode == 2 and len(lines) == 1, refused.stderr
+        assert lines[0].startswith("hpsp plot: error: ") and phrase in lines[0], lines[0]
+    assert not (tmp_path / "bad").exists()
+
+
+def test_hpsp_plot_refuses_an_out_folder_it_cannot_write(tmp_path):
+    run = make_run(tmp_path / "run", episodes(20, lambda i: 0.0))
+    afile = tmp_path / "afile"
+    afile.write_text("mine\n")
+    for out in (afile / "c.png", "/proc/hpsp_cannot_be_here/c.png"):
+        refused = hpsp("plot", str(run), "--out", str(out))
+        assert refused.returncode == 2 and "--out" in refused.stderr, refused.stderr
+        assert "Traceback" not in refused.stderr
+    assert afile.read_text() == "mine\n"
+    assert sorted(os.listdir(tmp_path)) == ["afile", "run"]
+
+
+def test_hpsp_plot_has_help():
+    out = hpsp("plot", "--help")
+    assert out.returncode == 0 and "learning curves" in out.stdout and "--smooth" in out.stdout

@@ -1,0 +1,270 @@
+"""Learning curves of training runs (paper Figures 5-10): episode metrics against frames."""
+
+from __future__ import annotations
+
+import csv
+import io
+import math
+import os
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from hpsp.platform.fileio import atomic_write_bytes
+
+DEFAULT_METRICS = ("return", "kills")
+# Columns of episodes.csv that are not learning curves: the x axis and the worker's index.
+NOT_METRICS = ("frames", "worker")
+MAX_DEFAULT_WINDOW_EPISODES = 50
+PANEL_SIZE_IN = (8.0, 3.0)
+DPI = 150
+POINTS_PER_OPAQUE_SPOT = 300  # raw points get alpha 300 / episodes, within [0.02, 0.3]
+
+
+class PlotInputError(ValueError):
+    """Bad input to a plot; ``parameter`` names the argument at fault (``runs``, ``smooth``...)."""
+
+    def __init__(self, parameter: str, reason: str):
+        super().__init__(f"{parameter}: {reason}")
+        self.parameter = parameter
+        self.reason = reason
+
+
+@dataclass(frozen=True)
+class RunLog:
+    """A run's episodes, sorted by frames: every numeric column of its episodes.csv.
+
+    A cell that is empty or not a number (a row cut short while the run writes it) is NaN.
+    """
+
+    path: Path
+    columns: dict[str, np.ndarray]
+
+    @property
+    def metrics(self) -> tuple[str, ...]:
+        return tuple(name for name in self.columns if name not in NOT_METRICS)
+
+    def curve(self, metric: str) -> tuple[np.ndarray, np.ndarray]:
+        """Frames and values of the episodes that have a value of ``metric``."""
+        values = self.columns[metric]
+        finite = np.isfinite(values)
+        return self.columns["frames"][finite], values[finite]
+
+
+@dataclass(frozen=True)
+class PlotRequest:
+    """A checked plot: the runs' logs, what to draw, and where."""
+
+    logs: tuple[RunLog, ...]
+    labels: tuple[str, ...]
+    metrics: tuple[str, ...]
+    window_episodes: int
+    out: Path
+
+    @property
+    def paths(self) -> list[Path]:
+        return [self.out, self.out.with_suffix(".svg")]
+
+
+def _number(cell: str | None) -> float:
+    try:
+        return float(cell)
+    except (TypeError, ValueError):
+        return math.nan
+
+
+def read_run(run: str | os.PathLike) -> RunLog:
+    """Reads ``RUN/episodes.csv`` by column name; columns it does not know are kept if numeric.
+
+    Raises:
+        PlotInputError: (``runs``) no such folder, no episodes.csv, no rows or no frames column.
+    """
+    run = Path(run)
+    if not run.is_dir():
+        raise PlotInputError("runs", f"run '{run}' is not a folder")
+    path = run / "episodes.csv"
+    if not path.is_file():
+        raise PlotInputError("runs", f"run '{run}' has no episodes.csv (is it a training run?)")
+    with open(path, newline="") as f:
+        reader = csv.DictReader(f)
+        rows = list(reader)
+        names = [n for n in reader.fieldnames or () if n]
+    if not rows:
+        raise PlotInputError("runs", f"run '{run}' has no finished episodes in episodes.csv yet")
+    columns = {}
+    for name in names:
+        cells = [row.get(name) for row in rows]
+        values = np.array([_number(c) for c in cells])
+        # A text column (outcome) is left out; a number column may miss a cell in a cut row.
+        numeric = all(np.isfinite(v) or not c for v, c in zip(values, cells, strict=True))
+        if numeric and np.isfinite(values).any():
+            columns[name] = values
+    if "frames" not in columns:
+        raise PlotInputError("runs", f"run '{run}': episodes.csv has no numeric 'frames' column")
+    kept = np.isfinite(columns["frames"])
+    order = np.argsort(columns["frames"][kept], kind="stable")
+    return RunLog(run, {name: v[kept][order] for name, v in columns.items()})
+
+
+def check_window(window: int) -> int:
+    """The moving average's window in episodes, a whole number at least 1."""
+    if isinstance(window, bool) or not isinstance(window, int | np.integer) or window < 1:
+        raise PlotInputError("smooth", f"must be a whole number at least 1, got {window!r}")
+    return int(window)
+
+
+def moving_average(values: np.ndarray, window: int) -> np.ndarray:
+    """The mean of every ``window`` consecutive values: ``len(values) - window + 1`` of them.
+
+    Element i is the mean of values i .. i + window - 1, so it belongs at the last of them: the
+    curve at an episode uses only what the run had done by then, and always ``window`` episodes.
+    """
+    window = check_window(window)
+    values = np.asarray(values, dtype=np.float64)
+    if window > len(values):
+        return np.zeros(0)
+    return np.convolve(values, np.full(window, 1.0 / window), mode="valid")
+
+
+def default_window(episodes: int) -> int:
+    """A tenth of the episodes, between 1 and 50: smooth enough to read, short enough to follow."""
+    return max(1, min(MAX_DEFAULT_WINDOW_EPISODES, episodes // 10))
+
+
+def prepare(
+    runs: Sequence[str | os.PathLike],
+    out: str | os.PathLike,
+    metrics: Sequence[str] = DEFAULT_METRICS,
+    smooth: int | None = None,
+    labels: Sequence[str] | None = None,
+) -> PlotRequest:
+    """Checks every input and reads the runs; nothing is written.
+
+    Raises:
+        PlotInputError: naming the parameter at fault.
+    """
+    out = Path(out)
+    if out.suffix.lower() != ".png":
+        raise PlotInputError("out", f"'{out}' must be a .png file (the .svg goes beside it)")
+    if isinstance(runs, str | os.PathLike) or not runs:
+        raise PlotInputError("runs", "give at least one run folder")
+    if labels is not None:
+        labels = tuple(labels)
+        if len(labels) != len(runs):
+            raise PlotInputError(
+                "labels", f"give one label per run: {len(labels)} labels for {len(runs)} runs"
+            )
+    if smooth is not None:
+        smooth = check_window(smooth)
+    if isinstance(metrics, str) or not metrics:
+        raise PlotInputError("metrics", "give at least one metric, e.g. return")
+    metrics = tuple(metrics)
+    twice = sorted({m for m in metrics if metrics.count(m) > 1})
+    if twice:
+        raise PlotInputError("metrics", f"'{twice[0]}' is given twice")
+    logs = tuple(read_run(run) for run in runs)
+    for log in logs:
+        unknown = [m for m in metrics if m not in log.metrics]
+        if unknown:
+            raise PlotInputError(
+                "metrics",
+                f"'{unknown[0]}' is not a numeric column of {log.path / 'episodes.csv'}: "
+                f"choose among {', '.join(log.metrics)}",
+            )
+    if labels is None:
+        labels = tuple(log.path.name for log in logs)
+        if len(set(labels)) < len(labels):  # runs/a/k5 and runs/b/k5: whole paths differ
+            labels = tuple(str(log.path) for log in logs)
+    episodes, shortest = min(
+        ((len(log.curve(m)[1]), log) for log in logs for m in metrics), key=lambda c: c[0]
+    )
+    if smooth is None:
+        smooth = default_window(episodes)
+    elif smooth > episodes:
+        raise PlotInputError(
+            "smooth",
+            f"{smooth} episodes is more than run '{shortest.path}' has ({episodes}): "
+            f"give at most {episodes}",
+        )
+    return PlotRequest(logs, labels, metrics, smooth, out)
+
+
+def _colours(n: int) -> list:
+    from matplotlib import colormaps
+
+    if n <= 10:
+        return [colormaps["tab10"](i) for i in range(n)]
+    return list(colormaps["turbo"](np.linspace(0.05, 0.95, n)))
+
+
+def draw(request: PlotRequest) -> list[Path]:
+    """Draws the request's figure and writes it as PNG and SVG; returns their paths.
+
+    Both are drawn in memory first and each is written atomically, so a failure leaves no file
+    and a reader never sees half of one.
+    """
+    from matplotlib import rc_context, ticker
+    from matplotlib.figure import Figure  # no pyplot: no display, no global figure state
+
+    panels = len(request.metrics)
+    fig = Figure(figsize=(PANEL_SIZE_IN[0], PANEL_SIZE_IN[1] * panels), layout="constrained")
+    axes = fig.subplots(panels, 1, sharex=True, squeeze=False)[:, 0]
+    colours = _colours(len(request.logs))
+    for ax, metric in zip(axes, request.metrics, strict=True):
+        for i, (log, label) in enumerate(zip(request.logs, request.labels, strict=True)):
+            frames, values = log.curve(metric)
+            # Raster points keep the SVG small with thousands of episodes; the curves stay vector.
+            # Fainter the more points there are, so that a dense run hides neither the others
+            # nor where its own points crowd (discrete metrics such as kills pile up).
+            alpha = float(np.clip(POINTS_PER_OPAQUE_SPOT / len(values), 0.02, 0.3))
+            ax.scatter(frames, values, s=4, color=colours[i], alpha=alpha, linewidths=0,
+                       rasterized=True, zorder=1)  # fmt: skip
+            w = request.window_episodes
+            (line,) = ax.plot(frames[w - 1 :], moving_average(values, w), color=colours[i],
+                              linewidth=1.6, label=label, zorder=3)  # fmt: skip
+            line.set_gid(f"curve-{metric}-{i}")
+        ax.set_ylabel(metric)
+        ax.grid(alpha=0.3)
+    axes[0].legend(loc="best", fontsize="small")
+    axes[-1].set_xlabel("frames")
+    axes[-1].xaxis.set_major_formatter(ticker.EngFormatter(sep=""))
+    fig.suptitle(
+        f"points: single episodes; lines: mean of the last {request.window_episodes} episodes",
+        fontsize="small",
+    )
+    images = []
+    with rc_context({"svg.hashsalt": "hpsp"}):  # the same runs give the same SVG bytes
+        for path in request.paths:
+            buffer = io.BytesIO()
+            kind = path.suffix[1:]
+            fig.savefig(buffer, format=kind, dpi=DPI, metadata={"Software": None} if kind == "png"
+                        else {"Date": None})  # fmt: skip
+            images.append(buffer.getvalue())
+    return [atomic_write_bytes(p, data) for p, data in zip(request.paths, images, strict=True)]
+
+
+def plot_runs(
+    runs: Sequence[str | os.PathLike],
+    out: str | os.PathLike,
+    metrics: Sequence[str] = DEFAULT_METRICS,
+    smooth: int | None = None,
+    labels: Sequence[str] | None = None,
+) -> list[Path]:
+    """Learning curves of ``runs`` on one figure, one panel per metric, one colour per run.
+
+    Args:
+        runs: training run folders, each with an episodes.csv.
+        out: the PNG to write; an SVG of the same stem is written beside it.
+        metrics: numeric columns of episodes.csv, one panel each (default return and kills).
+        smooth: episodes in the moving average (default a tenth of the shortest run's, 1-50).
+        labels: the legend's name of each run (default its folder's name).
+
+    Returns:
+        The PNG's and the SVG's paths.
+
+    Raises:
+        PlotInputError: bad input, naming the parameter; nothing is written.
+    """
+    return draw(prepare(runs, out, metrics, smooth, labels))
