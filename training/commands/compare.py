@@ -92,9 +92,7 @@ def compare_scenario(
     with refused_as(None, ScenarioError):
         s = load_scenario(scenario)
     if slot not in s.slot_names:
-        raise UsageError(
-            f"--in must be one slot of '{s.name}', one of {s.slot_names}; got '{slot}'"
-        )
+        raise UsageError(f"--in must be one of the slots {s.slot_names}, got '{slot}'")
     if slot in others:
         raise UsageError(f"--slot {slot}: that slot is the one compared; give it --a and --b")
     for option, policy in (("--a", policy_a), ("--b", policy_b)):

@@ -1,0 +1,238 @@
+"""``hpsp compare``: paired trials of two policies in one slot, the paired intervals on known
+numbers, task time counted at the limit for failures, refusals before any episode, the CLI."""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from scipy import stats
+
+from hpsp.platform.env.scenario import load_scenario
+from hpsp.training.commands import UsageError
+from hpsp.training.commands.compare import compare_scenario
+from hpsp.training.compare import compare, relative_difference
+
+
+def hpsp(*args):
+    return subprocess.run(
+        [sys.executable, "-m", "hpsp.training.cli", *args], capture_output=True, text=True
+    )
+
+
+# --- the interval maths on known numbers -------------------------------------------------------
+
+
+def test_relative_difference_of_two_hand_worked_pairs():
+    # Resampling two trials gives (0,0), (0,1), (1,0), (1,1) equally often: B/A - 1 is
+    # 2/1 - 1 = 1, 4/3 - 1 = 1/3 twice, and 2/2 - 1 = 0; the 2.5% and 97.5% points are 0 and 1.
+    got = relative_difference(np.array([1.0, 2.0]), np.array([2.0, 2.0]))
+    assert got["mean"] == pytest.approx(1 / 3, abs=1e-15)
+    assert (got["ci_low"], got["ci_high"]) == (0.0, 1.0)
+    assert got["n"] == 2
+
+
+def test_b_half_as_much_again_as_a_in_every_trial_is_exactly_fifty_percent_more():
+    a = np.random.default_rng(3).uniform(1.0, 9.0, 40)
+    got = relative_difference(a, 1.5 * a)
+    assert (got["mean"], got["ci_low"], got["ci_high"]) == pytest.approx((0.5, 0.5, 0.5))
+
+
+def test_a_resample_with_nothing_on_the_a_side_is_an_unbounded_rise():
+    # A = [0, 1], B = [1, 1]: the resample (0, 0) has A's mean 0 and B's 1; (1, 1) gives 0.
+    got = relative_difference(np.array([0.0, 1.0]), np.array([1.0, 1.0]))
+    assert got["mean"] == 1.0
+    assert (got["ci_low"], got["ci_high"]) == (0.0, math.inf)
+
+
+def test_relative_difference_matches_scipys_paired_percentile_bootstrap():
+    rng = np.random.default_rng(7)
+    a = rng.gamma(4.0, 10.0, 200)
+    b = 0.7 * a + rng.normal(0.0, 4.0, 200).clip(-0.5 * a)  # about 30% less, correlated
+    ref = stats.bootstrap(
+        (a, b),
+        lambda x, y, axis: y.mean(axis) / x.mean(axis) - 1,
+        paired=True,
+        vectorized=True,
+        method="percentile",
+        n_resamples=20_000,
+        random_state=1,
+    ).confidence_interval
+    got = relative_difference(a, b)
+    assert got["mean"] == pytest.approx(b.mean() / a.mean() - 1, rel=1e-12)
+    width = ref.high - ref.low
+    assert got["ci_low"] == pytest.approx(ref.low, abs=0.05 * width)
+    assert got["ci_high"] == pytest.approx(ref.high, abs=0.05 * width)
+
+
+def test_pairing_narrows_the_interval_when_trials_differ_more_than_policies():
+    # Trials vary tenfold; B is 10% more than A in each, give or take 2%: the unpaired
+    # interval is wide, the paired one tight around +10%.
+    rng = np.random.default_rng(11)
+    a = rng.uniform(1.0, 10.0, 100)
+    b = a * rng.uniform(1.08, 1.12, 100)
+    unpaired = stats.bootstrap(
+        (a, b),
+        lambda x, y, axis: y.mean(axis) / x.mean(axis) - 1,
+        vectorized=True,
+        method="percentile",
+        random_state=1,
+    ).confidence_interval
+    got = relative_difference(a, b)
+    assert 0.08 < got["ci_low"] < 0.1 < got["ci_high"] < 0.12
+    assert got["ci_high"] - got["ci_low"] < 0.1 * (unpaired.high - unpaired.low)
+
+
+def test_relative_difference_against_nothing_is_undefined():
+    got = relative_difference(np.zeros(5), np.ones(5))
+    assert math.isnan(got["mean"]) and math.isnan(got["ci_low"]) and math.isnan(got["ci_high"])
+    assert got["undefined"] == "mean of A is 0"
+
+
+def test_unpaired_values_are_refused():
+    with pytest.raises(ValueError, match="a and b must be paired 1-D arrays"):
+        relative_difference(np.ones(3), np.ones(4))
+
+
+# --- paired trials ---------------------------------------------------------------------------
+
+
+def test_a_policy_against_itself_differs_in_nothing():
+    basic = load_scenario("basic", render=False, audio=False)
+    doc = compare(basic, "blue_0", "random", "random", trials=3, seed=4)
+    rows = {side: [r for r in doc["rows"] if r["side"] == side] for side in "AB"}
+    assert [r["seed"] for r in rows["A"]] == [r["seed"] for r in rows["B"]] == [4, 5, 6]
+    assert doc["seeds"] == [4, 5, 6]
+    for ra, rb in zip(rows["A"], rows["B"], strict=True):
+        assert ra | {"side": "B"} == rb  # the same episode, shot for shot
+    assert sum(r["shots"] for r in rows["A"]) > 0  # random play fires: there was something to vary
+    for name, d in doc["differences"].items():
+        assert d["absolute"]["mean"] == 0.0, name
+        rel = d["relative"]
+        if math.isnan(rel["mean"]):  # A's mean is 0 (no kills): no relative difference
+            assert doc["summaries"]["A"]["figures"][name]["mean"] == 0.0, name
+        else:
+            assert (rel["mean"], rel["ci_low"], rel["ci_high"]) == (0.0, 0.0, 0.0), name
+
+
+def test_failures_count_at_the_time_limit_and_successes_at_their_time():
+    # The clearer dies against hard defenders at 11 s of 40 in trial 3 (seed 3); trial 0 times
+    # out. The scripted shooter of basic kills its target at once in seed 1.
+    clearance = load_scenario(
+        "building-clearance",
+        time_limit_s=40.0,
+        render=False,
+        audio=False,
+        policies={"red": "fsm:hard"},
+    )
+    doc = compare(clearance, "blue_0", "fsm-clearer", "idle", trials=1, seed=3)
+    died = next(r for r in doc["rows"] if r["side"] == "A")
+    assert died["outcome"] == "failure" and not died["survived"]
+    assert died["episode_time_s"] < 30.0
+    assert died["task_time_s"] == 40.0
+    basic = load_scenario("basic", render=False, audio=False)
+    doc = compare(basic, "blue_0", "idle", "scripted", trials=1, seed=1)
+    idle, shooter = doc["rows"]
+    assert idle["outcome"] == "timeout" and idle["task_time_s"] == 10.0
+    assert shooter["outcome"] == "success" and shooter["kills"] == 1
+    assert shooter["task_time_s"] == shooter["episode_time_s"] < 1.0
+    task = doc["differences"]["task_time_s"]["relative"]
+    assert task["mean"] == pytest.approx(shooter["task_time_s"] / 10.0 - 1.0)
+
+
+@pytest.mark.parametrize(
+    ("bad", "message"),
+    [
+        ({"slot": "green_0"}, "slot must be one of ['blue_0', 'target'], got 'green_0'"),
+        ({"trials": 0}, "trials must be at least 1, got 0"),
+        ({"workers": 0}, "workers must be at least 1, got 0"),
+        ({"policy_b": "wizard"}, "policy_b: unknown policy 'wizard'"),
+    ],
+)
+def test_the_python_call_refuses_bad_input_by_parameter(bad, message):
+    basic = load_scenario("basic", render=False, audio=False)
+    call = {"slot": "blue_0", "policy_a": "idle", "policy_b": "random", "trials": 1} | bad
+    with pytest.raises(ValueError) as refused:
+        compare(basic, **call)
+    assert message in str(refused.value)
+
+
+# --- the command line ------------------------------------------------------------------------
+
+
+def test_compare_cli_plays_paired_trials_prints_tables_and_writes_json_and_csv(tmp_path):
+    out = hpsp(
+        "compare", "building-clearance", "--in", "blue_0", "--a", "fsm-clearer",
+        "--b", "fsm-clearer:easy", "--slot", "red=fsm:hard", "--trials", "3", "--seed", "2",
+        "--time-limit", "30", "--out", str(tmp_path), "--no-progress",
+    )  # fmt: skip
+    assert out.returncode == 0, out.stderr
+    assert "A = fsm-clearer (" in out.stdout and "B = fsm-clearer:easy (" in out.stdout
+    assert "(B - A) / A" in out.stdout and "task_time_s" in out.stdout
+    assert str(tmp_path / "compare.json") in out.stdout
+    doc = json.loads((tmp_path / "compare.json").read_text())
+    assert doc["scenario"] == "building-clearance" and doc["slot"] == "blue_0"
+    assert doc["policies"] == {"A": "fsm-clearer", "B": "fsm-clearer:easy"}
+    assert doc["other_policies"] == {"red_0": "fsm:hard", "red_1": "fsm:hard", "red_2": "fsm:hard"}
+    assert doc["trials"] == 3 and doc["seeds"] == [2, 3, 4] and doc["time_limit_s"] == 30.0
+    rows = list(csv.DictReader((tmp_path / "compare.csv").open()))
+    assert [(r["trial"], r["seed"], r["side"]) for r in rows] == [
+        (str(k), str(2 + k), side) for side in "AB" for k in range(3)
+    ]
+    # The summaries and differences, recomputed from the CSV a user gets.
+    kills = {
+        side: np.array([float(r["kills"]) for r in rows if r["side"] == side]) for side in "AB"
+    }
+    for side in "AB":
+        assert doc["summaries"][side]["figures"]["kills"]["mean"] == pytest.approx(
+            kills[side].mean()
+        )
+    d = kills["B"] - kills["A"]
+    low, high = (
+        stats.t.interval(0.95, 2, loc=d.mean(), scale=stats.sem(d)) if d.std() else (d.mean(),) * 2
+    )
+    absolute = doc["differences"]["kills"]["absolute"]
+    assert (absolute["ci_low"], absolute["ci_high"]) == pytest.approx((low, high), abs=1e-2)
+    times = [float(r["task_time_s"]) for r in rows]
+    assert all(t == 30.0 for t, r in zip(times, rows, strict=True) if r["outcome"] != "success")
+
+
+@pytest.mark.parametrize(
+    ("bad", "message"),
+    [
+        ({"scenario": "nowhere"}, "unknown scenario 'nowhere'"),
+        ({"slot": "green_0"}, "--in must be one of the slots ['blue_0', 'target'], got 'green_0'"),
+        ({"policy_a": "wizard"}, "--a: unknown policy 'wizard'"),
+        ({"policy_b": "fsm:expert"}, "--b: unknown FSM profile 'expert'"),
+        ({"trials": 0}, "--trials must be at least 1, got 0"),
+        ({"workers": 0}, "--workers must be at least 1, got 0"),
+        ({"others": {"target": "wizard"}}, "--slot: unknown policy 'wizard'"),
+        ({"others": {"green": "idle"}}, "--slot: unknown slot 'green'"),
+        ({"others": {"blue_0": "fsm"}}, "--slot blue_0: that slot is the one compared"),
+        ({"time_limit_s": 0.0}, "--time-limit: "),
+    ],
+)
+def test_bad_input_is_refused_by_option_before_anything_runs(tmp_path, bad, message):
+    call = {"scenario": "basic", "slot": "blue_0", "policy_a": "idle", "policy_b": "random"}
+    call |= {"trials": 1, "out": tmp_path / "r", "progress": False} | bad
+    with pytest.raises(UsageError) as refused:
+        compare_scenario(**call)
+    assert message in str(refused.value)
+    assert not (tmp_path / "r").exists()
+
+
+def test_an_output_folder_that_cannot_be_written_is_refused(tmp_path):
+    (tmp_path / "taken").write_text("a file")
+    out = hpsp(
+        "compare", "basic", "--in", "blue_0", "--a", "idle", "--b", "random", "--trials", "1",
+        "--out", str(tmp_path / "taken"),
+    )  # fmt: skip
+    assert out.returncode == 2
+    assert f"--out '{tmp_path / 'taken'}' is a file, not a folder" in out.stderr
+    assert (tmp_path / "taken").read_text() == "a file"
+    assert "playing" not in out.stdout
