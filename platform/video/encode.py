@@ -18,29 +18,28 @@ AAC_BIT_RATE = 128_000  # stereo, bits per second
 
 
 def check_output_path(path: Path, option: str = "out") -> Path:
-    """Checks that an MP4 can be written at ``path`` (its folder exists and takes files).
+    """Checks that an MP4 can be written at ``path``, creating its folder if it is missing.
 
-    Called before any rendering, so that a bad path costs nothing; creates nothing.
+    Called before any rendering, so that a bad path costs nothing.
 
     Raises:
-        ValueError: naming ``option``: the path is a folder, does not end in .mp4, or its folder
-            is missing or cannot be written.
+        ValueError: naming ``option``: the path does not end in .mp4, is a folder, or its folder
+            cannot be made or written (nothing is created for a bad name).
     """
     path = Path(path)
     if path.suffix.lower() != ".mp4":
         raise ValueError(f"{option} must be the path of an .mp4 file, got '{path}'")
     if path.is_dir():
-        raise ValueError(f"{option} '{path}' is a folder, not a file")
-    folder = path.parent if str(path.parent) else Path(".")
-    if not folder.is_dir():
-        raise ValueError(f"{option} '{path}': the folder '{folder}' does not exist")
+        raise ValueError(f"{option} '{path}' is a folder, not an .mp4 file")
+    folder = path.parent
     try:
+        folder.mkdir(parents=True, exist_ok=True)
         with tempfile.TemporaryFile(dir=folder):
             pass
     except OSError as e:
         reason = e.strerror or type(e).__name__
         raise ValueError(
-            f"{option} '{path}': the folder '{folder}' cannot be written: {reason}"
+            f"{option} '{path}': its folder '{folder}' cannot be written: {reason}"
         ) from e
     return path
 

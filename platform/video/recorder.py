@@ -239,34 +239,25 @@ class Recorder:
         )
 
 
-def render_episode(
-    match,
-    follow: str,
-    out: Path,
-    seed: int,
-    episode: int = 0,
-    settings: VideoSettings | None = None,
-    on_frame: Callable[[], None] | None = None,
-) -> Path:
-    """Plays one episode of ``match`` (no learned slots) while filming ``follow`` into ``out``.
+def render_episode(match, recorder: Recorder, out: Path, seed: int, episode: int = 0) -> Path:
+    """Plays one episode of ``match`` (no learned slots) while ``recorder`` films it into
+    ``out``; returns ``out``.
 
-    The file appears at ``out`` only when the episode is over; an error or an interruption
+    The file appears at ``out`` only when the episode is over: an error or an interruption
     leaves nothing there.
     """
     if match.learned:
         raise ValueError(f"slots {match.learned} are learned: give each a policy to render")
-    recorder = Recorder(match, follow, settings)
-    recorder.on_frame = on_frame
+    if recorder.match is not match:
+        raise ValueError("the recorder films another match")
     try:
         recorder.arm(out)
         match.reset(seed, episode=episode)
         while not match.done:
             match.step({})
         if recorder.recording:  # an episode_end hook that did not run: never a partial file
-            raise RuntimeError("the episode ended without its end hook")
+            raise RuntimeError(f"the episode filmed into {out} ended without its end hook")
     except BaseException:
         recorder.abort()
         raise
-    finally:
-        recorder.close()
     return Path(out)
