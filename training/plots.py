@@ -20,7 +20,7 @@ NOT_METRICS = ("frames", "worker")
 MAX_DEFAULT_WINDOW_EPISODES = 50
 PANEL_SIZE_IN = (8.0, 3.0)
 DPI = 150
-POINTS_PER_OPAQUE_SPOT = 300  # raw points get alpha 300 / episodes, within [0.02, 0.3]
+POINTS_PER_OPAQUE_SPOT = 300  # raw points get alpha 300 / episodes, within [0.03, 0.4]
 
 
 class PlotInputError(ValueError):
@@ -148,6 +148,8 @@ def prepare(
     out = Path(out)
     if out.suffix.lower() != ".png":
         raise PlotInputError("out", f"'{out}' must be a .png file (the .svg goes beside it)")
+    if out.is_dir():
+        raise PlotInputError("out", f"'{out}' is a folder: give the .png file to write")
     if isinstance(runs, str | os.PathLike) or not runs:
         raise PlotInputError("runs", "give at least one run folder")
     if labels is not None:
@@ -218,8 +220,8 @@ def draw(request: PlotRequest) -> list[Path]:
             # Raster points keep the SVG small with thousands of episodes; the curves stay vector.
             # Fainter the more points there are, so that a dense run hides neither the others
             # nor where its own points crowd (discrete metrics such as kills pile up).
-            alpha = float(np.clip(POINTS_PER_OPAQUE_SPOT / len(values), 0.02, 0.3))
-            ax.scatter(frames, values, s=4, color=colours[i], alpha=alpha, linewidths=0,
+            alpha = float(np.clip(POINTS_PER_OPAQUE_SPOT / len(values), 0.03, 0.4))
+            ax.scatter(frames, values, s=7, color=colours[i], alpha=alpha, linewidths=0,
                        rasterized=True, zorder=1)  # fmt: skip
             w = request.window_episodes
             (line,) = ax.plot(frames[w - 1 :], moving_average(values, w), color=colours[i],

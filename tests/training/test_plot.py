@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import os
+import re
 import subprocess
 import sys
 import xml.etree.ElementTree as ET
@@ -179,10 +180,20 @@ def test_bad_input_is_refused_naming_the_parameter_and_nothing_is_written(
     run = make_run(tmp_path / "run", episodes(40, lambda i: 0.0))
     before = sorted(p.name for p in tmp_path.rglob("*"))
     kwargs = {"runs": [run], "out": tmp_path / "figs" / "curves.png"} | change
-    with pytest.raises(PlotInputError, match=phrase) as refused:
+    with pytest.raises(PlotInputError, match=re.escape(phrase)) as refused:
         plot_runs(**kwargs)
     assert refused.value.parameter == parameter
     assert sorted(p.name for p in tmp_path.rglob("*")) == before
+
+
+def test_an_out_that_is_a_folder_is_refused_before_drawing(tmp_path):
+    run = make_run(tmp_path / "run", episodes(20, lambda i: 0.0))
+    folder = tmp_path / "curves.png"
+    folder.mkdir()
+    with pytest.raises(PlotInputError, match=re.escape(f"out: '{folder}' is a folder")):
+        plot_runs([run], folder)
+    assert sorted(os.listdir(tmp_path)) == ["curves.png", "run"]
+    assert os.listdir(tmp_path / "curves.png") == []
 
 
 def test_a_run_without_episodes_is_refused_by_name(tmp_path):
@@ -195,7 +206,7 @@ def test_a_run_without_episodes_is_refused_by_name(tmp_path):
         (notrun, f"run '{notrun}' has no episodes.csv"),
         (nocolumn, f"run '{nocolumn}': episodes.csv has no numeric 'frames' column"),
     ]:
-        with pytest.raises(PlotInputError, match=phrase):
+        with pytest.raises(PlotInputError, match=re.escape(phrase)):
             read_run(run)
 
 
