@@ -13,7 +13,7 @@ import pytest
 import torch
 
 from hpsp.training.a3c.config import make_config
-from hpsp.training.a3c.trainer import load_training_checkpoint, train
+from hpsp.training.a3c.trainer import initial_network, load_training_checkpoint, make_env, train
 
 SMALL = {"workers": 2, "render": False, "memory_steps": 2, "n_steps": 10}
 
@@ -85,3 +85,18 @@ def test_a_killed_worker_is_replaced_and_training_finishes(tmp_path):
     assert killed, "a worker was killed"
     assert summary["restarts"] >= 1 and summary["frames"] >= 1200
     assert int(rows(tmp_path / "updates.csv")[-1]["restarts"]) >= 1
+
+
+def test_a_run_can_start_from_another_runs_weights(tmp_path):
+    first = tmp_path / "first"
+    train(make_config(frames=200, **SMALL), first, progress=False)
+    saved = torch.load(first / "latest.pt", weights_only=True)["model"]
+    cfg = make_config(frames=200, init=str(first / "latest.pt"), **SMALL)
+    env = make_env(cfg)
+    net = initial_network(cfg, env)
+    for k, v in saved.items():
+        assert torch.equal(net.state_dict()[k], v), k
+    other = make_config(frames=200, init=str(first / "latest.pt"), **(SMALL | {"memory_steps": 3}))
+    with pytest.raises(ValueError, match=r"another network: memory_steps 2 \(this run 3\)"):
+        initial_network(other, env)
+    env.close()

@@ -25,6 +25,10 @@ def test_a_short_run_trains_and_its_checkpoint_drives_a_slot(tmp_path):
                   "--out", str(tmp_path / "eval"), "--no-progress", "--quiet")  # fmt: skip
     assert played.returncode == 0, played.stderr
     assert (tmp_path / "eval" / "episodes.csv").is_file()
+    mismatched = hpsp("train", "--scenario", "basic", "--memory-steps", "3", "--no-render",
+                      "--init", str(run / "latest.pt"), "--out", str(tmp_path / "b"))  # fmt: skip
+    assert mismatched.returncode == 2 and "--init: init checkpoint" in mismatched.stderr
+    assert "memory_steps 5 (this run 3)" in mismatched.stderr
 
 
 def test_bad_options_are_refused_before_anything_starts(tmp_path):
@@ -33,6 +37,8 @@ def test_bad_options_are_refused_before_anything_starts(tmp_path):
         (("--lr", "-1"), "--lr: A3CConfig: parameter 'lr' must be in"),
         (("--scenario", "nowhere"), "--scenario: unknown scenario 'nowhere'"),
         (("--resume",), "--resume: run"),
+        (("--envs-per-worker", "0"), "--envs-per-worker: A3CConfig: parameter 'envs_per_worker'"),
+        (("--init", str(tmp_path / "none.pt")), "--init: checkpoint"),
     ]:
         out = hpsp("train", *args, "--out", str(tmp_path / "r"))
         assert out.returncode == 2 and message in out.stderr, (args, out.stderr)

@@ -33,6 +33,7 @@ class A3CConfig:
     use_audio: bool = True
     use_features: bool = True
     render: bool = True  # off: zero images (fast smoke runs)
+    init: str = ""  # a checkpoint whose weights the run starts from (arena -> building)
     checkpoint_every_frames: Annotated[int, Check(1, 10**10)] = 100_000
 
     def __post_init__(self):

@@ -11,6 +11,7 @@ directory holds its config, ``updates.csv``, ``episodes.csv`` and the checkpoint
 from __future__ import annotations
 
 import csv
+import dataclasses
 import json
 import logging
 import math
@@ -24,7 +25,7 @@ import torch
 import torch.multiprocessing as tmp
 
 from hpsp.agents.mdsl.network import MemoryDecisionNetwork, NetworkConfig
-from hpsp.agents.mdsl.policy import CHECKPOINT_FORMAT, save_weights
+from hpsp.agents.mdsl.policy import CHECKPOINT_FORMAT, load_network, save_weights
 from hpsp.platform.fileio import atomic_write_text
 from hpsp.training.a3c.config import A3CConfig
 from hpsp.training.a3c.optim import SharedAdam, SharedRMSprop
@@ -59,6 +60,21 @@ def network_config(cfg: A3CConfig, env) -> NetworkConfig:
         feature_scales=tuple(float(s) for s in FEATURE_SCALES),
         action_sizes=tuple(int(n) for n in env.action_space.nvec),
     )
+
+
+def initial_network(cfg: A3CConfig, env) -> MemoryDecisionNetwork:
+    """A fresh network of the run's shape, with the weights of ``cfg.init`` when it names a
+    checkpoint (ValueError when that checkpoint's network has another shape)."""
+    net = MemoryDecisionNetwork(network_config(cfg, env))
+    if cfg.init:
+        source = load_network(cfg.init)
+        if source.cfg != net.cfg:
+            theirs, ours = dataclasses.asdict(source.cfg), dataclasses.asdict(net.cfg)
+            diff = ", ".join(f"{k} {theirs[k]} (this run {ours[k]})"
+                             for k in ours if theirs[k] != ours[k])  # fmt: skip
+            raise ValueError(f"init checkpoint '{cfg.init}' has another network: {diff}")
+        net.load_state_dict(source.state_dict())
+    return net
 
 
 def make_optimizer(cfg: A3CConfig, net: torch.nn.Module) -> torch.optim.Optimizer:
@@ -189,7 +205,7 @@ def train(cfg: A3CConfig, run: str | Path, resume: bool = False, progress: bool 
         cfg = A3CConfig(**(payload["config"] | {"frames": cfg.frames}))
     atomic_write_text(run / "config.json", json.dumps(cfg.as_dict(), indent=2) + "\n")
     env = make_env(cfg)
-    net = MemoryDecisionNetwork(network_config(cfg, env))
+    net = initial_network(cfg, env)
     env.close()
     ctx = tmp.get_context("spawn")
     if payload is not None:

@@ -32,6 +32,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                    f"counted (default {d.frames:,})")  # fmt: skip
     p.add_argument("--out", type=Path, default=Path("runs/train"), help="the run folder")
     p.add_argument("--resume", action="store_true", help="continue the run in --out")
+    p.add_argument("--init", type=Path, metavar="CKPT",
+                   help="start from this checkpoint's weights (arena -> building)")  # fmt: skip
     p.add_argument("--preset", choices=sorted(PRESETS), help="named settings (paper: RMSProp 1e-5)")
     p.add_argument("--seed", type=int, default=d.seed)
     p.add_argument("--lr", type=float, default=None, help=f"learning rate (default {d.lr:g})")
@@ -74,6 +76,8 @@ def config_from_args(args: argparse.Namespace):
         "render": not args.no_render,
         "checkpoint_every_frames": args.checkpoint_every,
     }
+    if args.init is not None:
+        values["init"] = str(args.init)
     for key in ("lr", "optimizer"):
         if getattr(args, key) is not None:
             values[key] = getattr(args, key)
@@ -85,9 +89,14 @@ def config_from_args(args: argparse.Namespace):
 
 
 def run(args: argparse.Namespace) -> int:
-    from hpsp.training.a3c.trainer import load_training_checkpoint, train
+    from hpsp.training.a3c.trainer import initial_network, load_training_checkpoint, make_env, train
 
     cfg = config_from_args(args)
+    if cfg.init and not args.resume:
+        env = make_env(cfg)
+        with refused_as("--init", ValueError):
+            initial_network(cfg, env)
+        env.close()
     out = output_dir(args.out)
     if args.resume:
         with refused_as("--resume", ValueError):
