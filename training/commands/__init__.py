@@ -9,7 +9,17 @@ from collections.abc import Iterator
 from pathlib import Path
 
 # Order shown in `hpsp --help`. Each name is a module here with a register() function.
-COMMAND_MODULES = ("demo", "run", "render", "compare", "train", "plot", "world", "sound")
+COMMAND_MODULES = (
+    "demo",
+    "run",
+    "render",
+    "compare",
+    "pretrain",
+    "train",
+    "plot",
+    "world",
+    "sound",
+)
 
 
 class UsageError(ValueError):
