@@ -17,7 +17,7 @@ from hpsp.platform.fileio import atomic_write_bytes
 DEFAULT_METRICS = ("return", "kills")
 # Columns of episodes.csv that are not learning curves: the x axis and the worker's index.
 NOT_METRICS = ("frames", "worker")
-MAX_DEFAULT_WINDOW_EPISODES = 50
+MAX_SHORT_RUN_WINDOW_EPISODES = 50
 PANEL_SIZE_IN = (8.0, 3.0)
 DPI = 150
 POINTS_PER_OPAQUE_SPOT = 300  # raw points get alpha 300 / episodes, within [0.03, 0.4]
@@ -60,7 +60,7 @@ class PlotRequest:
     logs: tuple[RunLog, ...]
     labels: tuple[str, ...]
     metrics: tuple[str, ...]
-    window_episodes: int
+    windows_episodes: tuple[int, ...]  # of each run's moving average
     out: Path
 
     @property
@@ -68,11 +68,12 @@ class PlotRequest:
         return [self.out, self.out.with_suffix(".svg")]
 
 
-def _number(cell: str | None) -> float:
+def _numbers(cells: list[str | None]) -> np.ndarray | None:
+    """The cells as numbers, an empty or missing cell as NaN; None if one is text."""
     try:
-        return float(cell)
-    except (TypeError, ValueError):
-        return math.nan
+        return np.array([float(c) if c else math.nan for c in cells])
+    except ValueError:
+        return None
 
 
 def read_run(run: str | os.PathLike) -> RunLog:
@@ -95,11 +96,9 @@ def read_run(run: str | os.PathLike) -> RunLog:
         raise PlotInputError("runs", f"run '{run}' has no finished episodes in episodes.csv yet")
     columns = {}
     for name in names:
-        cells = [row.get(name) for row in rows]
-        values = np.array([_number(c) for c in cells])
         # A text column (outcome) is left out; a number column may miss a cell in a cut row.
-        numeric = all(np.isfinite(v) or not c for v, c in zip(values, cells, strict=True))
-        if numeric and np.isfinite(values).any():
+        values = _numbers([row.get(name) for row in rows])
+        if values is not None and np.isfinite(values).any():
             columns[name] = values
     if "frames" not in columns:
         raise PlotInputError("runs", f"run '{run}': episodes.csv has no numeric 'frames' column")
@@ -129,8 +128,12 @@ def moving_average(values: np.ndarray, window: int) -> np.ndarray:
 
 
 def default_window(episodes: int) -> int:
-    """A tenth of the episodes, between 1 and 50: smooth enough to read, short enough to follow."""
-    return max(1, min(MAX_DEFAULT_WINDOW_EPISODES, episodes // 10))
+    """A tenth of the episodes up to 50, and a hundredth beyond 5,000 episodes.
+
+    Short runs keep a line that follows them; long ones still get a hundred windows across the
+    figure, each long enough to read a trend through the episodes' noise.
+    """
+    return max(1, min(episodes // 10, MAX_SHORT_RUN_WINDOW_EPISODES), episodes // 100)
 
 
 def prepare(
@@ -179,18 +182,19 @@ def prepare(
         labels = tuple(log.path.name for log in logs)
         if len(set(labels)) < len(labels):  # runs/a/k5 and runs/b/k5: whole paths differ
             labels = tuple(str(log.path) for log in logs)
-    episodes, shortest = min(
-        ((len(log.curve(m)[1]), log) for log in logs for m in metrics), key=lambda c: c[0]
-    )
+    counts = [min(len(log.curve(m)[1]) for m in metrics) for log in logs]
     if smooth is None:
-        smooth = default_window(episodes)
-    elif smooth > episodes:
-        raise PlotInputError(
-            "smooth",
-            f"{smooth} episodes is more than run '{shortest.path}' has ({episodes}): "
-            f"give at most {episodes}",
-        )
-    return PlotRequest(logs, labels, metrics, smooth, out)
+        windows = tuple(default_window(n) for n in counts)
+    else:
+        episodes, shortest = min(zip(counts, logs, strict=True), key=lambda c: c[0])
+        if smooth > episodes:
+            raise PlotInputError(
+                "smooth",
+                f"{smooth} episodes is more than run '{shortest.path}' has ({episodes}): "
+                f"give at most {episodes}",
+            )
+        windows = (smooth,) * len(logs)
+    return PlotRequest(logs, labels, metrics, windows, out)
 
 
 def _colours(n: int) -> list:
@@ -215,7 +219,8 @@ def draw(request: PlotRequest) -> list[Path]:
     axes = fig.subplots(panels, 1, sharex=True, squeeze=False)[:, 0]
     colours = _colours(len(request.logs))
     for ax, metric in zip(axes, request.metrics, strict=True):
-        for i, (log, label) in enumerate(zip(request.logs, request.labels, strict=True)):
+        runs = zip(request.logs, request.labels, request.windows_episodes, strict=True)
+        for i, (log, label, w) in enumerate(runs):
             frames, values = log.curve(metric)
             # Raster points keep the SVG small with thousands of episodes; the curves stay vector.
             # Fainter the more points there are, so that a dense run hides neither the others
@@ -223,18 +228,26 @@ def draw(request: PlotRequest) -> list[Path]:
             alpha = float(np.clip(POINTS_PER_OPAQUE_SPOT / len(values), 0.03, 0.4))
             ax.scatter(frames, values, s=7, color=colours[i], alpha=alpha, linewidths=0,
                        rasterized=True, zorder=1)  # fmt: skip
-            w = request.window_episodes
+            if len(set(request.windows_episodes)) > 1:
+                label = f"{label} ({w})"
             (line,) = ax.plot(frames[w - 1 :], moving_average(values, w), color=colours[i],
                               linewidth=1.6, label=label, zorder=3)  # fmt: skip
             line.set_gid(f"curve-{metric}-{i}")
         ax.set_ylabel(metric)
         ax.grid(alpha=0.3)
-    axes[0].legend(loc="best", fontsize="small")
     axes[-1].set_xlabel("frames")
     axes[-1].xaxis.set_major_formatter(ticker.EngFormatter(sep=""))
-    fig.suptitle(
-        f"points: single episodes; lines: mean of the last {request.window_episodes} episodes",
+    windows = set(request.windows_episodes)
+    window = windows.pop() if len(windows) == 1 else "(N)"  # then each label says its N
+    # Above the panels, so that it never hides a curve (and costs no search among the points).
+    fig.legend(
+        handles=axes[0].get_lines(),
+        loc="outside upper center",
+        ncols=min(len(request.logs), 4),
         fontsize="small",
+        title=f"lines: mean of the last {window} episodes; points: episodes",
+        title_fontsize="small",
+        frameon=False,
     )
     images = []
     with rc_context({"svg.hashsalt": "hpsp"}):  # the same runs give the same SVG bytes
@@ -260,7 +273,8 @@ def plot_runs(
         runs: training run folders, each with an episodes.csv.
         out: the PNG to write; an SVG of the same stem is written beside it.
         metrics: numeric columns of episodes.csv, one panel each (default return and kills).
-        smooth: episodes in the moving average (default a tenth of the shortest run's, 1-50).
+        smooth: episodes in the moving average, at most the shortest run's (default per run:
+            ``default_window`` of its episodes).
         labels: the legend's name of each run (default its folder's name).
 
     Returns:

@@ -86,16 +86,9 @@ def test_the_moving_average_is_the_mean_of_each_full_window():
             moving_average(np.ones(5), bad)
 
 
-def test_the_default_window_is_a_tenth_of_the_episodes_between_1_and_50():
-    assert [default_window(n) for n in (1, 9, 10, 120, 499, 500, 100_000)] == [
-        1,
-        1,
-        1,
-        12,
-        49,
-        50,
-        50,
-    ]
+def test_the_default_window_is_a_tenth_of_the_episodes_up_to_50_then_a_hundredth():
+    counts = (1, 9, 10, 120, 499, 500, 5_000, 6_000, 100_000)
+    assert [default_window(n) for n in counts] == [1, 1, 1, 12, 49, 50, 50, 60, 1_000]
 
 
 def test_a_run_is_read_by_column_name_in_frame_order(tmp_path):
@@ -140,7 +133,7 @@ def test_two_runs_make_one_png_and_one_svg_with_a_curve_per_run_and_metric(tmp_p
 def test_the_curve_drawn_is_the_moving_average_of_the_runs_episodes(tmp_path):
     run = make_run(tmp_path / "run", episodes(30, lambda i: float(i % 2)))
     request = prepare([run], tmp_path / "c.png", metrics=["return"], smooth=2, labels=["mine"])
-    assert request.labels == ("mine",) and request.window_episodes == 2
+    assert request.labels == ("mine",) and request.windows_episodes == (2,)
     frames, returns = request.logs[0].curve("return")
     assert moving_average(returns, 2) == pytest.approx([0.5] * 29)
     assert frames.tolist() == [100 * (i + 1) for i in range(30)]
@@ -151,6 +144,15 @@ def test_the_same_runs_give_the_same_bytes(tmp_path):
     first = [p.read_bytes() for p in plot_runs([run], tmp_path / "a" / "c.png")]
     second = [p.read_bytes() for p in plot_runs([run], tmp_path / "b" / "c.png")]
     assert first == second
+
+
+def test_by_default_each_run_is_smoothed_over_a_tenth_of_its_own_episodes(tmp_path):
+    # One window for all, set by the shortest run, left the long run's curve as noisy as 3
+    # episodes: the figure's point is to compare trends.
+    long = make_run(tmp_path / "long", episodes(900, lambda i: 0.0))
+    short = make_run(tmp_path / "short", episodes(30, lambda i: 0.0))
+    assert prepare([long, short], tmp_path / "c.png").windows_episodes == (50, 3)
+    assert prepare([long, short], tmp_path / "c.png", smooth=7).windows_episodes == (7, 7)
 
 
 def test_runs_with_the_same_folder_name_are_told_apart_by_their_paths(tmp_path):

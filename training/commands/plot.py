@@ -29,7 +29,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                    "default return and kills; also deaths, hits, shots, task_time_s)")  # fmt: skip
     p.add_argument("--smooth", type=int, default=None, metavar="N",
                    help="episodes in the moving average, >= 1 and at most the shortest run's "
-                   "(default a tenth of the shortest run's episodes, at most 50)")  # fmt: skip
+                   "(default per run: a tenth of its episodes up to 50, a hundredth beyond "
+                   "5,000)")  # fmt: skip
     p.add_argument("--label", action="append", metavar="NAME",
                    help="the legend's name of each run, in order (repeat once per run; "
                    "default the run folder's name)")  # fmt: skip
@@ -51,10 +52,8 @@ def run(args: argparse.Namespace) -> int:
         raise UsageError(f"{OPTIONS[e.parameter]}: {e.reason}") from e
     output_dir(request.out.parent)
     paths = plots.draw(request)
-    episodes = ", ".join(
-        f"{label} {len(log.columns['frames'])}"
-        for label, log in zip(request.labels, request.logs, strict=True)
-    )
-    print(f"episodes: {episodes}; mean of the last {request.window_episodes}")
+    for label, log, window in zip(request.labels, request.logs, request.windows_episodes,
+                                  strict=True):  # fmt: skip
+        print(f"{label}: {len(log.columns['frames'])} episodes, mean of the last {window}")
     print("\n".join(str(p) for p in paths))
     return 0
