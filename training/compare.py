@@ -114,13 +114,14 @@ def figure_values(rows: list[dict]) -> dict[str, np.ndarray]:
     return {name: np.asarray(columns[name], dtype=float) for name, _ in FIGURES}
 
 
-def figure_interval(kind: str, values: np.ndarray) -> dict[str, float]:
-    """A figure's mean with its 95% interval: Wilson for a rate, else Student t clipped at 0
-    (every figure is a count, a time or a share)."""
+def figure_interval(kind: str, values: np.ndarray, high: float = math.inf) -> dict[str, float]:
+    """A figure's mean with its 95% interval: Wilson for a rate, else Student t clipped to
+    ``[0, high]`` (every figure is a count, a time or a share; no task time passes the limit)."""
     if kind == "rate":
         return rate_interval(int(values.sum()), len(values))
     f = mean_interval(values)
     f["ci_low"] = max(0.0, f["ci_low"])
+    f["ci_high"] = min(high, f["ci_high"])
     return f
 
 
@@ -231,7 +232,12 @@ def compare(
         outcomes: dict[str, int] = {}
         for r in rows[side]:
             outcomes[r["outcome"]] = outcomes.get(r["outcome"], 0) + 1
-        figures = {name: figure_interval(kind, values[side][name]) for name, kind in FIGURES}
+        figures = {
+            name: figure_interval(
+                kind, values[side][name], limit_s if name == "task_time_s" else math.inf
+            )
+            for name, kind in FIGURES
+        }
         summaries[side] = {"policy": policies[side], "outcomes": outcomes, "figures": figures}
     differences = {
         name: {
@@ -251,7 +257,8 @@ def compare(
         "time_limit_s": limit_s,
         "intervals": {
             "level": 0.95,
-            "per_policy": "Student t for means (low end clipped at 0), Wilson for rates",
+            "per_policy": "Student t for means (clipped at 0 and task time at the time limit), "
+            "Wilson for rates",
             "absolute": "paired Student t of the per-trial differences B - A",
             "relative": f"paired bootstrap percentile, {BOOTSTRAP_RESAMPLES} resamples of "
             f"whole trials, generator seed {BOOTSTRAP_SEED}",

@@ -145,6 +145,18 @@ def test_failures_count_at_the_time_limit_and_successes_at_their_time():
     assert task["mean"] == pytest.approx(shooter["task_time_s"] / 10.0 - 1.0)
 
 
+def test_the_task_time_interval_stays_within_the_time_limit():
+    # Seed 0 times out and seed 1 succeeds at once: the t interval of two trials, 5.06 +- 63 s,
+    # would run far past the 10 s that no trial can exceed.
+    basic = load_scenario("basic", render=False, audio=False)
+    doc = compare(basic, "blue_0", "idle", "scripted", trials=2, seed=0)
+    shooter = doc["summaries"]["B"]["figures"]["task_time_s"]
+    assert 0.0 < shooter["mean"] < 10.0
+    assert (shooter["ci_low"], shooter["ci_high"]) == (0.0, 10.0)
+    idle = doc["summaries"]["A"]["figures"]["task_time_s"]
+    assert (idle["mean"], idle["ci_low"], idle["ci_high"]) == (10.0, 10.0, 10.0)
+
+
 @pytest.mark.parametrize(
     ("bad", "message"),
     [
