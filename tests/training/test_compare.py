@@ -238,13 +238,10 @@ def test_bad_input_is_refused_by_option_before_anything_runs(tmp_path, bad, mess
     assert not (tmp_path / "r").exists()
 
 
-def test_an_output_folder_that_cannot_be_written_is_refused(tmp_path):
+def test_an_output_folder_that_cannot_be_written_is_refused(tmp_path, capsys):
     (tmp_path / "taken").write_text("a file")
-    out = hpsp(
-        "compare", "basic", "--in", "blue_0", "--a", "idle", "--b", "random", "--trials", "1",
-        "--out", str(tmp_path / "taken"),
-    )  # fmt: skip
-    assert out.returncode == 2
-    assert f"--out '{tmp_path / 'taken'}' is a file, not a folder" in out.stderr
+    with pytest.raises(UsageError) as refused:
+        compare_scenario("basic", "blue_0", "idle", "random", trials=1, out=tmp_path / "taken")
+    assert f"--out '{tmp_path / 'taken'}' is a file, not a folder" in str(refused.value)
     assert (tmp_path / "taken").read_text() == "a file"
-    assert "playing" not in out.stdout
+    assert capsys.readouterr().out == ""  # not one trial begun
