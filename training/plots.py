@@ -15,8 +15,9 @@ import numpy as np
 from hpsp.platform.fileio import atomic_write_bytes
 
 DEFAULT_METRICS = ("return", "kills")
-# Columns of episodes.csv that are not learning curves: the x axis and the worker's index.
-NOT_METRICS = ("frames", "worker")
+# Columns of episodes.csv that are not learning curves: the x axis, the worker's index and the
+# episode's seed.
+NOT_METRICS = ("frames", "worker", "seed")
 MAX_SHORT_RUN_WINDOW_EPISODES = 50
 PANEL_SIZE_IN = (8.0, 3.0)
 DPI = 150
@@ -36,7 +37,8 @@ class PlotInputError(ValueError):
 class RunLog:
     """A run's episodes, sorted by frames: every numeric column of its episodes.csv.
 
-    A cell that is empty or not a number (a row cut short while the run writes it) is NaN.
+    An empty cell (of a row cut short while the run writes it) is NaN, and so is one that says
+    nan; a column with any text in it (outcome) is left out.
     """
 
     path: Path
@@ -208,8 +210,8 @@ def _colours(n: int) -> list:
 def draw(request: PlotRequest) -> list[Path]:
     """Draws the request's figure and writes it as PNG and SVG; returns their paths.
 
-    Both are drawn in memory first and each is written atomically, so a failure leaves no file
-    and a reader never sees half of one.
+    Both are drawn in memory first and each is written atomically, so a failure while drawing
+    leaves no file and a reader never sees half of one.
     """
     from matplotlib import rc_context, ticker
     from matplotlib.figure import Figure  # no pyplot: no display, no global figure state
@@ -218,6 +220,7 @@ def draw(request: PlotRequest) -> list[Path]:
     fig = Figure(figsize=(PANEL_SIZE_IN[0], PANEL_SIZE_IN[1] * panels), layout="constrained")
     axes = fig.subplots(panels, 1, sharex=True, squeeze=False)[:, 0]
     colours = _colours(len(request.logs))
+    windows = set(request.windows_episodes)
     for ax, metric in zip(axes, request.metrics, strict=True):
         runs = zip(request.logs, request.labels, request.windows_episodes, strict=True)
         for i, (log, label, w) in enumerate(runs):
@@ -225,10 +228,10 @@ def draw(request: PlotRequest) -> list[Path]:
             # Raster points keep the SVG small with thousands of episodes; the curves stay vector.
             # Fainter the more points there are, so that a dense run hides neither the others
             # nor where its own points crowd (discrete metrics such as kills pile up).
-            alpha = float(np.clip(POINTS_PER_OPAQUE_SPOT / len(values), 0.03, 0.4))
+            alpha = float(np.clip(POINTS_PER_OPAQUE_SPOT / max(len(values), 1), 0.03, 0.4))
             ax.scatter(frames, values, s=7, color=colours[i], alpha=alpha, linewidths=0,
                        rasterized=True, zorder=1)  # fmt: skip
-            if len(set(request.windows_episodes)) > 1:
+            if len(windows) > 1:
                 label = f"{label} ({w})"
             (line,) = ax.plot(frames[w - 1 :], moving_average(values, w), color=colours[i],
                               linewidth=1.6, label=label, zorder=3)  # fmt: skip
@@ -237,8 +240,7 @@ def draw(request: PlotRequest) -> list[Path]:
         ax.grid(alpha=0.3)
     axes[-1].set_xlabel("frames")
     axes[-1].xaxis.set_major_formatter(ticker.EngFormatter(sep=""))
-    windows = set(request.windows_episodes)
-    window = windows.pop() if len(windows) == 1 else "(N)"  # then each label says its N
+    window = next(iter(windows)) if len(windows) == 1 else "(N)"  # then each label says its N
     # Above the panels, so that it never hides a curve (and costs no search among the points).
     fig.legend(
         handles=axes[0].get_lines(),

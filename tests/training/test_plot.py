@@ -94,17 +94,23 @@ def test_the_default_window_is_a_tenth_of_the_episodes_up_to_50_then_a_hundredth
 def test_a_run_is_read_by_column_name_in_frame_order(tmp_path):
     # Workers finish out of order; a later trainer may add columns in another order.
     header = ("reward_kill", "return", "frames", "outcome", "worker")
-    rows = [(1.0, 0.5, 300, "win", 0), (0.0, -1.0, 100, "loss", 1), (2.0, 2.0, 200, "win", 0)]
+    rows = [(1.0, 0.5, 300, "win", 0), (0.0, -1.0, 100, "loss", 1), (2.0, 2.0, 200, "win", 0),
+            (0.0, "nan", 400, "loss", 1)]  # fmt: skip
     log = read_run(make_run(tmp_path / "run", rows, header))
-    assert log.columns["frames"].tolist() == [100, 200, 300]
-    assert log.columns["return"].tolist() == [-1.0, 2.0, 0.5]
+    assert log.columns["frames"].tolist() == [100, 200, 300, 400]
+    assert log.columns["return"][:3].tolist() == [-1.0, 2.0, 0.5]
+    assert log.curve("return")[0].tolist() == [100, 200, 300]  # a non-finite return is no point
     assert log.metrics == ("reward_kill", "return")  # outcome is text, worker an index
+    with pytest.raises(PlotInputError, match="choose among reward_kill, return"):
+        prepare([log.path], tmp_path / "c.png", metrics=["outcome"])
 
 
 def test_a_row_cut_short_while_the_run_writes_it_is_left_out_of_its_metric(tmp_path):
-    run = make_run(tmp_path / "live", episodes(20, lambda i: 1.0))
-    with open(run / "episodes.csv", "a") as f:
-        f.write("2200,1,0.")  # the trainer is writing this line
+    rows = episodes(21, lambda i: 1.0)
+    run = make_run(tmp_path / "live", rows[:20])
+    upto_return = EPISODE_FIELDS[: EPISODE_FIELDS.index("return")]
+    with open(run / "episodes.csv", "a") as f:  # the trainer is writing this line
+        f.write(",".join(str(rows[20].get(name, "")) for name in upto_return) + ",0.")
     log = read_run(run)
     frames, returns = log.curve("return")
     assert returns.tolist() == [1.0] * 20 + [0.0]
@@ -167,7 +173,8 @@ def test_runs_with_the_same_folder_name_are_told_apart_by_their_paths(tmp_path):
         ({"runs": ["nowhere"]}, "runs", "run 'nowhere' is not a folder"),
         ({"runs": []}, "runs", "at least one run"),
         ({"metrics": ["accuracy"]}, "metrics", "'accuracy' is not a numeric column"),
-        ({"metrics": ["outcome"]}, "metrics", "choose among return, kills, deaths"),
+        ({"metrics": ["outcome"]}, "metrics", "'outcome' is not a numeric column"),
+        ({"metrics": ["seed"]}, "metrics", "'seed' is not a numeric column"),
         ({"metrics": ["frames"]}, "metrics", "'frames' is not a numeric column"),
         ({"metrics": ["kills", "kills"]}, "metrics", "'kills' is given twice"),
         ({"smooth": 0}, "smooth", "at least 1, got 0"),
