@@ -26,7 +26,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="the PNG to write; the SVG gets the same name")  # fmt: skip
     p.add_argument("--metric", action="append", metavar="COLUMN",
                    help="a numeric column of episodes.csv to plot, one panel each (repeatable; "
-                   "default return and kills; also deaths, hits, shots, task_time_s)")  # fmt: skip
+                   "default return and kills; e.g. deaths, hits, shots, task_time_s)")  # fmt: skip
     p.add_argument("--smooth", type=int, default=None, metavar="N",
                    help="episodes in the moving average, >= 1 and at most the shortest run's "
                    "(default per run: a tenth of its episodes up to 50, a hundredth beyond "
