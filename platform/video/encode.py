@@ -132,6 +132,9 @@ class Mp4Writer:
             if self._audio is not None:
                 self._out.mux(self._audio.encode(None))
             self._out.close()
+            umask = os.umask(0)
+            os.umask(umask)
+            os.chmod(self.tmp_path, 0o666 & ~umask)  # mkstemp makes 0600; the usual mode
             os.replace(self.tmp_path, self.path)
         except BaseException:
             self.abort()

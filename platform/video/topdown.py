@@ -11,6 +11,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from hpsp.platform.env.slots import TEAM_COLOURS
 from hpsp.platform.sim.events import Event
 from hpsp.platform.timebase import TICK_S
 from hpsp.platform.world.compile import World
@@ -19,14 +20,15 @@ from hpsp.platform.world.plan import NavGraph, Plan
 
 TRAIL_S = 6.0  # how far back a trail reaches; it fades to nothing over that time
 TRACER_S = 0.3  # how long a shot's line stays drawn
-TEAM_RGB = ((40, 90, 230), (220, 50, 40), (30, 160, 60), (200, 150, 0))  # by team index
 DEAD_RGB = (60, 60, 60)
 TRACER_RGB = (255, 190, 0)
 TITLE_BAND_PX = 20  # floor_plan_image's title line, above its plan area
 
 
 def team_rgb(team_id: int) -> tuple[int, int, int]:
-    return TEAM_RGB[team_id % len(TEAM_RGB)]
+    """A team's colour as 0-255 RGB: the colour its bodies wear."""
+    r, g, b, _ = TEAM_COLOURS[team_id % len(TEAM_COLOURS)]
+    return round(r * 255), round(g * 255), round(b * 255)
 
 
 def floor_of(plan: Plan, z_m: float) -> int:
@@ -35,15 +37,20 @@ def floor_of(plan: Plan, z_m: float) -> int:
     return int(min(plan.floors - 1, max(0, math.floor(z_m / plan.floor_height + 0.5))))
 
 
-def static_plan(plan: Plan) -> Plan:
-    """The plan without what changes or what a map of an episode does not show: doors (drawn as
-    they stand), spawn points and the navigation graph."""
-    return dataclasses.replace(
-        plan,
-        doorways=[dataclasses.replace(d, door=None) for d in plan.doorways],
-        spawns=[],
-        nav=NavGraph(),
+def plan_px(plan: Plan, x_m: float, y_m: float) -> tuple[float, float]:
+    """Where ``export.floor_plan_image`` draws a world point: (column, row) in its pixels."""
+    x0, y0, _, y1 = plan.bounds
+    height_px = int((y1 - y0) * PX_PER_M) + 2 * MARGIN_PX + TITLE_BAND_PX
+    return MARGIN_PX + (x_m - x0) * PX_PER_M, height_px - MARGIN_PX - (y_m - y0) * PX_PER_M
+
+
+def static_plan(plan: Plan, doors: bool = False) -> Plan:
+    """The plan without what a map of an episode does not show: spawn points, the navigation
+    graph and, unless ``doors``, the doors (a video draws them as they stand)."""
+    doorways = (
+        plan.doorways if doors else [dataclasses.replace(d, door=None) for d in plan.doorways]
     )
+    return dataclasses.replace(plan, doorways=doorways, spawns=[], nav=NavGraph())
 
 
 @dataclass
@@ -86,10 +93,10 @@ class MapView:
         x0, y0, x1, y1 = self.plan.bounds
         # floor_plan_image's plan area with half its margin (its title band above left out).
         plan_w = int((x1 - x0) * PX_PER_M) + 2 * MARGIN_PX
-        self._plan_h = int((y1 - y0) * PX_PER_M) + 2 * MARGIN_PX + 20
+        plan_h = int((y1 - y0) * PX_PER_M) + 2 * MARGIN_PX + TITLE_BAND_PX
         m = MARGIN_PX // 2
-        self._crop = (m, plan_w - m, TITLE_BAND_PX + m, self._plan_h - m)  # u0, u1, v0, v1
-        cw, ch = plan_w - 2 * m, self._plan_h - TITLE_BAND_PX - 2 * m
+        self._crop = (m, plan_w - m, TITLE_BAND_PX + m, plan_h - m)  # u0, u1, v0, v1
+        cw, ch = plan_w - 2 * m, plan_h - TITLE_BAND_PX - 2 * m
         # A wide plan in a tall panel is drawn turned a quarter (+x up): it is drawn larger.
         plain, turned = min(width / cw, height / ch), min(width / ch, height / cw)
         self.turned = turned > plain
@@ -109,10 +116,9 @@ class MapView:
 
     def to_px(self, x_m: float, y_m: float) -> tuple[int, int]:
         """Panel pixel (column, row) of a world point."""
-        x0, y0, _, _ = self.plan.bounds
         u0, u1, v0, _ = self._crop
-        u = MARGIN_PX + (x_m - x0) * PX_PER_M - u0
-        v = self._plan_h - MARGIN_PX - (y_m - y0) * PX_PER_M - v0
+        u, v = plan_px(self.plan, x_m, y_m)
+        u, v = u - u0, v - v0
         if self.turned:  # a quarter turn anticlockwise: (u, v) -> (v, width - u)
             u, v = v, (u1 - u0) - u
         return (

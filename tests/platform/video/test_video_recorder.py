@@ -14,7 +14,7 @@ from hpsp.platform.env.spaces import action_from_names
 from hpsp.platform.timebase import TICK_S
 from hpsp.platform.video.compose import layout
 from hpsp.platform.video.recorder import Recorder, VideoSettings
-from hpsp.platform.video.topdown import TEAM_RGB
+from hpsp.platform.video.topdown import team_rgb
 
 IDLE = action_from_names()
 FIRE = action_from_names(weapon="attack")
@@ -133,7 +133,7 @@ def red_pixels_near(frame: np.ndarray, centre: tuple[int, int], radius: int) -> 
     lay = layout(*SIZE)
     r = lay.map
     panel = frame[r.y : r.y + r.h, r.x : r.x + r.w].astype(int)
-    close = (np.abs(panel - np.array(TEAM_RGB[1])) < 60).all(axis=2)
+    close = (np.abs(panel - np.array(team_rgb(1))) < 60).all(axis=2)
     u, v = centre
     rows = slice(max(0, v - radius), v + radius + 1)
     cols = slice(max(0, u - radius), u + radius + 1)
