@@ -67,13 +67,13 @@ def video_scenario(s: Scenario) -> Scenario:
     return dataclasses.replace(s, observation=dataclasses.replace(s.observation, audio=True))
 
 
-def check_follow(s: Scenario, follow: str | None) -> str:
+def check_follow(s: Scenario, follow: str | None, option: str = "--follow") -> str:
     """The slot to film (the first slot by default), refused by name when unknown."""
     if follow is None:
         return s.slot_names[0]
     if follow not in s.slot_names:
         raise UsageError(
-            f"--follow: unknown slot '{follow}' of scenario '{s.name}'; slots: {s.slot_names}"
+            f"{option}: unknown slot '{follow}' of scenario '{s.name}'; slots: {s.slot_names}"
         )
     return follow
 

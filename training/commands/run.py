@@ -35,6 +35,24 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--out", type=Path, default=None, help="output folder (runs/run/SCENARIO)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--quiet", action="store_true", help="summary only, no per-episode tables")
+    v = p.add_argument_group("videos and figures")
+    v.add_argument(
+        "--video", type=Path, default=None, metavar="DIR", help="film the first episodes into DIR"
+    )
+    v.add_argument(
+        "--video-episodes", type=int, default=1, metavar="K", help="episodes to film, >= 1"
+    )
+    v.add_argument(
+        "--video-follow", default=None, metavar="SLOT", help="the slot to film (the first)"
+    )
+    v.add_argument("--video-size", default="960x540", help="frame WIDTHxHEIGHT, even")
+    v.add_argument(
+        "--trails",
+        type=Path,
+        default=None,
+        metavar="DIR",
+        help="draw every agent's path and each kill on the floor plans, per episode, into DIR",
+    )
     p.set_defaults(func=run, prog=p.prog)
 
 
@@ -101,8 +119,14 @@ def run_scenario(
     out: Path | None = None,
     progress: bool = True,
     quiet: bool = False,
+    video: Path | None = None,
+    video_episodes: int = 1,
+    video_follow: str | None = None,
+    video_size: tuple[int, int] = (960, 540),
+    trails: Path | None = None,
 ) -> dict[str, Any]:
-    """Plays episodes ``seed .. seed + episodes - 1``, prints them, writes JSON and CSV.
+    """Plays episodes ``seed .. seed + episodes - 1``, prints them, writes JSON, CSV and the
+    summary figure (``summary.png``); optionally films the first episodes and draws trails.
 
     Every input is checked and ``out`` created before the first episode, so a bad one costs
     nothing.
@@ -117,9 +141,16 @@ def run_scenario(
         out: output folder (default runs/run/SCENARIO).
         progress: show a progress bar.
         quiet: print the summary only, no per-episode tables.
+        video: a folder to film the first ``video_episodes`` episodes into, following
+            ``video_follow`` (the first slot by default) at ``video_size``.
+        trails: a folder for each episode's floor plans with every path and kill drawn.
+
+    The videos and trails play their episodes again here, with the same seeds and layouts:
+    an episode does not depend on who plays it.
 
     Returns:
-        The summary and the paths written (``results``, ``episodes``).
+        The summary and the paths written (``results``, ``episodes``, ``figure``, ``videos``,
+        ``trails``).
 
     Raises:
         UsageError: a bad input, named as its command-line option; nothing is written.
@@ -127,11 +158,20 @@ def run_scenario(
     from tqdm import tqdm
 
     from hpsp.training import evaluation as ev
+    from hpsp.training.figures import run_summaries, summary_figure
 
     check_number("--episodes", episodes, 1)
     check_number("--seed", seed, 0)
     check_number("--workers", workers, 1)
     s = prepare(scenario, slots, time_limit_s)
+    if video is not None:
+        from hpsp.training.commands.render import check_follow
+
+        check_number("--video-episodes", video_episodes, 1, episodes)
+        video_follow = check_follow(s, video_follow, "--video-follow")
+        video = output_dir(video, "--video")
+    if trails is not None:
+        trails = output_dir(trails, "--trails")
     out = output_dir(out if out is not None else Path("runs/run") / s.name)
     policies = {name: spec.policy for name, spec in s.slot_specs()}
     print(f"{s.name}: {episodes} episodes from seed {seed}, time limit {s.time_limit_s:g} s")
@@ -155,11 +195,60 @@ def run_scenario(
     }
     json_path = ev.write_json(out / "results.json", header, played, summary)
     csv_path = ev.write_csv(out / "episodes.csv", played)
-    print(f"\nresults: {json_path}\nepisodes: {csv_path}")
-    return {"summary": summary, "results": json_path, "episodes": csv_path}
+    figure = summary_figure(
+        run_summaries(summary), out / "summary.png", f"{s.name}: {episodes} episodes"
+    )
+    print(f"\nresults: {json_path}\nepisodes: {csv_path}\nsummary figure: {figure}")
+    result = {"summary": summary, "results": json_path, "episodes": csv_path, "figure": figure}
+    if video is not None:
+        from hpsp.training.commands.render import render_episodes
+
+        jobs = [
+            (k, seed + k, video / f"episode{k}_seed{seed + k}.mp4") for k in range(video_episodes)
+        ]
+        films = render_episodes(s, video_follow, jobs, video_size, progress=progress)
+        result["videos"] = [f["path"] for f in films]
+        for f in films:
+            print(f"video: {f['path']} ({f['outcome']} after {f['time_s']:.2f} s)")
+    if trails is not None:
+        result["trails"] = draw_trails(s, episodes, seed, trails)
+        for path in result["trails"]:
+            print(f"trails: {path}")
+    return result
+
+
+def draw_trails(s: Scenario, episodes: int, seed: int, out: Path) -> list[Path]:
+    """Plays the episodes again, keeping every agent's path, and draws each on the floor plans
+    (``<out>/episode<K>_floor<F>.png``)."""
+    import cv2
+
+    from hpsp.platform.env.backend import make_backend
+    from hpsp.platform.fileio import atomic_write_bytes
+    from hpsp.platform.video.trails import TrackRecorder, trail_images
+
+    match = make_backend(s)
+    tracks = TrackRecorder(match)
+    written = []
+    try:
+        for k in range(episodes):
+            match.reset(seed + k, episode=k)
+            while not match.done:
+                match.step({})
+            images = trail_images(match.plan, tracks.tracks, match.team_ids, match.slot_names)
+            for floor, img in images.items():
+                ok, png = cv2.imencode(".png", img)
+                if not ok:
+                    raise RuntimeError(f"could not encode the trails of floor {floor}")
+                path = out / f"episode{k}_floor{floor}.png"
+                written.append(atomic_write_bytes(path, png.tobytes()))
+    finally:
+        match.close()
+    return written
 
 
 def run(args: argparse.Namespace) -> int:
+    from hpsp.training.commands.render import parse_size
+
     run_scenario(
         args.scenario,
         parse_slots(args.slot),
@@ -170,5 +259,10 @@ def run(args: argparse.Namespace) -> int:
         args.out,
         progress=not args.no_progress,
         quiet=args.quiet,
+        video=args.video,
+        video_episodes=args.video_episodes,
+        video_follow=args.video_follow,
+        video_size=parse_size(args.video_size, "--video-size"),
+        trails=args.trails,
     )
     return 0
