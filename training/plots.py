@@ -161,7 +161,7 @@ def prepare(
         labels = tuple(labels)
         if len(labels) != len(runs):
             raise PlotInputError(
-                "labels", f"give one label per run: {len(labels)} labels for {len(runs)} runs"
+                "labels", f"give as many labels as runs ({len(runs)}), got {len(labels)}"
             )
     if smooth is not None:
         smooth = check_window(smooth)

@@ -179,7 +179,7 @@ def test_runs_with_the_same_folder_name_are_told_apart_by_their_paths(tmp_path):
         ({"metrics": ["kills", "kills"]}, "metrics", "'kills' is given twice"),
         ({"smooth": 0}, "smooth", "at least 1, got 0"),
         ({"smooth": 41}, "smooth", "give at most 40"),
-        ({"labels": ["one", "two"]}, "labels", "2 labels for 1 runs"),
+        ({"labels": ["one", "two"]}, "labels", "give as many labels as runs (1), got 2"),
         ({"out": "curves.jpg"}, "out", "must be a .png file"),
     ],
 )
@@ -255,7 +255,7 @@ def test_hpsp_plot_writes_the_figure_and_refuses_bad_options_by_name(tmp_path):
         ((str(a), "--smooth", "0"), "--smooth: must be a whole number at least 1, got 0"),
         ((str(a), "--smooth", "51"), "--smooth: 51 episodes is more than run"),
         ((str(a), "--metric", "accuracy"), "--metric: 'accuracy' is not a numeric column"),
-        ((str(a), "--label", "x", "--label", "y"), "--label: give one label per run"),
+        ((str(a), "--label", "x", "--label", "y"), "--label: give as many labels as runs (1)"),
     ]:
         refused = hpsp("plot", *args, "--out", str(tmp_path / "bad" / "c.png"))
         lines = refused.stderr.strip().splitlines()
