@@ -272,6 +272,7 @@ def fit(
     rows = [heldout_row(0, 0)]
     bar = tqdm(total=cfg.epochs * batches, unit="batch", desc="train", disable=not progress)
     step, interrupted = 0, False
+    shown = np.array([rows[0]["image_mse"], rows[0]["audio_mse"]])
     try:
         for epoch in range(1, cfg.epochs + 1):
             shuffled = train_index[torch.randperm(len(train_index), generator=order).numpy()]
@@ -287,7 +288,9 @@ def fit(
                 rows.append({"step": step, "epoch": epoch, "split": "train",
                              "image_mse": image, "audio_mse": audio})  # fmt: skip
                 bar.update()
-                bar.set_postfix(image=f"{image:.4f}", audio=f"{audio:.5f}")
+                # The bar shows a running mean: single batches are too noisy to see the fall.
+                shown = 0.9 * shown + 0.1 * np.array([image, audio])
+                bar.set_postfix(image=f"{shown[0]:.4f}", audio=f"{shown[1]:.5f}")
             rows.append(heldout_row(step, epoch))
             if on_epoch is not None:
                 on_epoch(rows, epoch)

@@ -9,6 +9,10 @@ averages away can come back from the code. A raw target would only add that lost
 under the loss (measured on random play in ``basic``: 59% of the signal's energy) and hide how
 well the code keeps what the encoder does see.
 
+The paper's audio encoder has no bottleneck: its code (2 x 32 x 32 = 2,048 numbers at the
+defaults) is wider than the 144 decimated samples it reads, so its loss falls to near zero in a
+few hundred steps; what it gains is features that keep the signal, not a compression of it.
+
 The losses are mean squared errors (Algorithm 1 sums the squares; the mean differs by a constant
 factor and reads the same whatever the batch and image size). The two encoders share no weight,
 so the sum of the two losses trains each as if alone.

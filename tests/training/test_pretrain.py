@@ -52,8 +52,9 @@ def test_the_random_walk_covers_more_ground_than_random_buttons_and_keeps_the_vi
 
 def test_a_collection_keeps_every_step_of_each_layout_and_holds_out_the_end_of_each():
     cfg = PretrainConfig(scenario="basic", frames=402, seeds=2)  # 101 observations at skip 4
-    ae = Autoencoder(network_config(A3CConfig(scenario="basic"), HpspEnv("basic")))
-    data = collect(cfg, ae)
+    env = HpspEnv("basic")
+    ae = Autoencoder(network_config(A3CConfig(scenario="basic"), env))
+    data = collect(cfg, ae, env)
     assert len(data) == 101 and data.rgb.shape == (101, 84, 84, 3)
     assert data.audio.shape == (101, 2, 72) and np.abs(data.audio).max() > 0.05, "shots heard"
     assert data.layout.tolist() == [0] * 51 + [1] * 50
