@@ -8,11 +8,13 @@ import re
 import subprocess
 import sys
 import xml.etree.ElementTree as ET
+from pathlib import Path
 
 import numpy as np
 import pytest
 
 from hpsp.training.a3c.trainer import EPISODE_FIELDS
+from hpsp.training.cli import main
 from hpsp.training.plots import (
     PlotInputError,
     default_window,
@@ -219,59 +221,54 @@ def test_a_run_without_episodes_is_refused_by_name(tmp_path):
             read_run(run)
 
 
-def test_hpsp_plot_writes_the_figure_and_refuses_bad_options_by_name(tmp_path):
+def test_hpsp_plot_writes_the_figure_a_user_asks_for(tmp_path):
     a = make_run(tmp_path / "k0", episodes(50, lambda i: i / 50))
     b = make_run(tmp_path / "k3", episodes(50, lambda i: 0.5))
-    out = hpsp(
-        "plot",
-        str(a),
-        str(b),
-        "--out",
-        str(tmp_path / "figs" / "c.png"),
-        "--metric",
-        "return",
-        "--metric",
-        "hits",
-        "--label",
-        "zero",
-        "--label",
-        "three",
-        "--smooth",
-        "5",
-    )
+    out = hpsp("plot", str(a), str(b), "--out", str(tmp_path / "figs" / "c.png"),
+               "--metric", "return", "--metric", "hits", "--label", "zero", "--label", "three",
+               "--smooth", "5")  # fmt: skip
     assert out.returncode == 0, out.stderr
     svg = tmp_path / "figs" / "c.svg"
     assert (tmp_path / "figs" / "c.png").read_bytes()[:8] == PNG_SIGNATURE
-    assert curves_in_svg(svg) == [
-        "curve-hits-0",
-        "curve-hits-1",
-        "curve-return-0",
-        "curve-return-1",
-    ]
+    curves = ["curve-hits-0", "curve-hits-1", "curve-return-0", "curve-return-1"]
+    assert curves_in_svg(svg) == curves
     assert "zero" in svg.read_text() and "three" in svg.read_text()
     assert str(svg) in out.stdout
+
+
+def refused_by_hpsp_plot(capsys, *args) -> str:
+    """The one line ``hpsp plot ARGS`` prints when it refuses them with exit status 2."""
+    assert main(["plot", *args]) == 2
+    captured = capsys.readouterr()
+    lines = captured.err.strip().splitlines()
+    assert len(lines) == 1 and captured.out == "", captured
+    assert lines[0].startswith("hpsp plot: error: ")
+    return lines[0]
+
+
+def test_hpsp_plot_refuses_bad_options_by_name_and_writes_nothing(tmp_path, capsys):
+    a = make_run(tmp_path / "k0", episodes(50, lambda i: i / 50))
     for args, phrase in [
         ((str(tmp_path / "nowhere"),), f"RUN: run '{tmp_path / 'nowhere'}' is not a folder"),
         ((str(a), "--smooth", "0"), "--smooth: must be a whole number at least 1, got 0"),
         ((str(a), "--smooth", "51"), "--smooth: 51 episodes is more than run"),
         ((str(a), "--metric", "accuracy"), "--metric: 'accuracy' is not a numeric column"),
         ((str(a), "--label", "x", "--label", "y"), "--label: give as many labels as runs (1)"),
+        ((str(a),), "c.jpg' must be a .png file"),
     ]:
-        refused = hpsp("plot", *args, "--out", str(tmp_path / "bad" / "c.png"))
-        lines = refused.stderr.strip().splitlines()
-        assert refused.returncode == 2 and len(lines) == 1, refused.stderr
-        assert lines[0].startswith("hpsp plot: error: ") and phrase in lines[0], lines[0]
+        out = "c.jpg" if args == (str(a),) else "c.png"
+        line = refused_by_hpsp_plot(capsys, *args, "--out", str(tmp_path / "bad" / out))
+        assert phrase in line, line
     assert not (tmp_path / "bad").exists()
 
 
-def test_hpsp_plot_refuses_an_out_folder_it_cannot_write(tmp_path):
+def test_hpsp_plot_refuses_an_out_folder_it_cannot_write(tmp_path, capsys):
     run = make_run(tmp_path / "run", episodes(20, lambda i: 0.0))
     afile = tmp_path / "afile"
     afile.write_text("mine\n")
     for out in (afile / "c.png", "/proc/hpsp_cannot_be_here/c.png"):
-        refused = hpsp("plot", str(run), "--out", str(out))
-        assert refused.returncode == 2 and "--out" in refused.stderr, refused.stderr
-        assert "Traceback" not in refused.stderr
+        line = refused_by_hpsp_plot(capsys, str(run), "--out", str(out))
+        assert f"--out '{Path(out).parent}'" in line, line
     assert afile.read_text() == "mine\n"
     assert sorted(os.listdir(tmp_path)) == ["afile", "run"]
 
