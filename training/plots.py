@@ -54,6 +54,11 @@ class RunLog:
         finite = np.isfinite(values)
         return self.columns["frames"][finite], values[finite]
 
+    def smoothed(self, metric: str, window: int) -> tuple[np.ndarray, np.ndarray]:
+        """The moving average of ``metric``, each mean at its window's last episode's frames."""
+        frames, values = self.curve(metric)
+        return frames[window - 1 :], moving_average(values, window)
+
 
 @dataclass(frozen=True)
 class PlotRequest:
@@ -233,8 +238,8 @@ def draw(request: PlotRequest) -> list[Path]:
                        rasterized=True, zorder=1)  # fmt: skip
             if len(windows) > 1:
                 label = f"{label} ({w})"
-            (line,) = ax.plot(frames[w - 1 :], moving_average(values, w), color=colours[i],
-                              linewidth=1.6, label=label, zorder=3)  # fmt: skip
+            (line,) = ax.plot(*log.smoothed(metric, w), color=colours[i], linewidth=1.6,
+                              label=label, zorder=3)  # fmt: skip
             line.set_gid(f"curve-{metric}-{i}")
         ax.set_ylabel(metric)
         ax.grid(alpha=0.3)

@@ -138,13 +138,16 @@ def test_two_runs_make_one_png_and_one_svg_with_a_curve_per_run_and_metric(tmp_p
     assert sorted(os.listdir(out.parent)) == ["curves.png", "curves.svg"]  # no temporary left
 
 
-def test_the_curve_drawn_is_the_moving_average_of_the_runs_episodes(tmp_path):
-    run = make_run(tmp_path / "run", episodes(30, lambda i: float(i % 2)))
-    request = prepare([run], tmp_path / "c.png", metrics=["return"], smooth=2, labels=["mine"])
-    assert request.labels == ("mine",) and request.windows_episodes == (2,)
-    frames, returns = request.logs[0].curve("return")
-    assert moving_average(returns, 2) == pytest.approx([0.5] * 29)
-    assert frames.tolist() == [100 * (i + 1) for i in range(30)]
+def test_the_curve_drawn_is_the_moving_average_at_each_windows_last_episode(tmp_path):
+    rows = episodes(6, lambda i: [0.0, 2.0, 4.0, 0.0, 1.0, 8.0][i])
+    rows[2]["frames"], rows[3]["frames"] = 390, 310  # workers finish out of order
+    run = make_run(tmp_path / "run", rows)
+    request = prepare([run], tmp_path / "c.png", metrics=["return"], smooth=3, labels=["mine"])
+    assert request.labels == ("mine",) and request.windows_episodes == (3,)
+    frames, means = request.logs[0].smoothed("return", 3)
+    # By frames the returns are 0, 2, 0 (at 310), 4 (at 390), 1, 8.
+    assert frames.tolist() == [310, 390, 500, 600]
+    assert means == pytest.approx([2 / 3, 2, 5 / 3, 13 / 3])
 
 
 def test_the_same_runs_give_the_same_bytes(tmp_path):
