@@ -15,7 +15,7 @@ import torch
 from hpsp.training.a3c.config import make_config
 from hpsp.training.a3c.trainer import initial_network, load_training_checkpoint, make_env, train
 
-SMALL = {"workers": 2, "render": False, "memory_steps": 2, "n_steps": 10}
+SMALL = {"workers": 2, "render": False, "memory_steps": 2, "n_steps": 10, "eval_episodes": 1}
 
 
 def rows(path):
@@ -33,6 +33,14 @@ def test_a_run_writes_its_config_logs_and_checkpoints(tmp_path):
     latest = torch.load(tmp_path / "latest.pt", weights_only=True)
     assert latest["frames"] == summary["frames"] and latest["updates"] == summary["updates"]
     assert (tmp_path / "previous.pt").is_file()
+    assert latest["best_eval_return"] > -1e9 and len(latest["rng"]["workers"]) == 2
+    best = torch.load(tmp_path / "best.pt", weights_only=True)
+    assert best["eval"]["return"] == latest["best_eval_return"]
+    episodes = rows(tmp_path / "episodes.csv")
+    assert episodes and {"seed", "length", "reward_hit", "reward_time"} <= set(episodes[0])
+    assert all(int(e["length"]) == 88 or e["outcome"] != "timeout" for e in episodes)
+    assert sum(float(e["reward_time"]) for e in episodes) < 0
+    assert list((tmp_path / "tb").glob("events.out.tfevents.*")), "TensorBoard logs"
 
 
 def test_a_resumed_run_continues_from_exactly_where_its_checkpoint_stood(tmp_path):

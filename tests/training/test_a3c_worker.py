@@ -62,3 +62,18 @@ def test_a_non_finite_loss_gives_no_gradient():
     grads, stats = w.rollout()
     assert all(g is None for g in grads) and math.isnan(stats.grad_norm)
     w.close()
+
+
+def test_a_worker_continues_the_random_streams_it_is_given():
+    a, b = make_worker(), make_worker()
+    b.pull(a.net.state_dict())
+    state = a.rng_state()
+    a.set_rng_state(state)
+    b.generator.manual_seed(123)  # elsewhere, until it is given a's streams
+    b.set_rng_state(state)
+    grads_a, stats_a = a.rollout()
+    grads_b, stats_b = b.rollout()
+    assert stats_a.loss.policy == stats_b.loss.policy
+    assert all(torch.equal(x, y) for x, y in zip(grads_a, grads_b, strict=True))
+    a.close()
+    b.close()

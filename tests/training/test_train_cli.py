@@ -1,7 +1,11 @@
 """``hpsp train`` as a user runs it: a short run, its checkpoint as a policy, clear refusals."""
 
+import csv
+import os
+import signal
 import subprocess
 import sys
+import time
 
 import torch
 
@@ -12,12 +16,19 @@ def hpsp(*args, cwd=None):
     )
 
 
+def rows(path):
+    if not path.exists():
+        return []
+    with open(path) as f:
+        return list(csv.DictReader(f))
+
+
 def test_a_short_run_trains_and_its_checkpoint_drives_a_slot(tmp_path):
     run = tmp_path / "run"
     out = hpsp("train", "--scenario", "basic", "--workers", "2", "--frames", "300",
                "--no-render", "--no-progress", "--out", str(run))  # fmt: skip
     assert out.returncode == 0, out.stderr
-    assert "trained" in out.stdout and (run / "latest.pt").is_file()
+    assert "greedy evaluation" in out.stdout and (run / "latest.pt").is_file()
     assert torch.load(run / "latest.pt", weights_only=True)["frames"] >= 300
     again = hpsp("train", "--scenario", "basic", "--frames", "300", "--out", str(run))
     assert again.returncode == 2 and "already holds a run" in again.stderr
@@ -44,3 +55,25 @@ def test_bad_options_are_refused_before_anything_starts(tmp_path):
         assert out.returncode == 2 and message in out.stderr, (args, out.stderr)
         assert "Traceback" not in out.stderr
     assert not (tmp_path / "r" / "latest.pt").exists()
+
+
+def test_ctrl_c_writes_a_checkpoint_and_exits_cleanly(tmp_path):
+    run = tmp_path / "run"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "hpsp.training.cli", "train", "--scenario", "basic", "--workers",
+         "2", "--frames", "100000000", "--no-render", "--no-progress", "--out", str(run)],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True,
+    )  # fmt: skip
+    deadline = time.time() + 240
+    while time.time() < deadline and len(rows(run / "updates.csv")) < 5:
+        time.sleep(0.5)
+    os.killpg(proc.pid, signal.SIGINT)  # as a terminal's Ctrl-C: every process of the group
+    stdout, stderr = proc.communicate(timeout=120)
+    assert proc.returncode == 130, stderr
+    assert "Traceback" not in stderr and "interrupted" in stdout
+    saved = torch.load(run / "latest.pt", weights_only=True)
+    assert saved["frames"] >= 5 * 20 * 4 and saved["updates"] >= 5
+    again = hpsp("train", "--resume", "--frames", str(saved["frames"] + 200), "--no-progress",
+                 "--eval-episodes", "0", "--out", str(run))  # fmt: skip
+    assert again.returncode == 0, again.stderr
+    assert torch.load(run / "latest.pt", weights_only=True)["frames"] >= saved["frames"] + 200

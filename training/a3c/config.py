@@ -35,6 +35,9 @@ class A3CConfig:
     render: bool = True  # off: zero images (fast smoke runs)
     init: str = ""  # a checkpoint whose weights the run starts from (arena -> building)
     checkpoint_every_frames: Annotated[int, Check(1, 10**10)] = 100_000
+    # best.pt: greedy episodes on seeds of their own every so many frames and at the end.
+    eval_every_frames: Annotated[int, Check(1, 10**10)] = 250_000
+    eval_episodes: Annotated[int, Check(0, 1000)] = 3
 
     def __post_init__(self):
         validate_fields(self, Where("A3CConfig"))

@@ -2,10 +2,10 @@
 
 Each worker (``worker.Worker``) pulls the global weights, runs n steps, and pushes its gradients
 into the global model, which a shared-statistics optimiser steps without a lock (Hogwild, as
-A3C does: a worker killed mid-update blocks nobody). The main process
-counts frames, writes the logs and the checkpoints, and restarts a worker that dies. A run's
-directory holds its config, ``updates.csv``, ``episodes.csv`` and the checkpoints
-(``latest.pt``, ``previous.pt``); ``resume`` continues from the newest readable one.
+A3C does: a worker killed mid-update blocks nobody). The main process counts frames, writes the
+logs (``updates.csv``, ``episodes.csv``, TensorBoard under ``tb/``) and the checkpoints
+(``latest.pt``, ``previous.pt``, and ``best.pt`` by greedy evaluation return), and restarts a
+worker that dies. ``resume`` continues from the newest readable checkpoint.
 """
 
 from __future__ import annotations
@@ -16,11 +16,14 @@ import json
 import logging
 import math
 import queue as queue_module
+import signal
 import time
+from collections import deque
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import torch
 import torch.multiprocessing as tmp
 
@@ -34,14 +37,24 @@ from hpsp.training.workers import enter_worker, worker_cores
 log = logging.getLogger(__name__)
 UPDATE_FIELDS = ("update", "frames", "worker", "steps", "policy_loss", "value_loss", "entropy",
                  "grad_norm", "skipped", "fps", "restarts")  # fmt: skip
-EPISODE_FIELDS = ("frames", "worker", "return", "outcome", "kills", "deaths", "hits", "shots",
-                  "task_time_s")  # fmt: skip
+EPISODE_FIELDS = ("frames", "worker", "seed", "return", "length", "outcome", "kills", "deaths",
+                  "hits", "shots", "task_time_s")  # fmt: skip
+# Greedy evaluation episodes for best.pt are seeded here; training episodes draw theirs at random.
+EVAL_SEED = 2_000_000_000
+RECENT = 100  # episodes in the "recent" figures of the progress bar and the summary
 
 
 def make_env(cfg: A3CConfig):
     from hpsp.platform.env.gym_env import HpspEnv
 
     return HpspEnv(cfg.scenario, render=cfg.render, audio=cfg.use_audio)
+
+
+def episode_fields(env) -> tuple[str, ...]:
+    """episodes.csv's columns: the fixed ones, then each reward term the scenario weighs."""
+    weights = env.scenario.rewards
+    terms = [f"reward_{k}" for k, w in dataclasses.asdict(weights).items() if w]
+    return EPISODE_FIELDS + tuple(terms)
 
 
 def network_config(cfg: A3CConfig, env) -> NetworkConfig:
@@ -83,6 +96,11 @@ def make_optimizer(cfg: A3CConfig, net: torch.nn.Module) -> torch.optim.Optimize
     return SharedRMSprop(net.parameters(), lr=cfg.lr)
 
 
+def worker_seed(seed: int, rank: int, incarnation: int) -> int:
+    """The seed of a worker's ``incarnation``-th process: apart for every rank and restart."""
+    return int(np.random.SeedSequence([seed, rank, incarnation]).generate_state(1)[0])
+
+
 @dataclass
 class Shared:
     """What the workers share: the global model, its optimiser, the counters, a stop flag."""
@@ -94,8 +112,9 @@ class Shared:
     stop: Any  # multiprocessing Event
 
 
-def _work(rank: int, incarnation: int, core, cfg: A3CConfig, shared: Shared, out) -> None:
+def _work(rank: int, seed: int, rng: dict | None, core, cfg: A3CConfig, shared: Shared, out):
     """A worker process: pull, roll out, push, until the frames are done or it is told to stop."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the main process's to handle
     enter_worker(core)
     torch.set_num_threads(1)
     from hpsp.training.a3c.worker import Worker
@@ -104,7 +123,7 @@ def _work(rank: int, incarnation: int, core, cfg: A3CConfig, shared: Shared, out
     worker = Worker(
         lambda: make_env(cfg),
         lambda: MemoryDecisionNetwork(net_cfg),
-        seed=cfg.seed * 1000 + rank * 97 + incarnation,
+        seed=seed,
         n_steps=cfg.n_steps,
         gamma=cfg.gamma,
         value_coef=cfg.value_coef,
@@ -112,6 +131,8 @@ def _work(rank: int, incarnation: int, core, cfg: A3CConfig, shared: Shared, out
         max_grad_norm=cfg.max_grad_norm,
         num_envs=cfg.envs_per_worker,
     )
+    if rng is not None:
+        worker.set_rng_state(rng)
     frame_skip = worker.frame_skip
     started = time.perf_counter()
     while not shared.stop.is_set() and shared.frames.value < cfg.frames:
@@ -132,27 +153,11 @@ def _work(rank: int, incarnation: int, core, cfg: A3CConfig, shared: Shared, out
                    "value_loss": stats.loss.value, "entropy": stats.loss.entropy,
                    "grad_norm": stats.grad_norm}  # fmt: skip
         fps = stats.steps * frame_skip / max(elapsed, 1e-9)
-        out.put(("update", rank, frames, fps, summary, skipped))
+        out.put(("update", rank, frames, fps, summary, skipped, worker.rng_state()))
         started = time.perf_counter()
         for episode in stats.finished:
             out.put(("episode", rank, frames, episode))
     worker.close()
-
-
-def _checkpoint(run: Path, shared: Shared, cfg: A3CConfig, restarts: int) -> None:
-    latest = run / "latest.pt"
-    if latest.exists():
-        latest.replace(run / "previous.pt")
-    # Read while workers may be stepping, as A3C's global model always is.
-    save_weights(
-        latest,
-        shared.net,
-        optimizer=shared.optimizer.state_dict(),
-        frames=int(shared.frames.value),
-        updates=int(shared.updates.value),
-        restarts=restarts,
-        config=cfg.as_dict(),
-    )
 
 
 def load_training_checkpoint(run: Path) -> tuple[dict, Path]:
@@ -192,6 +197,126 @@ class CsvLog:
         self.file.close()
 
 
+def evaluate(net: MemoryDecisionNetwork, cfg: A3CConfig, episodes: int) -> dict[str, float]:
+    """Mean return and kills of ``episodes`` greedy episodes on the evaluation seeds."""
+    from hpsp.agents.mdsl.policy import MemoryPolicy, NetworkActor
+
+    local = MemoryDecisionNetwork(net.cfg)
+    local.load_state_dict(net.state_dict())
+    policy = MemoryPolicy(NetworkActor(local.eval(), "greedy"))
+    env = make_env(cfg)
+    returns, kills = [], []
+    try:
+        for k in range(episodes):
+            obs, _ = env.reset(seed=EVAL_SEED + k)
+            policy.reset(EVAL_SEED + k)
+            total, done, info = 0.0, False, {}
+            while not done:
+                obs, reward, term, trunc, info = env.step(policy.act(obs))
+                total += float(reward)
+                done = term or trunc
+                if info.get("died") or info.get("respawned"):
+                    policy.forget()
+            returns.append(total)
+            kills.append(float(info.get("metrics", {}).get("kills", 0)))
+    finally:
+        env.close()
+    return {"return": float(np.mean(returns)), "kills": float(np.mean(kills))}
+
+
+class RunState:
+    """The main process's view of a run: counters it restores, recent episodes, the logs."""
+
+    def __init__(self, run: Path, cfg: A3CConfig, payload: dict | None, fields: tuple[str, ...]):
+        from tensorboardX import SummaryWriter
+
+        self.run, self.cfg = run, cfg
+        payload = payload or {}
+        self.restarts = int(payload.get("restarts", 0))
+        self.incarnations = list(payload.get("incarnations", [0] * cfg.workers))
+        self.incarnations += [0] * (cfg.workers - len(self.incarnations))
+        self.rng = list(payload.get("rng", {}).get("workers", [None] * cfg.workers))
+        self.rng += [None] * (cfg.workers - len(self.rng))
+        self.best = float(payload.get("best_eval_return", -math.inf))
+        self.updates_log = CsvLog(run / "updates.csv", UPDATE_FIELDS)
+        self.episodes_log = CsvLog(run / "episodes.csv", fields)
+        self.tb = SummaryWriter(str(run / "tb"))
+        self.returns: deque[float] = deque(maxlen=RECENT)
+        self.kills: deque[float] = deque(maxlen=RECENT)
+        self.first: list[tuple[float, float]] = []  # this session's first episodes
+        self.episodes = 0
+        self.skipped = 0
+
+    def update(self, rank: int, frames: int, fps: float, stats: dict, skipped: bool, updates: int):
+        self.skipped += skipped
+        if skipped:
+            log.warning("worker %d: a non-finite loss; the update was skipped", rank)
+        self.updates_log.write(stats | {
+            "update": updates, "frames": frames, "worker": rank, "skipped": int(skipped),
+            "fps": round(fps, 1), "restarts": self.restarts,
+        })  # fmt: skip
+        for key in ("policy_loss", "value_loss", "entropy", "grad_norm"):
+            if not skipped:
+                self.tb.add_scalar(f"update/{key}", stats[key], frames)
+        self.tb.add_scalar("update/worker_fps", fps, frames)
+        self.tb.add_scalar("update/restarts", self.restarts, frames)
+
+    def episode(self, rank: int, frames: int, episode: dict) -> None:
+        self.episodes += 1
+        ret, kills = float(episode["return"]), float(episode.get("kills", 0))
+        self.returns.append(ret)
+        self.kills.append(kills)
+        if len(self.first) < RECENT:
+            self.first.append((ret, kills))
+        self.episodes_log.write({"frames": frames, "worker": rank} | episode)
+        for key, value in episode.items():
+            if key in ("return", "length", "kills", "deaths", "hits", "shots") or key.startswith(
+                "reward_"
+            ):
+                self.tb.add_scalar(f"episode/{key}", float(value), frames)
+
+    def close(self) -> None:
+        self.updates_log.close()
+        self.episodes_log.close()
+        self.tb.close()
+
+
+def _checkpoint(state: RunState, shared: Shared) -> None:
+    run = state.run
+    latest = run / "latest.pt"
+    if latest.exists():
+        latest.replace(run / "previous.pt")
+    # Read while workers may be stepping, as A3C's global model always is.
+    save_weights(
+        latest,
+        shared.net,
+        optimizer=shared.optimizer.state_dict(),
+        frames=int(shared.frames.value),
+        updates=int(shared.updates.value),
+        restarts=state.restarts,
+        incarnations=list(state.incarnations),
+        rng={"main": torch.get_rng_state(), "workers": [_plain(r) for r in state.rng]},
+        best_eval_return=state.best,
+        config=state.cfg.as_dict(),
+    )
+
+
+def _plain(rng: dict | None) -> dict | None:
+    """A worker's rng state as a checkpoint keeps it (a tensor where it came as an array)."""
+    return None if rng is None else rng | {"actions": torch.as_tensor(rng["actions"])}
+
+
+def _evaluate(state: RunState, shared: Shared) -> dict[str, float]:
+    figures = evaluate(shared.net, state.cfg, state.cfg.eval_episodes)
+    frames = int(shared.frames.value)
+    state.tb.add_scalar("eval/return", figures["return"], frames)
+    state.tb.add_scalar("eval/kills", figures["kills"], frames)
+    if figures["return"] > state.best:
+        state.best = figures["return"]
+        save_weights(state.run / "best.pt", shared.net, frames=frames, eval=figures)
+    return figures
+
+
 def train(cfg: A3CConfig, run: str | Path, resume: bool = False, progress: bool = True) -> dict:
     """Trains until ``cfg.frames``; returns the summary. ``resume`` continues the run's
     newest readable checkpoint (its config wins over ``cfg`` but for ``frames``)."""
@@ -203,11 +328,12 @@ def train(cfg: A3CConfig, run: str | Path, resume: bool = False, progress: bool 
     if resume:
         payload, _ = load_training_checkpoint(run)
         cfg = A3CConfig(**(payload["config"] | {"frames": cfg.frames}))
+        torch.set_rng_state(payload["rng"]["main"])
     atomic_write_text(run / "config.json", json.dumps(cfg.as_dict(), indent=2) + "\n")
     env = make_env(cfg)
     net = initial_network(cfg, env)
+    fields = episode_fields(env)
     env.close()
-    ctx = tmp.get_context("spawn")
     if payload is not None:
         net.load_state_dict(payload["model"])
     net.share_memory()
@@ -216,6 +342,7 @@ def train(cfg: A3CConfig, run: str | Path, resume: bool = False, progress: bool 
         optimizer.load_state_dict(payload["optimizer"])
         if hasattr(optimizer, "share_memory"):
             optimizer.share_memory()
+    ctx = tmp.get_context("spawn")
     shared = Shared(
         net,
         optimizer,
@@ -223,25 +350,23 @@ def train(cfg: A3CConfig, run: str | Path, resume: bool = False, progress: bool 
         ctx.Value("q", int(payload["updates"]) if payload else 0),
         ctx.Event(),
     )
-    restarts = int(payload["restarts"]) if payload else 0
+    state = RunState(run, cfg, payload, fields)
     out = ctx.Queue()
     cores = worker_cores(cfg.workers)
-    incarnations = [0] * cfg.workers
 
-    def start(rank: int):
-        p = ctx.Process(
-            target=_work, args=(rank, incarnations[rank], cores[rank], cfg, shared, out)
-        )
+    def start(rank: int, rng: dict | None = None):
+        seed = worker_seed(cfg.seed, rank, state.incarnations[rank])
+        p = ctx.Process(target=_work, args=(rank, seed, rng, cores[rank], cfg, shared, out))
         p.start()
         return p
 
-    procs = [start(r) for r in range(cfg.workers)]
-    updates_log = CsvLog(run / "updates.csv", UPDATE_FIELDS)
-    episodes_log = CsvLog(run / "episodes.csv", EPISODE_FIELDS)
-    bar = tqdm(total=cfg.frames, initial=shared.frames.value, unit="frame", disable=not progress)
-    next_checkpoint = shared.frames.value + cfg.checkpoint_every_frames
-    returns: list[float] = []
-    skipped_total = 0
+    procs = [start(r, state.rng[r]) for r in range(cfg.workers)]
+    frames0, started = shared.frames.value, time.perf_counter()
+    bar = tqdm(total=cfg.frames, initial=frames0, unit="frame", disable=not progress)
+    next_checkpoint = frames0 + cfg.checkpoint_every_frames
+    next_eval = frames0 + cfg.eval_every_frames
+    interrupted = finished = False
+    final: dict[str, float] = {}
     try:
         while True:
             try:
@@ -249,33 +374,36 @@ def train(cfg: A3CConfig, run: str | Path, resume: bool = False, progress: bool 
             except queue_module.Empty:
                 message = None
             if message is not None and message[0] == "update":
-                _, rank, frames, fps, stats, skipped = message
-                skipped_total += skipped
-                if skipped:
-                    log.warning("worker %d: a non-finite loss; the update was skipped", rank)
-                updates_log.write(stats | {
-                    "update": shared.updates.value, "frames": frames, "worker": rank,
-                    "skipped": int(skipped), "fps": round(fps, 1), "restarts": restarts,
-                })  # fmt: skip
+                _, rank, frames, fps, stats, skipped, rng = message
+                state.rng[rank] = rng
+                state.update(rank, frames, fps, stats, skipped, shared.updates.value)
                 bar.update(max(0, min(frames, cfg.frames) - bar.n))
-                if returns:
-                    bar.set_postfix(ret=f"{sum(returns[-20:]) / len(returns[-20:]):.2f}")
+                rate = (frames - frames0) / max(time.perf_counter() - started, 1e-9)
+                postfix = {"fps": f"{rate:,.0f}"}
+                if state.returns:
+                    postfix |= {"ret": f"{np.mean(state.returns):.2f}",
+                                "kills": f"{np.mean(state.kills):.2f}"}  # fmt: skip
+                bar.set_postfix(postfix)
             elif message is not None and message[0] == "episode":
                 _, rank, frames, episode = message
-                returns.append(float(episode["return"]))
-                episodes_log.write({"frames": frames, "worker": rank} | episode)
+                state.episode(rank, frames, episode)
             if shared.frames.value >= next_checkpoint:
-                _checkpoint(run, shared, cfg, restarts)
+                _checkpoint(state, shared)
                 next_checkpoint += cfg.checkpoint_every_frames
+            if cfg.eval_episodes and shared.frames.value >= next_eval:
+                _evaluate(state, shared)
+                next_eval += cfg.eval_every_frames
             for rank, p in enumerate(procs):
                 if not p.is_alive() and p.exitcode not in (0, None):
-                    restarts += 1
-                    incarnations[rank] += 1
+                    state.restarts += 1
+                    state.incarnations[rank] += 1
                     log.warning("worker %d died (exit code %s); restarted", rank, p.exitcode)
                     procs[rank] = start(rank)
             if shared.frames.value >= cfg.frames and not any(p.is_alive() for p in procs):
+                finished = True
                 break
     except KeyboardInterrupt:
+        interrupted = True
         log.warning("interrupted: writing a checkpoint")
     finally:
         shared.stop.set()
@@ -284,15 +412,28 @@ def train(cfg: A3CConfig, run: str | Path, resume: bool = False, progress: bool 
             if p.is_alive():
                 p.terminate()
         bar.close()
-        _checkpoint(run, shared, cfg, restarts)
-        updates_log.close()
-        episodes_log.close()
-    recent = returns[-20:]
+        try:
+            if finished and cfg.eval_episodes:
+                final = _evaluate(state, shared)
+            _checkpoint(state, shared)
+        finally:
+            state.close()
+    elapsed = time.perf_counter() - started
+    first = np.array(state.first).reshape(-1, 2)
     return {
         "frames": int(shared.frames.value),
         "updates": int(shared.updates.value),
-        "episodes": len(returns),
-        "recent_return": sum(recent) / len(recent) if recent else math.nan,
-        "restarts": restarts,
-        "skipped_updates": skipped_total,
+        "episodes": state.episodes,
+        "seconds": elapsed,
+        "fps": (shared.frames.value - frames0) / max(elapsed, 1e-9),
+        "first_return": float(first[:, 0].mean()) if len(first) else math.nan,
+        "first_kills": float(first[:, 1].mean()) if len(first) else math.nan,
+        "recent_return": float(np.mean(state.returns)) if state.returns else math.nan,
+        "recent_kills": float(np.mean(state.kills)) if state.kills else math.nan,
+        "eval_return": final.get("return", math.nan),
+        "eval_kills": final.get("kills", math.nan),
+        "best_eval_return": state.best,
+        "restarts": state.restarts,
+        "skipped_updates": state.skipped,
+        "interrupted": interrupted,
     }

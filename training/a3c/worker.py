@@ -22,7 +22,8 @@ class RolloutStats:
     steps: int
     loss: LossParts
     grad_norm: float
-    finished: list[dict] = field(default_factory=list)  # episodes that ended: return, metrics
+    # Episodes that ended: seed, return, length (steps), reward_<term> sums and the metrics.
+    finished: list[dict] = field(default_factory=list)
 
 
 def to_tensors(observations: list[dict[str, np.ndarray]]) -> dict[str, torch.Tensor]:
@@ -75,9 +76,32 @@ class Worker:
         )
         self.generator = torch.Generator().manual_seed(seed)
         # Environment k's episodes are seeded apart from its neighbours'.
-        self.obs = [env.reset(seed=seed + 7919 * k)[0] for k, env in enumerate(self.envs)]
+        self.obs, self.episodes = [], []
+        for k, env in enumerate(self.envs):
+            obs, info = env.reset(seed=seed + 7919 * k)
+            self.obs.append(obs)
+            self.episodes.append(_new_episode(info))
         self.memory = self.net.initial_memory(num_envs)
-        self.episode_returns = [0.0] * num_envs
+
+    def rng_state(self) -> dict:
+        """The worker's random streams (its action sampling and each environment's) as plain
+        values and an array, to pass between processes and keep in a checkpoint."""
+        return {
+            "actions": self.generator.get_state().numpy(),
+            "envs": [env.unwrapped.np_random.bit_generator.state for env in self.envs],
+        }
+
+    def set_rng_state(self, state: dict) -> None:
+        """Continues the random streams of ``rng_state()`` (the episodes under way are not
+        restored: each environment starts a new one from where its stream stood)."""
+        if len(state["envs"]) != len(self.envs):
+            raise ValueError(f"rng state of {len(state['envs'])} environments for {len(self.envs)}")
+        self.generator.set_state(torch.as_tensor(np.asarray(state["actions"]), dtype=torch.uint8))
+        for k, (env, env_state) in enumerate(zip(self.envs, state["envs"], strict=True)):
+            env.unwrapped.np_random.bit_generator.state = env_state
+            self.obs[k], info = env.reset()
+            self.episodes[k] = _new_episode(info)
+        self.memory = self.net.initial_memory(len(self.envs))
 
     @property
     def frame_skip(self) -> int:
@@ -113,15 +137,20 @@ class Worker:
             for k, env in enumerate(self.envs):
                 obs, reward, t, u, info = env.step(action[k].numpy().astype(np.int64))
                 step_rewards[k], term[k], trunc[k] = float(reward), bool(t), bool(u)
-                self.episode_returns[k] += float(reward)
+                record = self.episodes[k]
+                record["return"] += float(reward)
+                record["length"] += 1
+                for key, value in info.items():
+                    if key.startswith("reward_"):
+                        record[key] = record.get(key, 0.0) + float(value)
                 if info.get("died") or info.get("respawned"):
                     memory = _forget(memory, k)  # as a ckpt policy forgets there
                 if t or u:
-                    finished.append({"return": self.episode_returns[k], **info.get("metrics", {})})
-                    self.episode_returns[k] = 0.0
+                    finished.append(record | info.get("metrics", {}))
                     if u:
                         final[k] = obs
-                    obs, _ = env.reset()
+                    obs, reset_info = env.reset()
+                    self.episodes[k] = _new_episode(reset_info)
                 self.obs[k] = obs
             step_next = torch.zeros(B)
             if final:  # a truncated episode is bootstrapped from its final state
@@ -172,6 +201,11 @@ class Worker:
     def close(self) -> None:
         for env in self.envs:
             env.close()
+
+
+def _new_episode(reset_info: dict) -> dict:
+    """The running record of an episode: its seed, return, length and reward terms."""
+    return {"seed": reset_info.get("seed"), "return": 0.0, "length": 0}
 
 
 def _forget(memory: torch.Tensor, row: int) -> torch.Tensor:

@@ -19,9 +19,10 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="train the memory-decision agent with A3C",
         description="Trains the MDSL-A memory-decision network with A3C: WORKERS processes, "
         "each with its own environment, around one shared model. The run folder gets "
-        "config.json, updates.csv, episodes.csv and the checkpoints latest.pt and previous.pt "
-        "(use one as a policy: --slot blue_0=ckpt:RUN/latest.pt). Ctrl-C writes a checkpoint; "
-        "--resume continues from it.",
+        "config.json, updates.csv, episodes.csv, TensorBoard logs in tb/, and the checkpoints "
+        "latest.pt, previous.pt and best.pt (the best greedy evaluation; use it as a policy: "
+        "--slot blue_0=ckpt:RUN/best.pt). Ctrl-C writes a checkpoint; --resume continues from "
+        "it.",
     )
     p.add_argument("--scenario", default=d.scenario, help=f"scenario (default {d.scenario})")
     p.add_argument("--workers", type=int, default=d.workers, help="worker processes, 1-64")
@@ -46,6 +47,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--no-render", action="store_true", help="zero images (smoke runs)")
     p.add_argument("--checkpoint-every", type=int, default=d.checkpoint_every_frames,
                    help="frames between checkpoints")  # fmt: skip
+    p.add_argument("--eval-every", type=int, default=d.eval_every_frames,
+                   help="frames between greedy evaluations for best.pt")  # fmt: skip
+    p.add_argument("--eval-episodes", type=int, default=d.eval_episodes,
+                   help=f"episodes a greedy evaluation plays, 0 for none (default "
+                   f"{d.eval_episodes})")  # fmt: skip
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=run, prog=p.prog)
 
@@ -75,6 +81,8 @@ def config_from_args(args: argparse.Namespace):
         "use_features": not args.no_features,
         "render": not args.no_render,
         "checkpoint_every_frames": args.checkpoint_every,
+        "eval_every_frames": args.eval_every,
+        "eval_episodes": args.eval_episodes,
     }
     if args.init is not None:
         values["init"] = str(args.init)
@@ -105,10 +113,27 @@ def run(args: argparse.Namespace) -> int:
         raise UsageError(f"--out '{out}' already holds a run: give --resume or another --out")
     print(json.dumps(dataclasses.asdict(cfg), indent=2))
     summary = train(cfg, out, resume=args.resume, progress=not args.no_progress)
-    print(
-        f"trained {summary['frames']:,} frames in {summary['updates']:,} updates, "
-        f"{summary['episodes']} episodes (recent return {summary['recent_return']:.3f}), "
-        f"{summary['restarts']} worker restarts, {summary['skipped_updates']} skipped updates"
-    )
-    print(f"checkpoint: {out / 'latest.pt'}  (use it: --slot blue_0=ckpt:{out / 'latest.pt'})")
-    return 0
+    print(summary_table(summary))
+    best = out / "best.pt" if (out / "best.pt").exists() else out / "latest.pt"
+    print(f"checkpoint: {best}  (use it: --slot blue_0=ckpt:{best})")
+    return 130 if summary["interrupted"] else 0  # the shell's code for a run stopped by Ctrl-C
+
+
+def summary_table(s: dict) -> str:
+    """The end-of-run summary a person reads."""
+    rows = [
+        ("frames", f"{s['frames']:,}"),
+        ("updates", f"{s['updates']:,}"),
+        ("episodes", f"{s['episodes']:,}"),
+        ("wall time", f"{s['seconds'] / 60:.1f} min ({s['fps']:,.0f} frames/s)"),
+        ("return, first -> last 100", f"{s['first_return']:.3f} -> {s['recent_return']:.3f}"),
+        ("kills, first -> last 100", f"{s['first_kills']:.3f} -> {s['recent_kills']:.3f}"),
+        ("greedy evaluation: return, kills", f"{s['eval_return']:.3f}, {s['eval_kills']:.3f}"),
+        ("best evaluation return", f"{s['best_eval_return']:.3f}"),
+        ("worker restarts", str(s["restarts"])),
+        ("skipped updates (non-finite loss)", str(s["skipped_updates"])),
+    ]
+    if s["interrupted"]:
+        rows.append(("stopped", "interrupted (Ctrl-C): resume with --resume"))
+    width = max(len(k) for k, _ in rows)
+    return "\n".join(f"{k:<{width}}  {v}" for k, v in rows)
