@@ -162,6 +162,8 @@ def prepare(
         raise PlotInputError("out", f"'{out}' is a folder: give the .png file to write")
     if isinstance(runs, str | os.PathLike) or not runs:
         raise PlotInputError("runs", "give at least one run folder")
+    if isinstance(labels, str):
+        raise PlotInputError("labels", f"give a sequence of labels, one per run, not {labels!r}")
     if labels is not None:
         labels = tuple(labels)
         if len(labels) != len(runs):

@@ -185,6 +185,7 @@ def test_runs_with_the_same_folder_name_are_told_apart_by_their_paths(tmp_path):
         ({"smooth": 0}, "smooth", "at least 1, got 0"),
         ({"smooth": 41}, "smooth", "give at most 40"),
         ({"labels": ["one", "two"]}, "labels", "give as many labels as runs (1), got 2"),
+        ({"labels": "mine"}, "labels", "a sequence of labels, one per run, not 'mine'"),
         ({"out": "curves.jpg"}, "out", "must be a .png file"),
     ],
 )
