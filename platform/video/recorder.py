@@ -47,7 +47,8 @@ class VideoSettings:
 
 @dataclass
 class Timings:
-    """Seconds spent in each part of recording, summed over the recorded frames."""
+    """CPU seconds of this process (its GL threads included) in each part of recording, summed
+    over the recorded frames: CPU time, as wall time on a shared machine counts the others."""
 
     render_s: float = 0.0
     compose_s: float = 0.0
@@ -175,7 +176,7 @@ class Recorder:
     # --- one frame ----------------------------------------------------------------------------
 
     def _frame(self, match) -> None:
-        t0 = time.perf_counter()
+        t0 = time.process_time()
         sim, i = match.sim, self.agent
         data = sim.data
         fp_cam, chase_cam = self._cams
@@ -191,7 +192,7 @@ class Recorder:
             elevation=CHASE_ELEVATION_DEG,
         )
         chase = chase_cam.view(data, cam)
-        t1 = time.perf_counter()
+        t1 = time.process_time()
         feet = match.snapshots.feet()
         map_panel = self._map.draw(
             floor_of(match.plan, z), data.qpos, feet, yaws, sim.alive, followed=i
@@ -199,9 +200,9 @@ class Recorder:
         hud = hud_panel(self._hud_state(match), self.layout.hud.w, self.layout.hud.h)
         title = f"{match.scenario.name}  seed {match.seed}  following {self.follow}"
         frame = compose(self.layout, first_person, chase, map_panel, hud, title)
-        t2 = time.perf_counter()
+        t2 = time.process_time()
         self._writer.add_frame(frame)
-        t3 = time.perf_counter()
+        t3 = time.process_time()
         tm = self.timings
         tm.render_s += t1 - t0
         tm.compose_s += t2 - t1
