@@ -10,8 +10,14 @@ import numpy as np
 
 from hpsp.platform.fileio import atomic_write_bytes
 from hpsp.training.commands import check_number, output_dir
+from hpsp.training.commands.render import render_video
 from hpsp.training.commands.run import run_scenario
 from hpsp.training.commands.world import build_world, print_summary
+
+CLEARANCE_POLICIES = {"blue_0": "fsm-clearer", "red": "fsm-defender"}
+# The demo's video: the clearer's first seconds, from the entrance into the ground floor
+# (about 20 s of rendering on one core, pretty profile, 960x540 at 35 fps).
+VIDEO_S = 10.0
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -20,8 +26,9 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="run the demo on built-in defaults and say where its files are",
         description="Runs a few episodes of building clearance, the FSM clearer against three "
         "FSM defenders, prints each episode's table and the summary and writes them as JSON and "
-        "CSV; then builds the building and the arena (seed 0) and writes their MJCF, plans, "
-        "floor plans, GLB and first-person views.",
+        "CSV and a summary figure, films 10 s of one clearance as an MP4 with sound (and a "
+        "frame of it as PNG); then builds the building and the arena (seed 0) and writes their "
+        "MJCF, plans, floor plans, GLB and first-person views.",
     )
     p.add_argument("--episodes", type=int, default=3, help="building-clearance episodes, >= 1")
     p.add_argument("--out", type=Path, default=Path("runs/demo"), help="output folder")
@@ -41,13 +48,18 @@ def run_demo(out: Path, episodes: int = 3, seed: int = 0) -> Path:
     check_number("--seed", seed, 0)
     out = output_dir(out)
     run_scenario(
-        "building-clearance",
-        {"blue_0": "fsm-clearer", "red": "fsm-defender"},
-        episodes,
-        seed,
-        out=out / "building-clearance",
+        "building-clearance", CLEARANCE_POLICIES, episodes, seed, out=out / "building-clearance"
     )
     print()
+    video = render_video(
+        "building-clearance",
+        CLEARANCE_POLICIES,
+        out / "building-clearance" / f"clearance_seed{seed}.mp4",
+        seed,
+        time_limit_s=VIDEO_S,
+    )["path"]
+    still = atomic_write_bytes(video.with_suffix(".png"), _png(_middle_frame(video)))
+    print(f"a frame of it: {still}\n")
     for kind in ("building", "arena"):
         result = build_world(kind, seed, out / kind, agents=3)
         world = result["world"]
@@ -55,13 +67,31 @@ def run_demo(out: Path, episodes: int = 3, seed: int = 0) -> Path:
         data = world.make_data()
         views = np.concatenate([cam.first_person(data, i) for i in range(len(world.agents))], 1)
         cam.close()
-        _, png = cv2.imencode(".png", views[:, :, ::-1])
-        path = atomic_write_bytes(out / kind / f"{kind}_first_person.png", png.tobytes())
+        path = atomic_write_bytes(out / kind / f"{kind}_first_person.png", _png(views))
         result["files"]["first-person views"] = [path]
         print_summary(result)
         print()
     print(f"demo outputs are in {out.resolve()}")
     return out
+
+
+def _png(rgb: np.ndarray) -> bytes:
+    ok, png = cv2.imencode(".png", rgb[:, :, ::-1])
+    if not ok:
+        raise RuntimeError("could not encode a PNG")
+    return png.tobytes()
+
+
+def _middle_frame(video: Path) -> np.ndarray:
+    """The RGB frame halfway through an MP4, read back with PyAV."""
+    import av
+
+    with av.open(str(video)) as c:
+        frames = c.streams.video[0].frames
+        for k, frame in enumerate(c.decode(video=0)):
+            if k >= frames // 2:
+                return frame.to_ndarray(format="rgb24")
+    raise RuntimeError(f"{video} holds no frames")
 
 
 def run(args: argparse.Namespace) -> int:
