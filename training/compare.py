@@ -28,7 +28,14 @@ import numpy as np
 
 from hpsp.platform.env.scenario import Scenario, with_policies
 from hpsp.platform.fileio import atomic_write_text
-from hpsp.training.evaluation import Episode, _table, mean_interval, rate_interval, run_episodes
+from hpsp.training.evaluation import (
+    Episode,
+    counted_task_time_s,
+    mean_interval,
+    rate_interval,
+    run_episodes,
+    text_table,
+)
 
 SIDES = ("A", "B")
 # The figures compared, as (name, kind): a rate is a share of trials (Wilson interval).
@@ -81,13 +88,7 @@ def check_policy(policy: str, slot: str, scenario: Scenario) -> None:
     make_policy(policy, PolicyContext(slot, team, scenario.name, TICK_S, scenario.frame_skip))
 
 
-def counted_task_time_s(e: Episode, time_limit_s: float) -> float:
-    """The episode's task time: when it succeeded, else the time limit (DESIGN.md section 6:
-    a failed clearance must not score better for dying early)."""
-    return e.task_time_s if e.outcome == "success" else time_limit_s
-
-
-def trial_row(trial: int, side: str, e: Episode, slot: str, time_limit_s: float) -> dict:
+def trial_row(trial: int, side: str, e: Episode, slot: str) -> dict:
     """One trial of one side: the episode's outcome and times, the compared slot's metrics."""
     s = e.slots[slot]
     return {
@@ -97,7 +98,7 @@ def trial_row(trial: int, side: str, e: Episode, slot: str, time_limit_s: float)
         "policy": s["policy"],
         "outcome": e.outcome,
         "episode_time_s": e.task_time_s,
-        "task_time_s": counted_task_time_s(e, time_limit_s),
+        "task_time_s": counted_task_time_s(e),
     } | {k: s[k] for k in ROW_METRICS}
 
 
@@ -224,7 +225,7 @@ def compare(
     for side, variant in variants.items():
         bar.set_description(f"{side} {policies[side]}")
         played = run_episodes(variant, trials, seed, workers, on_episode=lambda _: bar.update(1))
-        rows[side] = [trial_row(k, side, e, slot, limit_s) for k, e in enumerate(played)]
+        rows[side] = [trial_row(k, side, e, slot) for k, e in enumerate(played)]
     bar.close()
     values = {side: figure_values(rows[side]) for side in SIDES}
     summaries = {}
@@ -312,7 +313,7 @@ def compare_table(doc: dict[str, Any]) -> str:
             )
         )
     cols = ("figure", "A mean [95% CI]", "B mean [95% CI]", "B - A [95% CI]", "(B - A) / A")
-    return "\n".join(lines) + "\n" + _table(cols, rows)
+    return "\n".join(lines) + "\n" + text_table(cols, rows)
 
 
 def _interval_text(f: dict[str, float]) -> str:

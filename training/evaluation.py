@@ -67,6 +67,13 @@ class Episode:
     steps: int
     slots: dict[str, dict[str, Any]]  # slot -> team, policy and SLOT_METRICS
     winner: str  # the team that won, or "" (timeout, blow-up)
+    time_limit_s: float = math.inf  # the scenario's
+
+
+def counted_task_time_s(e: Episode) -> float:
+    """The episode's task time as the figures count it: when it succeeded, else the time limit
+    (DESIGN.md section 6: a failed clearance must not score better for dying early)."""
+    return e.task_time_s if e.outcome == "success" else e.time_limit_s
 
 
 def play_episode(backend, episode: int, seed: int) -> Episode:
@@ -95,7 +102,8 @@ def play_episode(backend, episode: int, seed: int) -> Episode:
         winner = rest[0] if len(rest) == 1 else ""
     else:
         winner = ""
-    return Episode(episode, seed, outcome, float(last["task_time_s"]), steps, slots, winner)
+    time_s, limit_s = float(last["task_time_s"]), float(backend.scenario.time_limit_s)
+    return Episode(episode, seed, outcome, time_s, steps, slots, winner, limit_s)
 
 
 def _new_match(scenario: Scenario):
@@ -203,7 +211,7 @@ def team_figures(e: Episode) -> dict[str, dict[str, float]]:
             "win": float(e.winner == team),
             "kills": float(sum(r["kills"] for r in rows)),
             "deaths": float(sum(r["deaths"] for r in rows)),
-            "task_time_s": e.task_time_s,
+            "task_time_s": counted_task_time_s(e),
             "survival_s": sum(r["survival_s"] for r in rows) / len(rows),
             "survival_rate": sum(bool(r["survived"]) for r in rows) / len(rows),
             "ammo_used": float(sum(r["ammo_used"] for r in rows)),
@@ -239,7 +247,7 @@ def summarise(episodes: list[Episode]) -> dict[str, Any]:
     return summary
 
 
-def episode_table(e: Episode) -> str:
+def episodetext_table(e: Episode) -> str:
     """One episode as a text table, one row per slot."""
     head = f"episode {e.episode} (seed {e.seed}): {e.outcome}"
     head += f", winner {e.winner}" if e.winner else ""
@@ -259,10 +267,10 @@ def episode_table(e: Episode) -> str:
         )
         for name, s in e.slots.items()
     ]
-    return head + "\n" + _table(cols, rows)
+    return head + "\n" + text_table(cols, rows)
 
 
-def summary_table(summary: dict[str, Any]) -> str:
+def summarytext_table(summary: dict[str, Any]) -> str:
     """The summary as a text table: one row per team and figure, mean [95% CI]."""
     lines = [
         f"summary over {summary['episodes']} episodes: "
@@ -280,10 +288,10 @@ def summary_table(summary: dict[str, Any]) -> str:
                     f"[{f['ci_low']:.3g}, {f['ci_high']:.3g}]",
                 )
             )
-    return lines[0] + "\n" + _table(("team", "figure", "mean", "95% CI"), rows)
+    return lines[0] + "\n" + text_table(("team", "figure", "mean", "95% CI"), rows)
 
 
-def _table(cols: tuple[str, ...], rows: list[tuple[str, ...]]) -> str:
+def text_table(cols: tuple[str, ...], rows: list[tuple[str, ...]]) -> str:
     widths = [
         max(len(c), *(len(r[i]) for r in rows)) if rows else len(c) for i, c in enumerate(cols)
     ]

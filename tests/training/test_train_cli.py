@@ -6,6 +6,7 @@ import signal
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import torch
 
@@ -77,3 +78,24 @@ def test_ctrl_c_writes_a_checkpoint_and_exits_cleanly(tmp_path):
                  "--eval-episodes", "0", "--out", str(run))  # fmt: skip
     assert again.returncode == 0, again.stderr
     assert torch.load(run / "latest.pt", weights_only=True)["frames"] >= saved["frames"] + 200
+
+
+def test_workers_stop_when_the_main_process_is_killed(tmp_path):
+    run = tmp_path / "run"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "hpsp.training.cli", "train", "--scenario", "basic", "--workers",
+         "2", "--frames", "100000000", "--no-render", "--no-progress", "--out", str(run)],
+        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+    )  # fmt: skip
+    deadline = time.time() + 240
+    while time.time() < deadline and len(rows(run / "updates.csv")) < 3:
+        time.sleep(0.5)
+    children = Path(f"/proc/{proc.pid}/task/{proc.pid}/children").read_text().split()
+    workers = [int(c) for c in children if "spawn_main" in Path(f"/proc/{c}/cmdline").read_text()]
+    assert len(workers) == 2
+    proc.kill()
+    proc.wait()
+    deadline = time.time() + 60
+    while time.time() < deadline and any(Path(f"/proc/{w}").exists() for w in workers):
+        time.sleep(0.5)
+    assert not any(Path(f"/proc/{w}").exists() for w in workers), "orphaned workers train on"

@@ -15,6 +15,7 @@ import dataclasses
 import json
 import logging
 import math
+import multiprocessing as mp
 import queue as queue_module
 import signal
 import time
@@ -134,8 +135,10 @@ def _work(rank: int, seed: int, rng: dict | None, core, cfg: A3CConfig, shared: 
     if rng is not None:
         worker.set_rng_state(rng)
     frame_skip = worker.frame_skip
+    parent = mp.parent_process()
     started = time.perf_counter()
-    while not shared.stop.is_set() and shared.frames.value < cfg.frames:
+    # A worker whose main process died (killed, out of memory) stops instead of training on.
+    while not shared.stop.is_set() and shared.frames.value < cfg.frames and parent.is_alive():
         worker.pull(shared.net.state_dict())
         grads, stats = worker.rollout()
         skipped = grads[0] is None

@@ -40,6 +40,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--lr", type=float, default=None, help=f"learning rate (default {d.lr:g})")
     p.add_argument("--optimizer", choices=("rmsprop", "adam"), default=None)
     p.add_argument("--n-steps", type=int, default=d.n_steps, help="steps per update")
+    for name, what in (("gamma", "discount"), ("entropy_coef", "entropy bonus weight"),
+                       ("value_coef", "value loss weight"),
+                       ("max_grad_norm", "gradients clipped to this norm")):  # fmt: skip
+        p.add_argument(f"--{name.replace('_', '-')}", type=float, default=getattr(d, name),
+                       help=f"{what} (default {getattr(d, name):g})")  # fmt: skip
     p.add_argument("--memory-steps", type=int, default=d.memory_steps, help="K (0, 3, 5)")
     p.add_argument("--memory-stride", type=int, default=d.memory_stride)
     p.add_argument("--no-audio", action="store_true", help="ablation: no audio input")
@@ -75,6 +80,10 @@ def config_from_args(args: argparse.Namespace):
         "frames": args.frames,
         "seed": args.seed,
         "n_steps": args.n_steps,
+        "gamma": args.gamma,
+        "entropy_coef": args.entropy_coef,
+        "value_coef": args.value_coef,
+        "max_grad_norm": args.max_grad_norm,
         "memory_steps": args.memory_steps,
         "memory_stride": args.memory_stride,
         "use_audio": not args.no_audio,
