@@ -24,8 +24,8 @@ from common import emit  # benchmarks/common.py, beside this script
 
 from hpsp.platform.env.backend import make_backend
 from hpsp.platform.video.recorder import Recorder, VideoSettings, render_episode
-from hpsp.training.commands.render import video_scenario
 from hpsp.training.commands.run import prepare
+from hpsp.training.videos import DEFAULT_SIZE, video_scenario
 from hpsp.training.workers import pin_to_core
 
 SLOTS = {"blue_0": "fsm-clearer", "red": "fsm-defender"}
@@ -79,7 +79,7 @@ def main() -> None:
     )
     parser.add_argument("--out", type=Path, help="also write the JSON here")
     parser.add_argument("--episode-s", type=float, default=10.0, help="episode length, seconds")
-    parser.add_argument("--size", default="960x540", help="frame WIDTHxHEIGHT")
+    parser.add_argument("--size", default=DEFAULT_SIZE, help="frame WIDTHxHEIGHT")
     parser.add_argument("--no-pin", action="store_true")
     args = parser.parse_args()
     if args.episode_s <= 0:

@@ -8,12 +8,17 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from fractions import Fraction
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from hpsp.platform.sim.rendering import PRETTY, Camera, RenderProfile, overview_camera
 from hpsp.platform.timebase import TICK_HZ
+from hpsp.platform.video import FRAME_SIZE
 from hpsp.platform.video.compose import HudState, compose, describe_command, hud_panel, layout
 from hpsp.platform.video.encode import Mp4Writer
 from hpsp.platform.video.topdown import MapView, floor_of
+
+if TYPE_CHECKING:
+    from hpsp.platform.env.match import Match
 
 # Behind and above the followed body: nearer than Match.render_view's 4 m, so that in a 2 m
 # corridor the camera stays under the ceiling and less often behind a wall.
@@ -32,8 +37,8 @@ class VideoSettings:
         profile: the render profile of both cameras.
     """
 
-    width: int = 960
-    height: int = 540
+    width: int = FRAME_SIZE[0]
+    height: int = FRAME_SIZE[1]
     agent_rate: bool = False
     profile: RenderProfile = PRETTY
 
@@ -65,12 +70,12 @@ class Recorder:
     make the match with ``extra_observed=(follow,)`` and the scenario's audio on.
 
     Args:
-        match: the running match (``hpsp.platform.env.match.Match``).
+        match: the running match.
         follow: the slot to follow.
         settings: frame size, frame rate and render profile.
     """
 
-    def __init__(self, match, follow: str, settings: VideoSettings | None = None):
+    def __init__(self, match: Match, follow: str, settings: VideoSettings | None = None):
         if follow not in match.index:
             raise ValueError(f"unknown slot '{follow}' to follow; slots: {match.slot_names}")
         if not match.scenario.observation.audio or follow not in match.observed:
@@ -240,7 +245,9 @@ class Recorder:
         )
 
 
-def render_episode(match, recorder: Recorder, out: Path, seed: int, episode: int = 0) -> Path:
+def render_episode(
+    match: Match, recorder: Recorder, out: Path, seed: int, episode: int = 0
+) -> Path:
     """Plays one episode of ``match`` (no learned slots) while ``recorder`` films it into
     ``out``; returns ``out``.
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import cv2
 import numpy as np
@@ -10,6 +11,9 @@ import numpy as np
 from hpsp.platform.video.topdown import floor_of, plan_px, static_plan, team_rgb
 from hpsp.platform.world.export import MARGIN_PX, floor_plan_image
 from hpsp.platform.world.plan import Plan
+
+if TYPE_CHECKING:
+    from hpsp.platform.env.match import Match
 
 
 @dataclass
@@ -25,10 +29,10 @@ class TrackRecorder:
     """Keeps the ``Tracks`` of a match's latest episode, from its step hooks (no rendering).
 
     Args:
-        match: the match (``hpsp.platform.env.match.Match``); hooks stay attached.
+        match: the match; the hooks stay attached.
     """
 
-    def __init__(self, match):
+    def __init__(self, match: Match):
         self.match = match
         self.tracks = Tracks([[] for _ in match.slot_names])
         self._alive: list[bool] = []
@@ -60,7 +64,9 @@ class TrackRecorder:
         self._alive = alive
 
 
-def trail_images(plan: Plan, tracks: Tracks, team_ids: list[int], names: list[str]):
+def trail_images(
+    plan: Plan, tracks: Tracks, team_ids: list[int], names: list[str]
+) -> dict[int, np.ndarray]:
     """BGR floor plans (``export.floor_plan_image``) with the episode drawn on them.
 
     Returns {floor: image} for every floor that someone walked or died on. Each agent's path is

@@ -6,7 +6,9 @@ import argparse
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from hpsp.platform.video import FRAME_SIZE
 from hpsp.training.commands import UsageError, check_number, output_dir, refused_as
+from hpsp.training.videos import DEFAULT_SIZE, check_follow, parse_size, render_episodes
 
 if TYPE_CHECKING:
     from hpsp.platform.env.scenario import Scenario
@@ -45,7 +47,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     v.add_argument(
         "--video-follow", default=None, metavar="SLOT", help="the slot to film (the first)"
     )
-    v.add_argument("--video-size", default="960x540", help="frame WIDTHxHEIGHT, even")
+    v.add_argument("--video-size", default=DEFAULT_SIZE, help="frame WIDTHxHEIGHT, even")
     v.add_argument(
         "--trails",
         type=Path,
@@ -122,7 +124,7 @@ def run_scenario(
     video: Path | None = None,
     video_episodes: int = 1,
     video_follow: str | None = None,
-    video_size: tuple[int, int] = (960, 540),
+    video_size: tuple[int, int] = FRAME_SIZE,
     trails: Path | None = None,
 ) -> dict[str, Any]:
     """Plays episodes ``seed .. seed + episodes - 1``, prints them, writes JSON, CSV and the
@@ -165,8 +167,6 @@ def run_scenario(
     check_number("--workers", workers, 1)
     s = prepare(scenario, slots, time_limit_s)
     if video is not None:
-        from hpsp.training.commands.render import check_follow
-
         check_number("--video-episodes", video_episodes, 1, episodes)
         video_follow = check_follow(s, video_follow, "--video-follow")
         video = output_dir(video, "--video")
@@ -201,8 +201,6 @@ def run_scenario(
     print(f"\nresults: {json_path}\nepisodes: {csv_path}\nsummary figure: {figure}")
     result = {"summary": summary, "results": json_path, "episodes": csv_path, "figure": figure}
     if video is not None:
-        from hpsp.training.commands.render import render_episodes
-
         jobs = [
             (k, seed + k, video / f"episode{k}_seed{seed + k}.mp4") for k in range(video_episodes)
         ]
@@ -247,8 +245,6 @@ def draw_trails(s: Scenario, episodes: int, seed: int, out: Path) -> list[Path]:
 
 
 def run(args: argparse.Namespace) -> int:
-    from hpsp.training.commands.render import parse_size
-
     run_scenario(
         args.scenario,
         parse_slots(args.slot),
