@@ -196,7 +196,7 @@ class MapView:
                 cv2.line(img, self.to_px(x0, y0), self.to_px(x1, y1), colour, 1, cv2.LINE_AA)
         for t in self._tracers:
             if t.floor == floor:
-                cv2.line(img, self.to_px(*t.start), self.to_px(*t.end), TRACER_RGB, 1, cv2.LINE_AA)
+                cv2.line(img, self.to_px(*t.start), self.to_px(*t.end), TRACER_RGB, 2, cv2.LINE_AA)
         cross = max(3, round(6 * self.scale))
         for x, y, f, agent in self._fallen:
             if f != floor:

@@ -129,11 +129,15 @@ def test_agent_rate_makes_one_frame_per_step(tmp_path):
     assert abs(info["audio_s"] - m.steps * 4 * TICK_S) <= 4 * TICK_S
 
 
-def red_pixels_near(frame: np.ndarray, centre: tuple[int, int], radius: int) -> int:
-    lay = layout(*SIZE)
-    r = lay.map
+def map_pixels_like(frame: np.ndarray, rgb: tuple[int, int, int]) -> np.ndarray:
+    """Where the map panel of a frame has (about) this colour."""
+    r = layout(*SIZE).map
     panel = frame[r.y : r.y + r.h, r.x : r.x + r.w].astype(int)
-    close = (np.abs(panel - np.array(team_rgb(1))) < 60).all(axis=2)
+    return (np.abs(panel - np.array(rgb)) < 60).all(axis=2)
+
+
+def red_pixels_near(frame: np.ndarray, centre: tuple[int, int], radius: int) -> int:
+    close = map_pixels_like(frame, team_rgb(1))
     u, v = centre
     rows = slice(max(0, v - radius), v + radius + 1)
     cols = slice(max(0, u - radius), u + radius + 1)
@@ -151,6 +155,29 @@ def test_the_map_marker_moves_where_the_agent_is_moved(tmp_path):
     first, last = frames[0], frames[-1]
     assert red_pixels_near(first, a, radius) > 3 * max(1, red_pixels_near(first, b, radius))
     assert red_pixels_near(last, b, radius) > 3 * max(1, red_pixels_near(last, a, radius))
+
+
+def yellow(frame: np.ndarray) -> np.ndarray:
+    """Where the map panel is yellow-orange like a tracer (H.264 pales a thin line's colour)."""
+    r = layout(*SIZE).map
+    red, green, blue = np.moveaxis(frame[r.y : r.y + r.h, r.x : r.x + r.w].astype(int), 2, 0)
+    return (red > 150) & (green > 110) & (red - blue > 90) & (green - blue > 50)
+
+
+def test_a_shot_draws_a_tracer_from_the_shooter_to_where_it_struck(tmp_path):
+    """The gun at (5, 8) fires along +y into the wall 2 m away on step 1 (ticks 4-7)."""
+    out, _, rec = record(tmp_path, "tracer", (5.0, 8.0, math.pi / 2), fire_step=1)
+    frames, _, _ = read(out)
+    before, after = yellow(frames[2]), yellow(frames[8])
+    assert before.sum() == 0
+    rows, cols = np.nonzero(after)
+    assert len(rows) >= 4
+    u0, v0 = rec._map.to_px(5.0, 8.0)
+    u1, v1 = rec._map.to_px(5.0, 10.0)
+    # Every tracer pixel lies near the segment from the gun to the wall (a 2 px line that
+    # H.264's half-resolution colour smears by a pixel or two).
+    for u, v in zip(cols, rows, strict=True):
+        assert min(u0, u1) - 5 <= u <= max(u0, u1) + 5 and min(v0, v1) - 5 <= v <= max(v0, v1) + 5
 
 
 def energy(sound: np.ndarray) -> tuple[float, float]:
