@@ -209,29 +209,29 @@ def run_scenario(
         for f in films:
             print(f"video: {f['path']} ({f['outcome']} after {f['time_s']:.2f} s)")
     if trails is not None:
-        result["trails"] = draw_trails(s, episodes, seed, trails)
+        result["trails"] = draw_trails(s, played, seed, trails)
         for path in result["trails"]:
             print(f"trails: {path}")
     return result
 
 
-def draw_trails(s: Scenario, episodes: int, seed: int, out: Path) -> list[Path]:
-    """Plays the episodes again, keeping every agent's path, and draws each on the floor plans
-    (``<out>/episode<K>_floor<F>.png``)."""
+def draw_trails(s: Scenario, played: list, seed: int, out: Path) -> list[Path]:
+    """Plays the run's episodes again, keeping every agent's path, and draws each on the floor
+    plans (``<out>/episode<K>_floor<F>.png``); warns if an episode played differently."""
     import cv2
 
     from hpsp.platform.env.backend import make_backend
     from hpsp.platform.fileio import atomic_write_bytes
     from hpsp.platform.video.trails import TrackRecorder, trail_images
+    from hpsp.training.evaluation import play_episode
 
     match = make_backend(s)
     tracks = TrackRecorder(match)
     written = []
     try:
-        for k in range(episodes):
-            match.reset(seed + k, episode=k)
-            while not match.done:
-                match.step({})
+        for k, first in enumerate(played):
+            if play_episode(match, k, seed + k) != first:
+                print(f"warning: episode {k} played again differently; its trails show the replay")
             images = trail_images(match.plan, tracks.tracks, match.team_ids, match.slot_names)
             for floor, img in images.items():
                 ok, png = cv2.imencode(".png", img)
