@@ -24,9 +24,7 @@ reads it); ``load_encoders`` copies its weights into a ``MemoryDecisionNetwork``
 from __future__ import annotations
 
 import dataclasses
-import io
 import os
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -41,6 +39,7 @@ from hpsp.agents.mdsl.network import (
     NetworkConfig,
     conv_out,
 )
+from hpsp.agents.mdsl.policy import atomic_torch_save
 
 ENCODERS_FORMAT = 1
 # Told apart from a network checkpoint (policy.CHECKPOINT_FORMAT is a number too).
@@ -172,8 +171,6 @@ def encoder_config(cfg: NetworkConfig) -> dict[str, Any]:
 def save_encoders(path: str | os.PathLike, autoencoder: Autoencoder, **extra: Any) -> Path:
     """Writes the encoders' shape and weights (and plain ``extra`` values) atomically: a
     temporary file beside ``path``, flushed to disk, then renamed into place."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
     payload = {
         "kind": ENCODERS_KIND,
         "format": ENCODERS_FORMAT,
@@ -181,19 +178,7 @@ def save_encoders(path: str | os.PathLike, autoencoder: Autoencoder, **extra: An
         "image": autoencoder.image.state_dict(),
         "audio": autoencoder.audio.state_dict(),
     } | extra
-    buffer = io.BytesIO()
-    torch.save(payload, buffer)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(buffer.getvalue())
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return path
+    return atomic_torch_save(path, payload)
 
 
 def read_encoders(path: str | os.PathLike) -> dict[str, Any]:

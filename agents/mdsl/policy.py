@@ -25,13 +25,11 @@ CHECKPOINT_FORMAT = 1
 MODES = ("greedy", "sample")
 
 
-def save_weights(path: str | os.PathLike, net: MemoryDecisionNetwork, **extra: Any) -> Path:
-    """Writes the network's config and weights (and plain ``extra`` values) atomically:
-    a temporary file beside ``path``, flushed to disk, then renamed into place."""
+def atomic_torch_save(path: str | os.PathLike, payload: dict[str, Any]) -> Path:
+    """Writes ``payload`` with ``torch.save`` atomically: a temporary file beside ``path``,
+    flushed to disk, then renamed into place (an interrupted write leaves the old file)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    config = dataclasses.asdict(net.cfg)
-    payload = {"format": CHECKPOINT_FORMAT, "network": config, "model": net.state_dict()} | extra
     buffer = io.BytesIO()
     torch.save(payload, buffer)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
@@ -45,6 +43,13 @@ def save_weights(path: str | os.PathLike, net: MemoryDecisionNetwork, **extra: A
         Path(tmp).unlink(missing_ok=True)
         raise
     return path
+
+
+def save_weights(path: str | os.PathLike, net: MemoryDecisionNetwork, **extra: Any) -> Path:
+    """Writes the network's config and weights (and plain ``extra`` values) atomically."""
+    config = dataclasses.asdict(net.cfg)
+    payload = {"format": CHECKPOINT_FORMAT, "network": config, "model": net.state_dict()} | extra
+    return atomic_torch_save(path, payload)
 
 
 def load_network(path: str | os.PathLike) -> MemoryDecisionNetwork:

@@ -13,7 +13,13 @@ import pytest
 import torch
 
 from hpsp.training.a3c.config import make_config
-from hpsp.training.a3c.trainer import initial_network, load_training_checkpoint, make_env, train
+from hpsp.training.a3c.trainer import (
+    initial_network,
+    load_training_checkpoint,
+    make_env,
+    network_config,
+    train,
+)
 
 SMALL = {"workers": 2, "render": False, "memory_steps": 2, "n_steps": 10, "eval_episodes": 1}
 
@@ -108,3 +114,34 @@ def test_a_run_can_start_from_another_runs_weights(tmp_path):
     with pytest.raises(ValueError, match=r"another network: memory_steps 2 \(this run 3\)"):
         initial_network(other, env)
     env.close()
+
+
+def test_pretrained_encoders_start_the_run_and_frozen_stay_as_they_were(tmp_path):
+    from hpsp.agents.mdsl.autoencoder import Autoencoder, save_encoders
+
+    cfg = make_config(frames=300, **SMALL)
+    env = make_env(cfg)
+    torch.manual_seed(7)
+    pretrained = Autoencoder(network_config(cfg, env))
+    save_encoders(tmp_path / "enc" / "encoders.pt", pretrained)
+    env.close()
+    frozen = make_config(frames=300, encoders=str(tmp_path / "enc"), freeze_encoders=True,
+                         **SMALL)  # fmt: skip
+    torch.manual_seed(3)  # the run's fresh layers start as ``start``'s
+    train(frozen, tmp_path / "run", progress=False)
+    saved = torch.load(tmp_path / "run" / "latest.pt", weights_only=True)
+    assert saved["updates"] >= 3
+    for k, v in pretrained.image.state_dict().items():
+        assert torch.equal(saved["model"][f"image.{k}"], v), k
+    for k, v in pretrained.audio.state_dict().items():
+        assert torch.equal(saved["model"][f"audio.{k}"], v), k
+    torch.manual_seed(3)
+    start = initial_network(frozen, make_env(frozen))
+    assert not torch.equal(saved["model"]["decision.0.weight"],
+                           start.state_dict()["decision.0.weight"]), "the rest learns"  # fmt: skip
+    assert torch.equal(start.state_dict()["image.fc.1.weight"],
+                       pretrained.image.state_dict()["fc.1.weight"])  # fmt: skip
+    tuned = make_config(frames=300, encoders=str(tmp_path / "enc"), **SMALL)
+    train(tuned, tmp_path / "tuned", progress=False)
+    again = torch.load(tmp_path / "tuned" / "latest.pt", weights_only=True)["model"]
+    assert not torch.equal(again["image.fc.1.weight"], pretrained.image.state_dict()["fc.1.weight"])

@@ -51,6 +51,8 @@ def test_bad_options_are_refused_before_anything_starts(tmp_path):
         (("--resume",), "--resume: run"),
         (("--envs-per-worker", "0"), "--envs-per-worker: A3CConfig: parameter 'envs_per_worker'"),
         (("--init", str(tmp_path / "none.pt")), "--init: checkpoint"),
+        (("--encoders", str(tmp_path)), "--encoders: "),
+        (("--freeze-encoders",), "--freeze-encoders: give the pretrained encoders"),
     ]:
         out = hpsp("train", *args, "--out", str(tmp_path / "r"))
         assert out.returncode == 2 and message in out.stderr, (args, out.stderr)

@@ -34,6 +34,8 @@ class A3CConfig:
     use_features: bool = True
     render: bool = True  # off: zero images (fast smoke runs)
     init: str = ""  # a checkpoint whose weights the run starts from (arena -> building)
+    encoders: str = ""  # an hpsp pretrain folder (or its encoders.pt) the encoders start from
+    freeze_encoders: bool = False  # pretrained encoders kept as they are (else fine-tuned)
     checkpoint_every_frames: Annotated[int, Check(1, 10**10)] = 100_000
     # best.pt: greedy episodes on seeds of their own every so many frames and at the end.
     eval_every_frames: Annotated[int, Check(1, 10**10)] = 250_000

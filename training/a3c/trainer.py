@@ -76,9 +76,17 @@ def network_config(cfg: A3CConfig, env) -> NetworkConfig:
     )
 
 
+def encoders_file(cfg: A3CConfig) -> Path:
+    path = Path(cfg.encoders)
+    return path / "encoders.pt" if path.is_dir() else path
+
+
 def initial_network(cfg: A3CConfig, env) -> MemoryDecisionNetwork:
     """A fresh network of the run's shape, with the weights of ``cfg.init`` when it names a
-    checkpoint (ValueError when that checkpoint's network has another shape)."""
+    checkpoint, then the pretrained encoders of ``cfg.encoders`` (ValueError when either was
+    made for another shape)."""
+    from hpsp.agents.mdsl.autoencoder import freeze_encoders, load_encoders
+
     net = MemoryDecisionNetwork(network_config(cfg, env))
     if cfg.init:
         source = load_network(cfg.init)
@@ -88,7 +96,18 @@ def initial_network(cfg: A3CConfig, env) -> MemoryDecisionNetwork:
                              for k in ours if theirs[k] != ours[k])  # fmt: skip
             raise ValueError(f"init checkpoint '{cfg.init}' has another network: {diff}")
         net.load_state_dict(source.state_dict())
-    return net
+    if cfg.encoders:
+        load_encoders(net, encoders_file(cfg))
+    return freeze_encoders(net) if cfg.freeze_encoders else net
+
+
+def local_network(cfg: A3CConfig, net_cfg: NetworkConfig) -> MemoryDecisionNetwork:
+    """A worker's copy: the global model's shape, its encoders frozen when the run's are (a
+    pulled state dict does not carry ``requires_grad``)."""
+    from hpsp.agents.mdsl.autoencoder import freeze_encoders
+
+    net = MemoryDecisionNetwork(net_cfg)
+    return freeze_encoders(net) if cfg.freeze_encoders else net
 
 
 def make_optimizer(cfg: A3CConfig, net: torch.nn.Module) -> torch.optim.Optimizer:
@@ -123,7 +142,7 @@ def _work(rank: int, seed: int, rng: dict | None, core, cfg: A3CConfig, shared: 
     net_cfg = shared.net.cfg
     worker = Worker(
         lambda: make_env(cfg),
-        lambda: MemoryDecisionNetwork(net_cfg),
+        lambda: local_network(cfg, net_cfg),
         seed=seed,
         n_steps=cfg.n_steps,
         gamma=cfg.gamma,
@@ -141,10 +160,10 @@ def _work(rank: int, seed: int, rng: dict | None, core, cfg: A3CConfig, shared: 
     while not shared.stop.is_set() and shared.frames.value < cfg.frames and parent.is_alive():
         worker.pull(shared.net.state_dict())
         grads, stats = worker.rollout()
-        skipped = grads[0] is None
+        skipped = all(g is None for g in grads)  # a non-finite loss (frozen encoders: some)
         if not skipped:  # lock-free (Hogwild), as A3C: a worker killed mid-step blocks nobody
             for p, g in zip(shared.net.parameters(), grads, strict=True):
-                p.grad = g
+                p.grad = g  # None for a frozen parameter: the optimiser leaves it alone
             shared.optimizer.step()
             with shared.updates.get_lock():
                 shared.updates.value += 1
@@ -334,7 +353,11 @@ def train(cfg: A3CConfig, run: str | Path, resume: bool = False, progress: bool 
         torch.set_rng_state(payload["rng"]["main"])
     atomic_write_text(run / "config.json", json.dumps(cfg.as_dict(), indent=2) + "\n")
     env = make_env(cfg)
-    net = initial_network(cfg, env)
+    net = (
+        initial_network(cfg, env)
+        if payload is None
+        else local_network(cfg, network_config(cfg, env))
+    )
     fields = episode_fields(env)
     env.close()
     if payload is not None:

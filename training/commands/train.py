@@ -35,6 +35,13 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--resume", action="store_true", help="continue the run in --out")
     p.add_argument("--init", type=Path, metavar="CKPT",
                    help="start from this checkpoint's weights (arena -> building)")  # fmt: skip
+    p.add_argument("--encoders", type=Path, metavar="DIR",
+                   help="encoders from an hpsp pretrain folder (Algorithm 1)")  # fmt: skip
+    p.add_argument(
+        "--freeze-encoders",
+        action="store_true",
+        help="keep the pretrained encoders as they are (default: fine-tune them)",
+    )
     p.add_argument("--preset", choices=sorted(PRESETS), help="named settings (paper: RMSProp 1e-5)")
     p.add_argument("--seed", type=int, default=d.seed)
     p.add_argument("--lr", type=float, default=None, help=f"learning rate (default {d.lr:g})")
@@ -95,6 +102,11 @@ def config_from_args(args: argparse.Namespace):
     }
     if args.init is not None:
         values["init"] = str(args.init)
+    if args.encoders is not None:
+        values["encoders"] = str(args.encoders)
+    elif args.freeze_encoders:
+        raise UsageError("--freeze-encoders: give the pretrained encoders with --encoders DIR")
+    values["freeze_encoders"] = args.freeze_encoders
     for key in ("lr", "optimizer"):
         if getattr(args, key) is not None:
             values[key] = getattr(args, key)
@@ -109,11 +121,15 @@ def run(args: argparse.Namespace) -> int:
     from hpsp.training.a3c.trainer import initial_network, load_training_checkpoint, make_env, train
 
     cfg = config_from_args(args)
-    if cfg.init and not args.resume:
+    if not args.resume and (cfg.init or cfg.encoders):
         env = make_env(cfg)
-        with refused_as("--init", ValueError):
-            initial_network(cfg, env)
-        env.close()
+        try:  # each checked alone, so that the error names its option
+            with refused_as("--init", ValueError):
+                initial_network(dataclasses.replace(cfg, encoders=""), env)
+            with refused_as("--encoders", ValueError):
+                initial_network(dataclasses.replace(cfg, init=""), env)
+        finally:
+            env.close()
     out = output_dir(args.out)
     if args.resume:
         with refused_as("--resume", ValueError):
