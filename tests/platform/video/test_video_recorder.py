@@ -80,6 +80,20 @@ def record(tmp_path, name: str, gun_at, fire_step=None, move_to=None, agent_rate
     return out, m, rec
 
 
+def top_level_boxes(path) -> list[str]:
+    """The MP4's top-level box types in file order."""
+    data, boxes, at = path.read_bytes(), [], 0
+    while at + 8 <= len(data):
+        size = int.from_bytes(data[at : at + 4], "big")
+        boxes.append(data[at + 4 : at + 8].decode("latin-1"))
+        if size == 1:  # a 64-bit size follows the type
+            size = int.from_bytes(data[at + 8 : at + 16], "big")
+        if size < 8:
+            break
+        at += size
+    return boxes
+
+
 def read(path):
     """Every decoded video frame (RGB) and the sound (2, n), and the two streams."""
     with av.open(str(path)) as c:
@@ -119,6 +133,8 @@ def test_a_video_holds_h264_of_the_size_and_a_frame_per_tick_and_sound_as_long(t
     assert fp.std() > 10.0  # the range's walls, floor and the other agent: not a blank frame
     assert frames[-1].std() > 10.0
     assert not list(tmp_path.glob(".plain.mp4*"))  # the temporary file was renamed
+    boxes = top_level_boxes(out)  # faststart: the index first, so a browser plays it at once
+    assert boxes.index("moov") < boxes.index("mdat")
 
 
 def test_agent_rate_makes_one_frame_per_step(tmp_path):
