@@ -247,7 +247,7 @@ def summarise(episodes: list[Episode]) -> dict[str, Any]:
     return summary
 
 
-def episodetext_table(e: Episode) -> str:
+def episode_table(e: Episode) -> str:
     """One episode as a text table, one row per slot."""
     head = f"episode {e.episode} (seed {e.seed}): {e.outcome}"
     head += f", winner {e.winner}" if e.winner else ""
@@ -270,7 +270,7 @@ def episodetext_table(e: Episode) -> str:
     return head + "\n" + text_table(cols, rows)
 
 
-def summarytext_table(summary: dict[str, Any]) -> str:
+def summary_table(summary: dict[str, Any]) -> str:
     """The summary as a text table: one row per team and figure, mean [95% CI]."""
     lines = [
         f"summary over {summary['episodes']} episodes: "
@@ -308,7 +308,8 @@ def write_json(path: Path, header: dict[str, Any], episodes: list[Episode], summ
 
 
 def write_csv(path: Path, episodes: list[Episode]) -> Path:
-    """One row per episode and slot: episode, seed, outcome, winner, task time, slot metrics."""
+    """One row per episode and slot: episode, seed, outcome, winner, the episode's time, its
+    task time as the figures count it (``counted_task_time_s``), slot metrics."""
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
     w.writerow(
@@ -317,6 +318,7 @@ def write_csv(path: Path, episodes: list[Episode]) -> Path:
             "seed",
             "outcome",
             "winner",
+            "episode_time_s",
             "task_time_s",
             "slot",
             "team",
@@ -333,6 +335,7 @@ def write_csv(path: Path, episodes: list[Episode]) -> Path:
                     e.outcome,
                     e.winner,
                     f"{e.task_time_s:.4f}",
+                    f"{counted_task_time_s(e):.4f}",
                     name,
                     s["team"],
                     s["policy"],
