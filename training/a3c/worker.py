@@ -5,6 +5,7 @@ weights, ``push`` the gradients), so the same unit runs in a local process or as
 from __future__ import annotations
 
 import math
+import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
@@ -82,6 +83,8 @@ class Worker:
             self.obs.append(obs)
             self.episodes.append(_new_episode(info))
         self.memory = self.net.initial_memory(num_envs)
+        # Seconds spent so far in each part of a rollout (benchmarks/train.py reads them).
+        self.seconds = {"env": 0.0, "forward": 0.0, "backward": 0.0}
 
     def rng_state(self) -> dict:
         """The worker's random streams (its action sampling and each environment's) as plain
@@ -112,8 +115,11 @@ class Worker:
         self.net.load_state_dict(state_dict)
 
     def _value(self, observations: list[dict], memory: torch.Tensor) -> torch.Tensor:
+        start = time.perf_counter()
         with torch.no_grad():
-            return self.net(to_tensors(observations), memory).value
+            value = self.net(to_tensors(observations), memory).value
+        self.seconds["forward"] += time.perf_counter() - start
+        return value
 
     def rollout(self) -> tuple[list[torch.Tensor | None], RolloutStats]:
         """Runs ``n_steps`` steps of every environment and returns the gradients of the A3C loss
@@ -125,12 +131,15 @@ class Worker:
         rewards, terminated, truncated, next_values = [], [], [], []
         finished = []
         for _ in range(self.n_steps):
+            start = time.perf_counter()
             out = self.net(to_tensors(self.obs), self.memory)
             action = torch.stack(
                 [torch.multinomial(branch.softmax(-1), 1, generator=self.generator)[:, 0]
                  for branch in out.logits], dim=1,
             )  # fmt: skip
             memory = out.memory
+            stepped = time.perf_counter()
+            self.seconds["forward"] += stepped - start
             step_rewards = torch.zeros(B)
             term, trunc = torch.zeros(B, dtype=torch.bool), torch.zeros(B, dtype=torch.bool)
             final: dict[int, dict] = {}
@@ -152,6 +161,7 @@ class Worker:
                     obs, reset_info = env.reset()
                     self.episodes[k] = _new_episode(reset_info)
                 self.obs[k] = obs
+            self.seconds["env"] += time.perf_counter() - stepped
             step_next = torch.zeros(B)
             if final:  # a truncated episode is bootstrapped from its final state
                 rows = list(final)
@@ -169,6 +179,7 @@ class Worker:
         next_values[-1] = torch.where(
             terminated[-1] | truncated[-1], next_values[-1], self._value(self.obs, self.memory)
         )
+        start = time.perf_counter()
         returns = n_step_returns(
             torch.stack(rewards),
             torch.stack(terminated),
@@ -196,6 +207,7 @@ class Worker:
         parts.total.backward()
         norm = float(torch.nn.utils.clip_grad_norm_(self.net.parameters(), self.max_grad_norm))
         grads = [None if p.grad is None else p.grad.detach().clone() for p in self.net.parameters()]
+        self.seconds["backward"] += time.perf_counter() - start
         return grads, RolloutStats(steps, parts, norm, finished)
 
     def close(self) -> None:

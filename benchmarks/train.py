@@ -1,0 +1,163 @@
+"""Training benchmark: A3C frames per second (frame skip counted), where the time goes, memory.
+
+Two parts, render and audio on, the paper's network (memory of 5):
+
+- ``breakdown``: one worker unit (``training/a3c/worker.py``) in a spawned process pinned to one
+  core, with one torch thread, for each scenario and number of environments stepped side by
+  side: its frames per second and the share of environment stepping, forward passes (acting
+  and bootstrapping), backward (loss, gradients, clipping) and synchronisation (pulling the
+  global weights, pushing gradients and stepping the shared optimiser), and its peak RSS.
+- ``train``: the real trainer (``hpsp train``) with 1 and 2 workers on each scenario for a fixed
+  number of frames: the rate its workers logged (the sum of each worker's median rate, start-up
+  excluded), the wall-clock rate including start-up, and the peak RSS of the main process and
+  of the largest worker.
+
+Prints JSON (and writes it with --out).
+"""
+
+from __future__ import annotations
+
+import argparse
+import multiprocessing as mp
+import os
+import platform as stdlib_platform
+import resource
+import statistics
+import tempfile
+import time
+from pathlib import Path
+
+from common import emit  # benchmarks/common.py, beside this script
+
+SCENARIOS = ("shooting-range", "arena-deathmatch")
+
+
+def breakdown_case(scenario: str, envs: int, seconds: float, queue) -> None:
+    """Runs in its own process: one worker unit's rate and time split."""
+    os.environ["LP_NUM_THREADS"] = "0"
+    import torch
+
+    from hpsp.agents.mdsl.network import MemoryDecisionNetwork
+    from hpsp.training.a3c.config import make_config
+    from hpsp.training.a3c.trainer import make_env, make_optimizer, network_config
+    from hpsp.training.a3c.worker import Worker
+    from hpsp.training.workers import pin_to_core
+
+    pin_to_core(0)
+    torch.set_num_threads(1)
+    cfg = make_config(scenario=scenario, envs_per_worker=envs, workers=1)
+    env = make_env(cfg)
+    net_cfg = network_config(cfg, env)
+    env.close()
+    shared = MemoryDecisionNetwork(net_cfg)
+    optimizer = make_optimizer(cfg, shared)
+    worker = Worker(lambda: make_env(cfg), lambda: MemoryDecisionNetwork(net_cfg), seed=1,
+                    n_steps=cfg.n_steps, num_envs=envs)  # fmt: skip
+    sync = 0.0
+
+    def update() -> int:
+        nonlocal sync
+        start = time.perf_counter()
+        worker.pull(shared.state_dict())
+        sync += time.perf_counter() - start
+        grads, stats = worker.rollout()
+        start = time.perf_counter()
+        for p, g in zip(shared.parameters(), grads, strict=True):
+            p.grad = g
+        optimizer.step()
+        sync += time.perf_counter() - start
+        return stats.steps
+
+    for _ in range(3):  # warm-up: GL contexts, sound caches, allocator
+        update()
+    for key in worker.seconds:
+        worker.seconds[key] = 0.0
+    sync, steps = 0.0, 0
+    start = time.perf_counter()
+    while time.perf_counter() - start < seconds:
+        steps += update()
+    elapsed = time.perf_counter() - start
+    frame_skip = worker.frame_skip
+    parts = dict(worker.seconds, sync=sync)
+    parts["other"] = max(0.0, elapsed - sum(parts.values()))
+    queue.put({
+        "scenario": scenario,
+        "envs_per_worker": envs,
+        "frames_per_s": round(steps * frame_skip / elapsed, 1),
+        "ms_per_step": round(1000 * elapsed / steps, 3),
+        "share": {k: round(v / elapsed, 3) for k, v in parts.items()},
+        "peak_rss_mb": round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, 1),
+    })  # fmt: skip
+    worker.close()
+
+
+def run_isolated(target, *args) -> dict:
+    ctx = mp.get_context("spawn")
+    queue = ctx.Queue()
+    p = ctx.Process(target=target, args=(*args, queue))
+    p.start()
+    result = queue.get()
+    p.join()
+    return result
+
+
+def train_case(scenario: str, workers: int, envs: int, frames: int) -> dict:
+    import csv
+
+    from hpsp.training.a3c.config import make_config
+    from hpsp.training.a3c.trainer import train
+
+    cfg = make_config(scenario=scenario, workers=workers, envs_per_worker=envs, frames=frames,
+                      eval_episodes=0, checkpoint_every_frames=10**9)  # fmt: skip
+    with tempfile.TemporaryDirectory() as run:
+        summary = train(cfg, run, progress=False)
+        with open(Path(run) / "updates.csv") as f:
+            rows = list(csv.DictReader(f))
+    logged = 0.0
+    for w in range(workers):
+        rates = [float(r["fps"]) for r in rows if r["worker"] == str(w)][2:]  # after warm-up
+        logged += statistics.median(rates) if rates else 0.0
+    return {
+        "scenario": scenario,
+        "workers": workers,
+        "envs_per_worker": envs,
+        "frames": summary["frames"],
+        "frames_per_s_logged": round(logged, 1),
+        "frames_per_s_wall": round(summary["fps"], 1),
+        "peak_rss_mb_main": round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, 1),
+        "peak_rss_mb_largest_worker": round(
+            resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024, 1
+        ),
+    }
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--out", type=Path, help="write the JSON here")
+    parser.add_argument("--seconds", type=float, default=20.0, help="per breakdown case")
+    parser.add_argument("--frames", type=int, default=40_000, help="per training case")
+    parser.add_argument("--envs", type=int, nargs="+", default=[1, 8],
+                        help="environments per worker to measure")  # fmt: skip
+    args = parser.parse_args()
+    from tqdm import tqdm
+
+    from hpsp.training.a3c.config import A3CConfig
+
+    cases = [(s, e) for s in SCENARIOS for e in args.envs]
+    breakdown = [run_isolated(breakdown_case, s, e, args.seconds) for s, e in tqdm(cases)]
+    envs = A3CConfig().envs_per_worker
+    runs = [(s, w) for s in SCENARIOS for w in (1, 2)]
+    training = [train_case(s, w, envs, args.frames) for s, w in tqdm(runs)]
+    emit(
+        {
+            "benchmark": "train",
+            "machine": f"{stdlib_platform.machine()}, {os.cpu_count()} cores",
+            "breakdown": breakdown,
+            "train": training,
+        },
+        args.out,
+    )
+
+
+if __name__ == "__main__":
+    main()
