@@ -245,3 +245,21 @@ def test_an_output_folder_that_cannot_be_written_is_refused(tmp_path, capsys):
     assert f"--out '{tmp_path / 'taken'}' is a file, not a folder" in str(refused.value)
     assert (tmp_path / "taken").read_text() == "a file"
     assert capsys.readouterr().out == ""  # not one trial begun
+
+
+def test_compare_cli_draws_its_figure_and_films_both_sides(tmp_path):
+    films = tmp_path / "films"
+    out = hpsp(
+        "compare", "basic", "--in", "blue_0", "--a", "random", "--b", "idle", "--trials", "2",
+        "--time-limit", "1", "--out", str(tmp_path / "cmp"), "--video", str(films),
+        "--video-size", "320x180", "--no-progress",
+    )  # fmt: skip
+    assert out.returncode == 0, out.stderr
+    figure = tmp_path / "cmp" / "compare.png"
+    assert figure.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and f"figure: {figure}" in out.stdout
+    assert sorted(p.name for p in films.iterdir()) == ["A_trial0_seed0.mp4", "B_trial0_seed0.mp4"]
+    refused = hpsp("compare", "basic", "--in", "blue_0", "--a", "random", "--b", "idle",
+                   "--trials", "2", "--video", str(films), "--video-episodes", "3",
+                   "--out", str(tmp_path / "no"))  # fmt: skip
+    assert refused.returncode == 2 and "--video-episodes" in refused.stderr
+    assert not (tmp_path / "no").exists()

@@ -6,8 +6,10 @@ import argparse
 from pathlib import Path
 from typing import Any
 
+from hpsp.platform.video import FRAME_SIZE
 from hpsp.training.commands import UsageError, check_number, output_dir, refused_as
 from hpsp.training.commands.run import SLOT_HELP, parse_slots, prepare
+from hpsp.training.videos import DEFAULT_SIZE, parse_size, render_episodes
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -18,7 +20,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         "in the slot given by --in and once with policy B, every other slot unchanged. Prints "
         "each policy's kills, task time (a failure counts at the time limit), survival and "
         "ammunition used with 95% intervals, and the differences B - A and (B - A) / A with "
-        "95% intervals from the paired trials; writes compare.json and compare.csv.",
+        "95% intervals from the paired trials; writes compare.json, compare.csv and compare.png.",
     )
     p.add_argument("scenario", help="a shipped scenario name or the path of a .toml file")
     p.add_argument(
@@ -41,6 +43,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--time-limit", type=float, default=None, help="override time_limit_s")
     p.add_argument("--out", type=Path, default=None, help="output folder (runs/compare/SCENARIO)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    v = p.add_argument_group("videos")
+    v.add_argument("--video", type=Path, default=None, metavar="DIR",
+                   help="film the first trials of both sides into DIR")  # fmt: skip
+    v.add_argument("--video-episodes", type=int, default=1, metavar="K",
+                   help="trials to film per side, >= 1")  # fmt: skip
+    v.add_argument("--video-size", default=DEFAULT_SIZE, help="frame WIDTHxHEIGHT, even")
     p.set_defaults(func=run, prog=p.prog)
 
 
@@ -56,6 +64,9 @@ def compare_scenario(
     time_limit_s: float | None = None,
     out: Path | None = None,
     progress: bool = True,
+    video: Path | None = None,
+    video_episodes: int = 1,
+    video_size: tuple[int, int] = FRAME_SIZE,
 ) -> dict[str, Any]:
     """Checks every input, plays the paired trials, prints the table, writes JSON and CSV.
 
@@ -74,6 +85,8 @@ def compare_scenario(
         time_limit_s: overrides the scenario's time limit.
         out: output folder (default runs/compare/SCENARIO).
         progress: show a progress bar.
+        video: a folder to film the first ``video_episodes`` trials of each side into,
+            following the compared slot, at ``video_size``.
 
     Returns:
         The comparison document (``hpsp.training.compare.compare``) and the paths written
@@ -82,8 +95,9 @@ def compare_scenario(
     Raises:
         UsageError: a bad input, named as its command-line option; nothing is written.
     """
-    from hpsp.platform.env.scenario import ScenarioError, load_scenario
+    from hpsp.platform.env.scenario import ScenarioError, load_scenario, with_policies
     from hpsp.training import compare as cmp
+    from hpsp.training.figures import summary_figure
 
     others = dict(others or {})
     check_number("--trials", trials, 1)
@@ -102,12 +116,31 @@ def compare_scenario(
     # both then play with the same observation settings, the fuller if they differ.
     sides = [prepare(scenario, others | {slot: p}, time_limit_s) for p in (policy_a, policy_b)]
     base = max(sides, key=lambda v: (v.observation.render, v.observation.audio))
+    if video is not None:
+        check_number("--video-episodes", video_episodes, 1, trials)
+        video = output_dir(video, "--video")
     out = output_dir(out if out is not None else Path("runs/compare") / s.name)
     print(f"playing {trials} trials with {policy_a} (A), then with {policy_b} (B), in {slot}")
     doc = cmp.compare(base, slot, policy_a, policy_b, trials, seed, workers, progress)
     print(cmp.compare_table(doc))
     paths = cmp.write_compare(doc, out)
-    print(f"\ncomparison: {paths['json']}\ntrials: {paths['csv']}")
+    labels = {f"{side}: {doc['summaries'][side]['policy']}": doc["summaries"][side]
+              for side in cmp.SIDES}  # fmt: skip
+    paths["figure"] = summary_figure(
+        labels, out / "compare.png", f"{s.name}, {slot}: {trials} trials"
+    )
+    print(f"\ncomparison: {paths['json']}\ntrials: {paths['csv']}\nfigure: {paths['figure']}")
+    if video is not None:
+        paths["videos"] = []
+        for side, policy in zip(cmp.SIDES, (policy_a, policy_b), strict=True):
+            variant = with_policies(base, {slot: policy})
+            jobs = [(k, seed + k, video / f"{side}_trial{k}_seed{seed + k}.mp4")
+                    for k in range(video_episodes)]  # fmt: skip
+            for film in render_episodes(variant, slot, jobs, video_size, progress=progress):
+                paths["videos"].append(film["path"])
+                print(
+                    f"video {side}: {film['path']} ({film['outcome']} after {film['time_s']:.2f} s)"
+                )
     return {"comparison": doc} | paths
 
 
@@ -124,5 +157,8 @@ def run(args: argparse.Namespace) -> int:
         args.time_limit,
         args.out,
         progress=not args.no_progress,
+        video=args.video,
+        video_episodes=args.video_episodes,
+        video_size=parse_size(args.video_size, "--video-size"),
     )
     return 0
