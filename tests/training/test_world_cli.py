@@ -100,6 +100,11 @@ def test_demo_runs_building_clearance_writes_both_worlds_and_says_where(tmp_path
     assert results["policies"]["red_0"] == "fsm-defender"
     assert len(results["episodes"]) == 2
     assert (run_dir / "episodes.csv").read_text().count("\n") == 1 + 2 * 4
+    film, still = run_dir / "clearance_seed0.mp4", run_dir / "clearance_seed0.png"
+    assert film.stat().st_size > 10_000 and f"video: {film}" in out.stdout
+    assert (
+        still.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and f"a frame of it: {still}" in out.stdout
+    )
     for kind in ("building", "arena"):
         assert (tmp_path / "demo" / kind / f"{kind}_0.xml").exists()
         assert (tmp_path / "demo" / kind / f"{kind}_first_person.png").exists()
