@@ -42,6 +42,7 @@ SIDES = ("A", "B")
 FIGURES = (
     ("success", "rate"),
     ("kills", "mean"),
+    ("hits", "mean"),
     ("task_time_s", "mean"),
     ("survival_rate", "rate"),
     ("survival_s", "mean"),
@@ -107,6 +108,7 @@ def figure_values(rows: list[dict]) -> dict[str, np.ndarray]:
     columns = {
         "success": [r["outcome"] == "success" for r in rows],
         "kills": [r["kills"] for r in rows],
+        "hits": [r["hits"] for r in rows],
         "task_time_s": [r["task_time_s"] for r in rows],
         "survival_rate": [bool(r["survived"]) for r in rows],
         "survival_s": [r["survival_s"] for r in rows],
