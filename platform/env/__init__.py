@@ -1,7 +1,8 @@
 """Environments: scenarios, the match, Gymnasium, PettingZoo and dm_env faces.
 
 Importing this module registers the Gymnasium ids ``hpsp/Basic-v0``, ``hpsp/ShootingRange-v0``,
-``hpsp/ArenaDeathmatch-v0`` and ``hpsp/BuildingClearance-v0``;
+``hpsp/ArenaDeathmatch-v0``, ``hpsp/BuildingClearance-v0``, and the ViZDoom ones
+``hpsp/VizdoomDeathmatch-v0`` and ``hpsp/VizdoomBasic-v0`` (made only with ``hpsp[vizdoom]``);
 ``gymnasium.make("hpsp.platform.env:hpsp/ArenaDeathmatch-v0")`` works without a prior import.
 """
 
@@ -16,7 +17,12 @@ ENV_IDS = {
     "hpsp/ShootingRange-v0": "shooting-range",
     "hpsp/ArenaDeathmatch-v0": "arena-deathmatch",
     "hpsp/BuildingClearance-v0": "building-clearance",
+    "hpsp/VizdoomDeathmatch-v0": "vizdoom-deathmatch",
+    "hpsp/VizdoomBasic-v0": "vizdoom-basic",
 }
+
+# ViZDoom's multiplayer game (the deathmatch with bots) spawns and plays apart from its seed.
+NONDETERMINISTIC = ("hpsp/VizdoomDeathmatch-v0",)
 
 for _env_id, _scenario in ENV_IDS.items():
     if _env_id not in registry:
@@ -24,6 +30,7 @@ for _env_id, _scenario in ENV_IDS.items():
             id=_env_id,
             entry_point="hpsp.platform.env.gym_env:make_env",
             kwargs={"scenario": _scenario},
+            nondeterministic=_env_id in NONDETERMINISTIC,
         )
 
 __all__ = [

@@ -15,6 +15,7 @@ import gymnasium as gym
 import numpy as np
 
 from hpsp.platform.env.scenario import Scenario
+from hpsp.platform.vizdoom.params import WORLD_KIND as VIZDOOM
 from hpsp.platform.world import WORLD_KINDS
 
 Observation = dict[str, np.ndarray]
@@ -72,6 +73,7 @@ class Backend(Protocol):
 
 # world kind -> "module:class" of its backend, imported when first asked for
 BACKENDS: dict[str, str] = {kind: "hpsp.platform.env.match:Match" for kind in WORLD_KINDS}
+BACKENDS[VIZDOOM] = "hpsp.platform.vizdoom.backend:VizdoomBackend"  # the extra hpsp[vizdoom]
 
 
 def make_backend(scenario: Scenario, **options: Any) -> Backend:

@@ -10,14 +10,16 @@ from typing import Annotated, Any
 
 from hpsp.platform.sim.weapons import default_weapons
 from hpsp.platform.timebase import AUDIO_RATES_HZ, DEFAULT_AUDIO_RATE_HZ, DEFAULT_FRAME_SKIP
-from hpsp.platform.world import PARAMS, WORLD_KINDS
+from hpsp.platform.vizdoom.params import WORLD_KIND as VIZDOOM, VizdoomParams
+from hpsp.platform.world import PARAMS
 from hpsp.platform.world.params import from_kwargs
 from hpsp.platform.world.tables import asset_path, find_asset
 from hpsp.platform.world.validation import Check, Where, build, read_toml
 
 GOALS = ("none", "clear", "targets")
-# The parameters each world kind's generator takes, checked when a scenario loads.
-WORLD_PARAMS = PARAMS
+# The parameters each world kind takes, checked when a scenario loads: the MuJoCo generators'
+# and ViZDoom's (its params module imports no vizdoom, so loading never needs the extra).
+WORLD_PARAMS = PARAMS | {VIZDOOM: VizdoomParams}
 
 
 class ScenarioError(ValueError):
@@ -76,7 +78,7 @@ class RewardWeights:
 @dataclass(frozen=True)
 class Scenario:
     name: str
-    world: Annotated[str, Check(choices=WORLD_KINDS)]
+    world: Annotated[str, Check(choices=tuple(WORLD_PARAMS))]
     slots: Annotated[tuple[SlotSpec, ...], Check(min_items=1)]
     description: str = ""
     world_params: dict[str, Any] = field(default_factory=dict)

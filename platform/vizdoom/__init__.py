@@ -1,0 +1,1 @@
+"""ViZDoom behind hpsp's observation and action contract (optional extra: ``hpsp[vizdoom]``)."""
