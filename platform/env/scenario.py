@@ -10,7 +10,8 @@ from typing import Annotated, Any
 
 from hpsp.platform.sim.weapons import default_weapons
 from hpsp.platform.timebase import AUDIO_RATES_HZ, DEFAULT_AUDIO_RATE_HZ, DEFAULT_FRAME_SKIP
-from hpsp.platform.vizdoom.params import WORLD_KIND as VIZDOOM, VizdoomParams
+from hpsp.platform.vizdoom.params import WORLD_KIND as VIZDOOM
+from hpsp.platform.vizdoom.params import VizdoomParams
 from hpsp.platform.world import PARAMS
 from hpsp.platform.world.params import from_kwargs
 from hpsp.platform.world.tables import asset_path, find_asset
