@@ -39,7 +39,7 @@ from hpsp.agents.mdsl.network import (
     NetworkConfig,
     conv_out,
 )
-from hpsp.agents.mdsl.policy import atomic_torch_save
+from hpsp.agents.mdsl.policy import atomic_torch_save, read_torch_file
 
 ENCODERS_FORMAT = 1
 # Told apart from a network checkpoint (policy.CHECKPOINT_FORMAT is a number too).
@@ -184,12 +184,7 @@ def save_encoders(path: str | os.PathLike, autoencoder: Autoencoder, **extra: An
 def read_encoders(path: str | os.PathLike) -> dict[str, Any]:
     """The contents of an encoders file; ValueError naming the file when it cannot be read."""
     path = Path(path)
-    if not path.is_file():
-        raise ValueError(f"encoders file '{path}' does not exist")
-    try:
-        payload = torch.load(path, map_location="cpu", weights_only=True)
-    except Exception as e:  # a truncated file, another format, not a torch file
-        raise ValueError(f"encoders file '{path}' cannot be read: {e}") from e
+    payload = read_torch_file(path, "encoders file")
     if not isinstance(payload, dict) or (payload.get("kind"), payload.get("format")) != (
         ENCODERS_KIND,
         ENCODERS_FORMAT,

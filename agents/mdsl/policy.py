@@ -52,15 +52,22 @@ def save_weights(path: str | os.PathLike, net: MemoryDecisionNetwork, **extra: A
     return atomic_torch_save(path, payload)
 
 
+def read_torch_file(path: str | os.PathLike, what: str) -> Any:
+    """What ``torch.load(weights_only=True)`` reads from ``path``; ValueError naming the file
+    (as ``what``) when it is missing or cannot be read."""
+    path = Path(path)
+    if not path.is_file():
+        raise ValueError(f"{what} '{path}' does not exist")
+    try:
+        return torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as e:  # a truncated file, another format, not a torch file
+        raise ValueError(f"{what} '{path}' cannot be read: {e}") from e
+
+
 def load_network(path: str | os.PathLike) -> MemoryDecisionNetwork:
     """The network a checkpoint holds, in evaluation mode; ValueError when it cannot be read."""
     path = Path(path)
-    if not path.is_file():
-        raise ValueError(f"checkpoint '{path}' does not exist")
-    try:
-        payload = torch.load(path, map_location="cpu", weights_only=True)
-    except Exception as e:  # a truncated file, another format, not a torch file
-        raise ValueError(f"checkpoint '{path}' cannot be read: {e}") from e
+    payload = read_torch_file(path, "checkpoint")
     if not isinstance(payload, dict) or payload.get("format") != CHECKPOINT_FORMAT:
         raise ValueError(f"checkpoint '{path}' is not an hpsp checkpoint (format 1)")
     fields = {f.name for f in dataclasses.fields(NetworkConfig)}
