@@ -140,22 +140,27 @@ def hud_panel(state: HudState, width: int, height: int) -> np.ndarray:
 def compose(
     lay: Layout,
     first_person: np.ndarray,
-    chase: np.ndarray,
-    map_panel: np.ndarray,
+    chase: np.ndarray | None,
+    map_panel: np.ndarray | None,
     hud: np.ndarray,
     title: str,
 ) -> np.ndarray:
-    """The frame: every panel in its place, each labelled, the title over the first person."""
+    """The frame: every panel in its place, each labelled, the title over the first person. A
+    panel given as None is left out (background): a backend without a plan has no map, one
+    without a third-person camera (ViZDoom) no chase view."""
     frame = np.empty((lay.height, lay.width, 3), np.uint8)
+    frame[:] = HUD_BG_RGB
     for rect, panel in (
         (lay.first_person, first_person),
         (lay.chase, chase),
         (lay.map, map_panel),
         (lay.hud, hud),
     ):
-        frame[rect.y : rect.y + rect.h, rect.x : rect.x + rect.w] = panel
+        if panel is not None:
+            frame[rect.y : rect.y + rect.h, rect.x : rect.x + rect.w] = panel
     scale = lay.height / 540 * 0.5
     pad = max(4, round(lay.height / 60))
     _text(frame, title, (pad, 2 * pad + 4), scale, LABEL_RGB)
-    _text(frame, "chase", (lay.chase.x + pad, lay.chase.y + 2 * pad + 4), scale, LABEL_RGB)
+    if chase is not None:
+        _text(frame, "chase", (lay.chase.x + pad, lay.chase.y + 2 * pad + 4), scale, LABEL_RGB)
     return frame

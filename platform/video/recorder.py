@@ -10,6 +10,8 @@ from fractions import Fraction
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+from hpsp.platform.env.commands import action_to_command
+from hpsp.platform.env.features import FEATURE_INDEX
 from hpsp.platform.sim.rendering import PRETTY, Camera, RenderProfile, overview_camera
 from hpsp.platform.timebase import TICK_HZ
 from hpsp.platform.video import FRAME_SIZE
@@ -69,6 +71,10 @@ class Recorder:
     it is armed for (``arm(path)`` before ``reset``). The followed slot's audio must be mixed:
     make the match with ``extra_observed=(follow,)`` and the scenario's audio on.
 
+    A backend without a plan (ViZDoom) is filmed through the backend contract alone: its own
+    view (``render_view``), the observation's audio and features, its metrics; the map and the
+    chase camera, which need hpsp's world, are left out.
+
     Args:
         match: the running match.
         follow: the slot to follow.
@@ -85,6 +91,7 @@ class Recorder:
             )
         self.match = match
         self.follow = follow
+        self.own_view = getattr(match, "plan", None) is None  # no hpsp world to film
         self.agent = match.index[follow]
         self.settings = settings or VideoSettings()
         self.layout = layout(self.settings.width, self.settings.height)
@@ -132,9 +139,10 @@ class Recorder:
         self.abort()  # an episode cut short by a reset is not a video
         if self._armed is None:
             return
-        if match.world is not self._world:
+        if not self.own_view and match.world is not self._world:
             self._new_world(match)
-        self._map.reset()
+        if self._map is not None:
+            self._map.reset()
         self._writer = Mp4Writer(
             self._armed,
             self.settings.width,
@@ -160,9 +168,9 @@ class Recorder:
     def _tick(self, match) -> None:
         if self._writer is None:
             return
-        sim = match.sim
-        feet = match.snapshots.feet()
-        self._map.observe(sim.tick, feet, sim.alive, sim.events.tick_events)
+        if self._map is not None:
+            sim = match.sim
+            self._map.observe(sim.tick, match.snapshots.feet(), sim.alive, sim.events.tick_events)
         if not self.settings.agent_rate:
             self._frame(match)
 
@@ -171,7 +179,10 @@ class Recorder:
             return
         if self.settings.agent_rate:
             self._frame(match)
-        self._writer.add_audio(match.acoustics.audio(self.agent))
+        if self.own_view:
+            self._writer.add_audio(match.observation(self.follow)["audio"])
+        else:
+            self._writer.add_audio(match.acoustics.audio(self.agent))
 
     def _episode_end(self, match) -> None:
         if self._writer is not None:
@@ -181,6 +192,9 @@ class Recorder:
     # --- one frame ----------------------------------------------------------------------------
 
     def _frame(self, match) -> None:
+        if self.own_view:
+            self._own_frame(match)
+            return
         t0 = time.process_time()
         sim, i = match.sim, self.agent
         data = sim.data
@@ -205,6 +219,19 @@ class Recorder:
         hud = hud_panel(self._hud_state(match), self.layout.hud.w, self.layout.hud.h)
         title = f"{match.scenario.name}  seed {match.seed}  following {self.follow}"
         frame = compose(self.layout, first_person, chase, map_panel, hud, title)
+        self._add(frame, t0, t1)
+
+    def _own_frame(self, match) -> None:
+        """A frame of a backend without a plan: its own view and the HUD."""
+        t0 = time.process_time()
+        fp = self.layout.first_person
+        first_person = match.render_view(fp.w, fp.h, self.follow)
+        t1 = time.process_time()
+        hud = hud_panel(self._own_hud_state(match), self.layout.hud.w, self.layout.hud.h)
+        title = f"{match.scenario.name}  seed {match.seed}  following {self.follow}"
+        self._add(compose(self.layout, first_person, None, None, hud, title), t0, t1)
+
+    def _add(self, frame, t0: float, t1: float) -> None:
         t2 = time.process_time()
         self._writer.add_frame(frame)
         t3 = time.process_time()
@@ -215,6 +242,32 @@ class Recorder:
         tm.frames += 1
         if self.on_frame is not None:
             self.on_frame()
+
+    def _own_hud_state(self, match) -> HudState:
+        """The HUD from the observation contract: features and metrics."""
+        name = self.follow
+        f = match.observation(name)["features"]
+        m = match.metrics(name)
+        spec = dict(match.specs)[name]
+        action = getattr(match, "last_action", None)
+        command = None if action is None else action_to_command(action)
+        magazine = int(f[FEATURE_INDEX["magazine"]])
+        return HudState(
+            slot=name,
+            team=spec.team,
+            policy=spec.policy,
+            health=float(f[FEATURE_INDEX["health"]]),
+            armour=float(f[FEATURE_INDEX["armor"]]),
+            magazine=magazine,
+            reserve=int(f[FEATURE_INDEX["ammo"]]) - magazine,
+            kills=int(m["kills"]),
+            deaths=int(m["deaths"]),
+            time_s=float(m["task_time_s"]),
+            time_limit_s=match.scenario.time_limit_s,
+            alive=bool(m["survived"]),
+            doing=f"action: {describe_command(command)}",
+            outcome=match.outcome,
+        )
 
     def _hud_state(self, match) -> HudState:
         i, name = self.agent, self.follow

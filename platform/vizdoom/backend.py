@@ -131,6 +131,7 @@ class VizdoomBackend:
         self.outcome = "running"
         self.steps = 0
         self.tics = 0
+        self.last_action: np.ndarray | None = None  # the player's, for a video's HUD
         self._reset_counts()
         self.game = self._make_game(vzd)
 
@@ -269,6 +270,7 @@ class VizdoomBackend:
             for _ in range(self.bots):
                 game.send_game_command("addbot")
         self._reset_counts()
+        self.last_action = None
         self.tics = 0
         self.steps = 0
         self.outcome = "running"
@@ -304,7 +306,7 @@ class VizdoomBackend:
             raise RuntimeError("step() before reset(): call reset() first")
         if self.done:
             raise RuntimeError("the episode is over: call reset() first")
-        action = self._action(actions)
+        action = self.last_action = self._action(actions)
         game, before = self.game, self._vars.copy()
         c = self.counters[0]
         kills0, deaths0, shots0, hits0 = c.kills, c.deaths, c.shots_fired, c.hits
