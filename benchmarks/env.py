@@ -2,13 +2,19 @@
 
 Everything runs in this one process pinned to one core (DESIGN.md section 7): frame skip 4,
 84x84, with rendering and audio on and off. When vizdoom is installed
-(``pip install 'hpsp[bench]'``) its deathmatch.cfg at 160x120, frame skip 4 with the audio
-buffer on is measured in the same process, interleaved with the hpsp cases: one id at a time
-(its four cases made and warmed up), every round times ViZDoom, then each case with ViZDoom
-again after it, and a case's ratio for the round is its rate over the mean of the two ViZDoom
-rates around it. These machines are shared and their speed drifts
-within seconds, so the medians over rounds are reported (with the spread). A cProfile of the
-arena with everything on says where the time goes. Prints JSON (and writes it with --out).
+(``pip install 'hpsp[vizdoom]'``) its deathmatch.cfg at 160x120, frame skip 4 with the audio
+buffer on is measured in the same process, interleaved with the MuJoCo ids' cases: one id at a
+time (its four cases made and warmed up), every round times ViZDoom, then each case with
+ViZDoom again after it, and a case's ratio for the round is its rate over the mean of the two
+ViZDoom rates around it. These machines are shared and their speed drifts
+within seconds, so the medians over rounds are reported (with the spread).
+
+The wrapper's overhead: ``hpsp/VizdoomDeathmatch-v0`` (made with ``gymnasium.make``, render and
+audio on) against its own engine stepped raw (the same game object, map, bots, screen, audio
+and buttons, through ``make_action`` and ``get_state`` alone), interleaved the same way.
+
+A cProfile of the arena with everything on says where the time goes. Prints JSON (and writes
+it with --out).
 """
 
 from __future__ import annotations
@@ -28,6 +34,8 @@ from common import emit  # benchmarks/common.py, beside this script
 from tqdm import tqdm
 
 import hpsp.platform.env as hpsp_env
+from hpsp.platform.env.scenario import load_scenario
+from hpsp.platform.vizdoom.params import WORLD_KIND as VIZDOOM
 from hpsp.training.workers import pin_to_core
 
 WARM_UP_S = 1.5
@@ -94,6 +102,62 @@ class VizdoomCase:
 
     def close(self) -> None:
         self.game.close()
+
+
+class RawWrapperGame:
+    """The engine behind hpsp/VizdoomDeathmatch-v0 stepped raw: the wrapper's own game (its map,
+    bots, 160x120 screen, audio buffer and buttons), random button rows, frame skip 4."""
+
+    def __init__(self, seed: int = 0):
+        from hpsp.platform.env.backend import make_backend
+        from hpsp.platform.env.scenario import load_scenario
+        from hpsp.platform.env.spaces import ACTION_SIZES
+        from hpsp.platform.vizdoom.mapping import buttons_of
+
+        self.backend = make_backend(load_scenario("vizdoom-deathmatch"))
+        self.backend.reset(seed)
+        self.game = self.backend.game
+        rng = np.random.default_rng(seed)
+        self.rows = [buttons_of(rng.integers(0, ACTION_SIZES)) for _ in range(1024)]
+        self.rate(WARM_UP_S)
+
+    def rate(self, seconds: float) -> float:
+        game, rows, steps = self.game, self.rows, 0
+        start = time.perf_counter()
+        while time.perf_counter() - start < seconds:
+            if game.is_player_dead():
+                game.respawn_player()
+            game.make_action(rows[steps % len(rows)], 4)
+            game.get_state()
+            steps += 1
+        return steps / (time.perf_counter() - start)
+
+    def close(self) -> None:
+        self.backend.close()
+
+
+def wrapper_overhead(seconds: float, rounds: int) -> dict:
+    """Rates of hpsp/VizdoomDeathmatch-v0 and of its engine raw, each round raw, wrapper, raw."""
+    raw, wrapper = RawWrapperGame(), HpspCase("hpsp/VizdoomDeathmatch-v0", {})
+    raws, rates, ratios, overheads = [], [], [], []
+    before = raw.rate(seconds)
+    for _ in range(rounds):
+        rate = wrapper.rate(seconds)
+        after = raw.rate(seconds)
+        mean_raw = (before + after) / 2
+        raws.append(after)
+        rates.append(rate)
+        ratios.append(rate / mean_raw)
+        overheads.append((1.0 / rate - 1.0 / mean_raw) * 1e6)
+        before = after
+    wrapper.close()
+    raw.close()
+    return {
+        "raw_engine_steps_per_s": spread(raws, 1),
+        "hpsp_steps_per_s": spread(rates, 1),
+        "ratio_to_raw": spread(ratios, 3),
+        "overhead_us_per_step": spread(overheads, 1),
+    }
 
 
 def profile(env_id: str, steps: int, top: int = 15) -> list[dict]:
@@ -164,8 +228,13 @@ def main() -> None:
     rates: dict = {}
     ratios: dict = {}
     vz_rates: list[float] = []
+    mujoco_ids = [
+        env_id
+        for env_id, scenario in hpsp_env.ENV_IDS.items()
+        if load_scenario(scenario).world != VIZDOOM
+    ]
     # One id at a time (its four cases alive together, as in a worker), rounds interleaved.
-    for env_id in tqdm(hpsp_env.ENV_IDS, desc="ids"):
+    for env_id in tqdm(mujoco_ids, desc="ids"):
         cases = {(env_id, name): HpspCase(env_id, CASES[name]) for name in CASES}
         for job in cases:
             rates[job], ratios[job] = [], []
@@ -187,8 +256,10 @@ def main() -> None:
         result["ratio_to_vizdoom"] = {}
         for (env_id, name), values in ratios.items():
             result["ratio_to_vizdoom"].setdefault(env_id, {})[name] = spread(values, 3)
+        result["vizdoom_wrapper_overhead"] = wrapper_overhead(args.seconds, args.rounds)
     else:
         result["vizdoom_deathmatch_160x120_audio"] = None
+        result["vizdoom_wrapper_overhead"] = None
     result["profile_arena_render_audio"] = profile("hpsp/ArenaDeathmatch-v0", args.profile_steps)
     emit(result, args.out)
 
