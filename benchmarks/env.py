@@ -219,6 +219,8 @@ def main() -> None:
             "size": "84x84",
             "seconds_per_case": args.seconds,
             "rounds": args.rounds,
+            # the others' load on this shared machine, which the interleaved ratios outlast
+            "load_average_1min_at_start": round(os.getloadavg()[0], 2),
         }
     }
     try:
@@ -261,6 +263,7 @@ def main() -> None:
         result["vizdoom_deathmatch_160x120_audio"] = None
         result["vizdoom_wrapper_overhead"] = None
     result["profile_arena_render_audio"] = profile("hpsp/ArenaDeathmatch-v0", args.profile_steps)
+    result["machine"]["load_average_1min_at_end"] = round(os.getloadavg()[0], 2)
     emit(result, args.out)
 
 

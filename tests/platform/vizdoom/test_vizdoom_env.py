@@ -161,3 +161,20 @@ def test_a_perception_policy_for_the_player_is_refused_by_name():
     s = load_scenario("vizdoom-basic", policies={"target": "random"})
     with pytest.raises(ValueError, match="slot 'target' has policy 'random'"):
         make_backend(s)
+
+
+def test_the_pettingzoo_and_dm_env_faces_run_vizdoom():
+    import dm_env
+    from pettingzoo.test import parallel_api_test
+
+    from hpsp.platform.env import parallel_env
+    from hpsp.platform.env.dm import HpspDmEnv
+
+    env = parallel_env("vizdoom-basic")
+    parallel_api_test(env, num_cycles=20)
+    env.close()
+    dm = HpspDmEnv("vizdoom-basic")
+    first = dm.reset()
+    step = dm.step(np.zeros(7, np.int64))
+    assert first.step_type == dm_env.StepType.FIRST and step.observation["rgb"].shape == (84, 84, 3)
+    dm.close()
