@@ -21,7 +21,8 @@ from hpsp.training.a3c.trainer import (
     train,
 )
 
-SMALL = {"workers": 2, "render": False, "memory_steps": 2, "n_steps": 10, "eval_episodes": 1}
+SMALL = {"workers": 2, "envs_per_worker": 2, "render": False, "memory_steps": 2, "n_steps": 10,
+         "eval_episodes": 1}  # fmt: skip
 
 
 def rows(path):
@@ -30,9 +31,9 @@ def rows(path):
 
 
 def test_a_run_writes_its_config_logs_and_checkpoints(tmp_path):
-    cfg = make_config(frames=400, checkpoint_every_frames=200, **SMALL)
+    cfg = make_config(frames=800, checkpoint_every_frames=200, **SMALL)
     summary = train(cfg, tmp_path, progress=False)
-    assert summary["frames"] >= 400 and summary["updates"] >= 10
+    assert summary["frames"] >= 800 and summary["updates"] >= 10
     assert json.loads((tmp_path / "config.json").read_text()) == cfg.as_dict()
     updates = rows(tmp_path / "updates.csv")
     assert len(updates) >= summary["updates"] and {u["worker"] for u in updates} == {"0", "1"}

@@ -101,3 +101,16 @@ def test_workers_stop_when_the_main_process_is_killed(tmp_path):
     while time.time() < deadline and any(Path(f"/proc/{w}").exists() for w in workers):
         time.sleep(0.5)
     assert not any(Path(f"/proc/{w}").exists() for w in workers), "orphaned workers train on"
+
+
+def test_a_preset_gives_its_values_and_an_option_overrides_one():
+    import argparse
+
+    from hpsp.training.commands.train import config_from_args, register
+
+    parser = argparse.ArgumentParser()
+    register(parser.add_subparsers())
+    cfg = config_from_args(parser.parse_args(["train", "--preset", "paper", "--lr", "2e-5"]))
+    assert (cfg.optimizer, cfg.lr, cfg.n_steps, cfg.envs_per_worker) == ("rmsprop", 2e-5, 20, 1)
+    default = config_from_args(parser.parse_args(["train"]))
+    assert (default.optimizer, default.n_steps) == ("adam", 5)

@@ -13,21 +13,25 @@ from hpsp.platform.world.validation import Check, Where, validate_fields
 class A3CConfig:
     """Everything a training run is made of; saved with the run and printed at its start.
 
-    ``frames`` count simulation ticks (frame skip included), as the paper's figures do.
+    ``frames`` count simulation ticks (frame skip included), as the paper's figures do. The
+    defaults are what learned fastest here (docs/learning/README.md): Adam 3e-4, 8 environments
+    per worker inferred together, 5-step rollouts, gradients clipped to 0.5 (RMSProp's first
+    steps, with its statistics starting at zero, are ten times its learning rate, and wrecked
+    arena runs within 30 updates).
     """
 
     scenario: str = "basic"
     workers: Annotated[int, Check(1, 64)] = 2
-    envs_per_worker: Annotated[int, Check(1, 64)] = 1  # stepped side by side, inferred together
+    envs_per_worker: Annotated[int, Check(1, 64)] = 8  # stepped side by side, inferred together
     frames: Annotated[int, Check(1, 10**10)] = 1_000_000
     seed: Annotated[int, Check(0, 2**31 - 1)] = 0
-    n_steps: Annotated[int, Check(1, 1000)] = 20
+    n_steps: Annotated[int, Check(1, 1000)] = 5
     gamma: Annotated[float, Check(0.0, 1.0)] = 0.99
-    optimizer: Annotated[str, Check(choices=("rmsprop", "adam"))] = "rmsprop"
-    lr: Annotated[float, Check(0.0, 1.0, low_open=True)] = 7e-4
+    optimizer: Annotated[str, Check(choices=("rmsprop", "adam"))] = "adam"
+    lr: Annotated[float, Check(0.0, 1.0, low_open=True)] = 3e-4
     value_coef: Annotated[float, Check(0.0, 100.0)] = 0.5
     entropy_coef: Annotated[float, Check(0.0, 10.0)] = 0.01
-    max_grad_norm: Annotated[float, Check(0.0, 1e6, low_open=True)] = 40.0
+    max_grad_norm: Annotated[float, Check(0.0, 1e6, low_open=True)] = 0.5
     memory_steps: Annotated[int, Check(0, 32)] = 5
     memory_stride: Annotated[int, Check(1, 64)] = 1
     use_audio: bool = True
@@ -49,8 +53,15 @@ class A3CConfig:
 
 
 PRESETS: dict[str, dict[str, Any]] = {
-    # MDSL-A section 5: RMSProp, learning rate 1e-5 (chosen there by grid search).
-    "paper": {"optimizer": "rmsprop", "lr": 1e-5},
+    # MDSL-A section 5: RMSProp, learning rate 1e-5 (chosen there by grid search), with the
+    # A3C paper's 20-step rollouts on one environment per worker and clipping at 40.
+    "paper": {
+        "optimizer": "rmsprop",
+        "lr": 1e-5,
+        "n_steps": 20,
+        "envs_per_worker": 1,
+        "max_grad_norm": 40.0,
+    },
 }
 
 

@@ -10,6 +10,7 @@ worker that dies. ``resume`` continues from the newest readable checkpoint.
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import dataclasses
 import json
@@ -393,26 +394,31 @@ def train(cfg: A3CConfig, run: str | Path, resume: bool = False, progress: bool 
     next_eval = frames0 + cfg.eval_every_frames
     interrupted = finished = False
     final: dict[str, float] = {}
+
+    def receive(timeout: float) -> None:
+        """Logs the next message from a worker, if one comes within ``timeout`` seconds."""
+        try:
+            message = out.get(timeout=timeout)
+        except queue_module.Empty:
+            return
+        if message[0] == "update":
+            _, rank, frames, fps, stats, skipped, rng = message
+            state.rng[rank] = rng
+            state.update(rank, frames, fps, stats, skipped, shared.updates.value)
+            bar.update(max(0, min(frames, cfg.frames) - bar.n))
+            rate = (frames - frames0) / max(time.perf_counter() - started, 1e-9)
+            postfix = {"fps": f"{rate:,.0f}"}
+            if state.returns:
+                postfix |= {"ret": f"{np.mean(state.returns):.2f}",
+                            "kills": f"{np.mean(state.kills):.2f}"}  # fmt: skip
+            bar.set_postfix(postfix)
+        else:
+            _, rank, frames, episode = message
+            state.episode(rank, frames, episode)
+
     try:
         while True:
-            try:
-                message = out.get(timeout=1.0)
-            except queue_module.Empty:
-                message = None
-            if message is not None and message[0] == "update":
-                _, rank, frames, fps, stats, skipped, rng = message
-                state.rng[rank] = rng
-                state.update(rank, frames, fps, stats, skipped, shared.updates.value)
-                bar.update(max(0, min(frames, cfg.frames) - bar.n))
-                rate = (frames - frames0) / max(time.perf_counter() - started, 1e-9)
-                postfix = {"fps": f"{rate:,.0f}"}
-                if state.returns:
-                    postfix |= {"ret": f"{np.mean(state.returns):.2f}",
-                                "kills": f"{np.mean(state.kills):.2f}"}  # fmt: skip
-                bar.set_postfix(postfix)
-            elif message is not None and message[0] == "episode":
-                _, rank, frames, episode = message
-                state.episode(rank, frames, episode)
+            receive(timeout=1.0)
             if shared.frames.value >= next_checkpoint:
                 _checkpoint(state, shared)
                 next_checkpoint += cfg.checkpoint_every_frames
@@ -433,10 +439,15 @@ def train(cfg: A3CConfig, run: str | Path, resume: bool = False, progress: bool 
         log.warning("interrupted: writing a checkpoint")
     finally:
         shared.stop.set()
+        # A worker ends only once what it queued is read: read on while they finish.
+        deadline = time.monotonic() + 60
+        with contextlib.suppress(KeyboardInterrupt):  # a second Ctrl-C: stop them now
+            while any(p.is_alive() for p in procs) and time.monotonic() < deadline:
+                receive(timeout=0.2)
         for p in procs:
-            p.join(timeout=30)
             if p.is_alive():
                 p.terminate()
+            p.join()
         bar.close()
         try:
             if finished and cfg.eval_episodes:

@@ -9,6 +9,27 @@ from pathlib import Path
 
 from hpsp.training.commands import UsageError, output_dir, refused_as
 
+# The config's fields set by an option of the same name: (field, type, help). An option left
+# out keeps the preset's value, else the config's default.
+SETTINGS: tuple[tuple[str, type, str], ...] = (
+    ("workers", int, "worker processes, 1-64"),
+    ("envs_per_worker", int, "environments each worker steps side by side, inferred together"),
+    ("frames", int, "ticks to train, frame skip counted"),
+    ("seed", int, "the run's seed"),
+    ("optimizer", str, "rmsprop or adam"),
+    ("lr", float, "learning rate"),
+    ("n_steps", int, "steps per rollout and environment"),
+    ("gamma", float, "discount"),
+    ("entropy_coef", float, "entropy bonus weight"),
+    ("value_coef", float, "value loss weight"),
+    ("max_grad_norm", float, "gradients clipped to this norm"),
+    ("memory_steps", int, "K, the steps remembered (0, 3, 5)"),
+    ("memory_stride", int, "steps between remembered ones (9: about a second apart)"),
+    ("checkpoint_every_frames", int, "frames between checkpoints"),
+    ("eval_every_frames", int, "frames between greedy evaluations for best.pt"),
+    ("eval_episodes", int, "episodes a greedy evaluation plays, 0 for none"),
+)
+
 
 def register(sub: argparse._SubParsersAction) -> None:
     from hpsp.training.a3c.config import PRESETS, A3CConfig
@@ -25,45 +46,26 @@ def register(sub: argparse._SubParsersAction) -> None:
         "it.",
     )
     p.add_argument("--scenario", default=d.scenario, help=f"scenario (default {d.scenario})")
-    p.add_argument("--workers", type=int, default=d.workers, help="worker processes, 1-64")
-    p.add_argument("--envs-per-worker", type=int, default=d.envs_per_worker,
-                   help="environments each worker steps side by side and infers together, 1-64 "
-                   f"(default {d.envs_per_worker})")  # fmt: skip
-    p.add_argument("--frames", type=int, default=d.frames, help="ticks to train, frame skip "
-                   f"counted (default {d.frames:,})")  # fmt: skip
     p.add_argument("--out", type=Path, default=Path("runs/train"), help="the run folder")
     p.add_argument("--resume", action="store_true", help="continue the run in --out")
     p.add_argument("--init", type=Path, metavar="CKPT",
                    help="start from this checkpoint's weights (arena -> building)")  # fmt: skip
     p.add_argument("--encoders", type=Path, metavar="DIR",
                    help="encoders from an hpsp pretrain folder (Algorithm 1)")  # fmt: skip
-    p.add_argument(
-        "--freeze-encoders",
-        action="store_true",
-        help="keep the pretrained encoders as they are (default: fine-tune them)",
-    )
-    p.add_argument("--preset", choices=sorted(PRESETS), help="named settings (paper: RMSProp 1e-5)")
-    p.add_argument("--seed", type=int, default=d.seed)
-    p.add_argument("--lr", type=float, default=None, help=f"learning rate (default {d.lr:g})")
-    p.add_argument("--optimizer", choices=("rmsprop", "adam"), default=None)
-    p.add_argument("--n-steps", type=int, default=d.n_steps, help="steps per update")
-    for name, what in (("gamma", "discount"), ("entropy_coef", "entropy bonus weight"),
-                       ("value_coef", "value loss weight"),
-                       ("max_grad_norm", "gradients clipped to this norm")):  # fmt: skip
-        p.add_argument(f"--{name.replace('_', '-')}", type=float, default=getattr(d, name),
-                       help=f"{what} (default {getattr(d, name):g})")  # fmt: skip
-    p.add_argument("--memory-steps", type=int, default=d.memory_steps, help="K (0, 3, 5)")
-    p.add_argument("--memory-stride", type=int, default=d.memory_stride)
+    p.add_argument("--freeze-encoders", action="store_true",
+                   help="keep the pretrained encoders as they are (else fine-tuned)")  # fmt: skip
+    p.add_argument("--preset", choices=sorted(PRESETS),
+                   help="named settings, which the options below override (paper: "
+                   f"{', '.join(f'{k} {v}' for k, v in PRESETS['paper'].items())})")  # fmt: skip
+    for field, kind, what in SETTINGS:
+        default = getattr(d, field)
+        shown = f"{default:,}" if kind is int else f"{default:g}" if kind is float else default
+        p.add_argument(f"--{field.replace('_', '-')}", type=kind, default=None,
+                       choices=("rmsprop", "adam") if field == "optimizer" else None,
+                       help=f"{what} (default {shown})")  # fmt: skip
     p.add_argument("--no-audio", action="store_true", help="ablation: no audio input")
     p.add_argument("--no-features", action="store_true", help="ablation: no game features")
     p.add_argument("--no-render", action="store_true", help="zero images (smoke runs)")
-    p.add_argument("--checkpoint-every", type=int, default=d.checkpoint_every_frames,
-                   help="frames between checkpoints")  # fmt: skip
-    p.add_argument("--eval-every", type=int, default=d.eval_every_frames,
-                   help="frames between greedy evaluations for best.pt")  # fmt: skip
-    p.add_argument("--eval-episodes", type=int, default=d.eval_episodes,
-                   help=f"episodes a greedy evaluation plays, 0 for none (default "
-                   f"{d.eval_episodes})")  # fmt: skip
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=run, prog=p.prog)
 
@@ -80,25 +82,12 @@ def config_from_args(args: argparse.Namespace):
             f"--scenario '{args.scenario}' has {len(scenario.learned_slots)} learned slots; "
             "training drives exactly one"
         )
-    values = {
+    values = {field: getattr(args, field) for field, _, _ in SETTINGS}
+    values = {k: v for k, v in values.items() if v is not None} | {
         "scenario": args.scenario,
-        "workers": args.workers,
-        "envs_per_worker": args.envs_per_worker,
-        "frames": args.frames,
-        "seed": args.seed,
-        "n_steps": args.n_steps,
-        "gamma": args.gamma,
-        "entropy_coef": args.entropy_coef,
-        "value_coef": args.value_coef,
-        "max_grad_norm": args.max_grad_norm,
-        "memory_steps": args.memory_steps,
-        "memory_stride": args.memory_stride,
         "use_audio": not args.no_audio,
         "use_features": not args.no_features,
         "render": not args.no_render,
-        "checkpoint_every_frames": args.checkpoint_every,
-        "eval_every_frames": args.eval_every,
-        "eval_episodes": args.eval_episodes,
     }
     if args.init is not None:
         values["init"] = str(args.init)
@@ -107,9 +96,6 @@ def config_from_args(args: argparse.Namespace):
     elif args.freeze_encoders:
         raise UsageError("--freeze-encoders: give the pretrained encoders with --encoders DIR")
     values["freeze_encoders"] = args.freeze_encoders
-    for key in ("lr", "optimizer"):
-        if getattr(args, key) is not None:
-            values[key] = getattr(args, key)
     try:
         return make_config(args.preset, **values)
     except ValueError as e:
