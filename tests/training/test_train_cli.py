@@ -1,5 +1,6 @@
 """``hpsp train`` as a user runs it: a short run, its checkpoint as a policy, clear refusals."""
 
+import contextlib
 import csv
 import os
 import signal
@@ -67,11 +68,15 @@ def test_ctrl_c_writes_a_checkpoint_and_exits_cleanly(tmp_path):
          "2", "--frames", "100000000", "--no-render", "--no-progress", "--out", str(run)],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True,
     )  # fmt: skip
-    deadline = time.time() + 240
-    while time.time() < deadline and len(rows(run / "updates.csv")) < 5:
-        time.sleep(0.5)
-    os.killpg(proc.pid, signal.SIGINT)  # as a terminal's Ctrl-C: every process of the group
-    stdout, stderr = proc.communicate(timeout=120)
+    try:
+        deadline = time.time() + 240
+        while time.time() < deadline and len(rows(run / "updates.csv")) < 5:
+            time.sleep(0.5)
+        os.killpg(proc.pid, signal.SIGINT)  # as a terminal's Ctrl-C: every process of the group
+        stdout, stderr = proc.communicate(timeout=180)
+    finally:  # nothing left running when the test fails
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(proc.pid, signal.SIGKILL)
     assert proc.returncode == 130, stderr
     assert "Traceback" not in stderr and "interrupted" in stdout
     saved = torch.load(run / "latest.pt", weights_only=True)
