@@ -23,6 +23,9 @@ class RangeParams:
     width: Annotated[float, Check(6.0, 40.0)] = 10.0
     wall_height: Annotated[float, Check(2.4, 6.0)] = 3.0
     targets: Annotated[int, Check(1, 8)] = 3  # spawn points for targets along the far end
+    # 0: targets spread evenly along the far end. Else a fan seen from the shooter's spawn,
+    # neighbours this many degrees of bearing apart (the basic scenario: one turn step).
+    target_fan_deg: Annotated[float, Check(0.0, 40.0)] = 0.0
 
 
 def generate_range(seed: int, **params) -> Plan:
@@ -43,10 +46,20 @@ def generate_range(seed: int, **params) -> Plan:
     plan.surfaces = list(s)
     plan.rooms.append(Room("range", 0, "room", WALL_T, WALL_T, L - WALL_T, W - WALL_T, 0.0))
     grid_nav(plan, (WALL_T, WALL_T, L - WALL_T, W - WALL_T))
-    plan.spawns.append(Spawn("shooter", (1.5, W / 2, 0.0), 0.0, 0, "range"))
+    shooter = (1.5, W / 2, 0.0)
+    plan.spawns.append(Spawn("shooter", shooter, 0.0, 0, "range"))
     x = L - 2.0
     for i in range(p.targets):
-        y = WALL_T + 1.0 + (W - 2 * WALL_T - 2.0) * (i + 0.5) / p.targets
+        if p.target_fan_deg:
+            bearing = math.radians(p.target_fan_deg) * (i - (p.targets - 1) / 2)
+            y = shooter[1] + (x - shooter[0]) * math.tan(bearing)
+            if not WALL_T + 0.5 <= y <= W - WALL_T - 0.5:
+                raise ValueError(
+                    f"target_fan_deg {p.target_fan_deg} puts target{i} at y = {y:.2f} m, outside "
+                    f"a {W} m wide range: give a smaller fan, fewer targets or a wider range"
+                )
+        else:
+            y = WALL_T + 1.0 + (W - 2 * WALL_T - 2.0) * (i + 0.5) / p.targets
         plan.spawns.append(Spawn(f"target{i}", (x, round(y, 3), 0.0), math.pi, 0, "range"))
     plan.entrance = "shooter"
     plan.validate()

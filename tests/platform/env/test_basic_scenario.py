@@ -37,3 +37,31 @@ def test_random_play_hits_now_and_then_on_every_post_and_a_hit_pays_for_the_shot
     assert middle and all(met["outcome"] == "success" for met, _ in middle)
     assert all(met["kills"] == 0 for met, _ in sides)
     assert min(ret for _, ret in middle) > 0 > max(ret for _, ret in sides)
+
+
+def test_one_turn_step_then_a_shot_kills_the_target_on_either_side_post():
+    m = Match(load_scenario("basic", audio=False, render=False))
+    turns = {"left": action_from_names(turn="left"), "right": action_from_names(turn="right")}
+    seen = set()
+    for ep in range(20):
+        m.reset(seed=ep)
+        post = m.position("target")[1]
+        if abs(post - 3.0) < 0.1:
+            continue
+        side = "left" if post > 3.0 else "right"  # the shooter faces +x: +y is on its left
+        seen.add(side)
+        m.step({"blue_0": turns[side]})
+        while not m.done:
+            _, _, _, _, info = m.step({"blue_0": FIRE})
+        assert info["blue_0"]["metrics"]["outcome"] == "success", (ep, side)
+        assert info["blue_0"]["metrics"]["shots"] <= 3
+    assert seen == {"left", "right"}
+
+
+def test_a_fan_that_does_not_fit_the_range_is_refused_by_name():
+    import pytest
+
+    from hpsp.platform.world.shooting_range import generate_range
+
+    with pytest.raises(ValueError, match=r"target_fan_deg 40.0 puts target0 at y = -0.78 m"):
+        generate_range(0, length=8.0, width=6.0, targets=3, target_fan_deg=40.0)
