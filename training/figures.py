@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import io
 import math
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -21,6 +21,22 @@ SUMMARY_PANELS = (
 )
 PANEL_SIZE_IN = (3.0, 3.2)
 DPI = 120
+
+
+def save_figure(fig, path: Path, kinds: Sequence[str], dpi: int) -> list[Path]:
+    """Writes ``fig`` as each of ``kinds`` ("png", "svg") beside ``path`` (same stem): all drawn
+    first, then each written atomically. No date or software stamp, so that the same figure
+    gives the same bytes."""
+    from matplotlib import rc_context
+
+    images = {}
+    with rc_context({"svg.hashsalt": "hpsp"}):
+        for kind in kinds:
+            buffer = io.BytesIO()
+            metadata = {"Software": None} if kind == "png" else {"Date": None}
+            fig.savefig(buffer, format=kind, dpi=dpi, metadata=metadata)
+            images[kind] = buffer.getvalue()
+    return [atomic_write_bytes(path.with_suffix(f".{k}"), data) for k, data in images.items()]
 
 
 def summary_figure(summaries: Mapping[str, Mapping[str, Any]], out: Path, title: str = "") -> Path:
@@ -76,9 +92,7 @@ def summary_figure(summaries: Mapping[str, Mapping[str, Any]], out: Path, title:
         fontsize="small",
     )
     fig.suptitle((title + "\n" if title else "") + "means with 95% confidence intervals")
-    buffer = io.BytesIO()
-    fig.savefig(buffer, format="png", dpi=DPI, metadata={"Software": None})
-    return atomic_write_bytes(Path(out), buffer.getvalue())
+    return save_figure(fig, Path(out), ("png",), DPI)[0]
 
 
 def run_summaries(summary: Mapping[str, Any]) -> dict[str, dict[str, Any]]:

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import csv
-import io
 import math
 import os
 from collections.abc import Sequence
@@ -12,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
-from hpsp.platform.fileio import atomic_write_bytes
+from hpsp.training.figures import save_figure
 
 DEFAULT_METRICS = ("return", "kills")
 # Columns of episodes.csv that are not learning curves: the x axis, the worker's index and the
@@ -220,7 +219,7 @@ def draw(request: PlotRequest) -> list[Path]:
     Both are drawn in memory first and each is written atomically, so a failure while drawing
     leaves no file and a reader never sees half of one.
     """
-    from matplotlib import rc_context, ticker
+    from matplotlib import ticker
     from matplotlib.figure import Figure  # no pyplot: no display, no global figure state
 
     panels = len(request.metrics)
@@ -258,15 +257,8 @@ def draw(request: PlotRequest) -> list[Path]:
         title_fontsize="small",
         frameon=False,
     )
-    images = []
-    with rc_context({"svg.hashsalt": "hpsp"}):  # the same runs give the same SVG bytes
-        for path in request.paths:
-            buffer = io.BytesIO()
-            kind = path.suffix[1:]
-            fig.savefig(buffer, format=kind, dpi=DPI, metadata={"Software": None} if kind == "png"
-                        else {"Date": None})  # fmt: skip
-            images.append(buffer.getvalue())
-    return [atomic_write_bytes(p, data) for p, data in zip(request.paths, images, strict=True)]
+    kinds = [p.suffix[1:] for p in request.paths]
+    return save_figure(fig, request.paths[0], kinds, DPI)
 
 
 def plot_runs(

@@ -33,8 +33,9 @@ from hpsp.agents.mdsl.autoencoder import (
 )
 from hpsp.platform.env.features import FEATURE_INDEX
 from hpsp.platform.env.spaces import ACTION_NAMES
-from hpsp.platform.fileio import atomic_write_bytes, atomic_write_text
+from hpsp.platform.fileio import atomic_write_text
 from hpsp.platform.world.validation import Check, Where, validate_fields
+from hpsp.training.figures import save_figure
 
 # A collection lives in memory, about 22 kB an observation at 84x84: a million ticks at frame
 # skip 4 is 250,000 observations, 5.4 GB.
@@ -309,17 +310,6 @@ def write_losses(path: Path, rows: Sequence[dict[str, Any]]) -> Path:
     return atomic_write_text(path, text.getvalue())
 
 
-def _save_figure(fig, path: Path, kinds: Sequence[str]) -> list[Path]:
-    """The figure written as each of ``kinds`` beside ``path`` (same stem), atomically."""
-    written = []
-    for kind in kinds:
-        buffer = io.BytesIO()
-        metadata = {"Software": None} if kind == "png" else {"Date": None}
-        fig.savefig(buffer, format=kind, dpi=DPI, metadata=metadata)
-        written.append(atomic_write_bytes(path.with_suffix(f".{kind}"), buffer.getvalue()))
-    return written
-
-
 def plot_losses(rows: Sequence[dict[str, Any]], path: Path) -> list[Path]:
     """Image and audio loss against step, training batches faint, held-out frames marked."""
     from matplotlib.figure import Figure  # no pyplot: no display, no global figure state
@@ -340,7 +330,7 @@ def plot_losses(rows: Sequence[dict[str, Any]], path: Path) -> list[Path]:
         ax.set_title(title)
         ax.grid(True, which="both", alpha=0.3)
         ax.legend()
-    return _save_figure(fig, path, ("png", "svg"))
+    return save_figure(fig, path, ("png", "svg"), DPI)
 
 
 @torch.no_grad()
@@ -379,7 +369,7 @@ def plot_reconstructions(
         ax.tick_params(labelsize=7)
     axes[2, 0].legend(fontsize=6, loc="lower left")
     axes[2, 0].set_ylabel("audio, averaged")
-    return _save_figure(fig, path, ("png",))
+    return save_figure(fig, path, ("png",), DPI)
 
 
 def pretrain(cfg: PretrainConfig, out: str | Path, progress: bool = True) -> dict[str, Any]:
