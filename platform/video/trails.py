@@ -33,6 +33,11 @@ class TrackRecorder:
     """
 
     def __init__(self, match: Match):
+        if getattr(match, "plan", None) is None:
+            raise ValueError(
+                f"scenario '{match.scenario.name}' has no floor plan to draw trails on "
+                f"(its world '{match.scenario.world}' is not one of hpsp's)"
+            )
         self.match = match
         self.tracks = Tracks([[] for _ in match.slot_names])
         self._alive: list[bool] = []

@@ -35,3 +35,16 @@ def test_hpsp_render_films_vizdoom_without_a_map_panel(tmp_path):
     panel = last[m.y + 8 : m.y + m.h - 8, m.x + 8 : m.x + m.w - 8]
     assert np.abs(panel - HUD_BG_RGB).max() < 12  # left out: background only (H.264's noise)
     assert sound.shape[0] == 2 and sound.shape[1] > 0
+
+
+def test_trails_of_a_backend_without_a_plan_are_refused_by_reason():
+    from hpsp.platform.env.backend import make_backend
+    from hpsp.platform.env.scenario import load_scenario
+    from hpsp.platform.video.trails import TrackRecorder
+
+    backend = make_backend(load_scenario("vizdoom-basic", policies={"blue_0": "random"}))
+    try:
+        with pytest.raises(ValueError, match="no floor plan to draw trails on"):
+            TrackRecorder(backend)
+    finally:
+        backend.close()
