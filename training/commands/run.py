@@ -171,6 +171,8 @@ def run_scenario(
         video_follow = check_follow(s, video_follow, "--video-follow")
         video = output_dir(video, "--video")
     if trails is not None:
+        if s.world == "vizdoom":
+            raise UsageError(f"--trails: {s.name} runs in ViZDoom, which has no floor plan to draw")
         trails = output_dir(trails, "--trails")
     out = output_dir(out if out is not None else Path("runs/run") / s.name)
     policies = {name: spec.policy for name, spec in s.slot_specs()}

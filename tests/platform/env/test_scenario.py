@@ -18,6 +18,8 @@ def test_shipped_scenarios_load():
         "basic",
         "building-clearance",
         "shooting-range",
+        "vizdoom-basic",
+        "vizdoom-deathmatch",
     ]
     for name in scenario_names():
         s = load_scenario(name)

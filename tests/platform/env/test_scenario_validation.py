@@ -107,11 +107,12 @@ def test_a_malformed_value_is_refused_naming_file_key_and_value(tmp_path, text, 
 def test_the_world_kinds_are_those_of_the_world_package(tmp_path):
     with pytest.raises(ScenarioError) as err:
         _load(tmp_path, MINIMAL.replace('world = "arena"', 'world = "moon"'))
-    assert f"must be one of {list(WORLD_KINDS)}, got 'moon'" in str(err.value)
+    assert f"must be one of {list(WORLD_PARAMS)}, got 'moon'" in str(err.value)
+    assert list(WORLD_PARAMS) == [*WORLD_KINDS, "vizdoom"], "the MuJoCo worlds, then ViZDoom"
 
 
 def test_every_world_kind_has_its_parameters_checked_on_load():
-    assert set(WORLD_PARAMS) == set(WORLD_KINDS)
+    assert set(WORLD_PARAMS) == set(WORLD_KINDS) | {"vizdoom"}
 
 
 def test_integers_stand_for_floats_and_lists_for_tuples(tmp_path):

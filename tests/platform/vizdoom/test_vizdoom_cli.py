@@ -33,3 +33,12 @@ def test_hpsp_train_on_vizdoom_writes_a_checkpoint_that_hpsp_run_and_compare_pla
     hpsp("compare", "vizdoom-basic", "--in", "blue_0", "--a", "random", "--b", ckpt,
          "--trials", "2", "--time-limit", "2", "--out", str(cmp), "--no-progress")  # fmt: skip
     assert (cmp / "compare.json").is_file()
+
+
+def test_trails_of_a_vizdoom_run_are_refused_before_any_episode(tmp_path):
+    cmd = [sys.executable, "-m", "hpsp.training.cli", "run", "vizdoom-basic", "--slot",
+           "blue_0=random", "--trails", str(tmp_path / "t"),
+           "--out", str(tmp_path / "o")]  # fmt: skip
+    done = subprocess.run(cmd, capture_output=True, text=True)
+    assert done.returncode == 2 and "--trails: vizdoom-basic runs in ViZDoom" in done.stderr
+    assert not (tmp_path / "o").exists() and not (tmp_path / "t").exists()
