@@ -31,7 +31,7 @@ format: $(STAMP)
 
 bench: $(STAMP)
 	$(BIN)/pip install --quiet -e '.[bench]'
-	for b in world combat sound fsm env; do $(BIN)/python benchmarks/$$b.py --out benchmarks/$$b.json || exit 1; done
+	for b in world combat sound fsm env video train; do $(BIN)/python benchmarks/$$b.py --out benchmarks/$$b.json || exit 1; done
 
 clean:
 	rm -rf $(VENV) runs build *.egg-info
