@@ -33,3 +33,12 @@ def test_a_shared_optimiser_steps_like_torchs_and_keeps_its_state_shared(shared,
     for pa, pb in zip(a.parameters(), b.parameters(), strict=True):
         torch.testing.assert_close(pa, pb)
     assert all(v.is_shared() for s in opt_a.state.values() for v in s.values())
+
+
+def test_the_learning_rate_rises_over_the_warmup_and_then_stays():
+    from hpsp.training.a3c.optim import warmup_lr
+
+    assert [warmup_lr(1e-3, u, 4) for u in range(6)] == pytest.approx(
+        [2.5e-4, 5e-4, 7.5e-4, 1e-3, 1e-3, 1e-3]
+    )
+    assert warmup_lr(1e-3, 0, 0) == 1e-3

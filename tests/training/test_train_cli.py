@@ -9,6 +9,7 @@ import sys
 import time
 from pathlib import Path
 
+import pytest
 import torch
 
 
@@ -61,7 +62,8 @@ def test_bad_options_are_refused_before_anything_starts(tmp_path):
     assert not (tmp_path / "r" / "latest.pt").exists()
 
 
-def test_ctrl_c_writes_a_checkpoint_and_exits_cleanly(tmp_path):
+@pytest.mark.parametrize("stop", [signal.SIGINT, signal.SIGTERM])
+def test_ctrl_c_or_sigterm_writes_a_checkpoint_and_exits_cleanly(tmp_path, stop):
     run = tmp_path / "run"
     proc = subprocess.Popen(
         [sys.executable, "-m", "hpsp.training.cli", "train", "--scenario", "basic", "--workers",
@@ -72,7 +74,10 @@ def test_ctrl_c_writes_a_checkpoint_and_exits_cleanly(tmp_path):
         deadline = time.time() + 240
         while time.time() < deadline and len(rows(run / "updates.csv")) < 5:
             time.sleep(0.5)
-        os.killpg(proc.pid, signal.SIGINT)  # as a terminal's Ctrl-C: every process of the group
+        if stop == signal.SIGINT:  # as a terminal's Ctrl-C: every process of the group
+            os.killpg(proc.pid, signal.SIGINT)
+        else:  # as a scheduler's stop: the main process only
+            proc.send_signal(signal.SIGTERM)
         stdout, stderr = proc.communicate(timeout=180)
     finally:  # nothing left running when the test fails
         with contextlib.suppress(ProcessLookupError):

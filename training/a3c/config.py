@@ -29,6 +29,10 @@ class A3CConfig:
     gamma: Annotated[float, Check(0.0, 1.0)] = 0.99
     optimizer: Annotated[str, Check(choices=("rmsprop", "adam"))] = "adam"
     lr: Annotated[float, Check(0.0, 1.0, low_open=True)] = 3e-4
+    # The learning rate rises linearly over the first updates: Adam's and RMSProp's first
+    # steps, before their statistics settle, are about the learning rate on every weight
+    # whatever its gradient (ten times it for RMSProp), and collapsed the policy within 6.
+    lr_warmup_updates: Annotated[int, Check(0, 10**6)] = 200
     value_coef: Annotated[float, Check(0.0, 100.0)] = 0.5
     entropy_coef: Annotated[float, Check(0.0, 10.0)] = 0.01
     max_grad_norm: Annotated[float, Check(0.0, 1e6, low_open=True)] = 0.5

@@ -44,13 +44,22 @@ class SharedRMSprop(_SharedState, torch.optim.RMSprop):
 
 
 class SharedAdam(_SharedState, torch.optim.Adam):
-    """torch's Adam with its state in shared memory."""
+    """torch's Adam with its state in shared memory; ``eps`` 1e-5 as RL's Adam usually has (at
+    torch's 1e-8 a weight whose gradient is all but zero still moves by the learning rate)."""
 
-    def __init__(self, params, lr: float = 1e-4, **kw):
-        super().__init__(params, lr=lr, **kw)
+    def __init__(self, params, lr: float = 1e-4, eps: float = 1e-5, **kw):
+        super().__init__(params, lr=lr, eps=eps, **kw)
         self._share(
             lambda p, g: (
                 {"exp_avg": _zeros(p), "exp_avg_sq": _zeros(p)}
                 | ({"max_exp_avg_sq": _zeros(p)} if g["amsgrad"] else {})
             )
         )
+
+
+def warmup_lr(lr: float, update: int, warmup_updates: int) -> float:
+    """The learning rate of the ``update``-th update (from 0): rising linearly to ``lr`` over
+    the first ``warmup_updates`` (0: ``lr`` from the start)."""
+    if warmup_updates <= 0:
+        return lr
+    return lr * min(1.0, (update + 1) / warmup_updates)

@@ -33,7 +33,7 @@ from hpsp.agents.mdsl.network import MemoryDecisionNetwork, NetworkConfig
 from hpsp.agents.mdsl.policy import CHECKPOINT_FORMAT, load_network, save_weights
 from hpsp.platform.fileio import atomic_write_text
 from hpsp.training.a3c.config import A3CConfig
-from hpsp.training.a3c.optim import SharedAdam, SharedRMSprop
+from hpsp.training.a3c.optim import SharedAdam, SharedRMSprop, warmup_lr
 from hpsp.training.workers import enter_worker, worker_cores
 
 log = logging.getLogger(__name__)
@@ -165,6 +165,8 @@ def _work(rank: int, seed: int, rng: dict | None, core, cfg: A3CConfig, shared: 
         if not skipped:  # lock-free (Hogwild), as A3C: a worker killed mid-step blocks nobody
             for p, g in zip(shared.net.parameters(), grads, strict=True):
                 p.grad = g  # None for a frozen parameter: the optimiser leaves it alone
+            for group in shared.optimizer.param_groups:  # this process's copy of the groups
+                group["lr"] = warmup_lr(cfg.lr, shared.updates.value, cfg.lr_warmup_updates)
             shared.optimizer.step()
             with shared.updates.get_lock():
                 shared.updates.value += 1
@@ -340,6 +342,10 @@ def _evaluate(state: RunState, shared: Shared) -> dict[str, float]:
     return figures
 
 
+def _interrupt(signum, frame) -> None:
+    raise KeyboardInterrupt
+
+
 def train(cfg: A3CConfig, run: str | Path, resume: bool = False, progress: bool = True) -> dict:
     """Trains until ``cfg.frames``; returns the summary. ``resume`` continues the run's
     newest readable checkpoint (its config wins over ``cfg`` but for ``frames``)."""
@@ -416,6 +422,9 @@ def train(cfg: A3CConfig, run: str | Path, resume: bool = False, progress: bool 
             _, rank, frames, episode = message
             state.episode(rank, frames, episode)
 
+    # SIGTERM (a scheduler's or a plain kill's stop) stops the run as Ctrl-C does; background
+    # jobs of a non-interactive shell ignore SIGINT, so it is their only clean stop.
+    previous_sigterm = signal.signal(signal.SIGTERM, _interrupt)
     try:
         while True:
             receive(timeout=1.0)
@@ -438,6 +447,7 @@ def train(cfg: A3CConfig, run: str | Path, resume: bool = False, progress: bool 
         interrupted = True
         log.warning("interrupted: writing a checkpoint")
     finally:
+        signal.signal(signal.SIGTERM, previous_sigterm)
         shared.stop.set()
         # A worker ends only once what it queued is read: read on while they finish.
         deadline = time.monotonic() + 60

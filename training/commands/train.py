@@ -18,6 +18,7 @@ SETTINGS: tuple[tuple[str, type, str], ...] = (
     ("seed", int, "the run's seed"),
     ("optimizer", str, "rmsprop or adam"),
     ("lr", float, "learning rate"),
+    ("lr_warmup_updates", int, "updates over which the learning rate rises to --lr"),
     ("n_steps", int, "steps per rollout and environment"),
     ("gamma", float, "discount"),
     ("entropy_coef", float, "entropy bonus weight"),
