@@ -146,15 +146,15 @@ def test_failures_count_at_the_time_limit_and_successes_at_their_time():
 
 
 def test_the_task_time_interval_stays_within_the_time_limit():
-    # Seed 0 times out and seed 1 succeeds at once: the t interval of two trials, 5.06 +- 63 s,
-    # would run far past the 10 s that no trial can exceed.
-    basic = load_scenario("basic", render=False, audio=False)
-    doc = compare(basic, "blue_0", "idle", "scripted", trials=2, seed=0)
+    # Seed 2 times out at the 3 s limit and seed 3 succeeds just before it: the t interval of
+    # two trials would run past the 3 s that no trial's task time can exceed.
+    shooting = load_scenario("shooting-range", render=False, audio=False, time_limit_s=3.0)
+    doc = compare(shooting, "blue_0", "idle", "scripted", trials=2, seed=2)
+    assert [r["outcome"] for r in doc["rows"] if r["side"] == "B"] == ["timeout", "success"]
     shooter = doc["summaries"]["B"]["figures"]["task_time_s"]
-    assert 0.0 < shooter["mean"] < 10.0
-    assert (shooter["ci_low"], shooter["ci_high"]) == (0.0, 10.0)
+    assert shooter["ci_low"] < shooter["mean"] < 3.0 and shooter["ci_high"] == 3.0
     idle = doc["summaries"]["A"]["figures"]["task_time_s"]
-    assert (idle["mean"], idle["ci_low"], idle["ci_high"]) == (10.0, 10.0, 10.0)
+    assert (idle["mean"], idle["ci_low"], idle["ci_high"]) == (3.0, 3.0, 3.0)
 
 
 @pytest.mark.parametrize(
