@@ -10,6 +10,8 @@ from pathlib import Path
 
 import numpy as np
 
+from hpsp.platform.fileio import unwritable_reason
+
 # x264's speed preset: "veryfast" encodes a 960x540 frame in a few milliseconds on one core,
 # a small share of a frame's rendering, at a size a browser plays without trouble.
 X264_PRESET = "veryfast"
@@ -32,15 +34,9 @@ def check_output_path(path: Path, option: str = "out") -> Path:
     if path.is_dir():
         raise ValueError(f"{option} '{path}' is a folder, not an .mp4 file")
     folder = path.parent
-    try:
-        folder.mkdir(parents=True, exist_ok=True)
-        with tempfile.TemporaryFile(dir=folder):
-            pass
-    except OSError as e:
-        reason = e.strerror or type(e).__name__
-        raise ValueError(
-            f"{option} '{path}': its folder '{folder}' cannot be written: {reason}"
-        ) from e
+    reason = unwritable_reason(folder)
+    if reason is not None:
+        raise ValueError(f"{option} '{path}': its folder '{folder}' cannot be written: {reason}")
     return path
 
 

@@ -4,9 +4,10 @@ from __future__ import annotations
 
 import contextlib
 import math
-import tempfile
 from collections.abc import Iterator
 from pathlib import Path
+
+from hpsp.platform.fileio import unwritable_reason
 
 # Order shown in `hpsp --help`. Each name is a module here with a register() function.
 COMMAND_MODULES = (
@@ -57,11 +58,7 @@ def output_dir(path: Path, option: str = "--out") -> Path:
     path = Path(path)
     if path.exists() and not path.is_dir():
         raise UsageError(f"{option} '{path}' is a file, not a folder")
-    try:
-        path.mkdir(parents=True, exist_ok=True)
-        with tempfile.TemporaryFile(dir=path):
-            pass
-    except OSError as e:
-        reason = e.strerror or type(e).__name__
-        raise UsageError(f"{option} '{path}' is not a folder that can be written: {reason}") from e
+    reason = unwritable_reason(path)
+    if reason is not None:
+        raise UsageError(f"{option} '{path}' is not a folder that can be written: {reason}")
     return path
