@@ -15,6 +15,7 @@ MINIMAL = MINIMAL_SCENARIO
 def test_shipped_scenarios_load():
     assert scenario_names() == [
         "arena-deathmatch",
+        "arena-hunt",
         "basic",
         "building-clearance",
         "shooting-range",
