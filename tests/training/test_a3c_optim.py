@@ -14,7 +14,11 @@ def plain_rmsprop(params):
     ("shared", "plain"),
     [
         (lambda p: SharedRMSprop(p, lr=1e-3), plain_rmsprop),
-        (lambda p: SharedAdam(p, lr=1e-3), lambda p: torch.optim.Adam(p, lr=1e-3)),
+        (lambda p: SharedAdam(p, lr=1e-3), lambda p: torch.optim.Adam(p, lr=1e-3, eps=1e-5)),
+        (
+            lambda p: SharedAdam(p, lr=1e-3, fused=False),
+            lambda p: torch.optim.Adam(p, lr=1e-3, eps=1e-5),
+        ),
     ],
 )
 def test_a_shared_optimiser_steps_like_torchs_and_keeps_its_state_shared(shared, plain):
@@ -42,3 +46,15 @@ def test_the_learning_rate_rises_over_the_warmup_and_then_stays():
         [2.5e-4, 5e-4, 7.5e-4, 1e-3, 1e-3, 1e-3]
     )
     assert warmup_lr(1e-3, 0, 0) == 1e-3
+
+
+def test_adam_stays_fused_when_it_loads_a_state_saved_unfused():
+    net = torch.nn.Linear(4, 3)
+    unfused = SharedAdam(net.parameters(), lr=1e-3, fused=False)
+    net(torch.ones(2, 4)).sum().backward()
+    unfused.step()
+    fused = SharedAdam(net.parameters(), lr=1e-3)
+    fused.load_state_dict(unfused.state_dict())
+    assert [g["fused"] for g in fused.param_groups] == [True]
+    fused.step()  # the saved step counters suit the fused kernel
+    assert all(float(s["step"]) == 2 for s in fused.state.values())
