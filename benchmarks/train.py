@@ -32,8 +32,9 @@ from common import emit  # benchmarks/common.py, beside this script
 SCENARIOS = ("shooting-range", "arena-deathmatch")
 
 
-def breakdown_case(scenario: str, envs: int, seconds: float, queue) -> None:
-    """Runs in its own process: one worker unit's rate and time split."""
+def breakdown_case(scenario: str, envs: int, seconds: float, fused: bool, queue) -> None:
+    """Runs in its own process: one worker unit's rate and time split (``fused``: Adam's
+    kernel)."""
     os.environ["LP_NUM_THREADS"] = "0"
     import torch
 
@@ -51,6 +52,8 @@ def breakdown_case(scenario: str, envs: int, seconds: float, queue) -> None:
     env.close()
     shared = MemoryDecisionNetwork(net_cfg)
     optimizer = make_optimizer(cfg, shared)
+    for group in optimizer.param_groups:
+        group["fused"] = fused
     worker = Worker(lambda: make_env(cfg), lambda: MemoryDecisionNetwork(net_cfg), seed=1,
                     n_steps=cfg.n_steps, num_envs=envs)  # fmt: skip
     sync = 0.0
@@ -83,6 +86,7 @@ def breakdown_case(scenario: str, envs: int, seconds: float, queue) -> None:
     queue.put({
         "scenario": scenario,
         "envs_per_worker": envs,
+        "adam": "fused" if fused else "unfused",
         "frames_per_s": round(steps * frame_skip / elapsed, 1),
         "ms_per_step": round(1000 * elapsed / steps, 3),
         "share": {k: round(v / elapsed, 3) for k, v in parts.items()},
@@ -143,8 +147,10 @@ def main() -> None:
 
     from hpsp.training.a3c.config import A3CConfig
 
-    cases = [(s, e) for s in SCENARIOS for e in args.envs]
-    breakdown = [run_isolated(breakdown_case, s, e, args.seconds) for s, e in tqdm(cases)]
+    # Adam's unfused kernel (torch's CPU default) once beside the fused one, in the same run.
+    cases = [(s, e, True) for s in SCENARIOS for e in args.envs]
+    cases.append((SCENARIOS[-1], max(args.envs), False))
+    breakdown = [run_isolated(breakdown_case, s, e, args.seconds, f) for s, e, f in tqdm(cases)]
     envs = A3CConfig().envs_per_worker
     runs = [(s, w) for s in SCENARIOS for w in (1, 2)]
     training = [train_case(s, w, envs, args.frames) for s, w in tqdm(runs)]
