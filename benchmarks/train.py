@@ -5,8 +5,10 @@ Two parts, render and audio on, the paper's network (memory of 5):
 - ``breakdown``: one worker unit (``training/a3c/worker.py``) in a spawned process pinned to one
   core, with one torch thread, for each scenario and number of environments stepped side by
   side: its frames per second and the share of environment stepping, forward passes (acting
-  and bootstrapping), backward (loss, gradients, clipping) and synchronisation (pulling the
-  global weights, pushing gradients and stepping the shared optimiser), and its peak RSS.
+  and bootstrapping, without gradients), backward (the gradient pass: one forward with
+  gradients over all the rollout's steps, the loss, backward, clipping) and synchronisation
+  (pulling the global weights, pushing gradients and stepping the shared optimiser), and its
+  peak RSS.
 - ``train``: the real trainer (``hpsp train``) with 1 and 2 workers on each scenario for a fixed
   number of frames: the rate its workers logged (the sum of each worker's median rate, start-up
   excluded), the wall-clock rate including start-up, and the peak RSS of the main process and

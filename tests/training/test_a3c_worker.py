@@ -77,3 +77,28 @@ def test_a_worker_continues_the_random_streams_it_is_given():
     assert all(torch.equal(x, y) for x, y in zip(grads_a, grads_b, strict=True))
     a.close()
     b.close()
+
+
+def test_the_batched_gradient_pass_equals_a_graph_kept_step_by_step():
+    from hpsp.training.a3c.losses import actor_critic_loss
+
+    w = make_worker(time_limit_s=1.0, n_steps=10, num_envs=3)  # episodes end at step 9
+    rollout = w.collect()
+    grads, stats = w.gradients(rollout)
+    # The reference: each step on its own (3 environments), its graph kept, one loss over all.
+    w.net.zero_grad()
+    outs = [
+        w.net({k: v[3 * t : 3 * t + 3] for k, v in rollout.observations.items()},
+                rollout.memory[3 * t : 3 * t + 3])
+        for t in range(10)
+    ]  # fmt: skip
+    logits = [torch.cat([o.logits[b] for o in outs]) for b in range(len(outs[0].logits))]
+    loss = actor_critic_loss(logits, rollout.actions, torch.cat([o.value for o in outs]),
+                             rollout.returns, w.value_coef, w.entropy_coef)  # fmt: skip
+    loss.total.backward()
+    torch.nn.utils.clip_grad_norm_(w.net.parameters(), w.max_grad_norm)
+    assert stats.steps == 30 and stats.finished, "an episode ended inside the rollout"
+    assert rollout.memory.abs().sum() > 0, "the memory held codes"
+    for g, p in zip(grads, w.net.parameters(), strict=True):
+        torch.testing.assert_close(g, p.grad, rtol=1e-4, atol=1e-6)
+    w.close()

@@ -27,6 +27,17 @@ class RolloutStats:
     finished: list[dict] = field(default_factory=list)
 
 
+@dataclass
+class Rollout:
+    """n steps of every environment, flattened time-major (step 0's environments first)."""
+
+    observations: dict[str, torch.Tensor]  # (T*B, ...) each
+    memory: torch.Tensor  # (T*B, span, code): the memory each step was acted on
+    actions: torch.Tensor  # (T*B, branches)
+    returns: torch.Tensor  # (T*B,) n-step returns
+    finished: list[dict]  # the episodes that ended
+
+
 def to_tensors(observations: list[dict[str, np.ndarray]]) -> dict[str, torch.Tensor]:
     """Observations of several environments as one batch."""
     return {
@@ -83,7 +94,8 @@ class Worker:
             self.obs.append(obs)
             self.episodes.append(_new_episode(info))
         self.memory = self.net.initial_memory(num_envs)
-        # Seconds spent so far in each part of a rollout (benchmarks/train.py reads them).
+        # Seconds spent so far in each part of a rollout (benchmarks/train.py reads them):
+        # stepping, acting (inference), and the gradient pass (batched forward and backward).
         self.seconds = {"env": 0.0, "forward": 0.0, "backward": 0.0}
 
     def rng_state(self) -> dict:
@@ -121,22 +133,25 @@ class Worker:
         self.seconds["forward"] += time.perf_counter() - start
         return value
 
-    def rollout(self) -> tuple[list[torch.Tensor | None], RolloutStats]:
-        """Runs ``n_steps`` steps of every environment and returns the gradients of the A3C loss
-        (one tensor per parameter, in ``parameters()`` order) and the rollout's statistics. A
-        non-finite loss gives no gradients (None) so that nothing of it reaches the global
-        model."""
+    def collect(self) -> Rollout:
+        """Runs ``n_steps`` steps of every environment, acting without gradients, and keeps
+        what the gradient pass needs: each step's observations, the memory they were acted on,
+        the actions, and the n-step returns."""
         B = len(self.envs)
-        logits_steps, values, actions = [], [], []
+        observations, memories, actions = [], [], []
         rewards, terminated, truncated, next_values = [], [], [], []
         finished = []
         for _ in range(self.n_steps):
             start = time.perf_counter()
-            out = self.net(to_tensors(self.obs), self.memory)
-            action = torch.stack(
-                [torch.multinomial(branch.softmax(-1), 1, generator=self.generator)[:, 0]
-                 for branch in out.logits], dim=1,
-            )  # fmt: skip
+            batch = to_tensors(self.obs)
+            with torch.no_grad():
+                out = self.net(batch, self.memory)
+                action = torch.stack(
+                    [torch.multinomial(branch.softmax(-1), 1, generator=self.generator)[:, 0]
+                     for branch in out.logits], dim=1,
+                )  # fmt: skip
+            observations.append(batch)
+            memories.append(self.memory)
             memory = out.memory
             stepped = time.perf_counter()
             self.seconds["forward"] += stepped - start
@@ -169,8 +184,6 @@ class Worker:
             for k in np.flatnonzero((term | trunc).numpy()):
                 memory = _forget(memory, int(k))
             self.memory = memory
-            logits_steps.append(out.logits)
-            values.append(out.value)
             actions.append(action)
             rewards.append(step_rewards)
             terminated.append(term)
@@ -179,7 +192,6 @@ class Worker:
         next_values[-1] = torch.where(
             terminated[-1] | truncated[-1], next_values[-1], self._value(self.obs, self.memory)
         )
-        start = time.perf_counter()
         returns = n_step_returns(
             torch.stack(rewards),
             torch.stack(terminated),
@@ -187,28 +199,47 @@ class Worker:
             torch.stack(next_values),
             self.gamma,
         )
-        logits = [
-            torch.cat([step[b] for step in logits_steps]) for b in range(len(logits_steps[0]))
-        ]
-        parts = actor_critic_loss(
-            logits,
+        # Time-major, as the returns flatten: step 0's environments first.
+        return Rollout(
+            {k: torch.cat([o[k] for o in observations]) for k in observations[0]},
+            torch.cat(memories),
             torch.cat(actions),
-            torch.cat(values),
             returns.flatten(),
+            finished,
+        )
+
+    def gradients(self, rollout: Rollout) -> tuple[list[torch.Tensor | None], RolloutStats]:
+        """The A3C loss's gradients (one tensor per parameter, in ``parameters()`` order) over
+        a rollout, in one forward pass over all its steps and environments: the memory holds
+        detached codes, so the gradients equal those of a graph kept step by step, at a fraction
+        of the cost (the weights are read once, not once a step). A non-finite loss gives no
+        gradients (None) so that nothing of it reaches the global model."""
+        start = time.perf_counter()
+        out = self.net(rollout.observations, rollout.memory)
+        parts = actor_critic_loss(
+            out.logits,
+            rollout.actions,
+            out.value,
+            rollout.returns,
             self.value_coef,
             self.entropy_coef,
         )
-        steps = self.n_steps * B
+        steps = len(rollout.returns)
         self.net.zero_grad()
         if not math.isfinite(float(parts.total.detach())):
             return [None for _ in self.net.parameters()], RolloutStats(
-                steps, parts, math.nan, finished
+                steps, parts, math.nan, rollout.finished
             )
         parts.total.backward()
         norm = float(torch.nn.utils.clip_grad_norm_(self.net.parameters(), self.max_grad_norm))
         grads = [None if p.grad is None else p.grad.detach().clone() for p in self.net.parameters()]
         self.seconds["backward"] += time.perf_counter() - start
-        return grads, RolloutStats(steps, parts, norm, finished)
+        return grads, RolloutStats(steps, parts, norm, rollout.finished)
+
+    def rollout(self) -> tuple[list[torch.Tensor | None], RolloutStats]:
+        """Collects ``n_steps`` steps of every environment and returns their gradients and
+        statistics (``collect`` then ``gradients``)."""
+        return self.gradients(self.collect())
 
     def close(self) -> None:
         for env in self.envs:
