@@ -18,6 +18,7 @@ COMMAND_MODULES = (
     "pretrain",
     "train",
     "plot",
+    "experiment",
     "world",
     "sound",
 )

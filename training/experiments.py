@@ -1,0 +1,320 @@
+"""Experiments: training runs, paired evaluations and figures named in one file, run by one command.
+
+An experiment file (``assets/experiments/<name>.toml``, or any ``.toml`` by path) lists
+
+- ``[[runs]]``: training runs (scenario, frames, seed, any ``A3CConfig`` field under
+  ``options``; ``init = "run:NAME"`` starts from another run of the file, a curriculum step);
+- ``[[evaluations]]``: ``hpsp compare`` of two policies in one slot over the same seeds, where
+  ``run:NAME`` stands for that run's weights (its ``best.pt``, else ``latest.pt``);
+- ``[[plots]]``: learning curves of some of its runs on one figure.
+
+``run_experiment`` does what is not done yet: a finished run is kept, an unfinished one resumed
+from its checkpoint, an evaluation played again only when its inputs changed (the spec or the
+frames of a run it uses), and it writes ``results.md`` beside the figures, with the time each
+step took here. Run folders go under ``runs/experiments/<name>/``; figures, comparisons and
+``results.md`` under ``docs/experiments/<name>/``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Annotated, Any
+
+from hpsp.platform.fileio import atomic_write_text
+from hpsp.platform.world.tables import find_asset
+from hpsp.platform.world.validation import Check, Where, build, read_toml
+
+RUN_PREFIX = "run:"  # a policy or an init naming a run of the same experiment
+OWN_KEYS = {"scenario", "frames", "seed", "init"}  # a run's keys, not among its options
+STATE_FILE = "experiment.json"  # in the runs folder: what is done, with its inputs and time
+
+
+class ExperimentError(ValueError):
+    """A malformed experiment file, naming the file, the entry and the key."""
+
+
+@dataclass(frozen=True)
+class RunSpec:
+    """One training run (``hpsp train``)."""
+
+    name: str
+    scenario: str
+    frames: Annotated[int, Check(1, 10**10)]
+    seed: Annotated[int, Check(0, 2**31 - 1)] = 0
+    init: str = ""  # "run:NAME" (that run's weights) or a checkpoint path; "" from scratch
+    options: dict = field(default_factory=dict)  # more A3CConfig fields (memory_steps = 0)
+    label: str = ""  # the name in figures and tables (default the run's name)
+
+
+@dataclass(frozen=True)
+class EvaluationSpec:
+    """One paired comparison (``hpsp compare``): ``a`` is the baseline."""
+
+    name: str
+    scenario: str
+    a: str
+    b: str
+    slot: str = "blue_0"
+    policies: dict = field(default_factory=dict)  # the other slots' policies (red = "fsm")
+    trials: Annotated[int, Check(1, 100_000)] = 30
+    seed: Annotated[int, Check(0, 2**31 - 1)] = 700_000
+    time_limit_s: Annotated[float, Check(0.0, 3600.0, low_open=True)] | None = None
+
+
+@dataclass(frozen=True)
+class PlotSpec:
+    """Learning curves of some runs (``hpsp plot``)."""
+
+    name: str
+    runs: list[str]
+    metrics: list[str] = field(default_factory=lambda: ["return", "kills"])
+
+
+@dataclass(frozen=True)
+class Experiment:
+    name: str
+    description: str
+    runs: list[RunSpec]
+    evaluations: list[EvaluationSpec] = field(default_factory=list)
+    plots: list[PlotSpec] = field(default_factory=list)
+
+    def run(self, name: str) -> RunSpec:
+        return next(r for r in self.runs if r.name == name)
+
+
+def experiment_names() -> list[str]:
+    from hpsp.platform.world.tables import asset_path
+
+    return sorted(p.stem for p in asset_path("experiments").glob("*.toml"))
+
+
+def load_experiment(name_or_path: str | Path) -> Experiment:
+    """A shipped experiment by name or a file by path, checked whole before anything runs.
+
+    Raises:
+        ValueError: an unknown name (listing the shipped ones) or a missing file.
+        ExperimentError: a malformed file: an unknown or bad key, a duplicate or unknown run
+            name, options ``A3CConfig`` refuses, or a run that starts from a later run.
+    """
+    from hpsp.training.a3c.config import make_config
+
+    path = find_asset("experiments", name_or_path, "experiment", "experiments")
+    where = Where(f"experiment file '{path}'", "key", ExperimentError)
+    exp = build(Experiment, read_toml(path, "experiment file", ExperimentError), where)
+    names = [r.name for r in exp.runs]
+    for what, entries in (("runs", exp.runs), ("evaluations", exp.evaluations),
+                          ("plots", exp.plots)):  # fmt: skip
+        seen = [e.name for e in entries]
+        for n in seen:
+            if seen.count(n) > 1 or not n or "/" in n:
+                where.fail(f"[[{what}]] name '{n}' must be unique, not empty, without '/'")
+    for k, r in enumerate(exp.runs):
+        entry = where.within(f" [[runs]] '{r.name}'")
+        for key in OWN_KEYS & set(r.options):
+            entry.fail(f"options: '{key}' is the run's own key, not an option")
+        if r.init.startswith(RUN_PREFIX) and r.init[len(RUN_PREFIX) :] not in names[:k]:
+            entry.bad("init", f"'run:NAME' of a run listed before it ({names[:k]})", r.init)
+        try:
+            make_config(**(r.options | {"scenario": r.scenario, "frames": r.frames}))
+        except (TypeError, ValueError) as e:
+            entry.fail(f"options: {e}")
+    for e in exp.evaluations:
+        for key in ("a", "b"):
+            policy = getattr(e, key)
+            if policy.startswith(RUN_PREFIX) and policy[len(RUN_PREFIX) :] not in names:
+                where.within(f" [[evaluations]] '{e.name}'").bad(
+                    key, f"a policy name or 'run:NAME' of a run in {names}", policy
+                )
+    for p in exp.plots:
+        for run in p.runs:
+            if run not in names:
+                where.within(f" [[plots]] '{p.name}'").bad("runs", f"names from {names}", run)
+    return exp
+
+
+@dataclass
+class Plan:
+    """Where an experiment's files go, and what it has done so far (its state file)."""
+
+    exp: Experiment
+    runs: Path  # runs/experiments/<name>
+    out: Path  # docs/experiments/<name>
+    state: dict[str, Any] = field(default_factory=dict)
+
+    def run_dir(self, name: str) -> Path:
+        return self.runs / name
+
+    def weights(self, name: str) -> Path:
+        """A run's weights for evaluation: its best.pt by greedy evaluation, else latest.pt."""
+        best = self.run_dir(name) / "best.pt"
+        return best if best.exists() else self.run_dir(name) / "latest.pt"
+
+    def policy(self, spec: str) -> str:
+        if spec.startswith(RUN_PREFIX):
+            return f"ckpt:{self.weights(spec[len(RUN_PREFIX) :])}"
+        return spec
+
+    def frames_done(self, name: str) -> int:
+        """Frames in the run's newest checkpoint (0 without one)."""
+        import torch
+
+        latest = self.run_dir(name) / "latest.pt"
+        if not latest.exists():
+            return 0
+        return int(torch.load(latest, weights_only=True, map_location="cpu")["frames"])
+
+    def save_state(self) -> None:
+        atomic_write_text(self.runs / STATE_FILE, json.dumps(self.state, indent=2) + "\n")
+
+
+def plan_for(exp: Experiment, runs: Path | None = None, out: Path | None = None) -> Plan:
+    plan = Plan(exp, Path(runs or Path("runs/experiments") / exp.name),
+                Path(out or Path("docs/experiments") / exp.name))  # fmt: skip
+    state_file = plan.runs / STATE_FILE
+    if state_file.exists():
+        plan.state = json.loads(state_file.read_text())
+    plan.state.setdefault("runs", {})
+    plan.state.setdefault("evaluations", {})
+    return plan
+
+
+def steps(plan: Plan) -> list[tuple[str, str, str]]:
+    """What the experiment would do now: (kind, name, what), in order; "done" where done."""
+    out = []
+    for r in plan.exp.runs:
+        done = plan.frames_done(r.name)
+        what = ("done" if done >= r.frames else f"resume at {done:,} of {r.frames:,} frames"
+                if done else f"train {r.frames:,} frames")  # fmt: skip
+        out.append(("run", r.name, what))
+    for e in plan.exp.evaluations:
+        fresh = plan.state["evaluations"].get(e.name, {}).get("inputs") == _inputs(plan, e)
+        what = "done" if fresh and (plan.out / e.name / "compare.json").exists() else (
+            f"compare {e.a} (A) with {e.b} (B), {e.trials} trials")  # fmt: skip
+        out.append(("evaluation", e.name, what))
+    for p in plan.exp.plots:
+        out.append(("plot", p.name, f"draw {', '.join(p.runs)}"))
+    return out
+
+
+def _inputs(plan: Plan, e: EvaluationSpec) -> dict[str, Any]:
+    """What an evaluation's result depends on: its spec and the frames of the runs it uses."""
+    used = [p[len(RUN_PREFIX) :] for p in (e.a, e.b) if p.startswith(RUN_PREFIX)]
+    return {"spec": dataclasses.asdict(e), "frames": {n: plan.frames_done(n) for n in used}}
+
+
+def train_run(plan: Plan, r: RunSpec, progress: bool = True) -> dict[str, Any] | None:
+    """Trains (or resumes) one run to its frames; None when it was already done."""
+    from hpsp.training.a3c.config import make_config
+    from hpsp.training.a3c.trainer import train
+
+    done = plan.frames_done(r.name)
+    if done >= r.frames:
+        return None
+    init = r.init
+    if init.startswith(RUN_PREFIX):
+        init = str(plan.weights(init[len(RUN_PREFIX) :]))
+    values = r.options | {"scenario": r.scenario, "frames": r.frames, "seed": r.seed}
+    cfg = make_config(**values, init="" if done else init)
+    started = time.perf_counter()
+    summary = train(cfg, plan.run_dir(r.name), resume=done > 0, progress=progress)
+    record = plan.state["runs"].setdefault(r.name, {"seconds": 0.0})
+    record["seconds"] += time.perf_counter() - started
+    plan.save_state()
+    return summary
+
+
+def evaluate(plan: Plan, e: EvaluationSpec, workers: int = 1, progress: bool = True) -> dict:
+    """Plays one evaluation (``hpsp compare``) into ``out/<name>/``, unless its inputs are as
+    they were when it last ran."""
+    from hpsp.training.commands.compare import compare_scenario
+
+    inputs = _inputs(plan, e)
+    record = plan.state["evaluations"].get(e.name, {})
+    doc_path = plan.out / e.name / "compare.json"
+    if record.get("inputs") == inputs and doc_path.exists():
+        return json.loads(doc_path.read_text())
+    started = time.perf_counter()
+    result = compare_scenario(
+        e.scenario, e.slot, plan.policy(e.a), plan.policy(e.b), dict(e.policies), e.trials,
+        e.seed, workers, e.time_limit_s, plan.out / e.name, progress=progress,
+    )  # fmt: skip
+    plan.state["evaluations"][e.name] = {"inputs": inputs,
+                                         "seconds": time.perf_counter() - started}  # fmt: skip
+    plan.save_state()
+    return result["comparison"]
+
+
+def draw_plot(plan: Plan, p: PlotSpec) -> list[Path]:
+    from hpsp.training.plots import plot_runs
+
+    runs = [plan.run_dir(n) for n in p.runs]
+    labels = [plan.exp.run(n).label or n for n in p.runs]
+    return plot_runs(runs, plan.out / f"{p.name}.png", p.metrics, labels=labels)
+
+
+def results_markdown(plan: Plan, docs: dict[str, dict], command: str) -> str:
+    """``results.md``: the runs with their frames and time, each evaluation's table, the plots."""
+    from hpsp.training.compare import compare_table
+
+    exp = plan.exp
+    lines = [f"# Experiment `{exp.name}`", "", exp.description.strip(), "",
+             f"Reproduce: `{command}` (resumes what is done). Times are this machine's.", "",
+             "## Runs", "", "| run | scenario | frames | seed | init | options | time (h) |",
+             "|---|---|---|---|---|---|---|"]  # fmt: skip
+    for r in exp.runs:
+        seconds = plan.state["runs"].get(r.name, {}).get("seconds", 0.0)
+        options = ", ".join(f"{k}={v}" for k, v in r.options.items()) or "-"
+        lines.append(
+            f"| {r.label or r.name} | {r.scenario} | {plan.frames_done(r.name):,} | {r.seed} | "
+            f"{r.init or '-'} | {options} | {seconds / 3600:.2f} |"
+        )
+    for e in exp.evaluations:
+        if e.name not in docs:
+            continue
+        seconds = plan.state["evaluations"].get(e.name, {}).get("seconds", 0.0)
+        others = ", ".join(f"{k}={v}" for k, v in e.policies.items()) or "as the scenario has"
+        lines += ["", f"## {e.name}", "",
+                  f"`{e.scenario}`, slot `{e.slot}`, other slots: {others}; {e.trials} paired "
+                  f"trials from seed {e.seed}; played in {seconds / 60:.1f} min.", "",
+                  "```", compare_table(docs[e.name]), "```", "",
+                  f"![{e.name}]({e.name}/compare.png)"]  # fmt: skip
+    for p in exp.plots:
+        lines += ["", f"## {p.name}", "", f"![{p.name}]({p.name}.png)"]
+    return "\n".join(lines) + "\n"
+
+
+def run_experiment(
+    name_or_path: str | Path,
+    runs: Path | None = None,
+    out: Path | None = None,
+    workers: int = 1,
+    progress: bool = True,
+) -> Plan:
+    """Does every step of the experiment not done yet, then writes its ``results.md``.
+
+    A run cut off (Ctrl-C, SIGTERM) keeps its checkpoint and raises KeyboardInterrupt: the same
+    call resumes it.
+    """
+    exp = load_experiment(name_or_path)
+    plan = plan_for(exp, runs, out)
+    plan.runs.mkdir(parents=True, exist_ok=True)
+    plan.out.mkdir(parents=True, exist_ok=True)
+    for r in exp.runs:
+        print(f"run {r.name}: {r.scenario}, {r.frames:,} frames")
+        summary = train_run(plan, r, progress)
+        if summary is not None and summary["interrupted"]:
+            raise KeyboardInterrupt
+    docs = {}
+    for e in exp.evaluations:
+        print(f"evaluation {e.name}: {e.a} (A) against {e.b} (B) in {e.scenario}")
+        docs[e.name] = evaluate(plan, e, workers, progress)
+    for p in exp.plots:
+        print("plot:", ", ".join(str(path) for path in draw_plot(plan, p)))
+    command = f"hpsp experiment {name_or_path}"
+    atomic_write_text(plan.out / "results.md", results_markdown(plan, docs, command))
+    print(f"results: {plan.out / 'results.md'}")
+    return plan
