@@ -21,9 +21,10 @@ import queue as queue_module
 import signal
 import time
 from collections import deque
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 import torch
@@ -250,10 +251,19 @@ def evaluate(net: MemoryDecisionNetwork, cfg: A3CConfig, episodes: int) -> dict[
 
 
 class RunState:
-    """The main process's view of a run: counters it restores, recent episodes, the logs."""
+    """The main process's view of a run, whichever backend runs its workers: the counters it
+    restores, recent episodes, the logs, the progress bar, and when to checkpoint and evaluate."""
 
-    def __init__(self, run: Path, cfg: A3CConfig, payload: dict | None, fields: tuple[str, ...]):
+    def __init__(
+        self,
+        run: Path,
+        cfg: A3CConfig,
+        payload: dict | None,
+        fields: tuple[str, ...],
+        progress: bool = False,
+    ):
         from tensorboardX import SummaryWriter
+        from tqdm import tqdm
 
         self.run, self.cfg = run, cfg
         payload = payload or {}
@@ -263,6 +273,8 @@ class RunState:
         self.rng = list(payload.get("rng", {}).get("workers", [None] * cfg.workers))
         self.rng += [None] * (cfg.workers - len(self.rng))
         self.best = float(payload.get("best_eval_return", -math.inf))
+        self.frames0 = int(payload.get("frames", 0))
+        self.updates0 = int(payload.get("updates", 0))
         self.updates_log = CsvLog(run / "updates.csv", UPDATE_FIELDS)
         self.episodes_log = CsvLog(run / "episodes.csv", fields)
         self.tb = SummaryWriter(str(run / "tb"))
@@ -271,6 +283,38 @@ class RunState:
         self.first: list[tuple[float, float]] = []  # this session's first episodes
         self.episodes = 0
         self.skipped = 0
+        self.started = time.perf_counter()
+        self.bar = tqdm(total=cfg.frames, initial=self.frames0, unit="frame", disable=not progress)
+        self.next_checkpoint = self.frames0 + cfg.checkpoint_every_frames
+        self.next_eval = self.frames0 + cfg.eval_every_frames
+
+    def seed(self, rank: int) -> int:
+        """The seed of worker ``rank``'s current incarnation."""
+        return worker_seed(self.cfg.seed, rank, self.incarnations[rank])
+
+    def restarted(self, rank: int, why: str) -> None:
+        """Counts worker ``rank``'s restart; its next incarnation draws a seed of its own."""
+        self.restarts += 1
+        self.incarnations[rank] += 1
+        log.warning("worker %d died (%s); restarted", rank, why)
+
+    def receive(self, message: tuple) -> None:
+        """Logs a worker's message: ``("update", rank, frames, fps, stats, skipped, rng,
+        updates)`` or ``("episode", rank, frames, episode)``."""
+        if message[0] == "update":
+            _, rank, frames, fps, stats, skipped, rng, updates = message
+            self.rng[rank] = rng
+            self.update(rank, frames, fps, stats, skipped, updates)
+            self.bar.update(max(0, min(frames, self.cfg.frames) - self.bar.n))
+            rate = (frames - self.frames0) / max(time.perf_counter() - self.started, 1e-9)
+            postfix = {"fps": f"{rate:,.0f}"}
+            if self.returns:
+                postfix |= {"ret": f"{np.mean(self.returns):.2f}",
+                            "kills": f"{np.mean(self.kills):.2f}"}  # fmt: skip
+            self.bar.set_postfix(postfix)
+        else:
+            _, rank, frames, episode = message
+            self.episode(rank, frames, episode)
 
     def update(self, rank: int, frames: int, fps: float, stats: dict, skipped: bool, updates: int):
         self.skipped += skipped
@@ -300,30 +344,180 @@ class RunState:
             ):
                 self.tb.add_scalar(f"episode/{key}", float(value), frames)
 
+    def on_schedule(self, pool: WorkerPool) -> None:
+        """Checkpoints and evaluates when the frames say it is time."""
+        frames, _ = pool.counters()
+        if frames >= self.next_checkpoint:
+            self.checkpoint(pool.snapshot())
+            self.next_checkpoint += self.cfg.checkpoint_every_frames
+        if self.cfg.eval_episodes and frames >= self.next_eval:
+            self.evaluate(pool.snapshot())
+            self.next_eval += self.cfg.eval_every_frames
+
+    def checkpoint(self, snapshot: Snapshot) -> None:
+        latest = self.run / "latest.pt"
+        if latest.exists():
+            latest.replace(self.run / "previous.pt")
+        save_weights(
+            latest,
+            snapshot.net,
+            optimizer=snapshot.optimizer,
+            frames=snapshot.frames,
+            updates=snapshot.updates,
+            restarts=self.restarts,
+            incarnations=list(self.incarnations),
+            rng={"main": torch.get_rng_state(), "workers": [_plain(r) for r in self.rng]},
+            best_eval_return=self.best,
+            config=self.cfg.as_dict(),
+        )
+
+    def evaluate(self, snapshot: Snapshot) -> dict[str, float]:
+        figures = evaluate(snapshot.net, self.cfg, self.cfg.eval_episodes)
+        frames = snapshot.frames
+        self.tb.add_scalar("eval/return", figures["return"], frames)
+        self.tb.add_scalar("eval/kills", figures["kills"], frames)
+        if figures["return"] > self.best:
+            self.best = figures["return"]
+            save_weights(self.run / "best.pt", snapshot.net, frames=frames, eval=figures)
+        return figures
+
+    def summary(self, frames: int, updates: int, final: dict, interrupted: bool) -> dict:
+        elapsed = time.perf_counter() - self.started
+        first = np.array(self.first).reshape(-1, 2)
+        return {
+            "frames": frames,
+            "updates": updates,
+            "episodes": self.episodes,
+            "seconds": elapsed,
+            "fps": (frames - self.frames0) / max(elapsed, 1e-9),
+            "first_return": float(first[:, 0].mean()) if len(first) else math.nan,
+            "first_kills": float(first[:, 1].mean()) if len(first) else math.nan,
+            "recent_return": float(np.mean(self.returns)) if self.returns else math.nan,
+            "recent_kills": float(np.mean(self.kills)) if self.kills else math.nan,
+            "eval_return": final.get("return", math.nan),
+            "eval_kills": final.get("kills", math.nan),
+            "best_eval_return": self.best,
+            "restarts": self.restarts,
+            "skipped_updates": self.skipped,
+            "interrupted": interrupted,
+        }
+
     def close(self) -> None:
+        self.bar.close()
         self.updates_log.close()
         self.episodes_log.close()
         self.tb.close()
 
 
-def _checkpoint(state: RunState, shared: Shared) -> None:
-    run = state.run
-    latest = run / "latest.pt"
-    if latest.exists():
-        latest.replace(run / "previous.pt")
-    # Read while workers may be stepping, as A3C's global model always is.
-    save_weights(
-        latest,
-        shared.net,
-        optimizer=shared.optimizer.state_dict(),
-        frames=int(shared.frames.value),
-        updates=int(shared.updates.value),
-        restarts=state.restarts,
-        incarnations=list(state.incarnations),
-        rng={"main": torch.get_rng_state(), "workers": [_plain(r) for r in state.rng]},
-        best_eval_return=state.best,
-        config=state.cfg.as_dict(),
-    )
+@dataclass
+class Snapshot:
+    """The global model as a checkpoint or an evaluation reads it."""
+
+    net: MemoryDecisionNetwork
+    optimizer: dict
+    frames: int
+    updates: int
+
+
+class WorkerPool(Protocol):
+    """The workers of a run and its global model, however they run (``LocalWorkers`` here,
+    ``ray_backend.RayWorkers`` on a Ray cluster); ``train`` drives either the same way."""
+
+    def receive(self, timeout_s: float) -> list[tuple]:
+        """The workers' next messages (``RunState.receive``), waiting up to ``timeout_s``."""
+
+    def counters(self) -> tuple[int, int]:
+        """The global frames and updates."""
+
+    def replace_dead(self) -> None:
+        """Restarts each worker that died, counted in the RunState."""
+
+    def finished(self) -> bool:
+        """The frames are done and every worker has stopped."""
+
+    def stop(self) -> None:
+        """Tells the workers to stop after their rollout."""
+
+    def running(self) -> bool:
+        """A worker is still at work."""
+
+    def terminate(self) -> None:
+        """Ends the workers still at work."""
+
+    def snapshot(self) -> Snapshot:
+        """The global model, its optimiser's state and the counters."""
+
+    def close(self) -> None:
+        """Frees what the pool holds besides its workers."""
+
+
+class LocalWorkers:
+    """Worker processes on this machine, one core each, around a global model and optimiser
+    in shared memory (Hogwild)."""
+
+    def __init__(self, cfg: A3CConfig, net, optimizer, state: RunState):
+        net.share_memory()
+        if hasattr(optimizer, "share_memory"):  # a loaded state replaced the shared tensors
+            optimizer.share_memory()
+        self.cfg, self.state = cfg, state
+        self.ctx = tmp.get_context("spawn")
+        self.shared = Shared(
+            net,
+            optimizer,
+            self.ctx.Value("q", state.frames0),
+            self.ctx.Value("q", state.updates0),
+            self.ctx.Event(),
+        )
+        self.out = self.ctx.Queue()
+        self.cores = worker_cores(cfg.workers)
+        self.procs = [self._start(r, state.rng[r]) for r in range(cfg.workers)]
+
+    def _start(self, rank: int, rng: dict | None = None):
+        args = (rank, self.state.seed(rank), rng, self.cores[rank], self.cfg, self.shared, self.out)
+        p = self.ctx.Process(target=_work, args=args)
+        p.start()
+        return p
+
+    def receive(self, timeout_s: float) -> list[tuple]:
+        try:
+            message = self.out.get(timeout=timeout_s)
+        except queue_module.Empty:
+            return []
+        if message[0] == "update":
+            message = (*message, self.shared.updates.value)
+        return [message]
+
+    def counters(self) -> tuple[int, int]:
+        return int(self.shared.frames.value), int(self.shared.updates.value)
+
+    def replace_dead(self) -> None:
+        for rank, p in enumerate(self.procs):
+            if not p.is_alive() and p.exitcode not in (0, None):
+                self.state.restarted(rank, f"exit code {p.exitcode}")
+                self.procs[rank] = self._start(rank)
+
+    def finished(self) -> bool:
+        return self.shared.frames.value >= self.cfg.frames and not self.running()
+
+    def stop(self) -> None:
+        self.shared.stop.set()
+
+    def running(self) -> bool:
+        return any(p.is_alive() for p in self.procs)
+
+    def terminate(self) -> None:
+        for p in self.procs:
+            if p.is_alive():
+                p.terminate()
+            p.join()
+
+    def snapshot(self) -> Snapshot:
+        # Read while workers may be stepping, as A3C's global model always is.
+        frames, updates = self.counters()
+        return Snapshot(self.shared.net, self.shared.optimizer.state_dict(), frames, updates)
+
+    def close(self) -> None:
+        pass
 
 
 def _plain(rng: dict | None) -> dict | None:
@@ -331,26 +525,24 @@ def _plain(rng: dict | None) -> dict | None:
     return None if rng is None else rng | {"actions": torch.as_tensor(rng["actions"])}
 
 
-def _evaluate(state: RunState, shared: Shared) -> dict[str, float]:
-    figures = evaluate(shared.net, state.cfg, state.cfg.eval_episodes)
-    frames = int(shared.frames.value)
-    state.tb.add_scalar("eval/return", figures["return"], frames)
-    state.tb.add_scalar("eval/kills", figures["kills"], frames)
-    if figures["return"] > state.best:
-        state.best = figures["return"]
-        save_weights(state.run / "best.pt", shared.net, frames=frames, eval=figures)
-    return figures
-
-
 def _interrupt(signum, frame) -> None:
     raise KeyboardInterrupt
 
 
-def train(cfg: A3CConfig, run: str | Path, resume: bool = False, progress: bool = True) -> dict:
+def train(
+    cfg: A3CConfig,
+    run: str | Path,
+    resume: bool = False,
+    progress: bool = True,
+    pool: Callable[[A3CConfig, MemoryDecisionNetwork, Any, RunState], WorkerPool] = LocalWorkers,
+) -> dict:
     """Trains until ``cfg.frames``; returns the summary. ``resume`` continues the run's
-    newest readable checkpoint (its config wins over ``cfg`` but for ``frames``)."""
-    from tqdm import tqdm
+    newest readable checkpoint (its config wins over ``cfg`` but for ``frames``).
 
+    ``pool`` makes the workers from the config, the global model, its optimiser and the run
+    state: local processes by default; ``ray_backend.train`` passes Ray actors. The run folder
+    is the same either way, and a run may resume on the other backend.
+    """
     run = Path(run)
     run.mkdir(parents=True, exist_ok=True)
     payload = None
@@ -369,78 +561,34 @@ def train(cfg: A3CConfig, run: str | Path, resume: bool = False, progress: bool 
     env.close()
     if payload is not None:
         net.load_state_dict(payload["model"])
-    net.share_memory()
     optimizer = make_optimizer(cfg, net)
     if payload is not None:
         optimizer.load_state_dict(payload["optimizer"])
-        if hasattr(optimizer, "share_memory"):
-            optimizer.share_memory()
-    ctx = tmp.get_context("spawn")
-    shared = Shared(
-        net,
-        optimizer,
-        ctx.Value("q", int(payload["frames"]) if payload else 0),
-        ctx.Value("q", int(payload["updates"]) if payload else 0),
-        ctx.Event(),
-    )
-    state = RunState(run, cfg, payload, fields)
-    out = ctx.Queue()
-    cores = worker_cores(cfg.workers)
+    state = RunState(run, cfg, payload, fields, progress)
+    try:
+        workers = pool(cfg, net, optimizer, state)
+    except BaseException:
+        state.close()
+        raise
+    state.started = time.perf_counter()  # the run's clock starts once its workers are started
+    return _drive(cfg, workers, state)
 
-    def start(rank: int, rng: dict | None = None):
-        seed = worker_seed(cfg.seed, rank, state.incarnations[rank])
-        p = ctx.Process(target=_work, args=(rank, seed, rng, cores[rank], cfg, shared, out))
-        p.start()
-        return p
 
-    procs = [start(r, state.rng[r]) for r in range(cfg.workers)]
-    frames0, started = shared.frames.value, time.perf_counter()
-    bar = tqdm(total=cfg.frames, initial=frames0, unit="frame", disable=not progress)
-    next_checkpoint = frames0 + cfg.checkpoint_every_frames
-    next_eval = frames0 + cfg.eval_every_frames
+def _drive(cfg: A3CConfig, pool: WorkerPool, state: RunState) -> dict:
+    """Logs the workers' messages, checkpoints, evaluates and restarts the dead until the
+    frames are done or the run is stopped; then the final evaluation and checkpoint."""
     interrupted = finished = False
     final: dict[str, float] = {}
-
-    def receive(timeout: float) -> None:
-        """Logs the next message from a worker, if one comes within ``timeout`` seconds."""
-        try:
-            message = out.get(timeout=timeout)
-        except queue_module.Empty:
-            return
-        if message[0] == "update":
-            _, rank, frames, fps, stats, skipped, rng = message
-            state.rng[rank] = rng
-            state.update(rank, frames, fps, stats, skipped, shared.updates.value)
-            bar.update(max(0, min(frames, cfg.frames) - bar.n))
-            rate = (frames - frames0) / max(time.perf_counter() - started, 1e-9)
-            postfix = {"fps": f"{rate:,.0f}"}
-            if state.returns:
-                postfix |= {"ret": f"{np.mean(state.returns):.2f}",
-                            "kills": f"{np.mean(state.kills):.2f}"}  # fmt: skip
-            bar.set_postfix(postfix)
-        else:
-            _, rank, frames, episode = message
-            state.episode(rank, frames, episode)
-
     # SIGTERM (a scheduler's or a plain kill's stop) stops the run as Ctrl-C does; background
     # jobs of a non-interactive shell ignore SIGINT, so it is their only clean stop.
     previous_sigterm = signal.signal(signal.SIGTERM, _interrupt)
     try:
         while True:
-            receive(timeout=1.0)
-            if shared.frames.value >= next_checkpoint:
-                _checkpoint(state, shared)
-                next_checkpoint += cfg.checkpoint_every_frames
-            if cfg.eval_episodes and shared.frames.value >= next_eval:
-                _evaluate(state, shared)
-                next_eval += cfg.eval_every_frames
-            for rank, p in enumerate(procs):
-                if not p.is_alive() and p.exitcode not in (0, None):
-                    state.restarts += 1
-                    state.incarnations[rank] += 1
-                    log.warning("worker %d died (exit code %s); restarted", rank, p.exitcode)
-                    procs[rank] = start(rank)
-            if shared.frames.value >= cfg.frames and not any(p.is_alive() for p in procs):
+            for message in pool.receive(timeout_s=1.0):
+                state.receive(message)
+            state.on_schedule(pool)
+            pool.replace_dead()
+            if pool.finished():
                 finished = True
                 break
     except KeyboardInterrupt:
@@ -448,39 +596,22 @@ def train(cfg: A3CConfig, run: str | Path, resume: bool = False, progress: bool 
         log.warning("interrupted: writing a checkpoint")
     finally:
         signal.signal(signal.SIGTERM, previous_sigterm)
-        shared.stop.set()
-        # A worker ends only once what it queued is read: read on while they finish.
+        pool.stop()
+        # A worker ends only once what it sent is read: read on while they finish.
         deadline = time.monotonic() + 60
         with contextlib.suppress(KeyboardInterrupt):  # a second Ctrl-C: stop them now
-            while any(p.is_alive() for p in procs) and time.monotonic() < deadline:
-                receive(timeout=0.2)
-        for p in procs:
-            if p.is_alive():
-                p.terminate()
-            p.join()
-        bar.close()
+            while pool.running() and time.monotonic() < deadline:
+                for message in pool.receive(timeout_s=0.2):
+                    state.receive(message)
+        pool.terminate()
+        state.bar.close()
         try:
+            snapshot = pool.snapshot()
             if finished and cfg.eval_episodes:
-                final = _evaluate(state, shared)
-            _checkpoint(state, shared)
+                final = state.evaluate(snapshot)
+            state.checkpoint(snapshot)
         finally:
+            pool.close()
             state.close()
-    elapsed = time.perf_counter() - started
-    first = np.array(state.first).reshape(-1, 2)
-    return {
-        "frames": int(shared.frames.value),
-        "updates": int(shared.updates.value),
-        "episodes": state.episodes,
-        "seconds": elapsed,
-        "fps": (shared.frames.value - frames0) / max(elapsed, 1e-9),
-        "first_return": float(first[:, 0].mean()) if len(first) else math.nan,
-        "first_kills": float(first[:, 1].mean()) if len(first) else math.nan,
-        "recent_return": float(np.mean(state.returns)) if state.returns else math.nan,
-        "recent_kills": float(np.mean(state.kills)) if state.kills else math.nan,
-        "eval_return": final.get("return", math.nan),
-        "eval_kills": final.get("kills", math.nan),
-        "best_eval_return": state.best,
-        "restarts": state.restarts,
-        "skipped_updates": state.skipped,
-        "interrupted": interrupted,
-    }
+    frames, updates = pool.counters()
+    return state.summary(frames, updates, final, interrupted)

@@ -1,0 +1,124 @@
+"""A3C on Ray: two worker actors around a parameter server give a run folder like a local one,
+a killed worker actor is restarted and counted, and a run resumes across backends."""
+
+import csv
+import importlib.util
+import os
+import signal
+import threading
+import time
+from pathlib import Path
+
+import pytest
+import torch
+
+from hpsp.training.a3c.config import make_config
+from hpsp.training.a3c.ray_backend import train as train_on_ray
+from hpsp.training.a3c.trainer import load_training_checkpoint, train
+
+pytestmark = pytest.mark.skipif(
+    importlib.util.find_spec("ray") is None, reason="Ray is not installed: pip install 'hpsp[ray]'"
+)
+SMALL = {"workers": 2, "envs_per_worker": 2, "render": False, "memory_steps": 2, "n_steps": 10,
+         "eval_episodes": 1}  # fmt: skip
+
+
+@pytest.fixture(scope="session")
+def ray_cluster():
+    """One local cluster for the test session (loopback, 2 CPUs, no dashboard)."""
+    from hpsp.platform.env.remote import init_ray
+
+    started = init_ray(num_cpus=2)
+    import ray
+
+    yield ray
+    if started:
+        ray.shutdown()
+
+
+def rows(path):
+    with open(path) as f:
+        return list(csv.DictReader(f))
+
+
+def worker_actor_pids() -> list[int]:
+    """The processes of live worker actors (Ray names each process after its actor)."""
+    pids = []
+    for proc in Path("/proc").iterdir():
+        if proc.name.isdigit():
+            try:
+                cmdline = (proc / "cmdline").read_bytes()
+            except OSError:
+                continue
+            if cmdline.startswith(b"ray::WorkerActor"):
+                pids.append(int(proc.name))
+    return pids
+
+
+def test_a_ray_run_with_two_workers_writes_a_run_folder_like_a_local_one(tmp_path, ray_cluster):
+    cfg = make_config(frames=800, checkpoint_every_frames=200, **SMALL)
+    summary = train_on_ray(cfg, tmp_path, progress=False)
+    assert summary["frames"] >= 800 and summary["updates"] >= 10 and summary["restarts"] == 0
+    updates = rows(tmp_path / "updates.csv")
+    assert len(updates) == summary["updates"] and {u["worker"] for u in updates} == {"0", "1"}
+    # The parameter server counts every push: the logged counters climb one update at a time.
+    assert sorted(int(u["update"]) for u in updates) == list(range(1, len(updates) + 1))
+    assert all(int(u["frames"]) == 80 * int(u["update"]) for u in updates)
+    latest = torch.load(tmp_path / "latest.pt", weights_only=True)
+    assert latest["frames"] == summary["frames"] and latest["updates"] == summary["updates"]
+    assert (tmp_path / "previous.pt").is_file() and len(latest["rng"]["workers"]) == 2
+    assert all(r is not None for r in latest["rng"]["workers"])
+    best = torch.load(tmp_path / "best.pt", weights_only=True)
+    assert best["eval"]["return"] == latest["best_eval_return"]
+    # The global model moved: a checkpoint's weights are the parameter server's, not the start.
+    previous = torch.load(tmp_path / "previous.pt", weights_only=True)
+    assert any(not torch.equal(v, previous["model"][k]) for k, v in latest["model"].items())
+    episodes = rows(tmp_path / "episodes.csv")
+    assert episodes and {"seed", "length", "reward_hit", "reward_time"} <= set(episodes[0])
+
+
+def test_a_ray_run_resumes_where_its_checkpoint_stood_and_locally_too(tmp_path, ray_cluster):
+    one = SMALL | {"workers": 1}
+    train_on_ray(make_config(frames=300, **one), tmp_path, progress=False)
+    saved, _ = load_training_checkpoint(tmp_path)
+    again = train_on_ray(make_config(frames=saved["frames"], **one), tmp_path, resume=True,
+                         progress=False)  # fmt: skip
+    reloaded = torch.load(tmp_path / "latest.pt", weights_only=True)
+    assert again["frames"] == saved["frames"] and reloaded["updates"] == saved["updates"]
+    for k, v in saved["model"].items():
+        assert torch.equal(v, reloaded["model"][k])
+    for key, state in saved["optimizer"]["state"].items():
+        for name, value in state.items():
+            assert torch.equal(value, reloaded["optimizer"]["state"][key][name]), (key, name)
+    more = train(make_config(frames=saved["frames"] + 200, **one), tmp_path, resume=True,
+                 progress=False)  # fmt: skip
+    assert more["frames"] >= saved["frames"] + 200 and more["updates"] > saved["updates"]
+
+
+def test_a_killed_worker_actor_is_restarted_counted_and_training_finishes(tmp_path, ray_cluster):
+    killed = []
+
+    def kill_one():
+        deadline = time.time() + 120
+        while time.time() < deadline and not killed:
+            updates = tmp_path / "updates.csv"
+            pids = worker_actor_pids()
+            if updates.exists() and len(rows(updates)) >= 2 and pids:
+                os.kill(pids[0], signal.SIGKILL)
+                killed.append(pids[0])
+            time.sleep(0.2)
+
+    thread = threading.Thread(target=kill_one)
+    thread.start()
+    # Ray restarts the actor's process in seconds: frames enough for it to train again after.
+    summary = train_on_ray(make_config(frames=1600, **SMALL), tmp_path, progress=False)
+    thread.join()
+    assert killed, "a worker actor was killed"
+    assert summary["restarts"] == 1 and summary["frames"] >= 1600
+    updates = rows(tmp_path / "updates.csv")
+    assert int(updates[-1]["restarts"]) == 1
+    latest = torch.load(tmp_path / "latest.pt", weights_only=True)
+    assert latest["restarts"] == 1 and sorted(latest["incarnations"]) == [0, 1]
+    # Both workers trained after the restart: the restarted one under its new incarnation.
+    after = [u["worker"] for u in updates if u["restarts"] == "1"]
+    assert set(after) == {"0", "1"}

@@ -1,0 +1,239 @@
+"""A3C on a Ray cluster: the same worker unit as actors around a parameter-server actor.
+
+``ParameterServer`` holds the global model and its optimiser: it serves the weights and applies
+each pushed gradient as it comes (one at a time: an actor runs one call at a time), and keeps
+the frame and update counters. Each ``WorkerActor`` (one CPU, pinned where its node has a core
+for every worker) wraps ``worker.Worker``: pull, roll out, push, exactly as a local worker
+process, and answers the driver with what a local worker queues. The driver (``RayWorkers``,
+in the process that runs ``train``) keeps one rollout call in flight per worker, so the workers
+run asynchronously, and it writes the logs, checkpoints and evaluations as locally. A worker
+actor that dies is restarted by Ray (``max_restarts``) and counted; its next incarnation draws
+a seed of its own, as a local worker's does.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+import uuid
+from functools import partial
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from hpsp.agents.mdsl.network import NetworkConfig
+from hpsp.training.a3c import trainer
+from hpsp.training.a3c.config import A3CConfig
+from hpsp.training.a3c.optim import warmup_lr
+from hpsp.training.a3c.trainer import (
+    RunState,
+    Snapshot,
+    local_network,
+    make_env,
+    make_optimizer,
+)
+from hpsp.training.workers import enter_worker, worker_cores
+
+
+class ParameterServer:
+    """The global model and optimiser: weights out, gradients in, counters kept."""
+
+    def __init__(self, cfg: A3CConfig, net_cfg: NetworkConfig, model: dict, optimizer: dict,
+                 frames: int, updates: int):  # fmt: skip
+        torch.set_num_threads(1)  # it shares the node's cores with the workers
+        self.cfg = cfg
+        self.net = local_network(cfg, net_cfg)
+        self.net.load_state_dict(model)
+        self.optimizer = make_optimizer(cfg, self.net)
+        self.optimizer.load_state_dict(optimizer)
+        self.frames, self.updates = frames, updates
+
+    def weights(self) -> dict[str, torch.Tensor]:
+        return self.net.state_dict()
+
+    def push(self, grads: list[torch.Tensor | None] | None, frames: int) -> tuple[int, int]:
+        """Applies a worker's gradients (None: a skipped update, frames only) and counts its
+        frames; returns the frames and updates after it."""
+        if grads is not None:
+            for p, g in zip(self.net.parameters(), grads, strict=True):
+                p.grad = g  # None for a frozen parameter: the optimiser leaves it alone
+            for group in self.optimizer.param_groups:
+                group["lr"] = warmup_lr(self.cfg.lr, self.updates, self.cfg.lr_warmup_updates)
+            self.optimizer.step()
+            self.updates += 1
+        self.frames += frames
+        return self.frames, self.updates
+
+    def state(self) -> tuple[dict, dict, int, int]:
+        return self.net.state_dict(), self.optimizer.state_dict(), self.frames, self.updates
+
+
+class WorkerActor:
+    """One A3C worker (``worker.Worker``) in a Ray actor: ``step`` runs one pull, rollout and
+    push, building the worker first when given its seed and random streams."""
+
+    def __init__(self, rank: int, cfg: A3CConfig, net_cfg: NetworkConfig, server: str):
+        import ray
+
+        enter_worker(worker_cores(cfg.workers)[rank])
+        torch.set_num_threads(1)
+        self.rank, self.cfg, self.net_cfg = rank, cfg, net_cfg
+        # Found by name: a handle among an actor's arguments would be stored apart from it,
+        # and a restart whose stored argument is gone fails (Ray issue 53727).
+        self.server = ray.get_actor(server)
+        self.worker = None
+        # Ray restarted this actor: its first call says so, and does nothing else.
+        self.restarted = ray.get_runtime_context().was_current_actor_reconstructed
+
+    def pid(self) -> int:
+        return os.getpid()
+
+    def _start(self, seed: int, rng: dict | None) -> None:
+        from hpsp.training.a3c.worker import Worker
+
+        cfg, net_cfg = self.cfg, self.net_cfg
+        if self.worker is not None:
+            self.worker.close()
+        self.worker = Worker(
+            lambda: make_env(cfg),
+            lambda: local_network(cfg, net_cfg),
+            seed=seed,
+            n_steps=cfg.n_steps,
+            gamma=cfg.gamma,
+            value_coef=cfg.value_coef,
+            entropy_coef=cfg.entropy_coef,
+            max_grad_norm=cfg.max_grad_norm,
+            num_envs=cfg.envs_per_worker,
+        )
+        if rng is not None:
+            self.worker.set_rng_state(rng)
+
+    def step(self, start: tuple[int, dict | None] | None = None) -> list[tuple]:
+        """One rollout (after building the worker from ``start``, its seed and random streams,
+        when given): the messages a local worker would queue for it."""
+        import ray
+
+        if self.restarted:
+            self.restarted = False
+            return [("restarted", self.rank)]
+        if start is not None:
+            self._start(*start)
+        started = time.perf_counter()
+        worker = self.worker
+        worker.pull(ray.get(self.server.weights.remote()))
+        grads, stats = worker.rollout()
+        skipped = all(g is None for g in grads)  # a non-finite loss (frozen encoders: some)
+        pushed = self.server.push.remote(
+            None if skipped else grads, stats.steps * worker.frame_skip
+        )
+        frames, updates = ray.get(pushed)
+        fps = stats.steps * worker.frame_skip / max(time.perf_counter() - started, 1e-9)
+        summary = {"steps": stats.steps, "policy_loss": stats.loss.policy,
+                   "value_loss": stats.loss.value, "entropy": stats.loss.entropy,
+                   "grad_norm": stats.grad_norm}  # fmt: skip
+        update = ("update", self.rank, frames, fps, summary, skipped, worker.rng_state(), updates)
+        return [update] + [("episode", self.rank, frames, e) for e in stats.finished]
+
+
+def train(
+    cfg: A3CConfig,
+    run: str | Path,
+    resume: bool = False,
+    progress: bool = True,
+    address: str | None = None,
+) -> dict:
+    """``trainer.train`` with the workers on Ray: the cluster at ``address`` (``auto`` or
+    ``HOST:PORT``), or a local one started for the run (loopback only, no dashboard)."""
+    return trainer.train(cfg, run, resume, progress, pool=partial(RayWorkers, address=address))
+
+
+class RayWorkers:
+    """The ``trainer.WorkerPool`` of a run on Ray: the parameter server, the worker actors, and
+    one rollout in flight per worker."""
+
+    def __init__(self, cfg: A3CConfig, net, optimizer, state: RunState, address: str | None = None):
+        from hpsp.platform.env.remote import init_ray, require_ray
+
+        self.ray = ray = require_ray()
+        self.started_cluster = init_ray(address)
+        self.cfg, self.state = cfg, state
+        self.net = net  # the driver's copy, which snapshots load for checkpoints and evaluations
+        self.frames, self.updates = state.frames0, state.updates0
+        self.stopping = False
+        name = f"hpsp-parameter-server-{uuid.uuid4().hex}"
+        self.server = (
+            ray.remote(ParameterServer)
+            .options(name=name, num_cpus=0)  # mostly waiting: its CPU is the workers'
+            .remote(cfg, net.cfg, net.state_dict(), optimizer.state_dict(), self.frames,
+                    self.updates)
+        )  # fmt: skip
+        # A call in flight when the actor died is run again on its restarted process, which
+        # answers "restarted"; the driver then counts it and starts a new incarnation.
+        actor = ray.remote(WorkerActor).options(num_cpus=1, max_restarts=-1, max_task_retries=-1)
+        self.actors = [actor.remote(r, cfg, net.cfg, name) for r in range(cfg.workers)]
+        self.pending: dict = {}  # a rollout in flight -> its worker's rank
+        self.restarted: list[int] = []
+        for rank in range(cfg.workers):
+            if self.frames < cfg.frames:  # as a local worker looks before its first rollout
+                self._submit(rank, (state.seed(rank), state.rng[rank]))
+
+    def _submit(self, rank: int, start: tuple[int, dict | None] | None = None) -> None:
+        self.pending[self.actors[rank].step.remote(start)] = rank
+
+    def receive(self, timeout_s: float) -> list[tuple]:
+        ray = self.ray
+        if not self.pending:
+            time.sleep(min(timeout_s, 0.05))
+            return []
+        ready, _ = ray.wait(list(self.pending), num_returns=1, timeout=timeout_s)
+        if ready:  # and whatever else is done by now
+            ready, _ = ray.wait(list(self.pending), num_returns=len(self.pending), timeout=0)
+        messages = []
+        for ref in ready:
+            rank = self.pending.pop(ref)
+            replies = ray.get(ref)
+            if replies[0][0] == "restarted":  # killed, out of memory: Ray restarted it
+                self.restarted.append(rank)
+                continue
+            update = replies[0]  # its random streams' array came read-only: a copy to keep
+            update[6]["actions"] = np.array(update[6]["actions"])
+            messages += replies
+            self.frames, self.updates = replies[0][2], replies[0][7]
+            if not self.stopping and self.frames < self.cfg.frames:
+                self._submit(rank)
+        return messages
+
+    def counters(self) -> tuple[int, int]:
+        return self.frames, self.updates
+
+    def replace_dead(self) -> None:
+        while self.restarted and not self.stopping:
+            rank = self.restarted.pop(0)
+            self.state.restarted(rank, "its actor was restarted by Ray")
+            if self.frames < self.cfg.frames:
+                self._submit(rank, (self.state.seed(rank), None))
+
+    def finished(self) -> bool:
+        return self.frames >= self.cfg.frames and not self.pending and not self.restarted
+
+    def stop(self) -> None:
+        self.stopping = True
+
+    def running(self) -> bool:
+        return bool(self.pending)
+
+    def terminate(self) -> None:
+        for actor in self.actors:
+            self.ray.kill(actor, no_restart=True)
+        self.pending.clear()
+
+    def snapshot(self) -> Snapshot:
+        model, optimizer, frames, updates = self.ray.get(self.server.state.remote())
+        self.net.load_state_dict(model)
+        return Snapshot(self.net, optimizer, frames, updates)
+
+    def close(self) -> None:
+        self.ray.kill(self.server)
+        if self.started_cluster:
+            self.ray.shutdown()
