@@ -178,6 +178,7 @@ def compare(
     seed: int = 0,
     workers: int = 1,
     progress: bool = False,
+    backend: str = "local",
 ) -> dict[str, Any]:
     """Plays ``trials`` paired trials of ``slot`` with ``policy_a`` and with ``policy_b``.
 
@@ -193,6 +194,7 @@ def compare(
         seed: seed of the first trial.
         workers: processes to play in, at least 1; the results do not depend on it.
         progress: show a progress bar over the ``2 * trials`` episodes.
+        backend: ``local`` processes or ``ray`` actors; the results do not depend on it.
 
     Returns:
         The document ``write_compare`` stores: a header (scenario, slot, policies, trials,
@@ -226,7 +228,9 @@ def compare(
     rows: dict[str, list[dict]] = {}
     for side, variant in variants.items():
         bar.set_description(f"{side} {policies[side]}")
-        played = run_episodes(variant, trials, seed, workers, on_episode=lambda _: bar.update(1))
+        played = run_episodes(
+            variant, trials, seed, workers, on_episode=lambda _: bar.update(1), backend=backend
+        )
         rows[side] = [trial_row(k, side, e, slot) for k, e in enumerate(played)]
     bar.close()
     values = {side: figure_values(rows[side]) for side in SIDES}

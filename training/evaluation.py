@@ -122,6 +122,7 @@ def run_episodes(
     seed: int = 0,
     workers: int = 1,
     on_episode: Callable[[Episode], None] | None = None,
+    backend: str = "local",
 ) -> list[Episode]:
     """Plays ``episodes`` episodes with seeds ``seed .. seed + episodes - 1``.
 
@@ -132,6 +133,8 @@ def run_episodes(
         workers: processes to play them in (``hpsp.training.workers``: spawned, each pinned to
             one core); 1 plays here. The episodes do not depend on it.
         on_episode: called with each episode as it finishes (in finishing order).
+        backend: ``local`` processes or ``ray`` actors (``run_in_workers``); the episodes do
+            not depend on it either.
 
     Returns:
         The episodes in episode order.
@@ -146,7 +149,7 @@ def run_episodes(
         )
     jobs = [(k, seed + k) for k in range(episodes)]
     done: list[Episode] = []
-    for _, episode in run_in_workers(_play, jobs, workers, _new_match, (scenario,)):
+    for _, episode in run_in_workers(_play, jobs, workers, _new_match, (scenario,), backend):
         done.append(episode)
         if on_episode is not None:
             on_episode(episode)

@@ -1,4 +1,5 @@
-"""Worker processes: spawned, one core each, a per-worker state built once, jobs in any order.
+"""Worker processes: spawned, one core each, a per-worker state built once, jobs in any order;
+or the same as Ray actors on a cluster (``backend="ray"``).
 
 DESIGN.md section 7: on these VMs threads talking across cores ran 1.3-3x slower, so each
 worker is pinned to its own core when there are enough cores, and Mesa's software rasteriser
@@ -19,6 +20,7 @@ from typing import Any, TypeVar
 
 J = TypeVar("J")
 R = TypeVar("R")
+BACKENDS = ("local", "ray")
 
 # The state of this worker process, built once by the pool's ``setup``.
 _worker_state: dict[str, Any] = {}
@@ -83,8 +85,13 @@ def run_in_workers(
     workers: int,
     setup: Callable[..., Any],
     setup_args: tuple = (),
+    backend: str = "local",
 ) -> Iterator[tuple[int, R]]:
     """Runs ``job(state, item)`` for every item in ``workers`` spawned processes.
+
+    With ``backend="ray"`` the workers are Ray actors (one CPU each, anywhere on the cluster
+    this process is connected to, or a local one started for them) and everything else is the
+    same, ``workers == 1`` included: one actor.
 
     Each worker first runs ``enter_worker`` with its core of ``worker_cores``, then builds its
     ``state = setup(*setup_args)`` once. ``job``, ``setup`` and their arguments must be picklable
@@ -96,13 +103,18 @@ def run_in_workers(
         ``(index, result)`` as each job finishes (not in item order).
 
     Raises:
-        ValueError: ``workers`` below 1.
+        ValueError: ``workers`` below 1, or an unknown backend.
         WorkerDiedError: a worker process died; the message says so.
     """
     if workers < 1:
         raise ValueError(f"workers must be at least 1, got {workers}")
+    if backend not in BACKENDS:
+        raise ValueError(f"backend must be one of {BACKENDS}, got '{backend}'")
     items = list(items)
     if not items:
+        return
+    if backend == "ray":
+        yield from _run_on_ray(job, items, workers, setup, setup_args)
         return
     if workers == 1:
         state = setup(*setup_args)
@@ -137,3 +149,50 @@ def run_in_workers(
     finally:
         pool.shutdown(wait=True, cancel_futures=True)
         core_queue.close()
+
+
+class _JobActor:
+    """A Ray actor holding one worker's state, as a worker process of the pool does."""
+
+    def __init__(self, rank: int, workers: int, setup: Callable[..., Any], setup_args: tuple):
+        enter_worker(worker_cores(workers)[rank])
+        self.state = setup(*setup_args)
+
+    def run(self, job: Callable[[Any, J], R], item: J) -> R:
+        return job(self.state, item)
+
+
+def _run_on_ray(job, items: list, workers: int, setup, setup_args: tuple) -> Iterator[tuple]:
+    """``run_in_workers`` on Ray: one job in flight per actor, the next item to whichever is
+    free first."""
+    from hpsp.platform.env.remote import init_ray, require_ray
+
+    ray = require_ray()
+    started = init_ray()
+    workers = min(workers, len(items))
+    actor = ray.remote(_JobActor).options(num_cpus=1)
+    actors = [actor.remote(rank, workers, setup, setup_args) for rank in range(workers)]
+    todo = iter(enumerate(items))
+    pending = {}
+    try:
+        for a, (k, item) in zip(actors, todo, strict=False):  # one item per actor
+            pending[a.run.remote(job, item)] = (k, a)
+        while pending:
+            (ref,), _ = ray.wait(list(pending), num_returns=1)
+            k, a = pending.pop(ref)
+            try:
+                result = ray.get(ref)
+            except ray.exceptions.RayActorError as e:
+                raise WorkerDiedError(
+                    f"a worker actor died (killed, out of memory, its node lost) with "
+                    f"{len(pending) + 1} of {len(items)} jobs unfinished"
+                ) from e
+            for k_next, item in todo:  # its actor takes the next job, if one is left
+                pending[a.run.remote(job, item)] = (k_next, a)
+                break
+            yield k, result
+    finally:
+        for a in actors:
+            ray.kill(a)
+        if started:
+            ray.shutdown()

@@ -8,7 +8,13 @@ from typing import Any
 
 from hpsp.platform.video import FRAME_SIZE
 from hpsp.training.commands import UsageError, check_number, output_dir, refused_as
-from hpsp.training.commands.run import SLOT_HELP, parse_slots, prepare
+from hpsp.training.commands.run import (
+    SLOT_HELP,
+    add_backend_options,
+    parse_slots,
+    prepare,
+    start_backend,
+)
 from hpsp.training.videos import DEFAULT_SIZE, parse_size, render_episodes
 
 
@@ -40,6 +46,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         help=f"the other slots, as in hpsp run: {SLOT_HELP}",
     )
     p.add_argument("--workers", type=int, default=1, help="processes to run episodes in, >= 1")
+    add_backend_options(p, "the trials")
     p.add_argument("--time-limit", type=float, default=None, help="override time_limit_s")
     p.add_argument("--out", type=Path, default=None, help="output folder (runs/compare/SCENARIO)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -67,6 +74,8 @@ def compare_scenario(
     video: Path | None = None,
     video_episodes: int = 1,
     video_size: tuple[int, int] = FRAME_SIZE,
+    backend: str = "local",
+    address: str | None = None,
 ) -> dict[str, Any]:
     """Checks every input, plays the paired trials, prints the table, writes JSON and CSV.
 
@@ -87,6 +96,9 @@ def compare_scenario(
         progress: show a progress bar.
         video: a folder to film the first ``video_episodes`` trials of each side into,
             following the compared slot, at ``video_size``.
+        backend: ``local`` processes or ``ray`` actors; the results do not depend on it.
+        address: with ``backend="ray"``, the cluster (``auto`` or ``HOST:PORT``); None
+            starts a local one.
 
     Returns:
         The comparison document (``hpsp.training.compare.compare``) and the paths written
@@ -120,8 +132,9 @@ def compare_scenario(
         check_number("--video-episodes", video_episodes, 1, trials)
         video = output_dir(video, "--video")
     out = output_dir(out if out is not None else Path("runs/compare") / s.name)
+    start_backend(backend, address)
     print(f"playing {trials} trials with {policy_a} (A), then with {policy_b} (B), in {slot}")
-    doc = cmp.compare(base, slot, policy_a, policy_b, trials, seed, workers, progress)
+    doc = cmp.compare(base, slot, policy_a, policy_b, trials, seed, workers, progress, backend)
     print(cmp.compare_table(doc))
     paths = cmp.write_compare(doc, out)
     labels = {f"{side}: {doc['summaries'][side]['policy']}": doc["summaries"][side]
@@ -160,5 +173,7 @@ def run(args: argparse.Namespace) -> int:
         video=args.video,
         video_episodes=args.video_episodes,
         video_size=parse_size(args.video_size, "--video-size"),
+        backend=args.backend,
+        address=args.address,
     )
     return 0

@@ -19,6 +19,36 @@ SLOT_HELP = (
 )
 
 
+def add_backend_options(p: argparse.ArgumentParser, what: str) -> None:
+    """``--backend`` and ``--address``, the same for run, compare and train."""
+    p.add_argument("--backend", choices=("local", "ray"), default="local",
+                   help=f"where {what} run: local processes (default) or Ray actors "
+                   "(pip install 'hpsp[ray]')")  # fmt: skip
+    p.add_argument("--address", default=None, metavar="auto|HOST:PORT",
+                   help="with --backend ray: the cluster to join (default: start one on this "
+                   "machine, listening on loopback only, no dashboard)")  # fmt: skip
+
+
+def start_backend(backend: str, address: str | None) -> None:
+    """Connects to Ray for ``--backend ray`` before any work, so that a missing install or a
+    cluster that is not there costs nothing.
+
+    Raises:
+        UsageError: ``--address`` without ``--backend ray``, Ray not installed, a malformed
+            address, or no cluster there.
+    """
+    if backend != "ray":
+        if address is not None:
+            raise UsageError("--address: give it with --backend ray")
+        return
+    from hpsp.platform.env.remote import init_ray, require_ray
+
+    with refused_as("--backend ray", ImportError):
+        require_ray()
+    with refused_as("--address", ValueError, ConnectionError):
+        init_ray(address)
+
+
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "run",
@@ -33,6 +63,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--seed", type=int, default=0, help="seed of the first episode, >= 0")
     p.add_argument("--slot", action="append", default=[], metavar="SLOT=POLICY", help=SLOT_HELP)
     p.add_argument("--workers", type=int, default=1, help="processes to run episodes in, >= 1")
+    add_backend_options(p, "the episodes")
     p.add_argument("--time-limit", type=float, default=None, help="override time_limit_s")
     p.add_argument("--out", type=Path, default=None, help="output folder (runs/run/SCENARIO)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -126,6 +157,8 @@ def run_scenario(
     video_follow: str | None = None,
     video_size: tuple[int, int] = FRAME_SIZE,
     trails: Path | None = None,
+    backend: str = "local",
+    address: str | None = None,
 ) -> dict[str, Any]:
     """Plays episodes ``seed .. seed + episodes - 1``, prints them, writes JSON, CSV and the
     summary figure (``summary.png``); optionally films the first episodes and draws trails.
@@ -146,6 +179,9 @@ def run_scenario(
         video: a folder to film the first ``video_episodes`` episodes into, following
             ``video_follow`` (the first slot by default) at ``video_size``.
         trails: a folder for each episode's floor plans with every path and kill drawn.
+        backend: ``local`` processes or ``ray`` actors; the results do not depend on it.
+        address: with ``backend="ray"``, the cluster (``auto`` or ``HOST:PORT``); None
+            starts a local one.
 
     The videos and trails play their episodes again here, with the same seeds and layouts:
     an episode does not depend on who plays it.
@@ -175,6 +211,7 @@ def run_scenario(
             raise UsageError(f"--trails: {s.name} runs in ViZDoom, which has no floor plan to draw")
         trails = output_dir(trails, "--trails")
     out = output_dir(out if out is not None else Path("runs/run") / s.name)
+    start_backend(backend, address)
     policies = {name: spec.policy for name, spec in s.slot_specs()}
     print(f"{s.name}: {episodes} episodes from seed {seed}, time limit {s.time_limit_s:g} s")
     bar = tqdm(total=episodes, unit="episode", disable=not progress, leave=False)
@@ -184,7 +221,7 @@ def run_scenario(
         if not quiet:
             bar.write(ev.episode_table(e) + "\n")
 
-    played = ev.run_episodes(s, episodes, seed, workers, on_episode=finished)
+    played = ev.run_episodes(s, episodes, seed, workers, on_episode=finished, backend=backend)
     bar.close()
     summary = ev.summarise(played)
     print(ev.summary_table(summary))
@@ -262,5 +299,7 @@ def run(args: argparse.Namespace) -> int:
         video_follow=args.video_follow,
         video_size=parse_size(args.video_size, "--video-size"),
         trails=args.trails,
+        backend=args.backend,
+        address=args.address,
     )
     return 0

@@ -8,6 +8,7 @@ import json
 from pathlib import Path
 
 from hpsp.training.commands import UsageError, output_dir, refused_as
+from hpsp.training.commands.run import add_backend_options, start_backend
 
 # The config's fields set by an option of the same name: (field, type, help). An option left
 # out keeps the preset's value, else the config's default.
@@ -68,6 +69,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--no-features", action="store_true", help="ablation: no game features")
     p.add_argument("--no-render", action="store_true", help="zero images (smoke runs)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    add_backend_options(p, "the workers")
     p.set_defaults(func=run, prog=p.prog)
 
 
@@ -123,8 +125,14 @@ def run(args: argparse.Namespace) -> int:
             load_training_checkpoint(out)
     elif (out / "latest.pt").exists():
         raise UsageError(f"--out '{out}' already holds a run: give --resume or another --out")
+    start_backend(args.backend, args.address)
     print(json.dumps(dataclasses.asdict(cfg), indent=2))
-    summary = train(cfg, out, resume=args.resume, progress=not args.no_progress)
+    if args.backend == "ray":
+        from hpsp.training.a3c.ray_backend import train as train_on_ray
+
+        summary = train_on_ray(cfg, out, args.resume, not args.no_progress, args.address)
+    else:
+        summary = train(cfg, out, resume=args.resume, progress=not args.no_progress)
     print(summary_table(summary))
     best = out / "best.pt" if (out / "best.pt").exists() else out / "latest.pt"
     print(f"checkpoint: {best}  (use it: --slot blue_0=ckpt:{best})")
