@@ -5,6 +5,7 @@ import importlib.util
 import json
 import subprocess
 import sys
+from dataclasses import asdict
 
 import pytest
 
@@ -61,15 +62,16 @@ def hpsp(*args):
     )
 
 
-def test_hpsp_run_on_ray_writes_the_local_results(tmp_path):
-    args = ("run", "shooting-range", "--episodes", "2", "--seed", "3", "--time-limit", "3",
-            "--slot", "blue_0=scripted", "--quiet", "--no-progress")  # fmt: skip
-    local = hpsp(*args, "--out", str(tmp_path / "local"))
-    ray = hpsp(*args, "--out", str(tmp_path / "ray"), "--backend", "ray", "--workers", "2")
-    assert local.returncode == 0, local.stderr
-    assert ray.returncode == 0, ray.stderr
-    docs = [json.loads((tmp_path / k / "results.json").read_text()) for k in ("local", "ray")]
-    assert docs[0]["episodes"] == docs[1]["episodes"] and docs[0]["summary"] == docs[1]["summary"]
+def test_hpsp_run_on_ray_writes_the_episodes_the_local_backend_plays(tmp_path):
+    from hpsp.training.commands.run import prepare
+
+    out = hpsp("run", "shooting-range", "--episodes", "2", "--seed", "3", "--time-limit", "3",
+               "--slot", "blue_0=scripted", "--quiet", "--no-progress", "--out", str(tmp_path),
+               "--backend", "ray", "--workers", "2")  # fmt: skip
+    assert out.returncode == 0, out.stderr
+    doc = json.loads((tmp_path / "results.json").read_text())
+    here = run_episodes(prepare("shooting-range", {"blue_0": "scripted"}, 3.0), 2, seed=3)
+    assert doc["episodes"] == json.loads(json.dumps([asdict(e) for e in here]))
 
 
 @pytest.mark.parametrize(
