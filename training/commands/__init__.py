@@ -16,6 +16,7 @@ COMMAND_MODULES = (
     "render",
     "compare",
     "pretrain",
+    "imitate",
     "train",
     "plot",
     "experiment",

@@ -1,0 +1,93 @@
+"""Imitation (behaviour cloning) of an FSM agent: the teacher's actions beside what the student
+sees, windows that never cross an episode, a loss that falls to the teacher's labels, and
+``hpsp imitate`` writing a checkpoint that drives a slot and starts training."""
+
+import subprocess
+import sys
+
+import numpy as np
+import torch
+
+from hpsp.training.imitation import Demonstrations, ImitationConfig, demonstrate, imitate, windows
+
+
+def hpsp(*args):
+    return subprocess.run([sys.executable, "-m", "hpsp.training.cli", *args],
+                          capture_output=True, text=True)  # fmt: skip
+
+
+def fake(episodes: list[int]) -> Demonstrations:
+    n = len(episodes)
+    return Demonstrations(
+        np.zeros((n, 2, 2, 3), np.uint8),
+        np.zeros((n, 2, 4), np.float16),
+        np.zeros((n, 1), np.float32),
+        np.zeros((n, 7), np.int64),
+        np.zeros(n, np.float32),
+        np.zeros(n, bool),
+        np.array(episodes),
+        [],
+    )
+
+
+def test_windows_stay_inside_one_episode():
+    data = fake([0, 0, 0, 1, 1, 1, 1, 2])
+    assert windows(data, {0, 1, 2}, 3).tolist() == [0, 3, 4]
+    assert windows(data, {1}, 2).tolist() == [3, 4, 5]
+    assert windows(data, {2}, 2).tolist() == []
+
+
+def test_the_demonstrations_are_the_teachers_episodes_seen_as_the_student_sees_them():
+    cfg = ImitationConfig(scenario="shooting-range", teacher="scripted", episodes=2,
+                          time_limit_s=2.0)  # fmt: skip
+    data = demonstrate(cfg)
+    assert set(data.episode.tolist()) == {0, 1} and data.starts[0] and data.starts[len(data) // 2]
+    assert data.rgb.shape[1:] == (84, 84, 3) and data.rgb.std() > 0, "first-person pixels"
+    assert data.audio.shape[1] == 2 and data.actions.shape[1] == 7
+    fired = data.actions[:, 6] == 1  # the weapon branch: the scripted hunter shoots on sight
+    assert fired.any() and not fired.all()
+    assert np.isfinite(data.returns).all()
+
+
+def test_the_students_cross_entropy_falls_from_uniform_to_the_teachers_labels(tmp_path):
+    cfg = ImitationConfig(scenario="shooting-range", teacher="scripted", episodes=8,
+                          time_limit_s=4.0, epochs=4, window_steps=4, batch_windows=8,
+                          lr=1e-3)  # fmt: skip
+    summary = imitate(cfg, tmp_path / "run", progress=False)
+    data = demonstrate(cfg)
+    uniform = float(np.log([3, 3, 3, 3, 4, 2, 3]).sum())  # an untrained policy's, about
+    frequencies = 0.0  # a student that knows only each branch's action frequencies
+    for b in range(data.actions.shape[1]):
+        p = np.bincount(data.actions[:, b]) / len(data)
+        frequencies -= float(np.sum(p[p > 0] * np.log(p[p > 0])))
+    # 242 steps are too few to generalise from pixels (the arena's imitation is measured in
+    # docs/learning): here the loss falls from uniform to within reach of the labels'.
+    assert summary["train_cross_entropy"] < frequencies + 0.2 * (uniform - frequencies)
+    assert summary["held_out_agreement"] > 0.3
+    payload = torch.load(tmp_path / "run" / "imitation.pt", weights_only=True)
+    assert payload["imitation"]["teacher"] == "scripted"
+    for name in ("loss.csv", "loss.png", "loss.svg", "config.json"):
+        assert (tmp_path / "run" / name).stat().st_size > 0
+
+
+def test_hpsp_imitate_writes_a_policy_that_plays_and_a_start_for_training(tmp_path):
+    out = tmp_path / "bc"
+    made = hpsp("imitate", "--scenario", "shooting-range", "--teacher", "scripted",
+                "--episodes", "2", "--time-limit", "2", "--epochs", "1", "--out", str(out),
+                "--no-progress")  # fmt: skip
+    assert made.returncode == 0, made.stderr
+    assert "held-out episodes: cross-entropy" in made.stdout
+    short = hpsp("imitate", "--scenario", "basic", "--teacher", "scripted", "--episodes", "2",
+                 "--out", str(tmp_path / "short"), "--no-progress")  # fmt: skip
+    assert short.returncode == 2 and "--window-steps: the teacher's episodes" in short.stderr
+    played = hpsp("run", "shooting-range", "--episodes", "1", "--slot",
+                  f"blue_0=ckpt:{out}/imitation.pt", "--out", str(tmp_path / "eval"),
+                  "--no-progress", "--quiet")  # fmt: skip
+    assert played.returncode == 0, played.stderr
+    trained = hpsp("train", "--scenario", "shooting-range", "--workers", "1", "--frames", "200",
+                   "--no-progress", "--eval-episodes", "0", "--init", str(out / "imitation.pt"),
+                   "--out", str(tmp_path / "train"))  # fmt: skip
+    assert trained.returncode == 0, trained.stderr
+    refused = hpsp("imitate", "--episodes", "1", "--out", str(tmp_path / "no"))
+    assert refused.returncode == 2 and "--episodes" in refused.stderr
+    assert not (tmp_path / "no").exists()

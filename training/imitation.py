@@ -1,0 +1,327 @@
+"""A warm start by imitation: the MDSL-A network learns to act as an FSM agent does (behaviour
+cloning), from the learner's own inputs only.
+
+The teacher (an FSM policy, reading its ``Perception`` as FSM agents do) drives the scenario's
+learned slot; every step keeps what the *student* would see there (first-person image, audio,
+game features), the teacher's action, the reward and the episode and death boundaries. The
+network is then trained to give the teacher's action the highest probability (cross-entropy
+summed over the action branches) and its value head to predict the teacher's discounted return,
+on windows of consecutive steps whose memory is built as acting builds it (detached codes of
+the steps before, cleared at episode starts and deaths). The last episodes are held out: their
+action agreement says how well the imitation generalises. The result, ``imitation.pt``, is a
+checkpoint as ``hpsp train`` writes: a policy (``ckpt:``) and a start (``--init``).
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import io
+import json
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING, Annotated, Any
+
+import numpy as np
+
+from hpsp.platform.fileio import atomic_write_text
+from hpsp.platform.world.validation import Check, Where, validate_fields
+
+if TYPE_CHECKING:
+    import torch
+
+DPI = 110
+
+
+class ShortEpisodesError(ValueError):
+    """The demonstrations hold no window of ``window_steps`` steps to train or to test on."""
+
+
+@dataclass(frozen=True)
+class ImitationConfig:
+    """Everything an imitation run is made of; saved beside its weights."""
+
+    scenario: str = "arena-deathmatch"
+    teacher: str = "fsm"  # a policy name for the learned slot (it reads Perception)
+    episodes: Annotated[int, Check(2, 100_000)] = 24  # the last sixth (at least one) held out
+    time_limit_s: Annotated[float, Check(0.0, 3600.0, low_open=True)] | None = None
+    seed: Annotated[int, Check(0, 2**31 - 1)] = 500_000  # episode k plays seed + k
+    epochs: Annotated[int, Check(1, 1000)] = 8
+    batch_windows: Annotated[int, Check(1, 4096)] = 16
+    window_steps: Annotated[int, Check(1, 1000)] = 8
+    lr: Annotated[float, Check(0.0, 1.0, low_open=True)] = 3e-4
+    value_coef: Annotated[float, Check(0.0, 100.0)] = 0.5
+    gamma: Annotated[float, Check(0.0, 1.0)] = 0.99
+    memory_steps: Annotated[int, Check(0, 32)] = 5
+    memory_stride: Annotated[int, Check(1, 64)] = 1
+    use_audio: bool = True
+    use_features: bool = True
+
+    def __post_init__(self):
+        validate_fields(self, Where("ImitationConfig"))
+
+    @property
+    def held_out(self) -> int:
+        return max(1, self.episodes // 6)
+
+
+@dataclass
+class Demonstrations:
+    """Steps of the teacher's episodes, in order: the student's observations and the labels."""
+
+    rgb: np.ndarray  # (N, H, W, 3) uint8
+    audio: np.ndarray  # (N, 2, S) float16
+    features: np.ndarray  # (N, F) float32
+    actions: np.ndarray  # (N, branches) int64
+    returns: np.ndarray  # (N,) discounted return from the step on, within its episode
+    starts: np.ndarray  # (N,) bool: memory cleared before this step (episode start, respawn)
+    episode: np.ndarray  # (N,) int: the episode each step belongs to
+    kills: list[int]  # the teacher's kills per episode (how good the example was)
+
+    def __len__(self) -> int:
+        return len(self.actions)
+
+
+def _a3c_config(cfg: ImitationConfig):
+    from hpsp.training.a3c.config import make_config
+
+    return make_config(scenario=cfg.scenario, memory_steps=cfg.memory_steps,
+                       memory_stride=cfg.memory_stride, use_audio=cfg.use_audio,
+                       use_features=cfg.use_features)  # fmt: skip
+
+
+def make_teacher_env(cfg: ImitationConfig):
+    """The scenario with its learned slot open, and the teacher made for that slot."""
+    from hpsp.platform.env.gym_env import HpspEnv
+    from hpsp.platform.env.policies import PolicyContext, make_policy
+    from hpsp.platform.timebase import TICK_S
+
+    overrides = {} if cfg.time_limit_s is None else {"time_limit_s": cfg.time_limit_s}
+    env = HpspEnv(cfg.scenario, **overrides)
+    match, slot = env.match, env.slot
+    team = dict(match.scenario.slot_specs())[slot].team
+    ctx = PolicyContext(slot, team, match.scenario.name, TICK_S, match.scenario.frame_skip,
+                        env.observation_space, env.action_space)  # fmt: skip
+    return env, make_policy(cfg.teacher, ctx)
+
+
+def check_teacher(cfg: ImitationConfig) -> None:
+    """Refuses an unknown scenario or teacher (ValueError naming it) before anything runs."""
+    env, _ = make_teacher_env(dataclasses.replace(cfg, time_limit_s=1.0))
+    env.close()
+
+
+def discounted(rewards: np.ndarray, gamma: float) -> np.ndarray:
+    out = np.zeros(len(rewards))
+    running = 0.0
+    for t in range(len(rewards) - 1, -1, -1):
+        running = rewards[t] + gamma * running
+        out[t] = running
+    return out
+
+
+def demonstrate(cfg: ImitationConfig, progress: bool = False) -> Demonstrations:
+    """Plays ``cfg.episodes`` episodes with the teacher in the learned slot, keeping what the
+    student would have seen."""
+    from tqdm import tqdm
+
+    env, teacher = make_teacher_env(cfg)
+    match, slot = env.match, env.slot
+    columns: dict[str, list] = {k: [] for k in ("rgb", "audio", "features", "actions",
+                                               "returns", "starts", "episode")}  # fmt: skip
+    kills = []
+    bar = tqdm(total=cfg.episodes, unit="episode", desc="demonstrate", disable=not progress)
+    for k in range(cfg.episodes):
+        obs, _ = env.reset(seed=cfg.seed + k)
+        teacher.reset(cfg.seed + k)
+        rewards, start, done = [], True, False
+        while not done:
+            seen = match.perception(slot) if teacher.reads == "perception" else obs
+            action = np.asarray(teacher.act(seen), dtype=np.int64)
+            columns["rgb"].append(obs["rgb"])
+            columns["audio"].append(obs["audio"].astype(np.float16))
+            columns["features"].append(obs["features"].astype(np.float32))
+            columns["actions"].append(action)
+            columns["starts"].append(start)
+            columns["episode"].append(k)
+            obs, reward, terminated, truncated, info = env.step(action)
+            rewards.append(float(reward))
+            start = bool(info.get("died") or info.get("respawned"))
+            for event, hook in (("died", "on_death"), ("respawned", "on_respawn")):
+                if info.get(event) and hasattr(teacher, hook):
+                    getattr(teacher, hook)()
+            done = terminated or truncated
+        columns["returns"].append(discounted(np.array(rewards), cfg.gamma))
+        kills.append(int(info.get("metrics", {}).get("kills", 0)))
+        bar.update(1)
+        bar.set_postfix(steps=len(columns["actions"]), kills=f"{np.mean(kills):.2f}")
+    bar.close()
+    env.close()
+    return Demonstrations(
+        np.stack(columns["rgb"]),
+        np.stack(columns["audio"]),
+        np.stack(columns["features"]),
+        np.stack(columns["actions"]),
+        np.concatenate(columns["returns"]).astype(np.float32),
+        np.array(columns["starts"]),
+        np.array(columns["episode"]),
+        kills,
+    )
+
+
+def windows(data: Demonstrations, episodes: set[int], length: int) -> np.ndarray:
+    """First steps of the windows of ``length`` consecutive steps within one episode."""
+    index = np.flatnonzero(np.isin(data.episode, list(episodes)))
+    ends = index + length - 1
+    ok = ends < len(data)
+    index, ends = index[ok], ends[ok]
+    return index[data.episode[ends] == data.episode[index]]
+
+
+def _observations(data: Demonstrations, rows: np.ndarray) -> dict[str, torch.Tensor]:
+    import torch
+
+    return {
+        "rgb": torch.from_numpy(data.rgb[rows]),
+        "audio": torch.from_numpy(data.audio[rows].astype(np.float32)),
+        "features": torch.from_numpy(data.features[rows]),
+    }
+
+
+def window_memories(net, data: Demonstrations, firsts: np.ndarray, length: int) -> torch.Tensor:
+    """The memory each step of each window is acted on, built as acting builds it: (length *
+    windows, span, code), time-major. A window starts with an empty memory, as an episode does
+    (its earlier steps' codes are not computed: windows are short against episodes)."""
+    import torch
+
+    memory = net.initial_memory(len(firsts))
+    out = []
+    with torch.no_grad():
+        for t in range(length):
+            rows = firsts + t
+            starts = torch.from_numpy(data.starts[rows]).view(-1, 1, 1)
+            memory = torch.where(starts, torch.zeros_like(memory), memory)
+            out.append(memory)
+            memory = net(_observations(data, rows), memory).memory
+    return torch.cat(out)
+
+
+def losses(net, data: Demonstrations, firsts: np.ndarray, cfg: ImitationConfig):
+    """Cross-entropy of the teacher's actions (summed over branches), value loss, and the share
+    of steps where the greedy action equals the teacher's on every branch."""
+    import torch
+
+    length = cfg.window_steps
+    memory = window_memories(net, data, firsts, length)
+    rows = (firsts[None, :] + np.arange(length)[:, None]).reshape(-1)  # time-major
+    out = net(_observations(data, rows), memory)
+    actions = torch.from_numpy(data.actions[rows])
+    ce = sum(
+        torch.nn.functional.cross_entropy(logits, actions[:, b])
+        for b, logits in enumerate(out.logits)
+    )
+    value = torch.nn.functional.mse_loss(out.value, torch.from_numpy(data.returns[rows]))
+    greedy = torch.stack([logits.argmax(-1) for logits in out.logits], dim=1)
+    agree = float((greedy == actions).all(dim=1).float().mean())
+    return ce, value, agree
+
+
+def fit(net, data: Demonstrations, cfg: ImitationConfig, progress: bool = False) -> list[dict]:
+    """Trains ``net`` on the demonstrations; one row of losses per epoch."""
+    import torch
+    from tqdm import tqdm
+
+    episodes = sorted(set(data.episode.tolist()))
+    held = set(episodes[-cfg.held_out :])
+    train = windows(data, set(episodes) - held, cfg.window_steps)
+    test = windows(data, held, cfg.window_steps)
+    if not len(train) or not len(test):
+        raise ShortEpisodesError(
+            f"the teacher's episodes ({len(data)} steps in {len(episodes)}) hold no window of "
+            f"{cfg.window_steps} steps in both the training and the held-out ones: give more "
+            "or longer episodes, or shorter windows"
+        )
+    rng = np.random.default_rng(cfg.seed)
+    optimizer = torch.optim.Adam(net.parameters(), lr=cfg.lr, eps=1e-5)
+    per_epoch = max(1, len(train) // (cfg.batch_windows * cfg.window_steps))
+    bar = tqdm(total=cfg.epochs * per_epoch, unit="batch", desc="imitate", disable=not progress)
+    rows = []
+    for epoch in range(cfg.epochs):
+        net.train()
+        sums = np.zeros(3)
+        for _ in range(per_epoch):
+            firsts = rng.choice(train, size=cfg.batch_windows)
+            ce, value, agree = losses(net, data, firsts, cfg)
+            optimizer.zero_grad()
+            (ce + cfg.value_coef * value).backward()
+            torch.nn.utils.clip_grad_norm_(net.parameters(), 1.0)
+            optimizer.step()
+            sums += (float(ce.detach()), float(value.detach()), agree)
+            bar.update(1)
+            bar.set_postfix(ce=f"{float(ce.detach()):.3f}", agree=f"{agree:.2f}")
+        net.eval()
+        with torch.no_grad():
+            held_out = [losses(net, data, chunk, cfg) for chunk in
+                        np.array_split(test, max(1, len(test) // 64))]  # fmt: skip
+        mean = sums / per_epoch
+        rows.append({
+            "epoch": epoch + 1,
+            "train_cross_entropy": mean[0],
+            "train_value_loss": mean[1],
+            "train_agreement": mean[2],
+            "held_out_cross_entropy": float(np.mean([float(h[0]) for h in held_out])),
+            "held_out_agreement": float(np.mean([h[2] for h in held_out])),
+        })  # fmt: skip
+    bar.close()
+    return rows
+
+
+def plot_losses(rows: list[dict], path: Path) -> list[Path]:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from hpsp.training.figures import save_figure
+
+    epochs = [r["epoch"] for r in rows]
+    fig, (left, right) = plt.subplots(1, 2, figsize=(9, 3.4))
+    left.plot(epochs, [r["train_cross_entropy"] for r in rows], label="training")
+    left.plot(epochs, [r["held_out_cross_entropy"] for r in rows], label="held-out episodes")
+    left.set(xlabel="epoch", ylabel="cross-entropy (sum over branches)")
+    right.plot(epochs, [r["train_agreement"] for r in rows], label="training")
+    right.plot(epochs, [r["held_out_agreement"] for r in rows], label="held-out episodes")
+    right.set(xlabel="epoch", ylabel="greedy action = teacher's", ylim=(0, 1))
+    for ax in (left, right):
+        ax.grid(alpha=0.3)
+        ax.legend()
+    fig.tight_layout()
+    return save_figure(fig, path, ("png", "svg"), DPI)
+
+
+def imitate(cfg: ImitationConfig, out: str | Path, progress: bool = True) -> dict[str, Any]:
+    """Demonstrates, trains, and writes ``out/``: config.json, imitation.pt, loss.csv and
+    loss.png/svg. Returns the summary (steps, teacher kills, the last epoch's figures)."""
+    from hpsp.agents.mdsl.network import MemoryDecisionNetwork
+    from hpsp.agents.mdsl.policy import save_weights
+    from hpsp.training.a3c.trainer import make_env, network_config
+
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    a3c = _a3c_config(cfg)
+    env = make_env(a3c)
+    net = MemoryDecisionNetwork(network_config(a3c, env))
+    env.close()
+    data = demonstrate(cfg, progress)
+    rows = fit(net, data, cfg, progress)
+    atomic_write_text(out / "config.json", json.dumps(dataclasses.asdict(cfg), indent=2) + "\n")
+    buf = io.StringIO()
+    writer = csv.DictWriter(buf, list(rows[0]), lineterminator="\n")
+    writer.writeheader()
+    writer.writerows(rows)
+    atomic_write_text(out / "loss.csv", buf.getvalue())
+    plot_losses(rows, out / "loss.png")
+    summary = {"steps": len(data), "teacher_kills": float(np.mean(data.kills))} | rows[-1]
+    save_weights(out / "imitation.pt", net, imitation=dataclasses.asdict(cfg),
+                 summary={k: float(v) for k, v in summary.items()})  # fmt: skip
+    return summary | {"weights": str(out / "imitation.pt")}
