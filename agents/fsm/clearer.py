@@ -2,12 +2,17 @@
 
 States and transitions, in the order they are checked (the first that holds is taken)::
 
-    * (not fallback) -> fallback   hit while under evade_health: back off to the last room
+    * (not fallback) -> fallback   hit while under evade_health by no enemy seen lately: back
+                                   off to the last room (with one in sight it fights on)
     * (not engage) -> engage       an enemy in view (not while mid-reload)
     engage -> reload               magazine empty, or low with nobody in view
+    engage -> hold                 out of sight and a body fell: hold for the next one
     engage -> peek                 lost contact while looking into a room: peek again, wait
     engage -> hunt                 the enemy out of sight for a moment: go where it was seen
     sweep|scan -> check            a sound of a fight, or steps close by: turn to it
+    peek -> check                  such a sound from behind while looking into a room
+    hold -> reload                 magazine low: reload where it holds
+    hold -> sweep                  held long enough
     check -> sweep                 looked that way
     hunt -> sweep                  there and looked around, or gave up
     sweep -> peek                  near the point to look into the next room from
@@ -27,6 +32,11 @@ into sight with the aim already on it, at a range where a standing defender's le
 over a crouched head. In a fight it crouches beyond arm's length and fires at the zone its
 level sight line meets (the torso of a standing target when crouched). Everything it uses is
 in ``Perception``: the plan's rooms and doorways, its own heading, what it sees and hears.
+
+A sound from far behind (a shot, steps) is met with the quick 180-degree turn, a quarter of a
+second, before the last turn steps. After a kill the shots have told the other defenders where
+the clearer is, and they come to look: it holds where it fought, crouched, facing the way they
+will come (a sound heard since, else its room's nearest doorway), instead of walking out to them.
 
 The sweep plan: the rooms of the entrance floor first, then the next floors up (and down), each
 floor's rooms visited nearest first along the navigation graph from where the clearer is. A
@@ -53,7 +63,11 @@ Vec3 = tuple[float, float, float]
 TURN_BRANCH = ACTION_NAMES.index("turn")
 SCAN_S = 1.9  # one full turn at 200 deg/s
 CHECK_S = 1.0
+BEHIND_RAD = math.pi / 2  # a sound farther off the heading than this came from behind
+QUICK_TURN_RAD = 2.3  # farther than this (about 130 deg): the quick 180-degree turn first
 HUNT_S = 8.0
+HOLD_S = 6.0  # after downing a defender: the others, alarmed by the shots, come within this
+DOWNED_S = 2.0  # a death heard this lately counts as one downed in the fight
 FALLBACK_HOLD_S = 8.0
 ENTERED_M = 1.5  # this close to a room's centre (inside it) and the clearer scans
 COVER_DOOR_M = 3.0  # nearer than this to the doorway of a room not yet cleared: face into it
@@ -158,6 +172,7 @@ class Clearer(S.Behaviour):
             State("engage", self._engage),
             State("hunt", self._hunt, self._enter_hunt),
             State("check", self._check, self._enter_check),
+            State("hold", self._hold, self._enter_hold),
             State("reload", self._reload),
             State("fallback", self._fallback, self._enter_fallback),
         ]
@@ -165,10 +180,14 @@ class Clearer(S.Behaviour):
             Transition(ANY, "fallback", self._badly_hurt, "badly hurt"),
             Transition(ANY, "engage", self._enemy_ready, "contact"),
             Transition("engage", "reload", self._fight_reload, "magazine low"),
+            Transition("engage", "hold", self._downed_one, "one down: hold for the next"),
             Transition("engage", "peek", self._lost_contact_at_peek, "lost contact: peek again"),
             Transition("engage", "hunt", self._lost_contact, "lost contact"),
             Transition("sweep", "check", self._heard_something, "heard"),
             Transition("scan", "check", self._heard_something, "heard"),
+            Transition("peek", "check", self._heard_behind, "heard behind"),
+            Transition("hold", "reload", self._magazine_low, "reload while holding"),
+            Transition("hold", "sweep", lambda p: self._in_state_for(p, HOLD_S), "held"),
             Transition("check", "sweep", lambda p: self._in_state_for(p, CHECK_S), "checked"),
             Transition("hunt", "sweep", self._hunted, "nothing found"),
             Transition("sweep", "peek", self._at_peek, "near the doorway"),
@@ -194,6 +213,8 @@ class Clearer(S.Behaviour):
         self.fell_back_at_s = -math.inf
         self.sound_bearing = 0.0
         self.sound_heard_s = -math.inf
+        self.death_heard_s = -math.inf
+        self.hold_bearing = 0.0
         self.checked_at_s = -math.inf
         self.look_until_s = math.inf
         self.rooms: list = []
@@ -217,6 +238,8 @@ class Clearer(S.Behaviour):
 
     def _listen(self, p: Perception) -> None:
         for h in p.heard:
+            if h.kind == "death":
+                self.death_heard_s = p.time_s  # its own kill's too
             if h.own:
                 continue
             dist = S.sound_distance_m(h.kind, h.level_db, h.muffled)
@@ -252,12 +275,22 @@ class Clearer(S.Behaviour):
     def _badly_hurt(self, p: Perception) -> bool:
         if self.machine.state == "fallback" or p.time_s - self.fell_back_at_s < 10.0:
             return False
+        if p.time_s - self.threat_seen_s < S.LOST_CONTACT_S:
+            return False  # running from an enemy in sight shows it the back: fight it out
         return self._hurt(p)
 
     def _heard_something(self, p: Perception) -> bool:
         if self.sound_heard_s != p.time_s or p.time_s - self.checked_at_s < 2.5:
             return False
         return abs(wrap_angle(self.sound_bearing - p.yaw)) > 0.6
+
+    def _heard_behind(self, p: Perception) -> bool:
+        """A sound from behind while looking into a room: someone coming up from the back."""
+        return self._heard_something(p) and abs(wrap_angle(self.sound_bearing - p.yaw)) > BEHIND_RAD
+
+    def _downed_one(self, p: Perception) -> bool:
+        """Out of sight, and a body fell in the fight: the shots will bring the others."""
+        return self._lost_contact(p) and p.time_s - self.death_heard_s < DOWNED_S
 
     def _hunted(self, p: Perception) -> bool:
         looked = self.mover.done and p.time_s > self.look_until_s
@@ -430,8 +463,34 @@ class Clearer(S.Behaviour):
         self.checked_at_s = p.time_s
 
     def _check(self, p: Perception) -> np.ndarray:
-        turn = S.face(p, self.sound_bearing)
-        return S.action(turn=turn, look=S.level_look(p), stance=S.CROUCH)
+        return self._turn_to(p, self.sound_bearing, quick=p.time_s == self.checked_at_s)
+
+    def _turn_to(self, p: Perception, bearing_rad: float, quick: bool) -> np.ndarray:
+        """Crouched, turns to a world bearing; with ``quick`` one farther than QUICK_TURN_RAD
+        behind gets the quick 180-degree turn (a quarter second against almost a second)."""
+        if quick and abs(wrap_angle(bearing_rad - p.yaw)) > QUICK_TURN_RAD:
+            return S.action(look=S.level_look(p), stance=S.TURN180)
+        return S.action(turn=S.face(p, bearing_rad), look=S.level_look(p), stance=S.CROUCH)
+
+    def _enter_hold(self, p: Perception) -> None:
+        """Faces the way the others will come: a sound heard since the body fell, else the
+        nearest doorway of the room it is in, else where it looked."""
+        self.mover.clear()
+        self.hold_bearing = p.yaw
+        if self.sound_heard_s >= self.death_heard_s:
+            self.hold_bearing = self.sound_bearing
+            return
+        here = p.plan.room_at(p.pos)
+        doors = [d for d in p.plan.doorways if here is not None and here.name in d.connects]
+        if doors:
+            c = min(doors, key=lambda d: math.dist(d.center[:2], p.pos[:2])).center
+            self.hold_bearing = math.atan2(c[1] - p.pos[1], c[0] - p.pos[0])
+
+    def _hold(self, p: Perception) -> np.ndarray:
+        heard_now = p.time_s == self.sound_heard_s
+        if heard_now:
+            self.hold_bearing = self.sound_bearing
+        return self._turn_to(p, self.hold_bearing, quick=heard_now)
 
     def _enter_fallback(self, p: Perception) -> None:
         self.fell_back_at_s = p.time_s

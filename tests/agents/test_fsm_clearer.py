@@ -1,0 +1,90 @@
+"""Staged tests of the stronger FSM clearer: quick turns to sounds behind, fighting on when hit,
+holding the doorway after a kill."""
+
+from __future__ import annotations
+
+import math
+import tomllib
+
+from hpsp.platform.env.match import Match
+from hpsp.platform.env.scenario import scenario_from_dict
+from hpsp.platform.env.spaces import action_from_names
+from hpsp.platform.world.tables import asset_path
+
+IDLE = action_from_names()
+FIRE = action_from_names(weapon="attack")
+
+
+def staged(red_policy: str, second_red: bool = False) -> Match:
+    """The building-clearance building with the clearer and one red slot, in room f0_s0 of layout
+    seed 0 (x 0.3-10.2, y 0.3-6.5, concrete all round but for its doorway at x 8.2, y 6.6)."""
+    raw = tomllib.loads(asset_path("scenarios/building-clearance.toml").read_text())
+    raw["slots"] = [
+        {"name": "blue_0", "team": "blue", "policy": "fsm-clearer", "spawn": "entrance"},
+        {"name": "red_0", "team": "red", "policy": red_policy, "spawn": "f0_s0"},
+    ]
+    if second_red:  # far off in room f0_n4, so that one down does not end the episode
+        raw["slots"].append({"name": "red_1", "team": "red", "policy": "idle", "spawn": "f0_n4"})
+    m = Match(scenario_from_dict(raw, render=False, audio=False))
+    m.reset(1)
+    return m
+
+
+def yaw_error(m: Match, bearing_rad: float) -> float:
+    return abs(math.remainder(m.perception("blue_0").yaw - bearing_rad, math.tau))
+
+
+def test_a_shot_from_behind_turns_the_clearer_round_with_the_quick_turn():
+    # The clearer faces east; a red two metres behind it, facing west, fires into the wall. The
+    # keyboard turn (200 deg/s) needs eight agent steps for half a turn; the quick turn, two.
+    m = staged("learned")
+    m.combat.respawn(m.sim, 0, (4.0, 3.4, 0.0), 0.0)
+    m.combat.respawn(m.sim, 1, (2.0, 3.4, 0.0), math.pi)
+    m.step({"red_0": IDLE})
+    assert yaw_error(m, 0.0) < 0.5  # not yet turned: nothing heard, nobody in view
+    m.step({"red_0": FIRE})
+    for _ in range(3):
+        m.step({"red_0": IDLE})
+    pos = m.perception("blue_0").pos
+    assert yaw_error(m, math.atan2(3.4 - pos[1], 2.0 - pos[0])) < 0.45
+    assert "clearer:" in m.policies["blue_0"].state
+
+
+def test_a_clearer_hit_with_its_enemy_in_view_fights_on_instead_of_turning_its_back():
+    # A hit that leaves the clearer under evade_health (45) used to send it running back to the
+    # last room, its back to the shooter; with the enemy in view it now fights it out and wins.
+    m = staged("idle")
+    m.combat.respawn(m.sim, 0, (3.0, 3.4, 0.0), 0.2)
+    m.combat.respawn(m.sim, 1, (8.0, 3.4, 0.0), math.pi)
+    m.step({})
+    assert m.policies["blue_0"].state == "clearer:engage"
+    m.combat.health[0] = 40.0
+    states = []
+    for _ in range(60):
+        m.step({})
+        states.append(m.policies["blue_0"].state)
+        if m.done:
+            break
+    assert "clearer:fallback" not in states
+    assert m.outcome == "success" and m.combat.health[1] <= 0.0
+
+
+def test_after_a_kill_the_clearer_holds_crouched_facing_the_doorway_the_others_will_come_by():
+    # The clearer downs an idle red in room f0_s0; the shots carry, so instead of walking off to
+    # where the body fell it stays where it fought, crouched, facing the room's doorway (x 8.2,
+    # y 6.6), for the next defender to walk into its aim.
+    m = staged("idle", second_red=True)
+    m.combat.respawn(m.sim, 0, (3.0, 3.4, 0.0), 0.2)
+    m.combat.respawn(m.sim, 1, (8.0, 3.4, 0.0), math.pi)
+    for _ in range(40):
+        m.step({})
+        if m.combat.health[1] <= 0.0:
+            break
+    assert m.combat.health[1] <= 0.0
+    fought_at = m.perception("blue_0").pos
+    for _ in range(20):
+        m.step({})
+    p = m.perception("blue_0")
+    assert m.policies["blue_0"].state == "clearer:hold"
+    assert p.crouched and math.dist(p.pos[:2], fought_at[:2]) < 0.5
+    assert yaw_error(m, math.atan2(6.6 - p.pos[1], 8.22 - p.pos[0])) < p.turn_step_rad / 2 + 0.05
