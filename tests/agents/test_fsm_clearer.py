@@ -88,3 +88,38 @@ def test_after_a_kill_the_clearer_holds_crouched_facing_the_doorway_the_others_w
     assert m.policies["blue_0"].state == "clearer:hold"
     assert p.crouched and math.dist(p.pos[:2], fought_at[:2]) < 0.5
     assert yaw_error(m, math.atan2(6.6 - p.pos[1], 8.22 - p.pos[0])) < p.turn_step_rad / 2 + 0.05
+
+
+def test_a_shot_from_behind_while_peeking_into_a_room_turns_the_clearer_to_it():
+    # The clearer edges up to its peek point outside room f0_s1 (doorway x 11.7, y 6.6), its back
+    # to the corridor's west end, where a red fires one round west into the stairwell. A sound
+    # from behind is someone coming up the corridor: it breaks off the peek and turns to it.
+    raw = tomllib.loads(asset_path("scenarios/building-clearance.toml").read_text())
+    raw["slots"] = [
+        {"name": "blue_0", "team": "blue", "policy": "fsm-clearer", "spawn": "entrance"},
+        {"name": "red_0", "team": "red", "policy": "idle", "spawn": "f0_s0"},
+        {"name": "red_1", "team": "red", "policy": "learned", "spawn": "f0_s0"},
+    ]
+    m = Match(scenario_from_dict(raw, render=False, audio=False))
+    m.reset(1)
+    m.combat.respawn(m.sim, 1, (25.0, 14.0, 0.0), 0.0)  # far off in f0_n4: one left to clear
+    m.combat.respawn(m.sim, 2, (6.2, 8.0, 0.0), math.pi)
+    m.combat.respawn(m.sim, 0, (7.5, 8.0, 0.0), 0.0)
+    m.step({"red_1": IDLE})
+    clearer = m.policies["blue_0"].behaviour
+    clearer.visited = {r.name for r in clearer.rooms} - {"f0_s1"}
+    clearer.target_room = ""
+    clearer.machine.go("sweep", m.perception("blue_0"))
+    for _ in range(60):
+        if m.policies["blue_0"].state == "clearer:peek":
+            break
+        m.step({"red_1": IDLE})
+    assert m.policies["blue_0"].state == "clearer:peek"
+    m.step({"red_1": FIRE})
+    states = []
+    for _ in range(8):
+        m.step({"red_1": IDLE})
+        states.append(m.policies["blue_0"].state)
+    assert states[0] == "clearer:check"
+    pos = m.perception("blue_0").pos
+    assert yaw_error(m, math.atan2(8.0 - pos[1], 6.2 - pos[0])) < 0.45
