@@ -5,6 +5,8 @@ import csv
 import importlib.util
 import os
 import signal
+import subprocess
+import sys
 import threading
 import time
 from pathlib import Path
@@ -122,3 +124,13 @@ def test_a_killed_worker_actor_is_restarted_counted_and_training_finishes(tmp_pa
     # Both workers trained after the restart: the restarted one under its new incarnation.
     after = [u["worker"] for u in updates if u["restarts"] == "1"]
     assert set(after) == {"0", "1"}
+
+
+def test_hpsp_train_refuses_an_address_without_the_ray_backend_before_any_work(tmp_path):
+    out = subprocess.run(
+        [sys.executable, "-m", "hpsp.training.cli", "train", "--frames", "100", "--no-render",
+         "--out", str(tmp_path / "run"), "--address", "auto"],
+        capture_output=True, text=True,
+    )  # fmt: skip
+    assert out.returncode == 2 and "--address: give it with --backend ray" in out.stderr
+    assert not (tmp_path / "run" / "config.json").exists()

@@ -16,6 +16,7 @@ from __future__ import annotations
 import os
 import time
 import uuid
+import warnings
 from functools import partial
 from pathlib import Path
 
@@ -84,7 +85,9 @@ class WorkerActor:
         self.server = ray.get_actor(server)
         self.worker = None
         # Ray restarted this actor: its first call says so, and does nothing else.
-        self.restarted = ray.get_runtime_context().was_current_actor_reconstructed
+        with warnings.catch_warnings():  # Ray 2.60 reads its own deprecated actor_id there
+            warnings.simplefilter("ignore", DeprecationWarning)
+            self.restarted = ray.get_runtime_context().was_current_actor_reconstructed
 
     def pid(self) -> int:
         return os.getpid()
