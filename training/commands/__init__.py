@@ -64,3 +64,11 @@ def output_dir(path: Path, option: str = "--out") -> Path:
     if reason is not None:
         raise UsageError(f"{option} '{path}' is not a folder that can be written: {reason}")
     return path
+
+
+def new_output_dir(path: Path, option: str = "--out") -> Path:
+    """``output_dir`` for a run folder, which must be new or empty (no run is written over)."""
+    path = output_dir(path, option)
+    if any(path.iterdir()):
+        raise UsageError(f"{option} '{path}' is not empty: give a new or empty folder")
+    return path

@@ -7,7 +7,7 @@ import dataclasses
 import json
 from pathlib import Path
 
-from hpsp.training.commands import UsageError, output_dir, refused_as
+from hpsp.training.commands import UsageError, new_output_dir, refused_as
 
 # ImitationConfig's parameters that options set (parameter batch_windows is --batch-windows).
 PARAMETERS = ("scenario", "teacher", "episodes", "time_limit_s", "seed", "epochs",
@@ -16,6 +16,9 @@ OPTIONS = {"time_limit_s": "--time-limit"}
 
 
 def register(sub: argparse._SubParsersAction) -> None:
+    from hpsp.training.imitation import ImitationConfig
+
+    d = ImitationConfig()
     p = sub.add_parser(
         "imitate",
         help="warm-start the network by imitating an FSM agent (behaviour cloning)",
@@ -27,30 +30,32 @@ def register(sub: argparse._SubParsersAction) -> None:
         "gets imitation.pt (a checkpoint: use it as --slot blue_0=ckpt:OUT/imitation.pt or "
         "hpsp train --init OUT/imitation.pt), loss.csv, loss.png and loss.svg, config.json.",
     )
-    p.add_argument("--scenario", default="arena-deathmatch",
-                   help="scenario with one learned slot (default arena-deathmatch)")  # fmt: skip
-    p.add_argument("--teacher", default="fsm", help="the policy imitated (default fsm)")
-    p.add_argument("--episodes", type=int, default=24,
-                   help="episodes the teacher plays, at least 2 (default 24)")  # fmt: skip
+    p.add_argument("--scenario", default=d.scenario,
+                   help=f"scenario with one learned slot (default {d.scenario})")  # fmt: skip
+    p.add_argument("--teacher", default=d.teacher,
+                   help=f"the policy imitated (default {d.teacher})")  # fmt: skip
+    p.add_argument(
+        "--episodes",
+        type=int,
+        default=d.episodes,
+        help=f"episodes the teacher plays, at least 2 (default {d.episodes})",
+    )
     p.add_argument("--time-limit", type=float, default=None, metavar="S",
                    help="episode length, seconds (default the scenario's)")  # fmt: skip
-    p.add_argument(
-        "--seed",
-        type=int,
-        default=500_000,
-        help="episode k plays seed + k; also the minibatch order (default 500000)",
-    )
-    p.add_argument("--epochs", type=int, default=8, help="default 8")
-    p.add_argument("--batch-windows", type=int, default=16,
-                   help="windows of consecutive steps a minibatch (default 16)")  # fmt: skip
-    p.add_argument(
-        "--window-steps",
-        type=int,
-        default=8,
-        help="steps a window, its memory built as acting builds it (default 8)",
-    )
-    p.add_argument("--lr", type=float, default=3e-4, help="Adam's learning rate (default 3e-4)")
-    p.add_argument("--memory-steps", type=int, default=5, help="K, steps remembered (default 5)")
+    p.add_argument("--seed", type=int, default=d.seed,
+                   help="episode k plays seed + k; also the minibatch order (default "
+                   f"{d.seed})")  # fmt: skip
+    p.add_argument("--epochs", type=int, default=d.epochs, help=f"default {d.epochs}")
+    p.add_argument("--batch-windows", type=int, default=d.batch_windows,
+                   help="windows of consecutive steps a minibatch (default "
+                   f"{d.batch_windows})")  # fmt: skip
+    p.add_argument("--window-steps", type=int, default=d.window_steps,
+                   help="steps a window, its memory built as acting builds it (default "
+                   f"{d.window_steps})")  # fmt: skip
+    p.add_argument("--lr", type=float, default=d.lr,
+                   help=f"Adam's learning rate (default {d.lr:g})")  # fmt: skip
+    p.add_argument("--memory-steps", type=int, default=d.memory_steps,
+                   help=f"K, steps remembered (default {d.memory_steps})")  # fmt: skip
     p.add_argument("--out", type=Path, required=True, help="the run folder (new or empty)")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
     p.set_defaults(func=run, prog=p.prog)
@@ -80,9 +85,7 @@ def run(args: argparse.Namespace) -> int:
     from hpsp.training.imitation import ShortEpisodesError, imitate
 
     cfg = config_from_args(args)
-    out = output_dir(args.out)
-    if any(out.iterdir()):
-        raise UsageError(f"--out '{out}' is not empty: give a new or empty folder")
+    out = new_output_dir(args.out)
     print(json.dumps(dataclasses.asdict(cfg), indent=2))
     with refused_as("--window-steps", ShortEpisodesError):
         s = imitate(cfg, out, progress=not args.no_progress)

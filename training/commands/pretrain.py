@@ -6,7 +6,7 @@ import argparse
 import json
 from pathlib import Path
 
-from hpsp.training.commands import UsageError, output_dir, refused_as
+from hpsp.training.commands import UsageError, new_output_dir, refused_as
 
 # PretrainConfig's parameters that options set; parameter batch_size is option --batch-size.
 PARAMETERS = ("scenario", "frames", "seeds", "epochs", "batch_size", "lr", "seed")
@@ -72,9 +72,7 @@ def run(args: argparse.Namespace) -> int:
     from hpsp.training.pretrain import pretrain
 
     cfg = config_from_args(args)
-    out = output_dir(args.out)
-    if any(out.iterdir()):
-        raise UsageError(f"--out '{out}' is not empty: give a new or empty folder")
+    out = new_output_dir(args.out)
     print(json.dumps(cfg.as_dict(), indent=2))
     summary = pretrain(cfg, out, progress=not args.no_progress)
     first, last = summary["initial"], summary["final"]
