@@ -6,6 +6,10 @@ A3C does: a worker killed mid-update blocks nobody). The main process counts fra
 logs (``updates.csv``, ``episodes.csv``, TensorBoard under ``tb/``) and the checkpoints
 (``latest.pt``, ``previous.pt``, and ``best.pt`` by greedy evaluation return), and restarts a
 worker that dies. ``resume`` continues from the newest readable checkpoint.
+
+The main process drives its workers through a ``WorkerPool``: ``LocalWorkers`` here, or
+``ray_backend.RayWorkers`` (worker actors around a parameter-server actor); the logs,
+checkpoints, evaluations and progress bar (``RunState``) are the same for both.
 """
 
 from __future__ import annotations
