@@ -54,3 +54,16 @@ def install_policies(tmp_path, monkeypatch):
     yield install
     for module in installed:
         sys.modules.pop(module, None)
+
+
+@pytest.fixture(scope="session")
+def ray_cluster():
+    """One local cluster for the test session (loopback, 2 CPUs, no dashboard)."""
+    from hpsp.platform.env.remote import init_ray
+
+    started = init_ray(num_cpus=2)
+    import ray
+
+    yield ray
+    if started:
+        ray.shutdown()

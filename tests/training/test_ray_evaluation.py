@@ -18,19 +18,6 @@ pytestmark = pytest.mark.skipif(
 )
 
 
-@pytest.fixture(scope="session")
-def ray_cluster():
-    """One local cluster for the test session (loopback, 2 CPUs, no dashboard)."""
-    from hpsp.platform.env.remote import init_ray
-
-    started = init_ray(num_cpus=2)
-    import ray
-
-    yield ray
-    if started:
-        ray.shutdown()
-
-
 def test_episodes_on_ray_are_the_local_episodes_for_the_same_seeds(ray_cluster):
     shooting = load_scenario("shooting-range", render=False, audio=False, time_limit_s=3.0,
                              policies={"blue_0": "scripted"})  # fmt: skip

@@ -25,19 +25,6 @@ SMALL = {"workers": 2, "envs_per_worker": 2, "render": False, "memory_steps": 2,
          "eval_episodes": 1}  # fmt: skip
 
 
-@pytest.fixture(scope="session")
-def ray_cluster():
-    """One local cluster for the test session (loopback, 2 CPUs, no dashboard)."""
-    from hpsp.platform.env.remote import init_ray
-
-    started = init_ray(num_cpus=2)
-    import ray
-
-    yield ray
-    if started:
-        ray.shutdown()
-
-
 def rows(path):
     with open(path) as f:
         return list(csv.DictReader(f))

@@ -15,19 +15,6 @@ pytestmark = pytest.mark.skipif(
 )
 
 
-@pytest.fixture(scope="session")
-def ray_cluster():
-    """One local cluster for the test session (loopback, 2 CPUs, no dashboard)."""
-    from hpsp.platform.env.remote import init_ray
-
-    started = init_ray(num_cpus=2)
-    import ray
-
-    yield ray
-    if started:
-        ray.shutdown()
-
-
 def test_the_remote_env_passes_check_env(ray_cluster):
     from hpsp.platform.env.remote import RemoteEnv
 
