@@ -209,6 +209,11 @@ def load_training_checkpoint(run: Path) -> tuple[dict, Path]:
     raise ValueError(f"run '{run}' has no readable checkpoint: {'; '.join(errors) or 'none'}")
 
 
+def resumed_config(payload: dict, frames: int) -> A3CConfig:
+    """A resumed run's config: the checkpoint's, but for the frames to train to."""
+    return A3CConfig(**(payload["config"] | {"frames": frames}))
+
+
 class CsvLog:
     """A CSV file appended row by row (resumed runs append to the same file)."""
 
@@ -552,7 +557,7 @@ def train(
     payload = None
     if resume:
         payload, _ = load_training_checkpoint(run)
-        cfg = A3CConfig(**(payload["config"] | {"frames": cfg.frames}))
+        cfg = resumed_config(payload, cfg.frames)
         torch.set_rng_state(payload["rng"]["main"])
     atomic_write_text(run / "config.json", json.dumps(cfg.as_dict(), indent=2) + "\n")
     env = make_env(cfg)

@@ -107,7 +107,13 @@ def config_from_args(args: argparse.Namespace):
 
 
 def run(args: argparse.Namespace) -> int:
-    from hpsp.training.a3c.trainer import initial_network, load_training_checkpoint, make_env, train
+    from hpsp.training.a3c.trainer import (
+        initial_network,
+        load_training_checkpoint,
+        make_env,
+        resumed_config,
+        train,
+    )
 
     cfg = config_from_args(args)
     if not args.resume and (cfg.init or cfg.encoders):
@@ -120,9 +126,10 @@ def run(args: argparse.Namespace) -> int:
         finally:
             env.close()
     out = output_dir(args.out)
-    if args.resume:
+    if args.resume:  # the run's own config goes on (its frames from --frames)
         with refused_as("--resume", ValueError):
-            load_training_checkpoint(out)
+            payload, _ = load_training_checkpoint(out)
+        cfg = resumed_config(payload, cfg.frames)
     elif (out / "latest.pt").exists():
         raise UsageError(f"--out '{out}' already holds a run: give --resume or another --out")
     start_backend(args.backend, args.address)
