@@ -302,6 +302,8 @@ def plot_losses(rows: list[dict], path: Path) -> list[Path]:
 def imitate(cfg: ImitationConfig, out: str | Path, progress: bool = True) -> dict[str, Any]:
     """Demonstrates, trains, and writes ``out/``: config.json, imitation.pt, loss.csv and
     loss.png/svg. Returns the summary (steps, teacher kills, the last epoch's figures)."""
+    import torch
+
     from hpsp.agents.mdsl.network import MemoryDecisionNetwork
     from hpsp.agents.mdsl.policy import save_weights
     from hpsp.training.a3c.trainer import make_env, network_config
@@ -310,6 +312,7 @@ def imitate(cfg: ImitationConfig, out: str | Path, progress: bool = True) -> dic
     out.mkdir(parents=True, exist_ok=True)
     a3c = _a3c_config(cfg)
     env = make_env(a3c)
+    torch.manual_seed(cfg.seed)  # the initial weights: the same config gives the same run
     net = MemoryDecisionNetwork(network_config(a3c, env))
     env.close()
     data = demonstrate(cfg, progress)

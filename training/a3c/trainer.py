@@ -606,12 +606,16 @@ def _drive(cfg: A3CConfig, pool: WorkerPool, state: RunState) -> dict:
     finally:
         signal.signal(signal.SIGTERM, previous_sigterm)
         pool.stop()
-        # A worker ends only once what it sent is read: read on while they finish.
+        # A worker ends only once what it sent is read: read on while they finish, and then
+        # what is still queued (a worker that has ended may have left messages in the pipe).
         deadline = time.monotonic() + 60
         with contextlib.suppress(KeyboardInterrupt):  # a second Ctrl-C: stop them now
-            while pool.running() and time.monotonic() < deadline:
-                for message in pool.receive(timeout_s=0.2):
+            while time.monotonic() < deadline:
+                messages = pool.receive(timeout_s=0.2)
+                for message in messages:
                     state.receive(message)
+                if not messages and not pool.running():
+                    break
         pool.terminate()
         state.bar.close()
         try:
