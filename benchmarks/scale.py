@@ -18,44 +18,22 @@ Prints JSON (and writes it with --out).
 from __future__ import annotations
 
 import argparse
-import csv
 import os
 import platform as stdlib_platform
 import statistics
-import tempfile
 import time
 from pathlib import Path
 
+import train as train_benchmark  # benchmarks/train.py, beside this script
 from common import emit  # benchmarks/common.py, beside this script
 
 SCENARIO = "shooting-range"
 
 
 def train_case(backend: str, workers: int, envs: int, frames: int) -> dict:
-    from hpsp.training.a3c import ray_backend, trainer
-    from hpsp.training.a3c.config import make_config
-
-    cfg = make_config(scenario=SCENARIO, workers=workers, envs_per_worker=envs, frames=frames,
-                      eval_episodes=0, checkpoint_every_frames=10**9)  # fmt: skip
-    train = ray_backend.train if backend == "ray" else trainer.train
-    with tempfile.TemporaryDirectory() as run:
-        summary = train(cfg, run, progress=False)
-        with open(Path(run) / "updates.csv") as f:
-            rows = list(csv.DictReader(f))
-    logged = 0.0
-    for w in range(workers):
-        rates = [float(r["fps"]) for r in rows if r["worker"] == str(w)][2:]  # after warm-up
-        logged += statistics.median(rates) if rates else 0.0
-    return {
-        "backend": backend,
-        "workers": workers,
-        "envs_per_worker": envs,
-        "frames": summary["frames"],
-        "updates": summary["updates"],
-        "frames_per_update": round(summary["frames"] / max(summary["updates"], 1), 1),
-        "frames_per_s_logged": round(logged, 1),
-        "frames_per_s_wall": round(summary["fps"], 1),
-    }
+    """``benchmarks/train.py``'s training case on SCENARIO, with the frames an update took."""
+    result = train_benchmark.train_case(SCENARIO, workers, envs, frames, backend)
+    return result | {"frames_per_update": round(result["frames"] / max(result["updates"], 1), 1)}
 
 
 def _median_ms(fn, repeats: int) -> float:

@@ -107,12 +107,17 @@ def run_isolated(target, *args) -> dict:
     return result
 
 
-def train_case(scenario: str, workers: int, envs: int, frames: int) -> dict:
+def train_case(scenario: str, workers: int, envs: int, frames: int, backend: str = "local") -> dict:
+    """The real trainer for ``frames`` on local processes or (``backend="ray"``) Ray actors."""
     import csv
 
+    from hpsp.training.a3c import trainer
     from hpsp.training.a3c.config import make_config
-    from hpsp.training.a3c.trainer import train
 
+    if backend == "ray":
+        from hpsp.training.a3c.ray_backend import train
+    else:
+        train = trainer.train
     cfg = make_config(scenario=scenario, workers=workers, envs_per_worker=envs, frames=frames,
                       eval_episodes=0, checkpoint_every_frames=10**9)  # fmt: skip
     with tempfile.TemporaryDirectory() as run:
@@ -125,9 +130,11 @@ def train_case(scenario: str, workers: int, envs: int, frames: int) -> dict:
         logged += statistics.median(rates) if rates else 0.0
     return {
         "scenario": scenario,
+        "backend": backend,
         "workers": workers,
         "envs_per_worker": envs,
         "frames": summary["frames"],
+        "updates": summary["updates"],
         "frames_per_s_logged": round(logged, 1),
         "frames_per_s_wall": round(summary["fps"], 1),
         "peak_rss_mb_main": round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, 1),

@@ -31,8 +31,8 @@ from hpsp.training.a3c.trainer import (
     RunState,
     Snapshot,
     local_network,
-    make_env,
     make_optimizer,
+    make_worker,
 )
 from hpsp.training.workers import enter_worker, worker_cores
 
@@ -93,24 +93,9 @@ class WorkerActor:
         return os.getpid()
 
     def _start(self, seed: int, rng: dict | None) -> None:
-        from hpsp.training.a3c.worker import Worker
-
-        cfg, net_cfg = self.cfg, self.net_cfg
         if self.worker is not None:
             self.worker.close()
-        self.worker = Worker(
-            lambda: make_env(cfg),
-            lambda: local_network(cfg, net_cfg),
-            seed=seed,
-            n_steps=cfg.n_steps,
-            gamma=cfg.gamma,
-            value_coef=cfg.value_coef,
-            entropy_coef=cfg.entropy_coef,
-            max_grad_norm=cfg.max_grad_norm,
-            num_envs=cfg.envs_per_worker,
-        )
-        if rng is not None:
-            self.worker.set_rng_state(rng)
+        self.worker = make_worker(self.cfg, self.net_cfg, seed, rng)
 
     def step(self, start: tuple[int, dict | None] | None = None) -> list[tuple]:
         """One rollout (after building the worker from ``start``, its seed and random streams,

@@ -138,14 +138,11 @@ class Shared:
     stop: Any  # multiprocessing Event
 
 
-def _work(rank: int, seed: int, rng: dict | None, core, cfg: A3CConfig, shared: Shared, out):
-    """A worker process: pull, roll out, push, until the frames are done or it is told to stop."""
-    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the main process's to handle
-    enter_worker(core)
-    torch.set_num_threads(1)
+def make_worker(cfg: A3CConfig, net_cfg: NetworkConfig, seed: int, rng: dict | None = None):
+    """A run's A3C worker unit (its environments and its copy of the network), continuing the
+    random streams ``rng`` when given; the same for a local process and a Ray actor."""
     from hpsp.training.a3c.worker import Worker
 
-    net_cfg = shared.net.cfg
     worker = Worker(
         lambda: make_env(cfg),
         lambda: local_network(cfg, net_cfg),
@@ -159,6 +156,15 @@ def _work(rank: int, seed: int, rng: dict | None, core, cfg: A3CConfig, shared: 
     )
     if rng is not None:
         worker.set_rng_state(rng)
+    return worker
+
+
+def _work(rank: int, seed: int, rng: dict | None, core, cfg: A3CConfig, shared: Shared, out):
+    """A worker process: pull, roll out, push, until the frames are done or it is told to stop."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the main process's to handle
+    enter_worker(core)
+    torch.set_num_threads(1)
+    worker = make_worker(cfg, shared.net.cfg, seed, rng)
     frame_skip = worker.frame_skip
     parent = mp.parent_process()
     started = time.perf_counter()
