@@ -37,6 +37,10 @@ class ExperimentError(ValueError):
     """A malformed experiment file, naming the file, the entry and the key."""
 
 
+class RunFailedError(RuntimeError):
+    """A training run started by ``train_parallel`` ended with an error (in its log)."""
+
+
 @dataclass(frozen=True)
 class RunSpec:
     """One training run (``hpsp train``)."""
@@ -206,7 +210,7 @@ def _inputs(plan: Plan, e: EvaluationSpec) -> dict[str, Any]:
     return {"spec": dataclasses.asdict(e), "frames": {n: plan.frames_done(n) for n in used}}
 
 
-def train_run(plan: Plan, r: RunSpec, progress: bool = True) -> dict[str, Any] | None:
+def _train(plan: Plan, r: RunSpec, progress: bool) -> dict[str, Any] | None:
     """Trains (or resumes) one run to its frames; None when it was already done."""
     from hpsp.training.a3c.config import make_config
     from hpsp.training.a3c.trainer import train
@@ -219,12 +223,141 @@ def train_run(plan: Plan, r: RunSpec, progress: bool = True) -> dict[str, Any] |
         init = str(plan.weights(init[len(RUN_PREFIX) :]))
     values = r.options | {"scenario": r.scenario, "frames": r.frames, "seed": r.seed}
     cfg = make_config(**values, init="" if done else init)
-    started = time.perf_counter()
-    summary = train(cfg, plan.run_dir(r.name), resume=done > 0, progress=progress)
-    record = plan.state["runs"].setdefault(r.name, {"seconds": 0.0})
-    record["seconds"] += time.perf_counter() - started
+    return train(cfg, plan.run_dir(r.name), resume=done > 0, progress=progress)
+
+
+def _record_run(plan: Plan, name: str, seconds: float) -> None:
+    record = plan.state["runs"].setdefault(name, {"seconds": 0.0})
+    record["seconds"] += seconds
     plan.save_state()
+
+
+def train_run(plan: Plan, r: RunSpec, progress: bool = True) -> dict[str, Any] | None:
+    """Trains (or resumes) one run in this process; None when it was already done."""
+    started = time.perf_counter()
+    summary = _train(plan, r, progress)
+    if summary is not None:
+        _record_run(plan, r.name, time.perf_counter() - started)
     return summary
+
+
+def _run_child(path: str, runs: str, out: str, name: str, core: int | None) -> None:
+    """One run in a process of its own (``--jobs``): pinned to one core, its output in the
+    run's ``experiment.log``; exit status 0 when done, 130 when stopped, 1 when it failed."""
+    import os
+    import sys
+    import traceback
+
+    if core is not None:
+        os.sched_setaffinity(0, {core})
+    os.environ.setdefault("LP_NUM_THREADS", "0")  # Mesa's own threads would leave the core
+    plan = plan_for(load_experiment(path), Path(runs), Path(out))
+    log_path = plan.run_dir(name) / "experiment.log"
+    log_path.parent.mkdir(parents=True, exist_ok=True)
+    with open(log_path, "a", buffering=1) as log_file:
+        sys.stdout = sys.stderr = log_file
+        import logging
+
+        logging.basicConfig(stream=log_file, level=logging.INFO, force=True)
+        try:
+            summary = _train(plan, plan.exp.run(name), progress=False)
+        except BaseException:
+            traceback.print_exc()
+            sys.exit(1)
+    sys.exit(130 if summary is not None and summary["interrupted"] else 0)
+
+
+def _frames_logged(run: Path) -> int:
+    """The frames in the last row of a run's ``updates.csv`` (0 before its first update)."""
+    try:
+        with open(run / "updates.csv", "rb") as f:
+            f.seek(0, 2)
+            f.seek(max(f.tell() - 4096, 0))
+            last = f.read().decode(errors="replace").strip().splitlines()[-1]
+        return int(last.split(",")[1])
+    except (OSError, IndexError, ValueError):
+        return 0
+
+
+def train_parallel(plan: Plan, jobs: int, path: str, progress: bool = True) -> None:
+    """Trains the runs not yet done, ``jobs`` at a time, each in its own process pinned to its
+    own core (a run that starts from another waits for it). SIGTERM or Ctrl-C stops them all
+    with their checkpoints and raises KeyboardInterrupt; a failed run raises RunFailedError
+    naming its log once the others have ended."""
+    import multiprocessing
+    import os
+    import signal
+
+    from tqdm import tqdm
+
+    context = multiprocessing.get_context("spawn")
+    cores = sorted(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else []
+    todo = [r for r in plan.exp.runs if plan.frames_done(r.name) < r.frames]
+    done_before = {r.name: plan.frames_done(r.name) for r in todo}
+    finished = {r.name for r in plan.exp.runs} - {r.name for r in todo}
+    running: dict[str, tuple[Any, float, int | None]] = {}  # name: (process, start, core)
+    failed: list[str] = []
+    bar = tqdm(total=sum(r.frames for r in todo), initial=sum(done_before.values()),
+               unit="frame", unit_scale=True, disable=not progress, desc="runs")  # fmt: skip
+
+    def interrupt(signum, frame):
+        raise KeyboardInterrupt
+
+    previous = signal.signal(signal.SIGTERM, interrupt)
+
+    def reap(name: str) -> int:
+        process, start, _ = running.pop(name)
+        process.join()
+        _record_run(plan, name, time.perf_counter() - start)
+        return process.exitcode
+
+    try:
+        while todo or running:
+            for name in [n for n, (p, _, _) in running.items() if not p.is_alive()]:
+                code = reap(name)
+                if code == 0:
+                    finished.add(name)
+                elif code == 130:
+                    raise KeyboardInterrupt
+                else:
+                    failed.append(name)
+                    todo.clear()  # start nothing more; let the running ones finish
+            ready = [r for r in todo if not r.init.startswith(RUN_PREFIX)
+                     or r.init[len(RUN_PREFIX) :] in finished]  # fmt: skip
+            while ready and len(running) < jobs:
+                r = ready.pop(0)
+                todo.remove(r)
+                used = {c for _, _, c in running.values()}
+                core = next((c for c in cores if c not in used), None) if cores else None
+                process = context.Process(target=_run_child, name=f"run {r.name}",
+                                          args=(path, str(plan.runs), str(plan.out), r.name,
+                                                core))  # fmt: skip
+                process.start()
+                running[r.name] = (process, time.perf_counter(), core)
+                tqdm.write(f"run {r.name}: {r.scenario}, {r.frames:,} frames, core {core} "
+                           f"(log {plan.run_dir(r.name) / 'experiment.log'})")  # fmt: skip
+            if todo and not ready and not running:
+                raise RunFailedError(f"runs {[r.name for r in todo]} wait for a run that failed")
+            logged = {n: max(_frames_logged(plan.run_dir(n)), done_before.get(n, 0))
+                      for n in running}  # fmt: skip
+            total = sum(min(r.frames, logged[r.name]) if r.name in logged else
+                        (r.frames if r.name in finished else done_before.get(r.name, 0))
+                        for r in plan.exp.runs if r.name in done_before)  # fmt: skip
+            bar.update(total - bar.n)
+            time.sleep(1.0)
+    except KeyboardInterrupt:
+        for process, _, _ in running.values():
+            if process.is_alive():
+                os.kill(process.pid, signal.SIGTERM)  # each writes its checkpoint
+        for name in list(running):
+            reap(name)
+        raise
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+        bar.close()
+    if failed:
+        logs = ", ".join(str(plan.run_dir(n) / "experiment.log") for n in failed)
+        raise RunFailedError(f"runs {failed} failed: see {logs}")
 
 
 def evaluate(plan: Plan, e: EvaluationSpec, workers: int = 1, progress: bool = True) -> dict:
@@ -293,8 +426,12 @@ def run_experiment(
     out: Path | None = None,
     workers: int = 1,
     progress: bool = True,
+    jobs: int = 1,
 ) -> Plan:
     """Does every step of the experiment not done yet, then writes its ``results.md``.
+
+    ``jobs`` > 1 trains that many runs at a time, each in a process of its own pinned to a core
+    (``train_parallel``); ``workers`` is the evaluations' processes.
 
     A run cut off (Ctrl-C, SIGTERM) keeps its checkpoint and raises KeyboardInterrupt: the same
     call resumes it.
@@ -303,7 +440,9 @@ def run_experiment(
     plan = plan_for(exp, runs, out)
     plan.runs.mkdir(parents=True, exist_ok=True)
     plan.out.mkdir(parents=True, exist_ok=True)
-    for r in exp.runs:
+    if jobs > 1:
+        train_parallel(plan, jobs, str(name_or_path), progress)
+    for r in exp.runs:  # in this process (with jobs > 1 they are done by now)
         print(f"run {r.name}: {r.scenario}, {r.frames:,} frames")
         summary = train_run(plan, r, progress)
         if summary is not None and summary["interrupted"]:

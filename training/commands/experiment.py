@@ -33,6 +33,13 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--workers", type=int, default=1,
                    help="processes the evaluations play in (default 1)")  # fmt: skip
+    p.add_argument(
+        "--jobs",
+        type=int,
+        default=1,
+        help="training runs at a time, each in its own process pinned to a core of its own "
+        "(default 1); their output goes to each run's experiment.log",
+    )
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
     p.set_defaults(func=run, prog=p.prog)
 
@@ -47,6 +54,7 @@ def run(args: argparse.Namespace) -> int:
     if args.experiment is None:
         raise UsageError("NAME: give an experiment (hpsp experiment --list shows them)")
     check_number("--workers", args.workers, 1)
+    check_number("--jobs", args.jobs, 1)
     with refused_as("NAME", ValueError):  # an unknown name or a malformed file
         exp = ex.load_experiment(args.experiment)
     plan = ex.plan_for(exp, args.runs, args.out)
@@ -60,8 +68,11 @@ def run(args: argparse.Namespace) -> int:
     output_dir(plan.out, "--out")
     try:
         ex.run_experiment(args.experiment, plan.runs, plan.out, args.workers,
-                          not args.no_progress)  # fmt: skip
+                          not args.no_progress, args.jobs)  # fmt: skip
     except KeyboardInterrupt:
         print("interrupted: the same command resumes the experiment", file=sys.stderr)
         return 130
+    except ex.RunFailedError as error:
+        print(f"error: {error}", file=sys.stderr)
+        return 1
     return 0
