@@ -76,6 +76,10 @@ class PlotSpec:
     name: str
     runs: list[str]
     metrics: list[str] = field(default_factory=lambda: ["return", "kills"])
+    # Runs whose final return (the mean of their last `window` episodes, over these runs) is
+    # the mark: results.md gives the frames at which each run's moving average first reaches it.
+    baseline: list[str] = field(default_factory=list)
+    window: Annotated[int, Check(1, 100_000)] = 50  # episodes, for the final and the average
 
 
 @dataclass(frozen=True)
@@ -134,9 +138,10 @@ def load_experiment(name_or_path: str | Path) -> Experiment:
                     key, f"a policy name or 'run:NAME' of a run in {names}", policy
                 )
     for p in exp.plots:
-        for run in p.runs:
-            if run not in names:
-                where.within(f" [[plots]] '{p.name}'").bad("runs", f"names from {names}", run)
+        for key in ("runs", "baseline"):
+            for run in getattr(p, key):
+                if run not in names:
+                    where.within(f" [[plots]] '{p.name}'").bad(key, f"names from {names}", run)
     return exp
 
 
@@ -327,8 +332,8 @@ def train_parallel(plan: Plan, jobs: int, path: str, progress: bool = True) -> N
             while ready and len(running) < jobs:
                 r = ready.pop(0)
                 todo.remove(r)
-                used = {c for _, _, c in running.values()}
-                core = next((c for c in cores if c not in used), None) if cores else None
+                used = [c for _, _, c in running.values()]
+                core = min(cores, key=used.count) if cores else None  # the least shared one
                 process = context.Process(target=_run_child, name=f"run {r.name}",
                                           args=(path, str(plan.runs), str(plan.out), r.name,
                                                 core))  # fmt: skip
@@ -389,6 +394,29 @@ def draw_plot(plan: Plan, p: PlotSpec) -> list[Path]:
     return plot_runs(runs, plan.out / f"{p.name}.png", p.metrics, labels=labels)
 
 
+def reach_table(plan: Plan, p: PlotSpec) -> list[str]:
+    """Markdown rows: each run's final return and the frames its moving average took to reach
+    the baseline runs' final return (the mean of theirs), also as a share of their frames."""
+    from hpsp.training.plots import final_value, frames_to_reach, read_run
+
+    logs = {n: read_run(plan.run_dir(n)) for n in dict.fromkeys(p.runs + p.baseline)}
+    target = sum(final_value(logs[n], "return", p.window) for n in p.baseline) / len(p.baseline)
+    baseline_frames = sum(logs[n].columns["frames"][-1] for n in p.baseline) / len(p.baseline)
+    names = ", ".join(plan.exp.run(n).label or n for n in p.baseline)
+    rows = [f"The mark: the final return of {names} (mean of the last {p.window} episodes): "
+            f"{target:.3f}, after {baseline_frames:,.0f} frames. Frames to reach it: the first "
+            f"episode where the mean of the last {p.window} reaches it.", "",
+            "| run | final return | frames to reach the mark | share of the baseline's frames |",
+            "|---|---|---|---|"]  # fmt: skip
+    for n in p.runs:
+        reached = frames_to_reach(logs[n], "return", target, p.window)
+        frames, share = ("not reached", "-") if reached is None else (
+            f"{reached:,}", f"{reached / baseline_frames:.2f}")  # fmt: skip
+        final = final_value(logs[n], "return", p.window)
+        rows.append(f"| {plan.exp.run(n).label or n} | {final:.3f} | {frames} | {share} |")
+    return rows
+
+
 def results_markdown(plan: Plan, docs: dict[str, dict], command: str) -> str:
     """``results.md``: the runs with their frames and time, each evaluation's table, the plots."""
     from hpsp.training.compare import compare_table
@@ -417,6 +445,8 @@ def results_markdown(plan: Plan, docs: dict[str, dict], command: str) -> str:
                   f"![{e.name}]({e.name}/compare.png)"]  # fmt: skip
     for p in exp.plots:
         lines += ["", f"## {p.name}", "", f"![{p.name}]({p.name}.png)"]
+        if p.baseline:
+            lines += ["", *reach_table(plan, p)]
     return "\n".join(lines) + "\n"
 
 

@@ -133,6 +133,19 @@ def moving_average(values: np.ndarray, window: int) -> np.ndarray:
     return np.convolve(values, np.full(window, 1.0 / window), mode="valid")
 
 
+def final_value(run: RunLog, metric: str, window: int) -> float:
+    """The mean of ``metric`` over the run's last ``window`` episodes (all, if fewer)."""
+    return float(np.mean(run.curve(metric)[1][-check_window(window) :]))
+
+
+def frames_to_reach(run: RunLog, metric: str, target: float, window: int) -> int | None:
+    """The frames at which the moving average of ``metric`` over ``window`` episodes first
+    reaches ``target`` (None: it never does, or the run has fewer episodes than ``window``)."""
+    frames, mean = run.smoothed(metric, check_window(window))
+    reached = np.flatnonzero(mean >= target)
+    return int(frames[reached[0]]) if reached.size else None
+
+
 def default_window(episodes: int) -> int:
     """A tenth of the episodes up to 50, and a hundredth beyond 5,000 episodes.
 

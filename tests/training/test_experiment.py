@@ -3,6 +3,7 @@ the finished steps kept on a second call, a curriculum run started from the run 
 malformed files refused before anything runs."""
 
 import json
+import re
 import subprocess
 import sys
 
@@ -41,6 +42,8 @@ seed = 900000
 [[plots]]
 name = "curves"
 runs = ["first", "second"]
+baseline = ["first"]
+window = 2
 """
 
 
@@ -68,6 +71,10 @@ def test_an_experiment_runs_whole_then_keeps_what_is_done(tmp_path):
     results = (out / "results.md").read_text()
     assert "| second (from first) | basic | 800 |" in results
     assert "second-vs-random" in results and "![curves](curves.png)" in results
+    assert "| run | final return | frames to reach the mark |" in results
+    # The baseline's own moving average reaches its final return by its last episode at latest.
+    assert re.search(r"\n\| first \| -?\d+\.\d{3} \| [\d,]+ \| (0\.\d\d|1\.00) \|\n", results)
+    assert re.search(r"\n\| second \(from first\) \| -?\d+\.\d{3} \| ", results)
     stamps = {
         p: p.stat().st_mtime_ns
         for p in (runs / "first" / "latest.pt", out / "second-vs-random" / "compare.json")
@@ -86,6 +93,8 @@ def test_an_experiment_runs_whole_then_keeps_what_is_done(tmp_path):
         (('init = "run:first"', 'init = "run:nobody"'), "key 'init' must be 'run:NAME' of a run"),
         (('b = "run:second"', 'b = "run:later"'), "key 'b' must be a policy name or 'run:NAME'"),
         (('runs = ["first", "second"]', 'runs = ["third"]'), "key 'runs' must be names from"),
+        (('baseline = ["first"]', 'baseline = ["zeroth"]'), "key 'baseline' must be names"),
+        (("window = 2", "window = 0"), "key 'window' must be"),
         (("workers = 1, envs", "workers = 0, envs"), "parameter 'workers' must be in [1, 64]"),
         (("workers = 1, envs", "seed = 1, envs"), "'seed' is the run's own key"),
         (("frames = 800\nseed = 3", "frames = -1\nseed = 3"), "key 'frames' must be"),
@@ -112,3 +121,74 @@ def test_the_shipped_experiments_load_and_an_unknown_name_lists_them():
     out = hpsp("experiment", "nothing-such")
     assert out.returncode == 2 and "unknown experiment 'nothing-such'" in out.stderr
     assert all(n in out.stderr for n in names)
+
+
+PARALLEL = """
+name = "parallel"
+description = "Two independent runs and one from the first, two at a time."
+{runs}
+"""
+RUN = """
+[[runs]]
+name = "{name}"
+scenario = "basic"
+frames = {frames}
+seed = {seed}
+{init}
+options = {{ workers = 1, envs_per_worker = 2, render = false, eval_episodes = 0 }}
+"""
+
+
+def test_jobs_train_runs_side_by_side_on_their_own_cores_and_a_stop_resumes(tmp_path):
+    import os
+    import signal
+    import time
+
+    runs = [("a", 40_000, 1, ""), ("b", 40_000, 2, ""), ("c", 800, 3, 'init = "run:a"')]
+    path = tmp_path / "parallel.toml"
+    path.write_text(PARALLEL.format(runs="".join(
+        RUN.format(name=n, frames=f, seed=s, init=i) for n, f, s, i in runs)))  # fmt: skip
+    folder = tmp_path / "runs"
+    args = [sys.executable, "-m", "hpsp.training.cli", "experiment", str(path), "--jobs", "2",
+            "--runs", str(folder), "--out", str(tmp_path / "docs"), "--no-progress"]  # fmt: skip
+    process = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 240
+
+    def updates(n: str) -> int:
+        log = folder / n / "updates.csv"
+        return len(log.read_text().splitlines()) - 1 if log.exists() else 0
+
+    while min(updates("a"), updates("b")) < 2:  # both have trained a little
+        assert process.poll() is None and time.monotonic() < deadline, process.communicate()
+        time.sleep(0.5)
+    process.send_signal(signal.SIGTERM)
+    out, err = process.communicate(timeout=120)
+    assert process.returncode == 130, err
+    assert "interrupted: the same command resumes" in err
+    allowed = sorted(os.sched_getaffinity(0))  # with one core allowed, both runs share it
+    cores = {n: f"core {allowed[k % len(allowed)]}" for k, n in enumerate("ab")}
+    for n in "ab":
+        assert f"run {n}: basic, 40,000 frames, {cores[n]}" in out, out
+        frames = torch.load(folder / n / "latest.pt", weights_only=True)["frames"]
+        assert 0 < frames < 40_000, "stopped with a checkpoint, part way"
+    assert not (folder / "c").exists(), "c waits for a"
+    state = json.loads((folder / "experiment.json").read_text())
+    assert set(state["runs"]) == {"a", "b"} and all(
+        r["seconds"] > 0 for r in state["runs"].values()
+    )
+    # The same command resumes them; a and b now stop a few updates after their checkpoints.
+    stopped = {n: torch.load(folder / n / "latest.pt", weights_only=True)["frames"] for n in "ab"}
+    runs = [(n, stopped[n] + 400 if n in stopped else f, s, i) for n, f, s, i in runs]
+    path.write_text(PARALLEL.format(runs="".join(
+        RUN.format(name=n, frames=f, seed=s, init=i) for n, f, s, i in runs)))  # fmt: skip
+    again = subprocess.run(args, capture_output=True, text=True, timeout=600)
+    assert again.returncode == 0, again.stderr
+    for n, frames, *_ in runs:
+        assert torch.load(folder / n / "latest.pt", weights_only=True)["frames"] >= frames
+    for n in "ab":  # resumed, not started again: the frames logged never go back
+        rows = (folder / n / "updates.csv").read_text().splitlines()[1:]
+        frames = [int(row.split(",")[1]) for row in rows]
+        assert frames == sorted(frames) and frames[-1] >= stopped[n] + 400
+    c_cfg = json.loads((folder / "c" / "config.json").read_text())
+    assert c_cfg["init"] == str(folder / "a" / "latest.pt"), "c started from a's end"
+    assert "Traceback" not in (folder / "c" / "experiment.log").read_text()

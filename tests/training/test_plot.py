@@ -18,6 +18,8 @@ from hpsp.training.cli import main
 from hpsp.training.plots import (
     PlotInputError,
     default_window,
+    final_value,
+    frames_to_reach,
     moving_average,
     plot_runs,
     prepare,
@@ -86,6 +88,18 @@ def test_the_moving_average_is_the_mean_of_each_full_window():
     for bad in (0, -3, 2.5, True):
         with pytest.raises(PlotInputError, match="smooth: must be a whole number at least 1"):
             moving_average(np.ones(5), bad)
+
+
+def test_frames_to_reach_is_where_the_moving_average_first_reaches_the_mark(tmp_path):
+    # Returns 0, 1, 2, ... at frames 100, 200, ...: the mean of the last 4 at episode i (from
+    # 0) is i - 1.5, so it first reaches 5 at i = 7 (frames 800); the last 4 average 7.5.
+    log = read_run(make_run(tmp_path / "r", episodes(10, float)))
+    assert frames_to_reach(log, "return", 5.0, 4) == 800
+    assert frames_to_reach(log, "return", 5.5, 4) == 800  # 7 - 1.5 = 5.5, reached exactly
+    assert frames_to_reach(log, "return", 5.6, 4) == 900
+    assert frames_to_reach(log, "return", 9.0, 4) is None, "never reached"
+    assert frames_to_reach(log, "return", 0.0, 11) is None, "fewer episodes than the window"
+    assert final_value(log, "return", 4) == 7.5 and final_value(log, "return", 50) == 4.5
 
 
 def test_the_default_window_is_a_tenth_of_the_episodes_up_to_50_then_a_hundredth():

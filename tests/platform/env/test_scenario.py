@@ -15,9 +15,12 @@ MINIMAL = MINIMAL_SCENARIO
 def test_shipped_scenarios_load():
     assert scenario_names() == [
         "arena-deathmatch",
+        "arena-duel",
+        "arena-easy",
         "arena-hunt",
         "basic",
         "building-clearance",
+        "building-one-floor",
         "shooting-range",
         "vizdoom-basic",
         "vizdoom-deathmatch",
