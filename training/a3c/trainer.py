@@ -37,13 +37,13 @@ import torch.multiprocessing as tmp
 from hpsp.agents.mdsl.network import MemoryDecisionNetwork, NetworkConfig
 from hpsp.agents.mdsl.policy import CHECKPOINT_FORMAT, load_network, save_weights
 from hpsp.platform.fileio import atomic_write_text
-from hpsp.training.a3c.config import A3CConfig
+from hpsp.training.a3c.config import A3CConfig, kickstart_weight
 from hpsp.training.a3c.optim import SharedAdam, SharedRMSprop, warmup_lr
 from hpsp.training.workers import enter_worker, worker_cores
 
 log = logging.getLogger(__name__)
 UPDATE_FIELDS = ("update", "frames", "worker", "steps", "policy_loss", "value_loss", "entropy",
-                 "grad_norm", "skipped", "fps", "restarts")  # fmt: skip
+                 "grad_norm", "skipped", "fps", "restarts", "kickstart")  # fmt: skip
 EPISODE_FIELDS = ("frames", "worker", "seed", "return", "length", "outcome", "kills", "deaths",
                   "hits", "shots", "task_time_s")  # fmt: skip
 # Greedy evaluation episodes for best.pt are seeded here; training episodes draw theirs at random.
@@ -153,10 +153,18 @@ def make_worker(cfg: A3CConfig, net_cfg: NetworkConfig, seed: int, rng: dict | N
         entropy_coef=cfg.entropy_coef,
         max_grad_norm=cfg.max_grad_norm,
         num_envs=cfg.envs_per_worker,
+        teacher=cfg.kickstart_teacher,
     )
     if rng is not None:
         worker.set_rng_state(rng)
     return worker
+
+
+def update_summary(stats) -> dict[str, float]:
+    """A rollout's row of updates.csv (less the counters), from its ``RolloutStats``."""
+    return {"steps": stats.steps, "policy_loss": stats.loss.policy,
+            "value_loss": stats.loss.value, "entropy": stats.loss.entropy,
+            "grad_norm": stats.grad_norm, "kickstart": stats.loss.kickstart}  # fmt: skip
 
 
 def _work(rank: int, seed: int, rng: dict | None, core, cfg: A3CConfig, shared: Shared, out):
@@ -171,6 +179,7 @@ def _work(rank: int, seed: int, rng: dict | None, core, cfg: A3CConfig, shared: 
     # A worker whose main process died (killed, out of memory) stops instead of training on.
     while not shared.stop.is_set() and shared.frames.value < cfg.frames and parent.is_alive():
         worker.pull(shared.net.state_dict())
+        worker.kickstart_weight = kickstart_weight(cfg, shared.frames.value)
         grads, stats = worker.rollout()
         skipped = all(g is None for g in grads)  # a non-finite loss (frozen encoders: some)
         if not skipped:  # lock-free (Hogwild), as A3C: a worker killed mid-step blocks nobody
@@ -185,11 +194,8 @@ def _work(rank: int, seed: int, rng: dict | None, core, cfg: A3CConfig, shared: 
             shared.frames.value += stats.steps * frame_skip
             frames = shared.frames.value
         elapsed = time.perf_counter() - started
-        summary = {"steps": stats.steps, "policy_loss": stats.loss.policy,
-                   "value_loss": stats.loss.value, "entropy": stats.loss.entropy,
-                   "grad_norm": stats.grad_norm}  # fmt: skip
         fps = stats.steps * frame_skip / max(elapsed, 1e-9)
-        out.put(("update", rank, frames, fps, summary, skipped, worker.rng_state()))
+        out.put(("update", rank, frames, fps, update_summary(stats), skipped, worker.rng_state()))
         started = time.perf_counter()
         for episode in stats.finished:
             out.put(("episode", rank, frames, episode))
@@ -224,7 +230,10 @@ class CsvLog:
     """A CSV file appended row by row (resumed runs append to the same file)."""
 
     def __init__(self, path: Path, fields: tuple[str, ...]):
-        new = not path.exists()
+        new = not path.exists() or path.stat().st_size == 0
+        if not new:  # a run resumed by a newer hpsp goes on under the columns it started with
+            with open(path, newline="") as f:
+                fields = tuple(next(csv.reader(f), fields))
         self.file = open(path, "a", newline="")  # noqa: SIM115  (closed by close())
         self.writer = csv.DictWriter(self.file, fieldnames=fields, extrasaction="ignore")
         if new:
