@@ -13,7 +13,10 @@ import pytest
 from hpsp.platform.env.scenario import load_scenario
 from hpsp.platform.timebase import step_s
 
-pytest.importorskip("ray.rllib", reason="the rllib extra is not installed")
+# Without the rllib extra, ray.rllib is there (ray ships it) but fails with an ImportError that
+# is not ModuleNotFoundError (ray.tune's dependencies are missing), which pytest 9 skips only
+# when told.
+pytest.importorskip("ray.rllib", reason="the rllib extra is not installed", exc_type=ImportError)
 import torch
 from ray.rllib.core.columns import Columns
 from ray.rllib.core.rl_module.rl_module import RLModule
