@@ -76,7 +76,7 @@ class Match:
         self.step_s = step_s(s.frame_skip)
         self.audio_samples = audio_samples(obs.audio_rate, s.frame_skip)
         self.observation_space = spaces.observation_space(
-            obs.width, obs.height, self.audio_samples, obs.depth
+            obs.width, obs.height, self.audio_samples, obs.depth, obs.objective
         )
         self.action_space = spaces.action_space()
         self.policies = self._make_policies(dict(policies or {}))
@@ -184,6 +184,7 @@ class Match:
         self.snapshots = Snapshots(
             world, self.sim, self.sight, self.hearing, self.combat, self.teams, s.time_limit_s
         )
+        self.rooms = RoomTracker(plan, self.teams, self.slots.first_team)
         self.observer = Observer(
             world,
             self.sim,
@@ -192,8 +193,8 @@ class Match:
             self.snapshots,
             s.observation,
             self.audio_samples,
+            self.rooms,
         )
-        self.rooms = RoomTracker(plan, self.teams, self.slots.first_team)
         self._respawn_pool = [p for p in plan.spawns if in_pool(p, "any")]
         self._z_adr = self.snapshots.xyz_adr[:, 2]
         self._fall_out_z = fall_out_z(plan)

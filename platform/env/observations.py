@@ -1,4 +1,4 @@
-"""Observation assembly: the first-person frame, depth, the step's audio and the game features."""
+"""Observation assembly: first-person frame, depth, the step's audio, game features, objective."""
 
 from __future__ import annotations
 
@@ -7,6 +7,8 @@ import math
 import numpy as np
 
 from hpsp.platform.env import spaces
+from hpsp.platform.env.objective import Objective
+from hpsp.platform.env.rooms import RoomTracker
 from hpsp.platform.env.scenario import ObservationSpec
 from hpsp.platform.env.snapshot import CROUCHED_BELOW, Snapshots
 from hpsp.platform.sim.rendering import FAST, Camera, overview_camera
@@ -21,6 +23,7 @@ class Observer:
         snapshots: the shared per-state read of the bodies.
         spec: the scenario's observation table.
         audio_samples: N of the (2, N) audio buffer.
+        rooms: the match's room tracker, which the objective reads (needed when it is on).
     """
 
     def __init__(
@@ -32,6 +35,7 @@ class Observer:
         snapshots: Snapshots,
         spec: ObservationSpec,
         audio_samples: int,
+        rooms: RoomTracker | None = None,
     ):
         self.world, self.sim, self.combat, self.acoustics = world, sim, combat, acoustics
         self.snapshots = snapshots
@@ -40,6 +44,11 @@ class Observer:
         self._camera: Camera | None = None
         self._view: Camera | None = None
         self._view_size = (0, 0)
+        self.objective: Objective | None = None
+        if spec.objective:
+            if rooms is None:
+                raise ValueError("[observation] objective = true needs the match's room tracker")
+            self.objective = Objective(world.plan, rooms)
 
     def features(self, i: int) -> np.ndarray:
         """The game features of ``features.FEATURES``, in that order."""
@@ -75,6 +84,9 @@ class Observer:
             out["audio"] = self.acoustics.audio(i)
         else:
             out["audio"] = np.zeros((2, self.audio_samples), np.float32)
+        if self.objective is not None:
+            f = self.snapshots.frame()
+            out["objective"] = self.objective.vector(f.pos[i], f.pose[i][0])
         return dict(sorted(out.items()))
 
     def render_view(self, i: int, width: int = 320, height: int = 240) -> np.ndarray:

@@ -54,6 +54,9 @@ class ObservationSpec:
     depth: bool = False
     render: bool = True  # render the first-person rgb (zeros when off)
     reverb: bool = True  # rooms ring (Sabine tails) in the learners' audio
+    # The route hint "objective" (platform/env/objective.py): bearing and path distance to the
+    # nearest room not yet cleared, as a real squad is given its route.
+    objective: bool = False
 
 
 @dataclass(frozen=True)

@@ -9,6 +9,7 @@ import gymnasium as gym
 import numpy as np
 
 from hpsp.platform.env.features import FEATURE_NAMES
+from hpsp.platform.env.objective import OBJECTIVE_HIGH, OBJECTIVE_LOW
 
 # Action branches in order, each with its named values (index 0 is always "do nothing").
 ACTION_BRANCHES: tuple[tuple[str, tuple[str, ...]], ...] = (
@@ -32,8 +33,11 @@ def action_space() -> gym.spaces.MultiDiscrete:
     return gym.spaces.MultiDiscrete(np.array(ACTION_SIZES, dtype=np.int64))
 
 
-def observation_space(width: int, height: int, audio_samples: int, depth: bool) -> gym.spaces.Dict:
-    """The Dict observation space; its keys are in sorted order."""
+def observation_space(
+    width: int, height: int, audio_samples: int, depth: bool, objective: bool = False
+) -> gym.spaces.Dict:
+    """The Dict observation space; its keys are in sorted order. ``objective`` adds the route
+    hint of ``objective.OBJECTIVE``."""
     spaces = {
         "audio": gym.spaces.Box(-1.0, 1.0, (2, audio_samples), np.float32),
         "features": gym.spaces.Box(
@@ -43,6 +47,12 @@ def observation_space(width: int, height: int, audio_samples: int, depth: bool) 
     }
     if depth:
         spaces["depth"] = gym.spaces.Box(0.0, MAX_DEPTH_M, (height, width), np.float32)
+    if objective:
+        low, high = (
+            np.clip(b, -FEATURE_BOUND, FEATURE_BOUND).astype(np.float32)
+            for b in (OBJECTIVE_LOW, OBJECTIVE_HIGH)
+        )
+        spaces["objective"] = gym.spaces.Box(low, high, dtype=np.float32)
     return gym.spaces.Dict(dict(sorted(spaces.items())))
 
 
