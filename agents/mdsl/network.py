@@ -1,7 +1,8 @@
 """The MDSL-A memory-decision network (paper Tables 1-3, section 3): tensors in, tensors out.
 
 Observations -> encoders (image, per-channel audio) -> a memory of the last K steps' codes ->
-a decision network over memory, the current codes and the normalised game features -> one
+a decision network over memory, the current codes, the normalised game features (and, switched
+on, the normalised objective: the route to the next room not yet cleared) -> one
 policy head per action branch (or one over a categorical action set) and a value head.
 It sees tensors only: nothing here imports the simulator (DESIGN.md section 1).
 """
@@ -17,6 +18,7 @@ from torch import nn
 # repeated here as plain numbers so the network stays free of the platform.
 DEFAULT_ACTION_SIZES = (3, 3, 3, 3, 4, 2, 3)
 DEFAULT_FEATURES = 20
+DEFAULT_OBJECTIVE = 5  # hpsp.platform.env.objective.OBJECTIVE's elements
 
 
 @dataclass(frozen=True)
@@ -37,6 +39,10 @@ class NetworkConfig:
         decision_units: the decision layer (FC 128).
         use_audio, use_features: ablation switches (off: that input is left out).
         feature_scales: the features' normalising scales (``features.FEATURE_SCALES``); None: 1.
+        use_objective: the observation's ``objective`` vector joins the game features at the
+            decision network's input (off: the paper's inputs only).
+        n_objective: its size.
+        objective_scales: its normalising scales (``objective.OBJECTIVE_SCALES``); None: 1.
         action_sizes: one policy head per branch of the MultiDiscrete action.
         categorical_actions: > 0: one head over that many combinations instead.
     """
@@ -56,6 +62,9 @@ class NetworkConfig:
     use_features: bool = True
     n_features: int = DEFAULT_FEATURES
     feature_scales: tuple[float, ...] | None = None
+    use_objective: bool = False
+    n_objective: int = DEFAULT_OBJECTIVE
+    objective_scales: tuple[float, ...] | None = None
     action_sizes: tuple[int, ...] = DEFAULT_ACTION_SIZES
     categorical_actions: int = 0
 
@@ -77,6 +86,12 @@ class NetworkConfig:
             bad("feature_scales", f"{self.n_features} positive numbers")
         if self.feature_scales is not None and min(self.feature_scales) <= 0:
             bad("feature_scales", "positive numbers")
+        if not isinstance(self.n_objective, int) or not 1 <= self.n_objective <= 64:
+            bad("n_objective", "an integer in [1, 64]")
+        if self.objective_scales is not None and (
+            len(self.objective_scales) != self.n_objective or min(self.objective_scales) <= 0
+        ):
+            bad("objective_scales", f"{self.n_objective} positive numbers")
         if self.categorical_actions < 0 or (
             not self.categorical_actions and not all(n >= 2 for n in self.action_sizes)
         ):
@@ -186,8 +201,13 @@ class MemoryDecisionNetwork(nn.Module):
         features = cfg.n_features if cfg.use_features else 0
         scales = cfg.feature_scales or (1.0,) * cfg.n_features
         self.register_buffer("feature_scales", torch.tensor(scales, dtype=torch.float32))
+        objective = cfg.n_objective if cfg.use_objective else 0
+        if cfg.use_objective:  # only then: checkpoints without the objective load unchanged
+            scales = cfg.objective_scales or (1.0,) * cfg.n_objective
+            self.register_buffer("objective_scales", torch.tensor(scales, dtype=torch.float32))
         self.decision = nn.Sequential(
-            nn.Linear(memory_units + self.code_size + features, cfg.decision_units), nn.ReLU()
+            nn.Linear(memory_units + self.code_size + features + objective, cfg.decision_units),
+            nn.ReLU(),
         )
         sizes = (cfg.categorical_actions,) if cfg.categorical_actions else cfg.action_sizes
         self.policy = nn.ModuleList(nn.Linear(cfg.decision_units, n) for n in sizes)
@@ -217,6 +237,8 @@ class MemoryDecisionNetwork(nn.Module):
         parts.append(code)
         if cfg.use_features:
             parts.append(obs["features"].float() / self.feature_scales)
+        if cfg.use_objective:
+            parts.append(obs["objective"].float() / self.objective_scales)
         h = self.decision(torch.cat(parts, dim=1))
         new_memory = (
             torch.cat([memory[:, 1:], code.unsqueeze(1).detach()], dim=1)
