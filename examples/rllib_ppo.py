@@ -25,7 +25,6 @@ import time
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 import torch
 from ray.rllib.algorithms.algorithm import Algorithm
 from ray.rllib.algorithms.ppo import PPOConfig
@@ -215,11 +214,13 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     )
     p.add_argument("--scenario", default="arena-easy", help="a shipped scenario or a TOML path")
     p.add_argument("--iterations", type=int, default=5, help="PPO iterations (1-10000)")
-    p.add_argument("--seed", type=int, default=0, help="RLlib's seed (envs, torch)")
+    p.add_argument("--seed", type=int, default=0, help="RLlib's seed of envs and torch (0-2**31-1)")
     p.add_argument(
         "--out", type=Path, default=Path("runs/rllib-ppo"), help="new or empty output folder"
     )
-    p.add_argument("--train-batch", type=int, default=1000, help="env steps an iteration")
+    p.add_argument(
+        "--train-batch", type=int, default=1000, help="env steps an iteration (32-1000000)"
+    )
     p.add_argument("--minibatch", type=int, default=125, help="SGD minibatch (<= --train-batch)")
     p.add_argument("--epochs", type=int, default=4, help="passes over each batch (1-100)")
     p.add_argument("--lr", type=float, default=3e-4, help="Adam's learning rate (0-1]")
@@ -243,10 +244,12 @@ def checked(args: argparse.Namespace) -> dict[str, Any]:
     """The scenario overrides the options ask for, or UsageError naming the option; nothing
     is started or written before this passes (the output folder is created empty)."""
     check_number("--iterations", args.iterations, 1, 10_000)
+    check_number("--seed", args.seed, 0, 2**31 - 1)
     check_number("--train-batch", args.train_batch, 32, 1_000_000)
     check_number("--minibatch", args.minibatch, 1, args.train_batch)
     check_number("--epochs", args.epochs, 1, 100)
-    check_number("--lr", args.lr, np.nextafter(0.0, 1.0), 1.0)
+    if not 0.0 < args.lr <= 1.0:  # also refuses NaN
+        raise UsageError(f"--lr must be in (0, 1], got {args.lr:g}")
     overrides: dict[str, Any] = {}
     if args.time_limit_s is not None:
         check_number("--time-limit-s", args.time_limit_s, 1.0, 3600.0)
