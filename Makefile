@@ -12,7 +12,7 @@ $(BIN)/python:
 	$(BIN)/pip install --quiet --upgrade pip
 
 $(STAMP): pyproject.toml | $(BIN)/python
-	$(BIN)/pip install --quiet -e '.[test,vizdoom,ray]'
+	$(BIN)/pip install --quiet -e '.[test,vizdoom,ray,rllib]'
 	touch $(STAMP)
 
 demo: $(STAMP)
