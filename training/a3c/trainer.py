@@ -65,10 +65,19 @@ def episode_fields(env) -> tuple[str, ...]:
 
 
 def network_config(cfg: A3CConfig, env) -> NetworkConfig:
-    """The network's shape from the environment's spaces and the run's switches."""
+    """The network's shape from the environment's spaces and the run's switches (the objective
+    is on when the scenario's observation has it)."""
     from hpsp.platform.env.features import FEATURE_SCALES
+    from hpsp.platform.env.objective import OBJECTIVE_SCALES
 
     space = env.observation_space
+    # Off, the objective's fields keep their defaults: older checkpoints compare equal (--init).
+    objective = (
+        {"use_objective": True, "n_objective": space["objective"].shape[0],
+         "objective_scales": tuple(float(s) for s in OBJECTIVE_SCALES)}
+        if "objective" in space.spaces
+        else {}
+    )  # fmt: skip
     return NetworkConfig(
         image_size=space["rgb"].shape[0],
         audio_samples=space["audio"].shape[1],
@@ -79,6 +88,7 @@ def network_config(cfg: A3CConfig, env) -> NetworkConfig:
         n_features=space["features"].shape[0],
         feature_scales=tuple(float(s) for s in FEATURE_SCALES),
         action_sizes=tuple(int(n) for n in env.action_space.nvec),
+        **objective,
     )
 
 

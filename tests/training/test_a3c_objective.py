@@ -1,0 +1,85 @@
+"""A3C with the objective feature on: the run's network takes it, its checkpoint records it, and
+the checkpoint starts another run and plays as a ``ckpt:`` policy."""
+
+import pytest
+import torch
+
+from hpsp.platform.env.match import Match
+from hpsp.platform.env.scenario import load_scenario
+from hpsp.training.a3c.config import make_config
+from hpsp.training.a3c.trainer import initial_network, make_env, train
+
+SCENARIO = """
+name = "objective-one-floor"
+world = "building"
+layout_seed = 5
+time_limit_s = 20.0
+[world_params]
+floors = 1
+rooms_per_floor = 4
+footprint = [16.0, 12.0]
+[observation]
+audio = false
+objective = {objective}
+[[slots]]
+name = "blue_0"
+team = "blue"
+policy = "learned"
+spawn = "entrance"
+"""
+SMALL = {"workers": 1, "envs_per_worker": 1, "render": False, "use_audio": False,
+         "memory_steps": 2, "n_steps": 10, "eval_episodes": 0}  # fmt: skip
+
+
+def scenario(tmp_path, objective: bool = True) -> str:
+    path = tmp_path / f"objective-{objective}.toml"
+    path.write_text(SCENARIO.format(objective=str(objective).lower()))
+    return str(path)
+
+
+@pytest.fixture(scope="module")
+def trained(tmp_path_factory):
+    """A run of a few hundred frames with the objective on: its scenario and checkpoint."""
+    tmp_path = tmp_path_factory.mktemp("objective")
+    cfg = make_config(scenario=scenario(tmp_path), frames=400, **SMALL)
+    summary = train(cfg, tmp_path / "run", progress=False)
+    assert summary["frames"] >= 400
+    return tmp_path, tmp_path / "run" / "latest.pt"
+
+
+def test_a_run_with_the_objective_trains_a_network_that_takes_it(trained):
+    _, checkpoint = trained
+    network = torch.load(checkpoint, weights_only=True)["network"]
+    assert network["use_objective"] is True and network["n_objective"] == 5
+    assert len(network["objective_scales"]) == 5
+
+
+def test_its_checkpoint_starts_a_run_with_the_objective_and_no_other(trained):
+    tmp_path, checkpoint = trained
+    saved = torch.load(checkpoint, weights_only=True)["model"]
+    cfg = make_config(scenario=scenario(tmp_path), init=str(checkpoint), **SMALL)
+    env = make_env(cfg)
+    net = initial_network(cfg, env)
+    assert all(torch.equal(net.state_dict()[k], v) for k, v in saved.items())
+    env.close()
+    plain = make_config(scenario=scenario(tmp_path, objective=False), init=str(checkpoint), **SMALL)
+    env = make_env(plain)
+    with pytest.raises(ValueError, match=r"use_objective True \(this run False\)"):
+        initial_network(plain, env)
+    env.close()
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="agents/mdsl/policy.py's NetworkActor stacks only rgb, audio and features",
+)
+def test_its_checkpoint_plays_as_a_ckpt_policy(trained):
+    tmp_path, checkpoint = trained
+    s = load_scenario(scenario(tmp_path), render=False, policies={"blue_0": f"ckpt:{checkpoint}"})
+    m = Match(s)
+    m.reset(seed=0)
+    for _ in range(20):
+        m.step({})
+    assert m.steps == 20
+    assert m.policies["blue_0"].memory.abs().sum() > 0  # it acted through its network
+    m.close()
