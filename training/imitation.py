@@ -93,16 +93,11 @@ def _a3c_config(cfg: ImitationConfig):
 def make_teacher_env(cfg: ImitationConfig):
     """The scenario with its learned slot open, and the teacher made for that slot."""
     from hpsp.platform.env.gym_env import HpspEnv
-    from hpsp.platform.env.policies import PolicyContext, make_policy
-    from hpsp.platform.timebase import TICK_S
+    from hpsp.training.a3c.worker import learned_slot_policy
 
     overrides = {} if cfg.time_limit_s is None else {"time_limit_s": cfg.time_limit_s}
     env = HpspEnv(cfg.scenario, **overrides)
-    match, slot = env.match, env.slot
-    team = dict(match.scenario.slot_specs())[slot].team
-    ctx = PolicyContext(slot, team, match.scenario.name, TICK_S, match.scenario.frame_skip,
-                        env.observation_space, env.action_space)  # fmt: skip
-    return env, make_policy(cfg.teacher, ctx)
+    return env, learned_slot_policy(env, cfg.teacher)
 
 
 def check_teacher(cfg: ImitationConfig) -> None:

@@ -146,3 +146,18 @@ def test_pretrained_encoders_start_the_run_and_frozen_stay_as_they_were(tmp_path
     train(tuned, tmp_path / "tuned", progress=False)
     again = torch.load(tmp_path / "tuned" / "latest.pt", weights_only=True)["model"]
     assert not torch.equal(again["image.fc.1.weight"], pretrained.image.state_dict()["fc.1.weight"])
+
+
+def test_a_log_resumed_by_a_newer_hpsp_keeps_the_columns_it_started_with(tmp_path):
+    from hpsp.training.a3c.trainer import CsvLog
+
+    path = tmp_path / "updates.csv"
+    path.write_text("update,frames\n1,40\n")  # written before a column was added
+    log = CsvLog(path, ("update", "frames", "kickstart"))
+    log.write({"update": 2, "frames": 80, "kickstart": 0.5})
+    log.close()
+    assert path.read_text().splitlines() == ["update,frames", "1,40", "2,80"]
+    fresh = CsvLog(tmp_path / "new.csv", ("update", "kickstart"))
+    fresh.write({"update": 1, "kickstart": 0.5})
+    fresh.close()
+    assert (tmp_path / "new.csv").read_text().splitlines() == ["update,kickstart", "1,0.5"]

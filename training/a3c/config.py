@@ -48,9 +48,23 @@ class A3CConfig:
     # best.pt: greedy episodes on seeds of their own every so many frames and at the end.
     eval_every_frames: Annotated[int, Check(1, 10**10)] = 250_000
     eval_episodes: Annotated[int, Check(0, 1000)] = 3
+    # Kickstarting (a warm start that fades out): a teacher policy (a policy name, such as the
+    # FSM clearer, which reads its own Perception) is asked what it would do in every state the
+    # learner visits, and the learner's loss gets the cross-entropy of that action, weighted
+    # kickstart_coef at the start and fading linearly to 0 over kickstart_frames. "" is off.
+    kickstart_teacher: str = ""
+    kickstart_coef: Annotated[float, Check(0.0, 100.0)] = 1.0
+    kickstart_frames: Annotated[int, Check(1, 10**10)] = 2_000_000
 
     def __post_init__(self):
         validate_fields(self, Where("A3CConfig"))
+        if self.kickstart_teacher:
+            from hpsp.platform.env.policies import available_policies
+
+            kinds = available_policies()
+            if self.kickstart_teacher.partition(":")[0] not in kinds:
+                raise ValueError(f"A3CConfig: parameter 'kickstart_teacher' must be a policy of "
+                                 f"{kinds}, got '{self.kickstart_teacher}'")  # fmt: skip
 
     def as_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
@@ -67,6 +81,14 @@ PRESETS: dict[str, dict[str, Any]] = {
         "max_grad_norm": 40.0,
     },
 }
+
+
+def kickstart_weight(cfg: A3CConfig, frames: int) -> float:
+    """The teacher's weight in the loss after ``frames``: kickstart_coef fading linearly to 0
+    over kickstart_frames (0 without a teacher)."""
+    if not cfg.kickstart_teacher:
+        return 0.0
+    return cfg.kickstart_coef * max(0.0, 1.0 - frames / cfg.kickstart_frames)
 
 
 def make_config(preset: str | None = None, **values: Any) -> A3CConfig:

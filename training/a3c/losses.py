@@ -48,6 +48,7 @@ class LossParts:
     policy: float
     value: float
     entropy: float
+    kickstart: float = 0.0  # the teacher's cross-entropy (kickstarting), before its weight
 
 
 def actor_critic_loss(
@@ -79,4 +80,20 @@ def actor_critic_loss(
     total = policy_loss + value_coef * value_loss - entropy_coef * entropy_mean
     return LossParts(
         total, float(policy_loss.detach()), float(value_loss.detach()), float(entropy_mean.detach())
+    )
+
+
+def teacher_cross_entropy(
+    logits: list[torch.Tensor], teacher_actions: torch.Tensor
+) -> torch.Tensor:
+    """Kickstarting's term: the cross-entropy of the teacher's actions under the policy, summed
+    over the action branches, averaged over the steps.
+
+    Args:
+        logits: one (T, n_b) tensor per branch.
+        teacher_actions: (T, B) the branch values the teacher would have taken.
+    """
+    return sum(
+        torch.nn.functional.cross_entropy(branch, teacher_actions[:, b])
+        for b, branch in enumerate(logits)
     )

@@ -25,7 +25,7 @@ import torch
 
 from hpsp.agents.mdsl.network import NetworkConfig
 from hpsp.training.a3c import trainer
-from hpsp.training.a3c.config import A3CConfig
+from hpsp.training.a3c.config import A3CConfig, kickstart_weight
 from hpsp.training.a3c.optim import warmup_lr
 from hpsp.training.a3c.trainer import (
     RunState,
@@ -84,6 +84,9 @@ class WorkerActor:
         # and a restart whose stored argument is gone fails (Ray issue 53727).
         self.server = ray.get_actor(server)
         self.worker = None
+        # The run's frames at the last push, for kickstarting's fading weight (0 until the
+        # first push: a resumed run's first rollout of each worker weighs the teacher in full).
+        self.frames = 0
         # Ray restarted this actor: its first call says so, and does nothing else.
         with warnings.catch_warnings():  # Ray 2.60 reads its own deprecated actor_id there
             warnings.simplefilter("ignore", DeprecationWarning)
@@ -110,17 +113,17 @@ class WorkerActor:
         started = time.perf_counter()
         worker = self.worker
         worker.pull(ray.get(self.server.weights.remote()))
+        worker.kickstart_weight = kickstart_weight(self.cfg, self.frames)
         grads, stats = worker.rollout()
         skipped = all(g is None for g in grads)  # a non-finite loss (frozen encoders: some)
         pushed = self.server.push.remote(
             None if skipped else grads, stats.steps * worker.frame_skip
         )
         frames, updates = ray.get(pushed)
+        self.frames = frames
         fps = stats.steps * worker.frame_skip / max(time.perf_counter() - started, 1e-9)
-        summary = {"steps": stats.steps, "policy_loss": stats.loss.policy,
-                   "value_loss": stats.loss.value, "entropy": stats.loss.entropy,
-                   "grad_norm": stats.grad_norm}  # fmt: skip
-        update = ("update", self.rank, frames, fps, summary, skipped, worker.rng_state(), updates)
+        update = ("update", self.rank, frames, fps, trainer.update_summary(stats), skipped,
+                  worker.rng_state(), updates)  # fmt: skip
         return [update] + [("episode", self.rank, frames, e) for e in stats.finished]
 
 

@@ -13,7 +13,12 @@ import numpy as np
 import torch
 
 from hpsp.agents.mdsl.network import MemoryDecisionNetwork
-from hpsp.training.a3c.losses import LossParts, actor_critic_loss, n_step_returns
+from hpsp.training.a3c.losses import (
+    LossParts,
+    actor_critic_loss,
+    n_step_returns,
+    teacher_cross_entropy,
+)
 
 
 @dataclass
@@ -36,6 +41,7 @@ class Rollout:
     actions: torch.Tensor  # (T*B, branches)
     returns: torch.Tensor  # (T*B,) n-step returns
     finished: list[dict]  # the episodes that ended
+    teacher_actions: torch.Tensor | None = None  # (T*B, branches): kickstarting's labels
 
 
 def to_tensors(observations: list[dict[str, np.ndarray]]) -> dict[str, torch.Tensor]:
@@ -62,6 +68,9 @@ class Worker:
         n_steps: steps per rollout and environment (the paper's t_max).
         gamma, value_coef, entropy_coef, max_grad_norm: the A3C hyperparameters.
         num_envs: environments stepped side by side (1 is the paper's A3C worker).
+        teacher: kickstarting's teacher, a policy name for the learned slot ("" none): asked
+            for its action in every state the learner visits; ``kickstart_weight`` (set before
+            each rollout) weighs the cross-entropy of those actions in the loss.
     """
 
     def __init__(
@@ -75,10 +84,13 @@ class Worker:
         entropy_coef: float = 0.01,
         max_grad_norm: float = 40.0,
         num_envs: int = 1,
+        teacher: str = "",
     ):
         if num_envs < 1:
             raise ValueError(f"num_envs must be at least 1, got {num_envs}")
         self.envs = [make_env() for _ in range(num_envs)]
+        self.teachers = [learned_slot_policy(env, teacher) for env in self.envs] if teacher else []
+        self.kickstart_weight = 0.0
         self.net = make_net()
         self.n_steps, self.gamma = n_steps, gamma
         self.value_coef, self.entropy_coef, self.max_grad_norm = (
@@ -92,7 +104,7 @@ class Worker:
         for k, env in enumerate(self.envs):
             obs, info = env.reset(seed=seed + 7919 * k)
             self.obs.append(obs)
-            self.episodes.append(_new_episode(info))
+            self.episodes.append(self._new_episode(k, info))
         self.memory = self.net.initial_memory(num_envs)
         # Seconds spent so far in each part of a rollout (benchmarks/train.py reads them):
         # stepping, acting (inference), and the gradient pass (batched forward and backward).
@@ -115,7 +127,7 @@ class Worker:
         for k, (env, env_state) in enumerate(zip(self.envs, state["envs"], strict=True)):
             env.unwrapped.np_random.bit_generator.state = env_state
             self.obs[k], info = env.reset()
-            self.episodes[k] = _new_episode(info)
+            self.episodes[k] = self._new_episode(k, info)
         self.memory = self.net.initial_memory(len(self.envs))
 
     @property
@@ -138,7 +150,7 @@ class Worker:
         what the gradient pass needs: each step's observations, the memory they were acted on,
         the actions, and the n-step returns."""
         B = len(self.envs)
-        observations, memories, actions = [], [], []
+        observations, memories, actions, teacher_actions = [], [], [], []
         rewards, terminated, truncated, next_values = [], [], [], []
         finished = []
         for _ in range(self.n_steps):
@@ -153,6 +165,9 @@ class Worker:
             observations.append(batch)
             memories.append(self.memory)
             memory = out.memory
+            if self.teachers:
+                teacher_actions.append(torch.as_tensor(np.stack([
+                    self._teacher_action(k) for k in range(B)]), dtype=torch.int64))  # fmt: skip
             stepped = time.perf_counter()
             self.seconds["forward"] += stepped - start
             step_rewards = torch.zeros(B)
@@ -169,12 +184,16 @@ class Worker:
                         record[key] = record.get(key, 0.0) + float(value)
                 if info.get("died") or info.get("respawned"):
                     memory = _forget(memory, k)  # as a ckpt policy forgets there
+                if self.teachers:
+                    for event, hook in (("died", "on_death"), ("respawned", "on_respawn")):
+                        if info.get(event) and hasattr(self.teachers[k], hook):
+                            getattr(self.teachers[k], hook)()
                 if t or u:
                     finished.append(record | info.get("metrics", {}))
                     if u:
                         final[k] = obs
                     obs, reset_info = env.reset()
-                    self.episodes[k] = _new_episode(reset_info)
+                    self.episodes[k] = self._new_episode(k, reset_info)
                 self.obs[k] = obs
             self.seconds["env"] += time.perf_counter() - stepped
             step_next = torch.zeros(B)
@@ -206,7 +225,20 @@ class Worker:
             torch.cat(actions),
             returns.flatten(),
             finished,
+            torch.cat(teacher_actions) if teacher_actions else None,
         )
+
+    def _teacher_action(self, k: int) -> np.ndarray:
+        """What environment ``k``'s teacher would do now, from what it perceives."""
+        teacher, env = self.teachers[k], self.envs[k].unwrapped
+        seen = env.match.perception(env.slot) if teacher.reads == "perception" else self.obs[k]
+        return np.asarray(teacher.act(seen), dtype=np.int64)
+
+    def _new_episode(self, k: int, reset_info: dict) -> dict:
+        """The running record of environment ``k``'s new episode (its teacher starts it too)."""
+        if self.teachers:
+            self.teachers[k].reset(reset_info.get("seed"))
+        return {"seed": reset_info.get("seed"), "return": 0.0, "length": 0}
 
     def gradients(self, rollout: Rollout) -> tuple[list[torch.Tensor | None], RolloutStats]:
         """The A3C loss's gradients (one tensor per parameter, in ``parameters()`` order) over
@@ -224,6 +256,11 @@ class Worker:
             self.value_coef,
             self.entropy_coef,
         )
+        if rollout.teacher_actions is not None:
+            kickstart = teacher_cross_entropy(out.logits, rollout.teacher_actions)
+            parts.kickstart = float(kickstart.detach())
+            if self.kickstart_weight > 0:
+                parts.total = parts.total + self.kickstart_weight * kickstart
         steps = len(rollout.returns)
         self.net.zero_grad()
         if not math.isfinite(float(parts.total.detach())):
@@ -246,14 +283,23 @@ class Worker:
             env.close()
 
 
-def _new_episode(reset_info: dict) -> dict:
-    """The running record of an episode: its seed, return, length and reward terms."""
-    return {"seed": reset_info.get("seed"), "return": 0.0, "length": 0}
-
-
 def _forget(memory: torch.Tensor, row: int) -> torch.Tensor:
     """The memory with environment ``row``'s past cleared (a new tensor: the old one may be in
     the graph of this rollout)."""
     keep = torch.ones(memory.shape[0], 1, 1)
     keep[row] = 0.0
     return memory * keep
+
+
+def learned_slot_policy(env, name: str):
+    """The policy ``name`` made for ``env``'s learned slot (to ask, not to act: kickstarting's
+    teacher); ValueError names an unknown policy."""
+    from hpsp.platform.env.policies import PolicyContext, make_policy
+    from hpsp.platform.timebase import TICK_S
+
+    env = env.unwrapped
+    match, slot = env.match, env.slot
+    team = dict(match.scenario.slot_specs())[slot].team
+    ctx = PolicyContext(slot, team, match.scenario.name, TICK_S, match.scenario.frame_skip,
+                        env.observation_space, env.action_space)  # fmt: skip
+    return make_policy(name, ctx)

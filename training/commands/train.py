@@ -30,6 +30,14 @@ SETTINGS: tuple[tuple[str, type, str], ...] = (
     ("checkpoint_every_frames", int, "frames between checkpoints"),
     ("eval_every_frames", int, "frames between greedy evaluations for best.pt"),
     ("eval_episodes", int, "episodes a greedy evaluation plays, 0 for none"),
+    (
+        "kickstart_teacher",
+        str,
+        "kickstarting: a policy (fsm-clearer) whose action in each "
+        "state the learner visits is learnt alongside the return, '' none",
+    ),
+    ("kickstart_coef", float, "kickstarting: the teacher's weight in the loss at the start"),
+    ("kickstart_frames", int, "kickstarting: frames over which that weight fades to 0"),
 )
 
 
@@ -61,7 +69,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                    f"{', '.join(f'{k} {v}' for k, v in PRESETS['paper'].items())})")  # fmt: skip
     for field, kind, what in SETTINGS:
         default = getattr(d, field)
-        shown = f"{default:,}" if kind is int else f"{default:g}" if kind is float else default
+        shown = f"{default:,}" if kind is int else f"{default:g}" if kind is float else (
+            default or "none")  # fmt: skip
         p.add_argument(f"--{field.replace('_', '-')}", type=kind, default=None,
                        choices=("rmsprop", "adam") if field == "optimizer" else None,
                        help=f"{what} (default {shown})")  # fmt: skip

@@ -1,0 +1,105 @@
+"""Kickstarting: a teacher's actions in the states the learner visits, learnt alongside the
+return with a weight that fades out; off, nothing of it reaches the loss."""
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch
+
+import hpsp.platform.env  # noqa: F401  (registers the ids)
+from hpsp.agents.mdsl.network import MemoryDecisionNetwork, NetworkConfig
+from hpsp.training.a3c.config import kickstart_weight, make_config
+from hpsp.training.a3c.losses import teacher_cross_entropy
+from hpsp.training.a3c.worker import Worker
+
+
+def make_worker(teacher, num_envs=2):
+    torch.manual_seed(0)
+    return Worker(
+        lambda: gym.make("hpsp/Basic-v0", time_limit_s=2.0, render=False),
+        lambda: MemoryDecisionNetwork(NetworkConfig(memory_steps=3)),
+        seed=5,
+        n_steps=5,
+        entropy_coef=0.0,
+        num_envs=num_envs,
+        teacher=teacher,
+    )
+
+
+def test_the_teachers_term_is_the_cross_entropy_summed_over_branches():
+    torch.manual_seed(1)
+    logits = [torch.randn(6, 3), torch.randn(6, 5)]
+    labels = torch.tensor([[0, 4], [1, 3], [2, 2], [0, 1], [1, 0], [2, 4]])
+    by_hand = sum(
+        -torch.log_softmax(branch, -1)[torch.arange(6), labels[:, b]].mean()
+        for b, branch in enumerate(logits)
+    )
+    assert torch.allclose(teacher_cross_entropy(logits, labels), by_hand)
+
+
+def test_the_teachers_weight_fades_linearly_to_zero():
+    cfg = make_config(kickstart_teacher="idle", kickstart_coef=2.0, kickstart_frames=1000)
+    assert [kickstart_weight(cfg, f) for f in (0, 250, 1000, 5000)] == [2.0, 1.5, 0.0, 0.0]
+    assert kickstart_weight(make_config(), 0) == 0.0, "no teacher, no weight"
+    with pytest.raises(ValueError, match="'kickstart_teacher' must be a policy of"):
+        make_config(kickstart_teacher="nobody")
+
+
+def agreement(worker, rollout):
+    """The share of steps where the greedy action is the teacher's on every branch."""
+    with torch.no_grad():
+        out = worker.net(rollout.observations, rollout.memory)
+    greedy = torch.stack([branch.argmax(-1) for branch in out.logits], dim=1)
+    return float((greedy == rollout.teacher_actions).all(dim=1).float().mean())
+
+
+@pytest.mark.parametrize("weight", [0.0, 5.0])
+def test_the_learner_comes_to_act_as_its_teacher_only_when_it_is_weighed(weight):
+    w = make_worker("idle")
+    first = w.collect()
+    assert first.teacher_actions.shape == (10, first.actions.shape[1])
+    assert not first.teacher_actions.any(), "the idle teacher does nothing on every branch"
+    before = agreement(w, first)
+    optimiser = torch.optim.Adam(w.net.parameters(), lr=1e-3)
+    w.kickstart_weight = weight
+    for _ in range(40):
+        grads, stats = w.gradients(w.collect())
+        assert np.isfinite(stats.loss.kickstart) and stats.loss.kickstart >= 0
+        for p, g in zip(w.net.parameters(), grads, strict=True):
+            p.grad = g
+        optimiser.step()
+    after = agreement(w, w.collect())
+    w.close()
+    if weight:
+        assert before < 0.2 and after > 0.9, (before, after)
+    else:
+        assert after < 0.2, "nothing pulls it to the teacher"
+
+
+def test_without_a_teacher_a_rollout_has_no_labels_and_no_term():
+    w = make_worker("", num_envs=1)
+    rollout = w.collect()
+    assert rollout.teacher_actions is None
+    assert w.gradients(rollout)[1].loss.kickstart == 0.0
+    w.close()
+
+
+def test_hpsp_train_kickstarts_from_the_command_line(tmp_path):
+    import csv
+    import json
+    import subprocess
+    import sys
+
+    run = tmp_path / "run"
+    out = subprocess.run(
+        [sys.executable, "-m", "hpsp.training.cli", "train", "--scenario", "basic",
+         "--workers", "1", "--envs-per-worker", "2", "--frames", "400", "--no-render",
+         "--eval-episodes", "0", "--kickstart-teacher", "idle", "--kickstart-frames", "200",
+         "--out", str(run), "--no-progress"],
+        capture_output=True, text=True,
+    )  # fmt: skip
+    assert out.returncode == 0, out.stderr
+    cfg = json.loads((run / "config.json").read_text())
+    assert cfg["kickstart_teacher"] == "idle" and cfg["kickstart_frames"] == 200
+    rows = list(csv.DictReader((run / "updates.csv").read_text().splitlines()))
+    assert rows and all(float(r["kickstart"]) > 0 for r in rows), "the teacher's term is logged"
