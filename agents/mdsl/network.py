@@ -238,6 +238,11 @@ class MemoryDecisionNetwork(nn.Module):
         if cfg.use_features:
             parts.append(obs["features"].float() / self.feature_scales)
         if cfg.use_objective:
+            if "objective" not in obs:
+                raise ValueError(
+                    "this network reads the objective (use_objective) but the observation has "
+                    "no 'objective': the scenario needs [observation] objective = true"
+                )
             parts.append(obs["objective"].float() / self.objective_scales)
         h = self.decision(torch.cat(parts, dim=1))
         new_memory = (

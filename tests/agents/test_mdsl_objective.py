@@ -78,3 +78,11 @@ def test_off_the_network_and_its_weights_are_as_before(tmp_path):
 def test_a_bad_objective_shape_is_refused_naming_it(given, message):
     with pytest.raises(ValueError, match=message):
         NetworkConfig(use_objective=True, **given)
+
+
+def test_a_network_that_reads_the_objective_refuses_an_observation_without_it():
+    net = MemoryDecisionNetwork(NetworkConfig(**SMALL, use_objective=True))
+    obs = batch([0.0, 1.0, 3.0, 0.0, 0.0])
+    del obs["objective"]
+    with pytest.raises(ValueError, match=r"needs \[observation\] objective = true"):
+        net(obs, net.initial_memory(1))

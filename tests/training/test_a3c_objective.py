@@ -71,6 +71,7 @@ def test_its_checkpoint_starts_a_run_with_the_objective_and_no_other(trained):
 
 @pytest.mark.xfail(
     strict=True,
+    raises=ValueError,  # the network's "the observation has no 'objective'"
     reason="agents/mdsl/policy.py's NetworkActor stacks only rgb, audio and features",
 )
 def test_its_checkpoint_plays_as_a_ckpt_policy(trained):
