@@ -18,7 +18,7 @@ from torch import nn
 # repeated here as plain numbers so the network stays free of the platform.
 DEFAULT_ACTION_SIZES = (3, 3, 3, 3, 4, 2, 3)
 DEFAULT_FEATURES = 20
-DEFAULT_OBJECTIVE = 5  # hpsp.platform.env.objective.OBJECTIVE's elements
+DEFAULT_OBJECTIVE = 5  # hpsp.platform.env.spaces.OBJECTIVE's elements
 
 
 @dataclass(frozen=True)
@@ -42,7 +42,7 @@ class NetworkConfig:
         use_objective: the observation's ``objective`` vector joins the game features at the
             decision network's input (off: the paper's inputs only).
         n_objective: its size.
-        objective_scales: its normalising scales (``objective.OBJECTIVE_SCALES``); None: 1.
+        objective_scales: its normalising scales (``spaces.OBJECTIVE_SCALES``); None: 1.
         action_sizes: one policy head per branch of the MultiDiscrete action.
         categorical_actions: > 0: one head over that many combinations instead.
     """

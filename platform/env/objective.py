@@ -1,7 +1,8 @@
 """The objective feature: the route to the nearest room not yet cleared, as a squad is given it.
 
 A scenario turns it on with ``[observation] objective = true``; every learned slot's observation
-then has the key ``"objective"``, the elements of ``OBJECTIVE`` in that order. The target is the
+then has the key ``"objective"``, the elements of ``spaces.OBJECTIVE`` (the shared contract's
+table of names, units and scales) in that order. The target is the
 room (kind "room") not yet cleared by the clearing team (``RoomTracker.cleared``) that is nearest
 along the plan's navigation graph; the bearing is that of the next waypoint on the shortest path
 to it. It tells the learner where to go and nothing of the simulator's hidden state (no enemy).
@@ -17,38 +18,14 @@ from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 
+from hpsp.platform.env.spaces import OBJECTIVE_NAMES
 from hpsp.platform.world.plan import ROOM_LEVEL_TOLERANCE_M, Plan
 
 if TYPE_CHECKING:
     from hpsp.platform.env.rooms import RoomTracker
 
 
-class Element(NamedTuple):
-    """One element of the objective vector."""
-
-    name: str
-    unit: str
-    scale: float  # a typical magnitude: the learner reads value / scale
-    low: float  # the observation space's bounds (infinite ones are clipped there)
-    high: float
-    meaning: str
-
-
-OBJECTIVE: tuple[Element, ...] = (
-    Element("waypoint_sin", "", 1.0, -1.0, 1.0, "sin of the next waypoint's bearing from the "
-            "heading (+: to the left, counter-clockwise)"),
-    Element("waypoint_cos", "", 1.0, -1.0, 1.0, "cos of that bearing (1: straight ahead)"),
-    Element("path_m", "m", 20.0, 0.0, math.inf, "path length to the target room's centre: "
-            "straight to the waypoint, then along the graph"),
-    Element("floor_delta", "floors", 1.0, -math.inf, math.inf, "target room's floor minus own"),
-    Element("no_room_left", "flag", 1.0, 0.0, 1.0, "1 when no room is left to clear or none "
-            "can be reached (every other element 0 then)"),
-)  # fmt: skip
-OBJECTIVE_NAMES: tuple[str, ...] = tuple(e.name for e in OBJECTIVE)
-OBJECTIVE_SCALES = np.array([e.scale for e in OBJECTIVE], dtype=np.float32)
-OBJECTIVE_LOW = np.array([e.low for e in OBJECTIVE], dtype=np.float64)
-OBJECTIVE_HIGH = np.array([e.high for e in OBJECTIVE], dtype=np.float64)
-NO_ROOM_LEFT = np.array([0.0, 0.0, 0.0, 0.0, 1.0], dtype=np.float32)
+NO_ROOM_LEFT = np.array([n == "no_room_left" for n in OBJECTIVE_NAMES], dtype=np.float32)
 
 # Standing this close to a node, its bearing is noise: the waypoint is the node after it.
 REACHED_M = 1.0
@@ -153,7 +130,7 @@ class Objective:
         return Route(names[t], self._ids[waypoint], tuple(points[waypoint]), path_m, floor_delta)
 
     def vector(self, feet: tuple[float, float, float], yaw_rad: float) -> np.ndarray:
-        """The elements of ``OBJECTIVE`` for a body with feet at ``feet`` facing ``yaw_rad``."""
+        """``spaces.OBJECTIVE``'s elements for a body with feet at ``feet`` facing ``yaw_rad``."""
         route = self.route(feet)
         if route is None:
             return NO_ROOM_LEFT.copy()

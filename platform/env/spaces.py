@@ -5,11 +5,12 @@ Plain spaces and names: nothing here depends on the simulator, so every backend 
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import gymnasium as gym
 import numpy as np
 
 from hpsp.platform.env.features import FEATURE_NAMES
-from hpsp.platform.env.objective import OBJECTIVE_HIGH, OBJECTIVE_LOW
 
 # Action branches in order, each with its named values (index 0 is always "do nothing").
 ACTION_BRANCHES: tuple[tuple[str, tuple[str, ...]], ...] = (
@@ -29,6 +30,33 @@ FEATURE_BOUND = 1e6  # no feature comes near this; finite bounds keep space chec
 MAX_DEPTH_M = 120.0  # the cameras' far plane
 
 
+class ObjectiveElement(NamedTuple):
+    """One element of the objective vector (``objective.py`` computes it)."""
+
+    name: str
+    unit: str
+    scale: float  # a typical magnitude: the learner reads value / scale
+    low: float  # the observation space's bounds
+    high: float
+    meaning: str
+
+
+# The route hint of ``[observation] objective = true``, in this order (docs/objective.md).
+OBJECTIVE: tuple[ObjectiveElement, ...] = (
+    ObjectiveElement("waypoint_sin", "", 1.0, -1.0, 1.0, "sin of the next waypoint's bearing "
+                     "from the heading (+: to the left, counter-clockwise)"),
+    ObjectiveElement("waypoint_cos", "", 1.0, -1.0, 1.0, "cos of that bearing (1: ahead)"),
+    ObjectiveElement("path_m", "m", 20.0, 0.0, FEATURE_BOUND, "path length to the target "
+                     "room's centre: straight to the waypoint, then along the graph"),
+    ObjectiveElement("floor_delta", "floors", 1.0, -FEATURE_BOUND, FEATURE_BOUND,
+                     "the target room's floor minus the agent's own"),
+    ObjectiveElement("no_room_left", "flag", 1.0, 0.0, 1.0, "1 when no room is left to clear, "
+                     "none can be reached or the world has none (every other element 0 then)"),
+)  # fmt: skip
+OBJECTIVE_NAMES: tuple[str, ...] = tuple(e.name for e in OBJECTIVE)
+OBJECTIVE_SCALES = np.array([e.scale for e in OBJECTIVE], dtype=np.float32)
+
+
 def action_space() -> gym.spaces.MultiDiscrete:
     return gym.spaces.MultiDiscrete(np.array(ACTION_SIZES, dtype=np.int64))
 
@@ -37,7 +65,7 @@ def observation_space(
     width: int, height: int, audio_samples: int, depth: bool, objective: bool = False
 ) -> gym.spaces.Dict:
     """The Dict observation space; its keys are in sorted order. ``objective`` adds the route
-    hint of ``objective.OBJECTIVE``."""
+    hint of ``OBJECTIVE``."""
     spaces = {
         "audio": gym.spaces.Box(-1.0, 1.0, (2, audio_samples), np.float32),
         "features": gym.spaces.Box(
@@ -48,10 +76,8 @@ def observation_space(
     if depth:
         spaces["depth"] = gym.spaces.Box(0.0, MAX_DEPTH_M, (height, width), np.float32)
     if objective:
-        low, high = (
-            np.clip(b, -FEATURE_BOUND, FEATURE_BOUND).astype(np.float32)
-            for b in (OBJECTIVE_LOW, OBJECTIVE_HIGH)
-        )
+        low = np.array([e.low for e in OBJECTIVE], np.float32)
+        high = np.array([e.high for e in OBJECTIVE], np.float32)
         spaces["objective"] = gym.spaces.Box(low, high, dtype=np.float32)
     return gym.spaces.Dict(dict(sorted(spaces.items())))
 

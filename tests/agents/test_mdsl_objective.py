@@ -7,7 +7,7 @@ import torch
 
 from hpsp.agents.mdsl.network import MemoryDecisionNetwork, NetworkConfig
 from hpsp.agents.mdsl.policy import load_network, save_weights
-from hpsp.platform.env.objective import OBJECTIVE_NAMES, OBJECTIVE_SCALES
+from hpsp.platform.env.spaces import OBJECTIVE_NAMES, OBJECTIVE_SCALES
 
 MODELS = Path(__file__).resolve().parents[2] / "models"
 SCALES = tuple(float(s) for s in OBJECTIVE_SCALES)

@@ -68,7 +68,7 @@ def network_config(cfg: A3CConfig, env) -> NetworkConfig:
     """The network's shape from the environment's spaces and the run's switches (the objective
     is on when the scenario's observation has it)."""
     from hpsp.platform.env.features import FEATURE_SCALES
-    from hpsp.platform.env.objective import OBJECTIVE_SCALES
+    from hpsp.platform.env.spaces import OBJECTIVE_SCALES
 
     space = env.observation_space
     # Off, the objective's fields keep their defaults: older checkpoints compare equal (--init).

@@ -11,11 +11,11 @@ from pettingzoo.test import parallel_api_test
 from hpsp.platform.env.dm import HpspDmEnv
 from hpsp.platform.env.gym_env import HpspEnv
 from hpsp.platform.env.match import Match
-from hpsp.platform.env.objective import OBJECTIVE_NAMES, Objective
+from hpsp.platform.env.objective import Objective
 from hpsp.platform.env.parallel import parallel_env
 from hpsp.platform.env.rooms import RoomTracker
 from hpsp.platform.env.scenario import load_scenario
-from hpsp.platform.env.spaces import action_from_names
+from hpsp.platform.env.spaces import OBJECTIVE_NAMES, action_from_names
 from hpsp.platform.world.plan import open_ground
 
 IDLE = action_from_names()
