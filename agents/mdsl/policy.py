@@ -90,7 +90,8 @@ class NetworkActor:
         policies = [p for p, _ in requests]
         obs = {
             key: torch.as_tensor(np.stack([o[key] for _, o in requests]))
-            for key in ("rgb", "audio", "features")
+            for key in ("rgb", "audio", "features", "objective")
+            if key in requests[0][1]  # the objective where the scenario gives it
         }
         memory = torch.cat([p.memory for p in policies])
         out = self.net(obs, memory)

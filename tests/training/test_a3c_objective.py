@@ -69,11 +69,6 @@ def test_its_checkpoint_starts_a_run_with_the_objective_and_no_other(trained):
     env.close()
 
 
-@pytest.mark.xfail(
-    strict=True,
-    raises=ValueError,  # the network's "the observation has no 'objective'"
-    reason="agents/mdsl/policy.py's NetworkActor stacks only rgb, audio and features",
-)
 def test_its_checkpoint_plays_as_a_ckpt_policy(trained):
     tmp_path, checkpoint = trained
     s = load_scenario(scenario(tmp_path), render=False, policies={"blue_0": f"ckpt:{checkpoint}"})
