@@ -101,6 +101,11 @@ class VizdoomBackend:
                 f"scenario '{s.name}': [observation] depth = true is not available in ViZDoom "
                 "(its depth buffer is not in metres); set depth = false"
             )
+        if obs.objective:
+            raise ValueError(
+                f"scenario '{s.name}': [observation] objective = true is not available in "
+                "ViZDoom (its maps have no navigation graph); set objective = false"
+            )
         for extra in extra_observed:
             if extra != self.player:
                 raise ValueError(

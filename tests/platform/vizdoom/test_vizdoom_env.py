@@ -163,6 +163,14 @@ def test_a_perception_policy_for_the_player_is_refused_by_name():
         make_backend(s)
 
 
+def test_the_objective_is_refused_by_name_where_there_is_no_navigation_graph():
+    from hpsp.platform.env.backend import make_backend
+
+    s = load_scenario("vizdoom-basic", objective=True)
+    with pytest.raises(ValueError, match=r"objective = true is not available in ViZDoom"):
+        make_backend(s)
+
+
 def test_the_pettingzoo_and_dm_env_faces_run_vizdoom():
     import dm_env
     from pettingzoo.test import parallel_api_test
