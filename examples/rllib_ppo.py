@@ -23,6 +23,7 @@ import math
 import sys
 import time
 from pathlib import Path
+from types import SimpleNamespace
 from typing import Any
 
 import torch
@@ -37,11 +38,12 @@ from ray.rllib.core.rl_module.torch import TorchRLModule
 from ray.rllib.env.wrappers.pettingzoo_env import ParallelPettingZooEnv
 from ray.tune.registry import register_env
 
-from hpsp.agents.mdsl.network import MemoryDecisionNetwork, NetworkConfig
-from hpsp.platform.env.features import FEATURE_SCALES
+from hpsp.agents.mdsl.network import MemoryDecisionNetwork
 from hpsp.platform.env.parallel import parallel_env
 from hpsp.platform.env.remote import init_ray
 from hpsp.platform.env.scenario import ScenarioError, load_scenario
+from hpsp.training.a3c.config import A3CConfig
+from hpsp.training.a3c.trainer import network_config
 from hpsp.training.commands import UsageError, check_number, new_output_dir
 
 ENV_NAME = "hpsp_parallel"
@@ -79,15 +81,12 @@ class MdslModule(TorchRLModule, ValueFunctionAPI):
     """
 
     def setup(self) -> None:
-        space = self.observation_space
-        cfg = NetworkConfig(
-            image_size=space["rgb"].shape[0],
-            audio_samples=space["audio"].shape[1],
-            memory_steps=0,
-            n_features=space["features"].shape[0],
-            feature_scales=tuple(float(s) for s in FEATURE_SCALES),
-            action_sizes=tuple(int(n) for n in self.action_space.nvec),
+        # Shaped from the spaces as hpsp's trainer shapes it (the objective read where the
+        # scenario observes it), with the memory off.
+        spaces = SimpleNamespace(
+            observation_space=self.observation_space, action_space=self.action_space
         )
+        cfg = network_config(A3CConfig(memory_steps=0), spaces)
         self.net = MemoryDecisionNetwork(cfg)
         self.action_dist_cls = TorchMultiCategorical.get_partial_dist_cls(
             input_lens=list(cfg.action_sizes)
