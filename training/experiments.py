@@ -297,18 +297,25 @@ def train_parallel(plan: Plan, jobs: int, path: str, progress: bool = True) -> N
 
     context = multiprocessing.get_context("spawn")
     cores = sorted(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else []
-    todo = [r for r in plan.exp.runs if plan.frames_done(r.name) < r.frames]
-    done_before = {r.name: plan.frames_done(r.name) for r in todo}
+    done_before = {r.name: plan.frames_done(r.name) for r in plan.exp.runs}
+    todo = [r for r in plan.exp.runs if done_before[r.name] < r.frames]
+    to_train = list(todo)
     finished = {r.name for r in plan.exp.runs} - {r.name for r in todo}
     running: dict[str, tuple[Any, float, int | None]] = {}  # name: (process, start, core)
     failed: list[str] = []
-    bar = tqdm(total=sum(r.frames for r in todo), initial=sum(done_before.values()),
-               unit="frame", unit_scale=True, disable=not progress, desc="runs")  # fmt: skip
+    bar = tqdm(total=sum(r.frames for r in todo), unit="frame", unit_scale=True,
+               initial=sum(done_before[r.name] for r in todo), disable=not progress,
+               desc="runs")  # fmt: skip
 
     def interrupt(signum, frame):
         raise KeyboardInterrupt
 
     previous = signal.signal(signal.SIGTERM, interrupt)
+
+    def progress_of(r: RunSpec) -> int:
+        if r.name in finished:
+            return r.frames
+        return min(r.frames, max(_frames_logged(plan.run_dir(r.name)), done_before[r.name]))
 
     def reap(name: str) -> int:
         process, start, _ = running.pop(name)
@@ -343,12 +350,7 @@ def train_parallel(plan: Plan, jobs: int, path: str, progress: bool = True) -> N
                            f"(log {plan.run_dir(r.name) / 'experiment.log'})")  # fmt: skip
             if todo and not ready and not running:
                 raise RunFailedError(f"runs {[r.name for r in todo]} wait for a run that failed")
-            logged = {n: max(_frames_logged(plan.run_dir(n)), done_before.get(n, 0))
-                      for n in running}  # fmt: skip
-            total = sum(min(r.frames, logged[r.name]) if r.name in logged else
-                        (r.frames if r.name in finished else done_before.get(r.name, 0))
-                        for r in plan.exp.runs if r.name in done_before)  # fmt: skip
-            bar.update(total - bar.n)
+            bar.update(sum(progress_of(r) for r in to_train) - bar.n)
             time.sleep(1.0)
     except KeyboardInterrupt:
         for process, _, _ in running.values():
