@@ -70,6 +70,9 @@ def test_ctrl_c_or_sigterm_writes_a_checkpoint_and_exits_cleanly(tmp_path, stop)
         [sys.executable, "-m", "hpsp.training.cli", "train", "--scenario", "basic", "--workers",
          "2", "--frames", "100000000", "--no-render", "--no-progress", "--out", str(run)],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True,
+        # As from a terminal: pytest started in the background (nohup, &) hands its children
+        # SIGINT ignored, and Python then never turns it into KeyboardInterrupt.
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
     )  # fmt: skip
     try:
         deadline = time.time() + 240
