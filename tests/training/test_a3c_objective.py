@@ -4,6 +4,7 @@ the checkpoint starts another run and plays as a ``ckpt:`` policy."""
 import pytest
 import torch
 
+from hpsp.agents.mdsl.policy import save_weights
 from hpsp.platform.env.match import Match
 from hpsp.platform.env.scenario import load_scenario
 from hpsp.training.a3c.config import make_config
@@ -67,6 +68,33 @@ def test_its_checkpoint_starts_a_run_with_the_objective_and_no_other(trained):
     with pytest.raises(ValueError, match=r"use_objective True \(this run False\)"):
         initial_network(plain, env)
     env.close()
+
+
+def test_a_checkpoint_without_the_objective_starts_a_run_with_it_acting_as_before(tmp_path):
+    """The arena agent into the building: the objective's inputs start at zero weight."""
+    plain = make_config(scenario=scenario(tmp_path, objective=False), **SMALL)
+    env = make_env(plain)
+    source = initial_network(plain, env)
+    env.close()
+    with torch.no_grad():  # weights away from zero, so that a lost column would show
+        for p in source.parameters():
+            p.add_(0.05 * torch.randn_like(p))
+    save_weights(tmp_path / "plain.pt", source)
+    cfg = make_config(scenario=scenario(tmp_path), init=str(tmp_path / "plain.pt"), **SMALL)
+    env = make_env(cfg)
+    net = initial_network(cfg, env)
+    obs, _ = env.reset(seed=3)
+    env.close()
+    assert net.cfg.use_objective and not source.cfg.use_objective
+    batch = {k: torch.as_tensor(v).unsqueeze(0) for k, v in obs.items()}
+    plain_batch = {k: v for k, v in batch.items() if k != "objective"}
+    assert batch["objective"].abs().sum() > 0
+    ours = net(batch, net.initial_memory())
+    theirs = source(plain_batch, source.initial_memory())
+    for a, b in zip(ours.logits, theirs.logits, strict=True):
+        torch.testing.assert_close(a, b)
+    torch.testing.assert_close(ours.value, theirs.value)
+    assert net.state_dict()["decision.0.weight"][:, -5:].abs().sum() == 0
 
 
 def test_its_checkpoint_plays_as_a_ckpt_policy(trained):

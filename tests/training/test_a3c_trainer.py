@@ -161,3 +161,16 @@ def test_a_log_resumed_by_a_newer_hpsp_keeps_the_columns_it_started_with(tmp_pat
     fresh.write({"update": 1, "kickstart": 0.5})
     fresh.close()
     assert (tmp_path / "new.csv").read_text().splitlines() == ["update,kickstart", "1,0.5"]
+
+
+def test_a_run_trains_against_the_policies_it_names_and_keeps_them_in_its_config(tmp_path):
+    cfg = make_config(scenario="basic", policies={"target": "random"}, **SMALL)
+    env = make_env(cfg)
+    assert dict(env.scenario.slot_specs())["target"].policy == "random"
+    env.close()
+    with pytest.raises(ValueError, match="parameter 'policies' must name policies"):
+        make_config(scenario="basic", policies={"target": "nonsense"})
+    train(make_config(**(cfg.as_dict() | {"frames": 100, "workers": 1})), tmp_path / "run",
+          progress=False)  # fmt: skip
+    saved = json.loads((tmp_path / "run" / "config.json").read_text())
+    assert saved["policies"] == {"target": "random"}

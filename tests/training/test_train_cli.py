@@ -56,6 +56,10 @@ def test_bad_options_are_refused_before_anything_starts(tmp_path):
         (("--init", str(tmp_path / "none.pt")), "--init: checkpoint"),
         (("--encoders", str(tmp_path)), "--encoders: "),
         (("--freeze-encoders",), "--freeze-encoders: give the pretrained encoders"),
+        (("--slot", "target"), "--slot must be SLOT=POLICY"),
+        (("--slot", "nobody=fsm"), "--slot: "),
+        (("--slot", "target=nonsense"), "--slot: A3CConfig: parameter 'policies' must name"),
+        (("--slot", "blue_0=fsm"), "'basic' has 0 learned slots"),
     ]:
         out = hpsp("train", *args, "--out", str(tmp_path / "r"))
         assert out.returncode == 2 and message in out.stderr, (args, out.stderr)

@@ -55,16 +55,22 @@ class A3CConfig:
     kickstart_teacher: str = ""
     kickstart_coef: Annotated[float, Check(0.0, 100.0)] = 1.0
     kickstart_frames: Annotated[int, Check(1, 10**10)] = 2_000_000
+    # The other slots' policies, as `hpsp run --slot` gives them ({"red": "fsm-defender:normal"}):
+    # the opponents the learner trains against where the scenario's own are not the ones wanted.
+    policies: dict = dataclasses.field(default_factory=dict)
 
     def __post_init__(self):
         validate_fields(self, Where("A3CConfig"))
-        if self.kickstart_teacher:
+        named = [("kickstart_teacher", self.kickstart_teacher)] if self.kickstart_teacher else []
+        named += [("policies", p) for p in self.policies.values()]
+        if named:
             from hpsp.platform.env.policies import available_policies
 
             kinds = available_policies()
-            if self.kickstart_teacher.partition(":")[0] not in kinds:
-                raise ValueError(f"A3CConfig: parameter 'kickstart_teacher' must be a policy of "
-                                 f"{kinds}, got '{self.kickstart_teacher}'")  # fmt: skip
+            for key, policy in named:
+                if not isinstance(policy, str) or policy.partition(":")[0] not in kinds:
+                    raise ValueError(f"A3CConfig: parameter '{key}' must name policies of "
+                                     f"{kinds}, got '{policy}'")  # fmt: skip
 
     def as_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)

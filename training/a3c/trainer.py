@@ -54,7 +54,7 @@ RECENT = 100  # episodes in the "recent" figures of the progress bar and the sum
 def make_env(cfg: A3CConfig):
     from hpsp.platform.env.gym_env import HpspEnv
 
-    return HpspEnv(cfg.scenario, render=cfg.render, audio=cfg.use_audio)
+    return HpspEnv(cfg.scenario, render=cfg.render, audio=cfg.use_audio, policies=cfg.policies)
 
 
 def episode_fields(env) -> tuple[str, ...]:
@@ -97,21 +97,42 @@ def encoders_file(cfg: A3CConfig) -> Path:
     return path / "encoders.pt" if path.is_dir() else path
 
 
+OBJECTIVE_FIELDS = ("use_objective", "n_objective", "objective_scales")
+
+
+def with_objective_inputs(state: dict, net: MemoryDecisionNetwork) -> dict:
+    """A state dict of a network without the objective, made to fit ``net``, which has it: the
+    decision layer gets zero weights for the objective's inputs (the last ones it reads), so the
+    policy acts as before until training finds a use for them (an arena agent in the building)."""
+    state = dict(state)
+    weight = state["decision.0.weight"]
+    wide = torch.zeros_like(net.state_dict()["decision.0.weight"])
+    wide[:, : weight.shape[1]] = weight
+    state["decision.0.weight"] = wide
+    state["objective_scales"] = net.objective_scales.clone()
+    return state
+
+
 def initial_network(cfg: A3CConfig, env) -> MemoryDecisionNetwork:
     """A fresh network of the run's shape, with the weights of ``cfg.init`` when it names a
-    checkpoint, then the pretrained encoders of ``cfg.encoders`` (ValueError when either was
-    made for another shape)."""
+    checkpoint (one without the objective fits a run with it: ``with_objective_inputs``), then
+    the pretrained encoders of ``cfg.encoders`` (ValueError when either was made for another
+    shape)."""
     from hpsp.agents.mdsl.autoencoder import freeze_encoders, load_encoders
 
     net = MemoryDecisionNetwork(network_config(cfg, env))
     if cfg.init:
         source = load_network(cfg.init)
-        if source.cfg != net.cfg:
-            theirs, ours = dataclasses.asdict(source.cfg), dataclasses.asdict(net.cfg)
+        theirs, ours = dataclasses.asdict(source.cfg), dataclasses.asdict(net.cfg)
+        state = source.state_dict()
+        if ours["use_objective"] and not theirs["use_objective"]:
+            theirs |= {k: ours[k] for k in OBJECTIVE_FIELDS}
+            state = with_objective_inputs(state, net)
+        if theirs != ours:
             diff = ", ".join(f"{k} {theirs[k]} (this run {ours[k]})"
                              for k in ours if theirs[k] != ours[k])  # fmt: skip
             raise ValueError(f"init checkpoint '{cfg.init}' has another network: {diff}")
-        net.load_state_dict(source.state_dict())
+        net.load_state_dict(state)
     if cfg.encoders:
         load_encoders(net, encoders_file(cfg))
     return freeze_encoders(net) if cfg.freeze_encoders else net

@@ -8,7 +8,7 @@ import json
 from pathlib import Path
 
 from hpsp.training.commands import UsageError, output_dir, refused_as
-from hpsp.training.commands.run import add_backend_options, start_backend
+from hpsp.training.commands.run import add_backend_options, parse_slots, start_backend
 
 # The config's fields set by an option of the same name: (field, type, help). An option left
 # out keeps the preset's value, else the config's default.
@@ -40,6 +40,8 @@ SETTINGS: tuple[tuple[str, type, str], ...] = (
     ("kickstart_frames", int, "kickstarting: frames over which that weight fades to 0"),
 )
 
+OPTIONS = {"policies": "--slot"}  # config fields whose option is not named after them
+
 
 def register(sub: argparse._SubParsersAction) -> None:
     from hpsp.training.a3c.config import PRESETS, A3CConfig
@@ -59,7 +61,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--out", type=Path, default=Path("runs/train"), help="the run folder")
     p.add_argument("--resume", action="store_true", help="continue the run in --out")
     p.add_argument("--init", type=Path, metavar="CKPT",
-                   help="start from this checkpoint's weights (arena -> building)")  # fmt: skip
+                   help="start from this checkpoint's weights (arena -> building; one "
+                        "without the objective fits a run with it)")  # fmt: skip
     p.add_argument("--encoders", type=Path, metavar="DIR",
                    help="encoders from an hpsp pretrain folder (Algorithm 1)")  # fmt: skip
     p.add_argument("--freeze-encoders", action="store_true",
@@ -74,6 +77,9 @@ def register(sub: argparse._SubParsersAction) -> None:
         p.add_argument(f"--{field.replace('_', '-')}", type=kind, default=None,
                        choices=("rmsprop", "adam") if field == "optimizer" else None,
                        help=f"{what} (default {shown})")  # fmt: skip
+    p.add_argument("--slot", action="append", default=[], metavar="SLOT=POLICY",
+                   help="drive another slot (red_0) or slot group (red) with a policy, "
+                        "e.g. red=fsm-defender:normal: the opponents to train against")  # fmt: skip
     p.add_argument("--no-audio", action="store_true", help="ablation: no audio input")
     p.add_argument("--no-features", action="store_true", help="ablation: no game features")
     p.add_argument("--no-render", action="store_true", help="zero images (smoke runs)")
@@ -88,7 +94,10 @@ def config_from_args(args: argparse.Namespace):
     from hpsp.training.a3c.config import make_config
 
     with refused_as("--scenario", ScenarioError):
-        scenario = load_scenario(args.scenario)
+        load_scenario(args.scenario)
+    policies = parse_slots(args.slot)
+    with refused_as("--slot", ScenarioError):
+        scenario = load_scenario(args.scenario, policies=policies)
     if len(scenario.learned_slots) != 1:
         raise UsageError(
             f"--scenario '{args.scenario}' has {len(scenario.learned_slots)} learned slots; "
@@ -100,6 +109,7 @@ def config_from_args(args: argparse.Namespace):
         "use_audio": not args.no_audio,
         "use_features": not args.no_features,
         "render": not args.no_render,
+        "policies": policies,
     }
     if args.init is not None:
         values["init"] = str(args.init)
@@ -111,7 +121,8 @@ def config_from_args(args: argparse.Namespace):
     try:
         return make_config(args.preset, **values)
     except ValueError as e:
-        option = next((f"--{k.replace('_', '-')}" for k in values if f"'{k}'" in str(e)), None)
+        option = next((OPTIONS.get(k, f"--{k.replace('_', '-')}")
+                       for k in values if f"'{k}'" in str(e)), None)  # fmt: skip
         raise UsageError(f"{option}: {e}" if option else str(e)) from e
 
 

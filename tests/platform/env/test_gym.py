@@ -53,7 +53,11 @@ def test_arena_and_building_share_one_observation_and_action_space():
     arena = gym.make("hpsp/ArenaDeathmatch-v0")
     building = gym.make("hpsp/BuildingClearance-v0")
     rng = gym.make("hpsp/ShootingRange-v0")
-    assert arena.observation_space == building.observation_space == rng.observation_space
+    assert arena.observation_space == rng.observation_space
+    # The building adds the optional objective (its route hint); every other key is the same.
+    shared = {k: v for k, v in building.observation_space.spaces.items() if k != "objective"}
+    assert shared == dict(arena.observation_space.spaces)
+    assert "objective" in building.observation_space.spaces
     assert arena.action_space == building.action_space
     assert list(arena.observation_space.spaces) == sorted(arena.observation_space.spaces)
     assert arena.unwrapped.feature_names == building.unwrapped.feature_names == FEATURE_NAMES
