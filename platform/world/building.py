@@ -105,13 +105,15 @@ class _BuildingGenerator:
 
     # --- layout -----------------------------------------------------------------------------
 
-    def _check_fit(self) -> None:
-        first_min = self.corr_x0 + 0.3 + DOOR_W + 0.3 - EXTERIOR_T
+    def _most_per_side(self) -> int:
+        """The most rooms one side of the corridor holds (the first clears the stair core)."""
+        first_min = self.corr_x0 + 0.3 + DOOR_W + 0.3 - EXTERIOR_T + PARTITION_T / 2
         side_len = self.W - 2 * EXTERIOR_T
-        north = math.ceil(self.p.rooms_per_floor / 2)
-        need = first_min + (north - 1) * (MIN_ROOM_W + PARTITION_T)
-        if need > side_len:
-            most = 2 * (1 + int((side_len - first_min) // (MIN_ROOM_W + PARTITION_T)))
+        return 1 + int((side_len - first_min) // (MIN_ROOM_W + PARTITION_T))
+
+    def _check_fit(self) -> None:
+        if math.ceil(self.p.rooms_per_floor / 2) > self._most_per_side():
+            most = 2 * self._most_per_side()
             raise ValueError(
                 f"rooms_per_floor must be in [2, {most}] for a footprint {self.W:g} m wide "
                 f"(got {self.p.rooms_per_floor}); widen the footprint or use fewer rooms"
@@ -141,7 +143,9 @@ class _BuildingGenerator:
         z0, z1 = k * self.h, (k + 1) * self.h - SLAB_T
         rng, s, nav = self.rng, self.s, self.nav
         n_north = int(rng.integers(self.p.rooms_per_floor // 2, self.p.rooms_per_floor // 2 + 2))
-        n_north = min(max(n_north, 1), self.p.rooms_per_floor - 1)
+        # Neither side gets more rooms than fit along it (a narrow footprint: an even split).
+        r, most = self.p.rooms_per_floor, self._most_per_side()
+        n_north = min(max(n_north, 1, r - most), r - 1, most)
         sides = {
             "s": (
                 self.p.rooms_per_floor - n_north,
@@ -222,12 +226,12 @@ class _BuildingGenerator:
                 nav.connect(room.name, dw)
                 nav.connect(dw, corridor_node(x))
                 # Windows in the exterior wall.
-                self._windows(k, room, "x", ext_y, ax, bx, ext_openings[side])
-                if i == 0:
-                    self._windows(k, room, "y", EXTERIOR_T / 2, ry0, ry1, ext_openings["w"])
+                self._windows(k, room, "x", ext_y, ax, bx, ext_openings, side)
+                if i == 0:  # the end rooms have a window wall at the end too (both, alone)
+                    self._windows(k, room, "y", EXTERIOR_T / 2, ry0, ry1, ext_openings, "w")
                 if i == n - 1:
                     self._windows(
-                        k, room, "y", self.W - EXTERIOR_T / 2, ry0, ry1, ext_openings["e"]
+                        k, room, "y", self.W - EXTERIOR_T / 2, ry0, ry1, ext_openings, "e"
                     )
             # Partitions between neighbours, some with a connecting doorway.
             for i in range(n - 1):
@@ -423,7 +427,10 @@ class _BuildingGenerator:
             ext_openings["e"],
         )
 
-    def _windows(self, k, room, axis, fixed, a0, a1, openings) -> None:
+    def _windows(self, k, room, axis, fixed, a0, a1, ext_openings, wall) -> None:
+        """Windows along one exterior ``wall`` (s, n, w, e) of a room, named after it."""
+        openings = ext_openings[wall]
+        tag = "x" if axis == "x" else wall  # the long walls' names as they were
         slots = int((a1 - a0 - 0.6) // 2.2)
         if slots <= 0:
             return
@@ -432,7 +439,7 @@ class _BuildingGenerator:
             if self.rng.random() >= self.p.window_density:
                 continue
             along = round(a0 + pitch * (j + 0.5), 3)
-            name = f"{room.name}_window{axis}{j}"
+            name = f"{room.name}_window{tag}{j}"
             openings.append(Opening(along, WINDOW_W, SILL, WINDOW_TOP, name))
             zc = k * self.h + (SILL + WINDOW_TOP) / 2
             center = (along, fixed, zc) if axis == "x" else (fixed, along, zc)

@@ -132,6 +132,24 @@ def test_extreme_parameters_compile_and_connect(params):
     assert all(r.name in reach for r in plan.rooms if r.kind == "room")
 
 
+def test_every_seed_of_a_small_floor_generates():
+    """building-one-floor draws a new layout each episode: one room alone on a side has windows
+    at both ends (their names clashed in 1 seed in 7)."""
+    for seed in range(300):
+        plan = generate_building(seed, floors=1, rooms_per_floor=4, footprint=(16.0, 12.0))
+        assert len({w.name for w in plan.windows}) == len(plan.windows)
+
+
+@pytest.mark.parametrize(
+    ("seed", "footprint"),
+    [(8895210, (17.246, 14.237)), (341839360, (18.331, 29.937)), (43994986, (16.727, 26.639))],
+)
+def test_a_narrow_footprint_never_gets_more_rooms_on_a_side_than_fit(seed, footprint):
+    """Eight rooms split 5 + 3 did not fit along a side 17-18 m long (the door had no room)."""
+    plan = generate_building(seed, floors=2, rooms_per_floor=8, footprint=footprint)
+    assert sum(r.kind == "room" for r in plan.rooms) == 16
+
+
 def test_xml_compiles_with_plain_mujoco(tmp_path):
     from hpsp.platform.world.export import write_mjcf
 
