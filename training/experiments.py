@@ -3,7 +3,8 @@
 An experiment file (``assets/experiments/<name>.toml``, or any ``.toml`` by path) lists
 
 - ``[[runs]]``: training runs (scenario, frames, seed, any ``A3CConfig`` field under
-  ``options``; ``init = "run:NAME"`` starts from another run of the file, a curriculum step);
+  ``options``; ``init = "run:NAME"`` starts from another run of the file, a curriculum step;
+  ``model = "models/NAME.pt"`` writes its weights there once trained, for a fresh clone);
 - ``[[evaluations]]``: ``hpsp compare`` of two policies in one slot over the same seeds, where
   ``run:NAME`` stands for that run's weights (its ``best.pt``, else ``latest.pt``);
 - ``[[plots]]``: learning curves of some of its runs on one figure.
@@ -29,7 +30,7 @@ from hpsp.platform.world.tables import find_asset
 from hpsp.platform.world.validation import Check, Where, build, read_toml
 
 RUN_PREFIX = "run:"  # a policy or an init naming a run of the same experiment
-OWN_KEYS = {"scenario", "frames", "seed", "init"}  # a run's keys, not among its options
+OWN_KEYS = {"scenario", "frames", "seed", "init", "model"}  # a run's keys, not among its options
 STATE_FILE = "experiment.json"  # in the runs folder: what is done, with its inputs and time
 
 
@@ -52,6 +53,7 @@ class RunSpec:
     init: str = ""  # "run:NAME" (that run's weights) or a checkpoint path; "" from scratch
     options: dict = field(default_factory=dict)  # more A3CConfig fields (memory_steps = 0)
     label: str = ""  # the name in figures and tables (default the run's name)
+    model: str = ""  # where its weights go once trained (models/NAME.pt: 16-bit, weights only)
 
 
 @dataclass(frozen=True)
@@ -367,6 +369,23 @@ def train_parallel(plan: Plan, jobs: int, path: str, progress: bool = True) -> N
         raise RunFailedError(f"runs {failed} failed: see {logs}")
 
 
+def publish(plan: Plan, r: RunSpec) -> Path:
+    """The run's weights for evaluation (``Plan.weights``) written to ``r.model`` in 16 bits,
+    weights only (a few MB, for git: a fresh clone plays ``ckpt:models/NAME.pt``)."""
+    import torch
+
+    from hpsp.agents.mdsl.policy import load_network, save_weights
+
+    source, target = plan.weights(r.name), Path(r.model)
+    frames = torch.load(source, weights_only=True, map_location="cpu").get("frames")
+    stamp = {"experiment": plan.exp.name, "run": r.name, "frames": frames}
+    if target.exists():
+        old = torch.load(target, weights_only=True, map_location="cpu")
+        if all(old.get(k) == v for k, v in stamp.items()):
+            return target  # written from these weights already
+    return save_weights(target, load_network(source), half=True, **stamp)
+
+
 def evaluate(plan: Plan, e: EvaluationSpec, workers: int = 1, progress: bool = True) -> dict:
     """Plays one evaluation (``hpsp compare``) into ``out/<name>/``, unless its inputs are as
     they were when it last ran."""
@@ -479,6 +498,8 @@ def run_experiment(
         summary = train_run(plan, r, progress)
         if summary is not None and summary["interrupted"]:
             raise KeyboardInterrupt
+        if r.model:
+            print(f"model {r.name}: {publish(plan, r)}")
     docs = {}
     for e in exp.evaluations:
         print(f"evaluation {e.name}: {e.a} (A) against {e.b} (B) in {e.scenario}")

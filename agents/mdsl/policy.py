@@ -45,10 +45,16 @@ def atomic_torch_save(path: str | os.PathLike, payload: dict[str, Any]) -> Path:
     return path
 
 
-def save_weights(path: str | os.PathLike, net: MemoryDecisionNetwork, **extra: Any) -> Path:
-    """Writes the network's config and weights (and plain ``extra`` values) atomically."""
+def save_weights(
+    path: str | os.PathLike, net: MemoryDecisionNetwork, half: bool = False, **extra: Any
+) -> Path:
+    """Writes the network's config and weights (and plain ``extra`` values) atomically;
+    ``half``: the floating-point tensors in 16 bits (half the file; loaded back as 32)."""
     config = dataclasses.asdict(net.cfg)
-    payload = {"format": CHECKPOINT_FORMAT, "network": config, "model": net.state_dict()} | extra
+    model = net.state_dict()
+    if half:
+        model = {k: v.half() if v.is_floating_point() else v for k, v in model.items()}
+    payload = {"format": CHECKPOINT_FORMAT, "network": config, "model": model} | extra
     return atomic_torch_save(path, payload)
 
 

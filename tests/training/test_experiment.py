@@ -55,7 +55,8 @@ def hpsp(*args, cwd=None):
 
 def test_an_experiment_runs_whole_then_keeps_what_is_done(tmp_path):
     path = tmp_path / "tiny.toml"
-    path.write_text(TINY)
+    model = tmp_path / "models" / "tiny.pt"
+    path.write_text(TINY.replace('init = "run:first"', f'init = "run:first"\nmodel = "{model}"'))
     runs, out = tmp_path / "runs", tmp_path / "docs"
     args = ("experiment", str(path), "--runs", str(runs), "--out", str(out), "--no-progress")
     first = hpsp(*args)
@@ -75,9 +76,15 @@ def test_an_experiment_runs_whole_then_keeps_what_is_done(tmp_path):
     # The baseline's own moving average reaches its final return by its last episode at latest.
     assert re.search(r"\n\| first \| -?\d+\.\d{3} \| [\d,]+ \| (0\.\d\d|1\.00) \|\n", results)
     assert re.search(r"\n\| second \(from first\) \| -?\d+\.\d{3} \| ", results)
+    saved = torch.load(model, weights_only=True)  # the run's weights, in 16 bits
+    trained = torch.load(runs / "second" / "latest.pt", weights_only=True)["model"]
+    assert saved["run"] == "second" and saved["frames"] >= 800
+    for k, v in trained.items():
+        assert saved["model"][k].dtype == (torch.float16 if v.is_floating_point() else v.dtype)
+        torch.testing.assert_close(saved["model"][k].to(v.dtype), v, atol=2e-3, rtol=2e-3)
     stamps = {
         p: p.stat().st_mtime_ns
-        for p in (runs / "first" / "latest.pt", out / "second-vs-random" / "compare.json")
+        for p in (runs / "first" / "latest.pt", out / "second-vs-random" / "compare.json", model)
     }
     again = hpsp(*args)
     assert again.returncode == 0, again.stderr
