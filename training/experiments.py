@@ -6,7 +6,8 @@ An experiment file (``assets/experiments/<name>.toml``, or any ``.toml`` by path
   ``options``; ``init = "run:NAME"`` starts from another run of the file, a curriculum step;
   ``model = "models/NAME.pt"`` writes its weights there once trained, for a fresh clone);
 - ``[[evaluations]]``: ``hpsp compare`` of two policies in one slot over the same seeds, where
-  ``run:NAME`` stands for that run's weights (its ``best.pt``, else ``latest.pt``);
+  ``run:NAME`` stands for that run's weights (its ``best.pt``, else ``latest.pt``), acting
+  greedily, ``run:NAME?sample`` sampling its actions;
 - ``[[plots]]``: learning curves of some of its runs on one figure.
 
 ``run_experiment`` does what is not done yet: a finished run is kept, an unfinished one resumed
@@ -110,6 +111,7 @@ def load_experiment(name_or_path: str | Path) -> Experiment:
         ExperimentError: a malformed file: an unknown or bad key, a duplicate or unknown run
             name, options ``A3CConfig`` refuses, or a run that starts from a later run.
     """
+    from hpsp.agents.mdsl.policy import MODES
     from hpsp.training.a3c.config import make_config
 
     path = find_asset("experiments", name_or_path, "experiment", "experiments")
@@ -135,10 +137,11 @@ def load_experiment(name_or_path: str | Path) -> Experiment:
     for e in exp.evaluations:
         for key in ("a", "b"):
             policy = getattr(e, key)
-            if policy.startswith(RUN_PREFIX) and policy[len(RUN_PREFIX) :] not in names:
+            run, _, mode = policy[len(RUN_PREFIX) :].partition("?")
+            if policy.startswith(RUN_PREFIX) and (run not in names or mode not in ("", *MODES)):
                 where.within(f" [[evaluations]] '{e.name}'").bad(
-                    key, f"a policy name or 'run:NAME' of a run in {names}", policy
-                )
+                    key, f"a policy name or 'run:NAME' (or 'run:NAME?sample') of a run in "
+                    f"{names}", policy)  # fmt: skip
     for p in exp.plots:
         for key in ("runs", "baseline"):
             for run in getattr(p, key):
@@ -165,8 +168,10 @@ class Plan:
         return best if best.exists() else self.run_dir(name) / "latest.pt"
 
     def policy(self, spec: str) -> str:
+        """A policy name for ``hpsp compare``: ``run:NAME[?MODE]`` as ``ckpt:WEIGHTS[?MODE]``."""
         if spec.startswith(RUN_PREFIX):
-            return f"ckpt:{self.weights(spec[len(RUN_PREFIX) :])}"
+            name, sep, mode = spec[len(RUN_PREFIX) :].partition("?")
+            return f"ckpt:{self.weights(name)}{sep}{mode}"
         return spec
 
     def frames_done(self, name: str) -> int:
@@ -213,7 +218,7 @@ def steps(plan: Plan) -> list[tuple[str, str, str]]:
 
 def _inputs(plan: Plan, e: EvaluationSpec) -> dict[str, Any]:
     """What an evaluation's result depends on: its spec and the frames of the runs it uses."""
-    used = [p[len(RUN_PREFIX) :] for p in (e.a, e.b) if p.startswith(RUN_PREFIX)]
+    used = [p[len(RUN_PREFIX) :].partition("?")[0] for p in (e.a, e.b) if p.startswith(RUN_PREFIX)]
     return {"spec": dataclasses.asdict(e), "frames": {n: plan.frames_done(n) for n in used}}
 
 

@@ -10,7 +10,12 @@ import sys
 import pytest
 import torch
 
-from hpsp.training.experiments import ExperimentError, experiment_names, load_experiment
+from hpsp.training.experiments import (
+    ExperimentError,
+    experiment_names,
+    load_experiment,
+    plan_for,
+)
 
 TINY = """
 name = "tiny"
@@ -99,6 +104,7 @@ def test_an_experiment_runs_whole_then_keeps_what_is_done(tmp_path):
     [
         (('init = "run:first"', 'init = "run:nobody"'), "key 'init' must be 'run:NAME' of a run"),
         (('b = "run:second"', 'b = "run:later"'), "key 'b' must be a policy name or 'run:NAME'"),
+        (('b = "run:second"', 'b = "run:second?often"'), "key 'b' must be a policy name or"),
         (('runs = ["first", "second"]', 'runs = ["third"]'), "key 'runs' must be names from"),
         (('baseline = ["first"]', 'baseline = ["zeroth"]'), "key 'baseline' must be names"),
         (("window = 2", "window = 0"), "key 'window' must be"),
@@ -199,3 +205,13 @@ def test_jobs_train_runs_side_by_side_on_their_own_cores_and_a_stop_resumes(tmp_
     c_cfg = json.loads((folder / "c" / "config.json").read_text())
     assert c_cfg["init"] == str(folder / "a" / "latest.pt"), "c started from a's end"
     assert "Traceback" not in (folder / "c" / "experiment.log").read_text()
+
+
+def test_a_run_in_an_evaluation_acts_greedily_or_by_sampling(tmp_path):
+    path = tmp_path / "tiny.toml"
+    path.write_text(TINY.replace('b = "run:second"', 'b = "run:second?sample"'))
+    plan = plan_for(load_experiment(path), tmp_path / "runs", tmp_path / "docs")
+    evaluation = plan.exp.evaluations[0]
+    assert plan.policy(evaluation.b) == f"ckpt:{tmp_path / 'runs' / 'second' / 'latest.pt'}?sample"
+    assert plan.policy("run:first") == f"ckpt:{tmp_path / 'runs' / 'first' / 'latest.pt'}"
+    assert plan.policy(evaluation.a) == "random"
