@@ -20,6 +20,7 @@ def test_shipped_scenarios_load():
         "arena-hunt",
         "basic",
         "building-clearance",
+        "building-clearance-varied",
         "building-one-floor",
         "shooting-range",
         "vizdoom-basic",
