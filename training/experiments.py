@@ -3,7 +3,8 @@
 An experiment file (``assets/experiments/<name>.toml``, or any ``.toml`` by path) lists
 
 - ``[[runs]]``: training runs (scenario, frames, seed, any ``A3CConfig`` field under
-  ``options``; ``init = "run:NAME"`` starts from another run of the file, a curriculum step;
+  ``options``; ``init = "run:NAME"`` starts from another run of the file where it ended (its
+  ``latest.pt``), a curriculum step;
   ``model = "models/NAME.pt"`` writes its weights there once trained, for a fresh clone);
 - ``[[evaluations]]``: ``hpsp compare`` of two policies in one slot over the same seeds, where
   ``run:NAME`` stands for that run's weights (its ``best.pt``, else ``latest.pt``), acting
@@ -231,8 +232,8 @@ def _train(plan: Plan, r: RunSpec, progress: bool) -> dict[str, Any] | None:
     if done >= r.frames:
         return None
     init = r.init
-    if init.startswith(RUN_PREFIX):
-        init = str(plan.weights(init[len(RUN_PREFIX) :]))
+    if init.startswith(RUN_PREFIX):  # a curriculum goes on from where the stage before ended
+        init = str(plan.run_dir(init[len(RUN_PREFIX) :]) / "latest.pt")
     values = r.options | {"scenario": r.scenario, "frames": r.frames, "seed": r.seed}
     cfg = make_config(**values, init="" if done else init)
     return train(cfg, plan.run_dir(r.name), resume=done > 0, progress=progress)
