@@ -52,7 +52,7 @@ class RunSpec:
     scenario: str
     frames: Annotated[int, Check(1, 10**10)]
     seed: Annotated[int, Check(0, 2**31 - 1)] = 0
-    init: str = ""  # "run:NAME" (that run's weights) or a checkpoint path; "" from scratch
+    init: str = ""  # "run:NAME" (where that run ended) or a checkpoint path; "" from scratch
     options: dict = field(default_factory=dict)  # more A3CConfig fields (memory_steps = 0)
     label: str = ""  # the name in figures and tables (default the run's name)
     model: str = ""  # where its weights go once trained (models/NAME.pt: 16-bit, weights only)
