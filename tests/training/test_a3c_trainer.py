@@ -168,7 +168,7 @@ def test_a_run_trains_against_the_policies_it_names_and_keeps_them_in_its_config
     env = make_env(cfg)
     assert dict(env.scenario.slot_specs())["target"].policy == "random"
     env.close()
-    with pytest.raises(ValueError, match="parameter 'policies' must name policies"):
+    with pytest.raises(ValueError, match="parameter 'policies' must be a policy of"):
         make_config(scenario="basic", policies={"target": "nonsense"})
     train(make_config(**(cfg.as_dict() | {"frames": 100, "workers": 1})), tmp_path / "run",
           progress=False)  # fmt: skip

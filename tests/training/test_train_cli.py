@@ -58,7 +58,7 @@ def test_bad_options_are_refused_before_anything_starts(tmp_path):
         (("--freeze-encoders",), "--freeze-encoders: give the pretrained encoders"),
         (("--slot", "target"), "--slot must be SLOT=POLICY"),
         (("--slot", "nobody=fsm"), "--slot: "),
-        (("--slot", "target=nonsense"), "--slot: A3CConfig: parameter 'policies' must name"),
+        (("--slot", "target=nonsense"), "--slot: A3CConfig: parameter 'policies' must be a"),
         (("--slot", "blue_0=fsm"), "'basic' has 0 learned slots"),
     ]:
         out = hpsp("train", *args, "--out", str(tmp_path / "r"))

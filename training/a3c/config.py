@@ -69,7 +69,7 @@ class A3CConfig:
             kinds = available_policies()
             for key, policy in named:
                 if not isinstance(policy, str) or policy.partition(":")[0] not in kinds:
-                    raise ValueError(f"A3CConfig: parameter '{key}' must name policies of "
+                    raise ValueError(f"A3CConfig: parameter '{key}' must be a policy of "
                                      f"{kinds}, got '{policy}'")  # fmt: skip
 
     def as_dict(self) -> dict[str, Any]:
