@@ -138,8 +138,8 @@ def load_experiment(name_or_path: str | Path) -> Experiment:
     for e in exp.evaluations:
         for key in ("a", "b"):
             policy = getattr(e, key)
-            run, _, mode = policy[len(RUN_PREFIX) :].partition("?")
-            if policy.startswith(RUN_PREFIX) and (run not in names or mode not in ("", *MODES)):
+            run = run_of(policy)
+            if run and (run[0] not in names or run[1] not in ("", *MODES)):
                 where.within(f" [[evaluations]] '{e.name}'").bad(
                     key, f"a policy name or 'run:NAME' (or 'run:NAME?sample') of a run in "
                     f"{names}", policy)  # fmt: skip
@@ -170,10 +170,11 @@ class Plan:
 
     def policy(self, spec: str) -> str:
         """A policy name for ``hpsp compare``: ``run:NAME[?MODE]`` as ``ckpt:WEIGHTS[?MODE]``."""
-        if spec.startswith(RUN_PREFIX):
-            name, sep, mode = spec[len(RUN_PREFIX) :].partition("?")
-            return f"ckpt:{self.weights(name)}{sep}{mode}"
-        return spec
+        run = run_of(spec)
+        if run is None:
+            return spec
+        name, mode = run
+        return f"ckpt:{self.weights(name)}" + (f"?{mode}" if mode else "")
 
     def frames_done(self, name: str) -> int:
         """Frames in the run's newest checkpoint (0 without one)."""
@@ -217,9 +218,18 @@ def steps(plan: Plan) -> list[tuple[str, str, str]]:
     return out
 
 
+def run_of(spec: str) -> tuple[str, str] | None:
+    """``run:NAME`` or ``run:NAME?MODE`` as (NAME, MODE), MODE "" for greedy; None for a policy
+    name."""
+    if not spec.startswith(RUN_PREFIX):
+        return None
+    name, _, mode = spec[len(RUN_PREFIX) :].partition("?")
+    return name, mode
+
+
 def _inputs(plan: Plan, e: EvaluationSpec) -> dict[str, Any]:
     """What an evaluation's result depends on: its spec and the frames of the runs it uses."""
-    used = [p[len(RUN_PREFIX) :].partition("?")[0] for p in (e.a, e.b) if p.startswith(RUN_PREFIX)]
+    used = [run[0] for run in map(run_of, (e.a, e.b)) if run]
     return {"spec": dataclasses.asdict(e), "frames": {n: plan.frames_done(n) for n in used}}
 
 

@@ -105,11 +105,14 @@ class _BuildingGenerator:
 
     # --- layout -----------------------------------------------------------------------------
 
+    def _first_room_min(self) -> float:
+        """The least width of a side's first room: it clears the stair core, then a door."""
+        return self.corr_x0 + 0.3 + DOOR_W + 0.3 - EXTERIOR_T + PARTITION_T / 2
+
     def _most_per_side(self) -> int:
-        """The most rooms one side of the corridor holds (the first clears the stair core)."""
-        first_min = self.corr_x0 + 0.3 + DOOR_W + 0.3 - EXTERIOR_T + PARTITION_T / 2
+        """The most rooms one side of the corridor holds."""
         side_len = self.W - 2 * EXTERIOR_T
-        return 1 + int((side_len - first_min) // (MIN_ROOM_W + PARTITION_T))
+        return 1 + int((side_len - self._first_room_min()) // (MIN_ROOM_W + PARTITION_T))
 
     def _check_fit(self) -> None:
         if math.ceil(self.p.rooms_per_floor / 2) > self._most_per_side():
@@ -125,7 +128,7 @@ class _BuildingGenerator:
         """Interior x spans of n rooms along one side; the first clears the stair core."""
         x0, x1 = EXTERIOR_T, self.W - EXTERIOR_T
         mins = np.full(n, MIN_ROOM_W + PARTITION_T)
-        mins[0] = self.corr_x0 + 0.3 + DOOR_W + 0.3 - x0 + PARTITION_T / 2
+        mins[0] = self._first_room_min()
         extra = (x1 - x0) - mins.sum()
         weights = self.rng.uniform(0.4, 1.6, n)
         widths = mins + extra * weights / weights.sum()
