@@ -28,6 +28,7 @@ TERMS: dict[str, str] = {
     "time": "seconds of the step",
     "success": "1 on the step the goal is reached",
     "failure": "1 on the step the episode is lost (or the agent is dead for good)",
+    "timeout": "1 on the step the time limit ends the episode before its goal is reached",
 }
 
 
@@ -85,6 +86,7 @@ class Rewards:
             "time": self.step_s,
             "success": float(won),
             "failure": float(lost and not won),
+            "timeout": float(outcome == "timeout" and not lost),
         }
 
     def weigh(self, terms: dict[str, float]) -> tuple[float, dict[str, float]]:

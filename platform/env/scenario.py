@@ -77,6 +77,7 @@ class RewardWeights:
     time: float = 0.0  # per second
     success: float = 0.0
     failure: float = 0.0
+    timeout: float = 0.0  # on the step the time runs out before the goal
 
 
 @dataclass(frozen=True)

@@ -366,6 +366,7 @@ class VizdoomBackend:
             "time": self.step_s,
             "success": float(outcome == "success"),
             "failure": float(outcome == "failure"),
+            "timeout": float(outcome == "timeout"),
         }
         reward, info = self.rewards.weigh(terms)
         info["events"] = []  # hpsp's events (shots, hits, sounds) have no ViZDoom source

@@ -45,6 +45,14 @@ def test_the_teachers_weight_fades_linearly_to_zero():
         make_config(kickstart_teacher="nobody")
 
 
+def test_the_teachers_weight_can_fade_to_a_floor_and_stay_there():
+    cfg = make_config(kickstart_teacher="idle", kickstart_coef=1.0, kickstart_frames=1000,
+                      kickstart_floor=0.5)  # fmt: skip
+    assert [kickstart_weight(cfg, f) for f in (0, 500, 1000, 10**9)] == [1.0, 0.75, 0.5, 0.5]
+    with pytest.raises(ValueError, match=r"'kickstart_floor' .* must not exceed kickstart_coef"):
+        make_config(kickstart_teacher="idle", kickstart_coef=0.5, kickstart_floor=1.0)
+
+
 def agreement(worker, rollout):
     """The share of steps where the greedy action is the teacher's on every branch."""
     with torch.no_grad():

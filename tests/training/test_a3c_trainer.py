@@ -2,6 +2,7 @@
 checkpoint, and a killed worker replaced while training goes on."""
 
 import csv
+import dataclasses
 import json
 import multiprocessing as mp
 import os
@@ -174,3 +175,13 @@ def test_a_run_trains_against_the_policies_it_names_and_keeps_them_in_its_config
           progress=False)  # fmt: skip
     saved = json.loads((tmp_path / "run" / "config.json").read_text())
     assert saved["policies"] == {"target": "random"}
+
+
+def test_a_runs_reward_weights_override_the_scenarios_and_leave_the_rest():
+    plain = make_env(make_config(scenario="basic", **SMALL))
+    shaped = make_env(make_config(scenario="basic", rewards={"timeout": -2.0, "kill": 3.0},
+                                  **SMALL))  # fmt: skip
+    expected = dataclasses.replace(plain.scenario.rewards, timeout=-2.0, kill=3.0)
+    assert shaped.scenario.rewards == expected and plain.scenario.rewards.timeout == 0.0
+    plain.close()
+    shaped.close()

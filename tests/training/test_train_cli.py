@@ -60,6 +60,11 @@ def test_bad_options_are_refused_before_anything_starts(tmp_path):
         (("--slot", "nobody=fsm"), "--slot: "),
         (("--slot", "target=nonsense"), "--slot: A3CConfig: parameter 'policies' must be a"),
         (("--slot", "blue_0=fsm"), "'basic' has 0 learned slots"),
+        (("--reward", "timeout"), "--reward must be TERM=WEIGHT"),
+        (("--reward", "timeout=lots"), "--reward must be TERM=WEIGHT"),
+        (("--reward", "bravery=1"), "--reward: A3CConfig: parameter 'rewards' takes"),
+        (("--reward", "kill=nan"), "--reward: A3CConfig: parameter 'rewards' takes"),
+        (("--kickstart-floor", "2"), "--kickstart-floor: A3CConfig: parameter 'kickstart_floor'"),
     ]:
         out = hpsp("train", *args, "--out", str(tmp_path / "r"))
         assert out.returncode == 2 and message in out.stderr, (args, out.stderr)
@@ -135,3 +140,7 @@ def test_a_preset_gives_its_values_and_an_option_overrides_one():
     assert (cfg.optimizer, cfg.lr, cfg.n_steps, cfg.envs_per_worker) == ("rmsprop", 2e-5, 20, 1)
     default = config_from_args(parser.parse_args(["train"]))
     assert (default.optimizer, default.n_steps) == ("adam", 5)
+    assert default.rewards == {} and default.kickstart_floor == 0.0
+    shaped = config_from_args(parser.parse_args(["train", "--reward", "timeout=-2",
+                                                 "--reward", "kill=3"]))  # fmt: skip
+    assert shaped.rewards == {"timeout": -2.0, "kill": 3.0}

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import dataclass
 from typing import Annotated, Any
 
@@ -51,16 +52,27 @@ class A3CConfig:
     # Kickstarting (a warm start that fades out): a teacher policy (a policy name, such as the
     # FSM clearer, which reads its own Perception) is asked what it would do in every state the
     # learner visits, and the learner's loss gets the cross-entropy of that action, weighted
-    # kickstart_coef at the start and fading linearly to 0 over kickstart_frames. "" is off.
+    # kickstart_coef at the start and fading linearly to kickstart_floor over kickstart_frames,
+    # where it stays. "" is off.
     kickstart_teacher: str = ""
     kickstart_coef: Annotated[float, Check(0.0, 100.0)] = 1.0
     kickstart_frames: Annotated[int, Check(1, 10**10)] = 2_000_000
+    kickstart_floor: Annotated[float, Check(0.0, 100.0)] = 0.0
     # The other slots' policies, as `hpsp run --slot` gives them ({"red": "fsm-defender:normal"}):
     # the opponents the learner trains against where the scenario's own are not the ones wanted.
     policies: dict = dataclasses.field(default_factory=dict)
+    # Reward weights over the scenario's [rewards] table ({"timeout": -2.0}): reward shaping
+    # without a scenario file of its own.
+    rewards: dict = dataclasses.field(default_factory=dict)
 
     def __post_init__(self):
         validate_fields(self, Where("A3CConfig"))
+        if self.kickstart_floor > self.kickstart_coef:
+            raise ValueError(
+                f"A3CConfig: parameter 'kickstart_floor' ({self.kickstart_floor:g}) must not "
+                f"exceed kickstart_coef ({self.kickstart_coef:g})"
+            )
+        _check_rewards(self.rewards)
         named = [("kickstart_teacher", self.kickstart_teacher)] if self.kickstart_teacher else []
         named += [("policies", p) for p in self.policies.values()]
         if named:
@@ -74,6 +86,19 @@ class A3CConfig:
 
     def as_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
+
+
+def _check_rewards(rewards: dict) -> None:
+    """Refuses a reward override that names no term or weighs it with no finite number."""
+    from hpsp.platform.env.rewards import TERMS
+
+    for term, weight in rewards.items():
+        number = isinstance(weight, (int, float)) and not isinstance(weight, bool)
+        if term not in TERMS or not (number and math.isfinite(weight)):
+            raise ValueError(
+                f"A3CConfig: parameter 'rewards' takes {{term: weight}} with a term of "
+                f"{sorted(TERMS)} and a finite weight, got {term}={weight!r}"
+            )
 
 
 PRESETS: dict[str, dict[str, Any]] = {
@@ -90,11 +115,12 @@ PRESETS: dict[str, dict[str, Any]] = {
 
 
 def kickstart_weight(cfg: A3CConfig, frames: int) -> float:
-    """The teacher's weight in the loss after ``frames``: kickstart_coef fading linearly to 0
-    over kickstart_frames (0 without a teacher)."""
+    """The teacher's weight in the loss after ``frames``: kickstart_coef fading linearly to
+    kickstart_floor over kickstart_frames (0 without a teacher)."""
     if not cfg.kickstart_teacher:
         return 0.0
-    return cfg.kickstart_coef * max(0.0, 1.0 - frames / cfg.kickstart_frames)
+    faded = min(1.0, frames / cfg.kickstart_frames)
+    return cfg.kickstart_coef + (cfg.kickstart_floor - cfg.kickstart_coef) * faded
 
 
 def make_config(preset: str | None = None, **values: Any) -> A3CConfig:

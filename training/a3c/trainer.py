@@ -54,7 +54,8 @@ RECENT = 100  # episodes in the "recent" figures of the progress bar and the sum
 def make_env(cfg: A3CConfig):
     from hpsp.platform.env.gym_env import HpspEnv
 
-    return HpspEnv(cfg.scenario, render=cfg.render, audio=cfg.use_audio, policies=cfg.policies)
+    return HpspEnv(cfg.scenario, render=cfg.render, audio=cfg.use_audio, policies=cfg.policies,
+                   rewards=cfg.rewards)  # fmt: skip
 
 
 def episode_fields(env) -> tuple[str, ...]:

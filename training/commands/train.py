@@ -37,10 +37,12 @@ SETTINGS: tuple[tuple[str, type, str], ...] = (
         "state the learner visits is learnt alongside the return, '' none",
     ),
     ("kickstart_coef", float, "kickstarting: the teacher's weight in the loss at the start"),
-    ("kickstart_frames", int, "kickstarting: frames over which that weight fades to 0"),
+    ("kickstart_frames", int, "kickstarting: frames over which that weight fades to the floor"),
+    ("kickstart_floor", float, "kickstarting: the weight it fades to and keeps"),
 )
 
-OPTIONS = {"policies": "--slot"}  # config fields whose option is not named after them
+# config fields whose option is not named after them
+OPTIONS = {"policies": "--slot", "rewards": "--reward"}
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -80,6 +82,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--slot", action="append", default=[], metavar="SLOT=POLICY",
                    help="drive another slot (red_0) or slot group (red) with a policy, "
                         "e.g. red=fsm-defender:normal: the opponents to train against")  # fmt: skip
+    p.add_argument("--reward", action="append", default=[], metavar="TERM=WEIGHT",
+                   help="weigh a reward term other than the scenario's [rewards] table "
+                        "does, e.g. timeout=-2 (running out of time charged as a failed "
+                        "mission)")  # fmt: skip
     p.add_argument("--no-audio", action="store_true", help="ablation: no audio input")
     p.add_argument("--no-features", action="store_true", help="ablation: no game features")
     p.add_argument("--no-render", action="store_true", help="zero images (smoke runs)")
@@ -110,6 +116,7 @@ def config_from_args(args: argparse.Namespace):
         "use_features": not args.no_features,
         "render": not args.no_render,
         "policies": policies,
+        "rewards": parse_rewards(args.reward),
     }
     if args.init is not None:
         values["init"] = str(args.init)
@@ -124,6 +131,22 @@ def config_from_args(args: argparse.Namespace):
         option = next((OPTIONS.get(k, f"--{k.replace('_', '-')}")
                        for k in values if f"'{k}'" in str(e)), None)  # fmt: skip
         raise UsageError(f"{option}: {e}" if option else str(e)) from e
+
+
+def parse_rewards(pairs: list[str]) -> dict[str, float]:
+    """``--reward TERM=WEIGHT`` options as {term: weight}; the config checks the terms."""
+    weights = {}
+    for pair in pairs:
+        term, sep, weight = pair.partition("=")
+        try:
+            if not (sep and term.strip()):
+                raise ValueError(pair)
+            weights[term.strip()] = float(weight)
+        except ValueError:
+            raise UsageError(
+                f"--reward must be TERM=WEIGHT (e.g. timeout=-2), got '{pair}'"
+            ) from None
+    return weights
 
 
 def run(args: argparse.Namespace) -> int:

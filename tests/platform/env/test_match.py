@@ -88,6 +88,26 @@ def test_time_limit_truncates_and_death_terminates():
     assert info["blue_0"]["metrics"]["outcome"] == "failure"
 
 
+def test_the_timeout_term_is_charged_on_the_last_step_only_and_not_with_a_death():
+    m = range_match(time_limit_s=1.0, rewards={"timeout": -2.0})
+    m.reset(seed=0)
+    charged = []
+    for _ in range(9):
+        _, reward, _, trunc, info = m.step({"blue_0": IDLE})
+        charged.append(info["blue_0"]["reward_timeout"])
+    assert trunc["blue_0"] and charged == [0.0] * 8 + [-2.0]
+    assert reward["blue_0"] == pytest.approx(
+        sum(v for k, v in info["blue_0"].items() if k.startswith("reward_"))
+    )
+    m.reset(seed=0)  # killed on the step the time runs out: a failure, not a timeout too
+    for _ in range(8):
+        m.step({"blue_0": IDLE})
+    m.combat.kill(m.sim, m.index["blue_0"], killer=m.index["target"])
+    _, _, _, _, info = m.step({"blue_0": IDLE})
+    assert info["blue_0"]["metrics"]["outcome"] == "failure"
+    assert info["blue_0"]["reward_timeout"] == 0.0
+
+
 def test_bad_actions_raise_and_change_nothing():
     m = range_match()
     m.reset(seed=0)
