@@ -3,11 +3,10 @@
 from __future__ import annotations
 
 import dataclasses
-import math
 from dataclasses import dataclass
 from typing import Annotated, Any
 
-from hpsp.platform.world.validation import Check, Where, validate_fields
+from hpsp.platform.world.validation import Check, Where, build, validate_fields
 
 
 @dataclass(frozen=True)
@@ -89,16 +88,14 @@ class A3CConfig:
 
 
 def _check_rewards(rewards: dict) -> None:
-    """Refuses a reward override that names no term or weighs it with no finite number."""
-    from hpsp.platform.env.rewards import TERMS
+    """Refuses a reward override as a scenario's [rewards] table is refused: an unknown term,
+    a weight that is no finite number."""
+    from hpsp.platform.env.scenario import RewardWeights
 
-    for term, weight in rewards.items():
-        number = isinstance(weight, (int, float)) and not isinstance(weight, bool)
-        if term not in TERMS or not (number and math.isfinite(weight)):
-            raise ValueError(
-                f"A3CConfig: parameter 'rewards' takes {{term: weight}} with a term of "
-                f"{sorted(TERMS)} and a finite weight, got {term}={weight!r}"
-            )
+    try:
+        build(RewardWeights, rewards, Where("rewards", "term"))
+    except ValueError as e:
+        raise ValueError(f"A3CConfig: parameter 'rewards' takes {{term: weight}}: {e}") from None
 
 
 PRESETS: dict[str, dict[str, Any]] = {
