@@ -84,33 +84,42 @@ def test_a_ray_run_resumes_where_its_checkpoint_stood_and_locally_too(tmp_path, 
     assert more["frames"] >= saved["frames"] + 200 and more["updates"] > saved["updates"]
 
 
-def test_a_killed_worker_actor_is_restarted_counted_and_training_finishes(tmp_path, ray_cluster):
-    killed = []
+def test_a_killed_worker_actor_is_restarted_counted_and_both_train_on(tmp_path, ray_cluster):
+    killed, trained_on = [], []
 
-    def kill_one():
-        deadline = time.time() + 120
+    def trained_after_restart() -> set[str]:
+        return {u["worker"] for u in rows(tmp_path / "updates.csv") if u.get("restarts") == "1"}
+
+    def kill_one_then_stop():
+        # Kills a worker actor once updates flow; then stops the run (SIGTERM, a clean stop)
+        # once both workers have pushed updates after the restart. The run's frames are more
+        # than it can reach first: how soon Ray brings the actor back depends on the load.
+        deadline = time.time() + 600
+        updates = tmp_path / "updates.csv"
         while time.time() < deadline and not killed:
-            updates = tmp_path / "updates.csv"
             pids = worker_actor_pids()
             if updates.exists() and len(rows(updates)) >= 2 and pids:
                 os.kill(pids[0], signal.SIGKILL)
                 killed.append(pids[0])
             time.sleep(0.2)
+        while time.time() < deadline and not trained_on:
+            if trained_after_restart() == {"0", "1"}:
+                trained_on.append(True)
+            time.sleep(0.2)
+        os.kill(os.getpid(), signal.SIGTERM)
 
-    thread = threading.Thread(target=kill_one)
+    thread = threading.Thread(target=kill_one_then_stop)
     thread.start()
-    # Ray restarts the actor's process in seconds: frames enough for it to train again after.
-    summary = train_on_ray(make_config(frames=1600, **SMALL), tmp_path, progress=False)
+    summary = train_on_ray(make_config(frames=10**7, **SMALL), tmp_path, progress=False)
     thread.join()
     assert killed, "a worker actor was killed"
-    assert summary["restarts"] == 1 and summary["frames"] >= 1600
+    assert trained_on, "both workers pushed updates after the restart"
+    assert summary["restarts"] == 1 and summary["interrupted"]
     updates = rows(tmp_path / "updates.csv")
     assert int(updates[-1]["restarts"]) == 1
     latest = torch.load(tmp_path / "latest.pt", weights_only=True)
     assert latest["restarts"] == 1 and sorted(latest["incarnations"]) == [0, 1]
-    # Both workers trained after the restart: the restarted one under its new incarnation.
-    after = [u["worker"] for u in updates if u["restarts"] == "1"]
-    assert set(after) == {"0", "1"}
+    assert latest["frames"] == summary["frames"] and latest["updates"] == summary["updates"]
 
 
 def test_hpsp_train_refuses_an_address_without_the_ray_backend_before_any_work(tmp_path):
