@@ -8,7 +8,7 @@ import torch
 
 import hpsp.platform.env  # noqa: F401  (registers the ids)
 from hpsp.agents.mdsl.network import MemoryDecisionNetwork, NetworkConfig
-from hpsp.training.a3c.config import kickstart_weight, make_config
+from hpsp.training.a3c.config import kickstart_balanced_branches, kickstart_weight, make_config
 from hpsp.training.a3c.losses import teacher_cross_entropy
 from hpsp.training.a3c.worker import Worker
 
@@ -111,3 +111,23 @@ def test_hpsp_train_kickstarts_from_the_command_line(tmp_path):
     assert cfg["kickstart_teacher"] == "idle" and cfg["kickstart_frames"] == 200
     rows = list(csv.DictReader((run / "updates.csv").read_text().splitlines()))
     assert rows and all(float(r["kickstart"]) > 0 for r in rows), "the teacher's term is logged"
+
+
+def test_a_balanced_branch_counts_each_teacher_value_alike_however_rare():
+    torch.manual_seed(2)
+    logits = [torch.randn(8, 3), torch.randn(8, 3)]
+    # The second branch's teacher attacks on one step in eight.
+    labels = torch.tensor([[0, 0], [1, 0], [2, 0], [0, 0], [1, 0], [2, 1], [0, 0], [1, 0]])
+    ce = -torch.log_softmax(logits[1], -1)[torch.arange(8), labels[:, 1]]
+    plain = teacher_cross_entropy(logits, labels)
+    balanced = teacher_cross_entropy(logits, labels, balanced=(1,))
+    first = teacher_cross_entropy([logits[0]], labels[:, :1])
+    assert torch.allclose(plain - first, ce.mean())
+    assert torch.allclose(balanced - first, (ce[labels[:, 1] == 0].mean() + ce[5]) / 2)
+
+
+def test_kickstart_balance_names_action_branches():
+    cfg = make_config(kickstart_teacher="idle", kickstart_balance="weapon, move")
+    assert kickstart_balanced_branches(cfg) == (6, 0)
+    with pytest.raises(ValueError, match=r"'kickstart_balance' names no action branch: \['fire'\]"):
+        make_config(kickstart_teacher="idle", kickstart_balance="weapon,fire")

@@ -52,11 +52,14 @@ class A3CConfig:
     # FSM clearer, which reads its own Perception) is asked what it would do in every state the
     # learner visits, and the learner's loss gets the cross-entropy of that action, weighted
     # kickstart_coef at the start and fading linearly to kickstart_floor over kickstart_frames,
-    # where it stays. "" is off.
+    # where it stays. "" is off. kickstart_balance names action branches ("weapon", comma
+    # separated) whose teacher's labels are class-balanced in the term: each value the teacher
+    # took in a batch counts as much as any other, so a rare one (attack) is not outvoted.
     kickstart_teacher: str = ""
     kickstart_coef: Annotated[float, Check(0.0, 100.0)] = 1.0
     kickstart_frames: Annotated[int, Check(1, 10**10)] = 2_000_000
     kickstart_floor: Annotated[float, Check(0.0, 100.0)] = 0.0
+    kickstart_balance: str = ""
     # The other slots' policies, as `hpsp run --slot` gives them ({"red": "fsm-defender:normal"}):
     # the opponents the learner trains against where the scenario's own are not the ones wanted.
     policies: dict = dataclasses.field(default_factory=dict)
@@ -72,6 +75,7 @@ class A3CConfig:
                 f"exceed kickstart_coef ({self.kickstart_coef:g})"
             )
         _check_rewards(self.rewards)
+        kickstart_balanced_branches(self)
         named = [("kickstart_teacher", self.kickstart_teacher)] if self.kickstart_teacher else []
         named += [("policies", p) for p in self.policies.values()]
         if named:
@@ -109,6 +113,21 @@ PRESETS: dict[str, dict[str, Any]] = {
         "max_grad_norm": 40.0,
     },
 }
+
+
+def kickstart_balanced_branches(cfg: A3CConfig) -> tuple[int, ...]:
+    """The indices of the action branches kickstart_balance names; ValueError names an unknown
+    one."""
+    from hpsp.platform.env.spaces import ACTION_NAMES
+
+    names = [n.strip() for n in cfg.kickstart_balance.split(",") if n.strip()]
+    unknown = [n for n in names if n not in ACTION_NAMES]
+    if unknown:
+        raise ValueError(
+            f"A3CConfig: parameter 'kickstart_balance' names no action branch: {unknown}; "
+            f"branches: {list(ACTION_NAMES)}"
+        )
+    return tuple(ACTION_NAMES.index(n) for n in names)
 
 
 def kickstart_weight(cfg: A3CConfig, frames: int) -> float:

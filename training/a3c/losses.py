@@ -3,6 +3,7 @@ and the actor-critic loss over a head per action branch with an entropy bonus.""
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import torch
@@ -84,7 +85,7 @@ def actor_critic_loss(
 
 
 def teacher_cross_entropy(
-    logits: list[torch.Tensor], teacher_actions: torch.Tensor
+    logits: list[torch.Tensor], teacher_actions: torch.Tensor, balanced: Sequence[int] = ()
 ) -> torch.Tensor:
     """Kickstarting's term: the cross-entropy of the teacher's actions under the policy, summed
     over the action branches, averaged over the steps.
@@ -92,8 +93,17 @@ def teacher_cross_entropy(
     Args:
         logits: one (T, n_b) tensor per branch.
         teacher_actions: (T, B) the branch values the teacher would have taken.
+        balanced: branches whose labels are weighed by the inverse of their count in the batch,
+            so each value the teacher took counts as much as any other (the mean over those
+            values of their mean cross-entropy): a rare choice, such as the FSM clearer's
+            attack on 2% of its steps, is not outvoted by the common one.
     """
-    return sum(
-        torch.nn.functional.cross_entropy(branch, teacher_actions[:, b])
-        for b, branch in enumerate(logits)
-    )
+    total = torch.zeros(())
+    for b, branch in enumerate(logits):
+        labels = teacher_actions[:, b]
+        weight = None
+        if b in balanced:
+            counts = torch.bincount(labels, minlength=branch.shape[-1]).to(branch.dtype)
+            weight = torch.where(counts > 0, 1.0 / counts.clamp(min=1), 0.0)
+        total = total + torch.nn.functional.cross_entropy(branch, labels, weight=weight)
+    return total

@@ -39,6 +39,12 @@ SETTINGS: tuple[tuple[str, type, str], ...] = (
     ("kickstart_coef", float, "kickstarting: the teacher's weight in the loss at the start"),
     ("kickstart_frames", int, "kickstarting: frames over which that weight fades to the floor"),
     ("kickstart_floor", float, "kickstarting: the weight it fades to and keeps"),
+    (
+        "kickstart_balance",
+        str,
+        "kickstarting: action branches (weapon, comma separated) whose teacher's "
+        "values count alike however rare, '' none",
+    ),
 )
 
 # config fields whose option is not named after them
