@@ -226,6 +226,13 @@ def _colours(n: int) -> list:
     return list(colormaps["turbo"](np.linspace(0.05, 0.95, n)))
 
 
+def legend_columns(labels: Sequence[str], width_chars: int = 110) -> int:
+    """The legend's columns, at most 4: as many as fit the figure's width side by side, a
+    column being as wide as the longest label (and its line's handle)."""
+    widest = max((len(label) for label in labels), default=0) + 6
+    return max(1, min(len(labels), 4, width_chars // widest))
+
+
 def draw(request: PlotRequest) -> list[Path]:
     """Draws the request's figure and writes it as PNG and SVG; returns their paths.
 
@@ -264,7 +271,7 @@ def draw(request: PlotRequest) -> list[Path]:
     fig.legend(
         handles=axes[0].get_lines(),
         loc="outside upper center",
-        ncols=min(len(request.logs), 4),
+        ncols=legend_columns([line.get_label() for line in axes[0].get_lines()]),
         fontsize="small",
         title=f"lines: mean of the last {window} episodes; points: episodes",
         title_fontsize="small",

@@ -20,6 +20,7 @@ from hpsp.training.plots import (
     default_window,
     final_value,
     frames_to_reach,
+    legend_columns,
     moving_average,
     plot_runs,
     prepare,
@@ -294,3 +295,12 @@ def test_hpsp_plot_refuses_an_out_folder_it_cannot_write(tmp_path, capsys):
 def test_hpsp_plot_has_help():
     out = hpsp("plot", "--help")
     assert out.returncode == 0 and "learning curves" in out.stdout and "--smooth" in out.stdout
+
+
+def test_the_legend_has_as_many_columns_as_fit_the_figure():
+    assert legend_columns(["k0", "k5"]) == 2
+    assert legend_columns([f"seed {i}" for i in range(9)]) == 4
+    long = ["teacher kept, timeout charged -2", "teacher kept, timeout free",
+            "teacher kept, timeout charged -2, weapon labels balanced"]  # fmt: skip
+    assert legend_columns(long) == 1
+    assert legend_columns(long[:2]) == 2
