@@ -13,6 +13,10 @@ two means is skewed and bounded below at -100% for these non-negative figures, w
 method's symmetric interval ignores (with few kills it reaches below -100%), and because
 resampling pairs keeps the correlation the pairing buys without a covariance formula. The
 absolute difference ``B - A`` gets the paired Student-t interval of the per-trial differences.
+
+The task time counts a trial that did not succeed at the time limit, so that dying early scores
+no better than clearing late. ``success_time_s`` is the time over successes alone: per side over
+its own successes, and its differences over the trials that both sides won (none: NaN).
 """
 
 from __future__ import annotations
@@ -38,12 +42,14 @@ from hpsp.training.evaluation import (
 )
 
 SIDES = ("A", "B")
-# The figures compared, as (name, kind): a rate is a share of trials (Wilson interval).
+# The figures compared, as (name, kind): a rate is a share of trials (Wilson interval); a
+# figure whose value is NaN in some trials (success_time_s: a trial not won) counts the others.
 FIGURES = (
     ("success", "rate"),
     ("kills", "mean"),
     ("hits", "mean"),
     ("task_time_s", "mean"),
+    ("success_time_s", "mean"),
     ("survival_rate", "rate"),
     ("survival_s", "mean"),
     ("ammo_used", "mean"),
@@ -110,6 +116,9 @@ def figure_values(rows: list[dict]) -> dict[str, np.ndarray]:
         "kills": [r["kills"] for r in rows],
         "hits": [r["hits"] for r in rows],
         "task_time_s": [r["task_time_s"] for r in rows],
+        "success_time_s": [
+            r["episode_time_s"] if r["outcome"] == "success" else math.nan for r in rows
+        ],
         "survival_rate": [bool(r["survived"]) for r in rows],
         "survival_s": [r["survival_s"] for r in rows],
         "ammo_used": [r["ammo_used"] for r in rows],
@@ -118,14 +127,29 @@ def figure_values(rows: list[dict]) -> dict[str, np.ndarray]:
 
 
 def figure_interval(kind: str, values: np.ndarray, high: float = math.inf) -> dict[str, float]:
-    """A figure's mean with its 95% interval: Wilson for a rate, else Student t clipped to
-    ``[0, high]`` (every figure is a count, a time or a share; no task time passes the limit)."""
+    """A figure's mean with its 95% interval: Wilson for a rate, else Student t of the trials
+    where it is defined (not NaN), clipped to ``[0, high]`` (every figure is a count, a time or
+    a share; no task time passes the limit). NaN throughout when no trial defines it."""
     if kind == "rate":
         return rate_interval(int(values.sum()), len(values))
-    f = mean_interval(values)
+    f = mean_interval(values[~np.isnan(values)])
+    if f["n"] == 0:
+        return f | {"ci_low": math.nan, "ci_high": math.nan}
     f["ci_low"] = max(0.0, f["ci_low"])
     f["ci_high"] = min(high, f["ci_high"])
     return f
+
+
+def paired_differences(a: np.ndarray, b: np.ndarray) -> dict[str, dict[str, float]]:
+    """``absolute`` B - A and ``relative`` (B - A) / A of one figure over the trials where both
+    sides define it: every trial, but for ``success_time_s`` those both won (none: NaN)."""
+    both = ~(np.isnan(a) | np.isnan(b))
+    if not both.any():
+        nan = {"mean": math.nan, "ci_low": math.nan, "ci_high": math.nan, "n": 0}
+        undefined = {"undefined": "no trial won by both"}
+        return {"absolute": nan | {"sd": math.nan}, "relative": nan | undefined}
+    a, b = a[both], b[both]
+    return {"absolute": mean_interval(b - a), "relative": relative_difference(a, b)}
 
 
 def relative_difference(
@@ -247,11 +271,7 @@ def compare(
         }
         summaries[side] = {"policy": policies[side], "outcomes": outcomes, "figures": figures}
     differences = {
-        name: {
-            "absolute": mean_interval(values["B"][name] - values["A"][name]),
-            "relative": relative_difference(values["A"][name], values["B"][name]),
-        }
-        for name, _ in FIGURES
+        name: paired_differences(values["A"][name], values["B"][name]) for name, _ in FIGURES
     }
     others = {n: spec.policy for n, spec in scenario.slot_specs() if n != slot}
     return {
@@ -271,6 +291,7 @@ def compare(
             f"whole trials, generator seed {BOOTSTRAP_SEED}",
         },
         "task_time": "the time of a success; any other outcome counts at the time limit",
+        "success_time": "the time over successes only; B - A over the trials both sides won",
         "summaries": summaries,
         "differences": differences,
         "rows": [r for side in SIDES for r in rows[side]],
@@ -314,7 +335,7 @@ def compare_table(doc: dict[str, Any]) -> str:
             (
                 name,
                 *(_interval_text(summaries[side]["figures"][name]) for side in SIDES),
-                _interval_text(d["absolute"]),
+                _interval_text(d["absolute"], none="n/a (no trial won by both)"),
                 _relative_text(d["relative"]),
             )
         )
@@ -322,7 +343,9 @@ def compare_table(doc: dict[str, Any]) -> str:
     return "\n".join(lines) + "\n" + text_table(cols, rows)
 
 
-def _interval_text(f: dict[str, float]) -> str:
+def _interval_text(f: dict[str, float], none: str = "n/a (no success)") -> str:
+    if f["n"] == 0:  # success_time_s without a success to time
+        return none
     return f"{f['mean']:.3g} [{f['ci_low']:.3g}, {f['ci_high']:.3g}]"
 
 

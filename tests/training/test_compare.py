@@ -16,7 +16,7 @@ from scipy import stats
 from hpsp.platform.env.scenario import load_scenario
 from hpsp.training.commands import UsageError
 from hpsp.training.commands.compare import compare_scenario
-from hpsp.training.compare import compare, relative_difference
+from hpsp.training.compare import compare, compare_table, relative_difference
 
 
 def hpsp(*args):
@@ -112,6 +112,10 @@ def test_a_policy_against_itself_differs_in_nothing():
         assert ra | {"side": "B"} == rb  # the same episode, shot for shot
     assert sum(r["shots"] for r in rows["A"]) > 0  # random play fires: there was something to vary
     for name, d in doc["differences"].items():
+        if d["absolute"]["n"] == 0:  # success_time_s, and no trial won
+            assert name == "success_time_s"
+            assert not any(r["outcome"] == "success" for r in rows["A"])
+            continue
         assert d["absolute"]["mean"] == 0.0, name
         rel = d["relative"]
         if math.isnan(rel["mean"]):  # A's mean is 0 (no kills): no relative difference
@@ -143,6 +147,27 @@ def test_failures_count_at_the_time_limit_and_successes_at_their_time():
     assert shooter["task_time_s"] == shooter["episode_time_s"] < 1.0
     task = doc["differences"]["task_time_s"]["relative"]
     assert task["mean"] == pytest.approx(shooter["task_time_s"] / 10.0 - 1.0)
+
+
+def test_the_time_over_successes_counts_only_the_trials_won():
+    # Scripted wins seeds 2-4 on the shooting range within the 3 s limit but seed 2 (a timeout,
+    # as in the test below); idle wins none.
+    shooting = load_scenario("shooting-range", render=False, audio=False, time_limit_s=3.0)
+    doc = compare(shooting, "blue_0", "scripted", "scripted", trials=3, seed=2)
+    rows = [r for r in doc["rows"] if r["side"] == "A"]
+    won = [r["episode_time_s"] for r in rows if r["outcome"] == "success"]
+    assert 0 < len(won) < len(rows)
+    a = doc["summaries"]["A"]["figures"]["success_time_s"]
+    assert a["n"] == len(won) and a["mean"] == pytest.approx(np.mean(won))
+    assert doc["summaries"]["A"]["figures"]["task_time_s"]["mean"] > a["mean"]
+    same = doc["differences"]["success_time_s"]
+    assert same["absolute"]["n"] == len(won) and same["absolute"]["mean"] == 0.0
+    doc = compare(shooting, "blue_0", "scripted", "idle", trials=3, seed=2)
+    assert doc["summaries"]["B"]["figures"]["success_time_s"]["n"] == 0
+    assert math.isnan(doc["summaries"]["B"]["figures"]["success_time_s"]["mean"])
+    none = doc["differences"]["success_time_s"]
+    assert none["absolute"]["n"] == 0 and none["relative"]["undefined"] == "no trial won by both"
+    assert "n/a (no success)" in compare_table(doc)
 
 
 def test_the_task_time_interval_stays_within_the_time_limit():

@@ -24,7 +24,8 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="compare two policies in one slot over the same seeds (paired)",
         description="Plays TRIALS paired trials: trial k runs seed SEED+k once with policy A "
         "in the slot given by --in and once with policy B, every other slot unchanged. Prints "
-        "each policy's kills, task time (a failure counts at the time limit), survival and "
+        "each policy's kills, task time (a failure counts at the time limit), time over "
+        "successes alone, survival and "
         "ammunition used with 95% intervals, and the differences B - A and (B - A) / A with "
         "95% intervals from the paired trials; writes compare.json, compare.csv and compare.png.",
     )
