@@ -330,6 +330,8 @@ def compare_table(doc: dict[str, Any]) -> str:
         lines.append(f"  {side} = {summaries[side]['policy']} ({outcomes})")
     rows = []
     for name, _ in FIGURES:
+        if name not in doc["differences"]:  # a compare.json written before the figure existed
+            continue
         d = doc["differences"][name]
         rows.append(
             (

@@ -168,6 +168,10 @@ def test_the_time_over_successes_counts_only_the_trials_won():
     none = doc["differences"]["success_time_s"]
     assert none["absolute"]["n"] == 0 and none["relative"]["undefined"] == "no trial won by both"
     assert "n/a (no success)" in compare_table(doc)
+    for side in "AB":  # a compare.json of an older hpsp, without the figure, still reads
+        del doc["summaries"][side]["figures"]["success_time_s"]
+    del doc["differences"]["success_time_s"]
+    assert "success_time_s" not in compare_table(doc) and "task_time_s" in compare_table(doc)
 
 
 def test_the_task_time_interval_stays_within_the_time_limit():
