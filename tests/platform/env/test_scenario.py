@@ -21,6 +21,7 @@ def test_shipped_scenarios_load():
         "basic",
         "building-clearance",
         "building-clearance-varied",
+        "building-floor",
         "building-one-floor",
         "shooting-range",
         "vizdoom-basic",
