@@ -27,7 +27,9 @@ MODES = ("greedy", "sample")
 
 def atomic_torch_save(path: str | os.PathLike, payload: dict[str, Any]) -> Path:
     """Writes ``payload`` with ``torch.save`` atomically: a temporary file beside ``path``,
-    flushed to disk, then renamed into place (an interrupted write leaves the old file)."""
+    flushed to disk, then renamed into place (an interrupted write leaves the old file), with
+    the mode a plain ``open`` would give it. (``platform.fileio`` does the same for other
+    files; this package does not import the platform.)"""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     buffer = io.BytesIO()
@@ -38,6 +40,9 @@ def atomic_torch_save(path: str | os.PathLike, payload: dict[str, Any]) -> Path:
             f.write(buffer.getvalue())
             f.flush()
             os.fsync(f.fileno())
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes 0600; give the file the usual mode
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)

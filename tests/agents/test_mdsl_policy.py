@@ -1,5 +1,8 @@
 """Learned policies from checkpoints in any slot: one shared pass, own memories, clear errors."""
 
+import os
+import stat
+
 import pytest
 import torch
 
@@ -28,6 +31,14 @@ def test_a_checkpoint_is_plain_tensors_and_loads_back_the_same_network(checkpoin
     assert net.cfg.memory_steps == 3 and not net.training
     for k, v in net.state_dict().items():
         assert torch.equal(v, payload["model"][k])
+
+
+def test_a_checkpoint_gets_the_mode_a_plain_file_would(checkpoint):
+    """Written through a temporary file (0600), renamed: others on the machine can still read it."""
+    umask = os.umask(0)
+    os.umask(umask)
+    assert stat.S_IMODE(checkpoint.stat().st_mode) == 0o666 & ~umask
+    assert list(checkpoint.parent.iterdir()) == [checkpoint]  # no temporary file left
 
 
 def test_ckpt_slots_share_one_network_pass_and_keep_their_own_memory(checkpoint):
