@@ -86,6 +86,7 @@ PEEK_HOLD_S = 0.5  # at the peek point, aimed: a defender at its post is in sigh
 PEEK_WAIT_S = 4.0  # after a fight from the peek point: the defender comes back into view
 PEEK_GIVE_UP_S = 10.0
 CROUCH_FIGHT_M = 1.8  # farther than this a fight is fought crouched
+STAND_AIM_TOL = 3.0  # the aim farther off than this many target radii: strafe standing, faster
 TORSO_RADIUS_M = 0.19
 HEAD_TO_TORSO_M = (0.12, 0.7)  # a level sight line this far under a standing head meets the torso
 
@@ -129,7 +130,10 @@ def _point_behind(door: Doorway, outside: Room, centre: Vec3, back_rad: float) -
 class Marksman(S.Gunner):
     """The clearer's gunner: the ``Gunner``'s reaction, aim error and bursts, but it fires at the
     zone its sight line meets (the torso when crouched against a standing target), crouches for
-    a fight at range, and keeps still when the aim is on, so that spread stays at its least."""
+    a fight at range, and keeps still when the aim is on, so that spread stays at its least.
+    The last degrees of aim (under half a turn step) are taken by strafing: while they are many
+    (``STAND_AIM_TOL`` target radii) it strafes standing, at walking speed rather than the
+    crouched two thirds of it, and crouches again as the aim comes on."""
 
     def reacting(self, p: Perception, target: S.SeenAgent) -> bool:
         """Whether ``target`` is a new contact whose reaction time has not yet passed."""
@@ -149,6 +153,8 @@ class Marksman(S.Gunner):
         tol = math.atan2(radius, dist)
         fire = self.ready(p) and p.magazine > 0 and abs(err) < 1.2 * tol
         a = S.with_branch(a, "strafe", S.sidestep(err, 0.6 * tol))
+        if abs(err) > STAND_AIM_TOL * tol:
+            a = S.with_branch(a, "stance", S.NONE)
         return S.with_branch(a, "weapon", S.ATTACK) if fire else a
 
 

@@ -1,5 +1,5 @@
 """Staged tests of the stronger FSM clearer: quick turns to sounds behind, fighting on when hit,
-holding the doorway after a kill."""
+holding the doorway after a kill, taking the last of the aim standing."""
 
 from __future__ import annotations
 
@@ -123,3 +123,31 @@ def test_a_shot_from_behind_while_peeking_into_a_room_turns_the_clearer_to_it():
     assert states[0] == "clearer:check"
     pos = m.perception("blue_0").pos
     assert yaw_error(m, math.atan2(8.0 - pos[1], 6.2 - pos[0])) < 0.45
+
+
+def test_the_last_degrees_of_aim_are_strafed_standing_and_the_shot_taken_crouched():
+    # An idle red 8 m east in room f0_s0, 1.3 m to the side: once the clearer has turned to it in
+    # whole steps, about 5 degrees of aim are left, under half a turn step, so strafing takes
+    # them. Crouched it strafes at 1.0 m/s: the clearer before this change hit on the fifth
+    # step. Standing, at 1.5 m/s, it is on after one and hits crouched on the second.
+    m = staged("idle")
+    for _ in range(2):  # the second time the clearer acts on the staged positions
+        m.combat.respawn(m.sim, 0, (1.5, 3.4, 0.0), 0.0)
+        m.combat.respawn(m.sim, 1, (9.5, 4.7, 0.0), math.pi)
+        m.step({})
+    stances, settled = [], None
+    for i in range(30):
+        shots = m.combat.counters[0].shots_fired
+        yaw = m.perception("blue_0").yaw
+        m.step({})
+        p = m.perception("blue_0")
+        if settled is None and p.enemies_in_view and abs(p.yaw - yaw) < 1e-3:
+            settled = i  # no turn this step: the strafing has begun
+        if settled is not None:
+            stances.append((p.crouched, m.combat.counters[0].shots_fired > shots))
+        if m.combat.counters[0].hits:
+            break
+    assert m.combat.counters[0].hits > 0 and settled is not None
+    assert not stances[0][0], "strafes standing while the aim is far off"
+    assert stances[-1] == (True, True), "crouched for the shot that hit"
+    assert len(stances) <= 3, stances
