@@ -8,7 +8,8 @@ An experiment file (``assets/experiments/<name>.toml``, or any ``.toml`` by path
   ``model = "models/NAME.pt"`` writes its weights there once trained, for a fresh clone);
 - ``[[evaluations]]``: ``hpsp compare`` of two policies in one slot over the same seeds, where
   ``run:NAME`` stands for that run's weights (its ``best.pt``, else ``latest.pt``), acting
-  greedily, ``run:NAME?sample`` sampling its actions;
+  greedily, ``run:NAME?sample`` sampling its actions, ``run:NAME/latest`` (``?sample``) where
+  it ended (its ``latest.pt``: best.pt is picked on a few greedy episodes);
 - ``[[plots]]``: learning curves of some of its runs on one figure.
 
 ``run_experiment`` does what is not done yet: a finished run is kept, an unfinished one resumed
@@ -32,6 +33,7 @@ from hpsp.platform.world.tables import find_asset
 from hpsp.platform.world.validation import Check, Where, build, read_toml
 
 RUN_PREFIX = "run:"  # a policy or an init naming a run of the same experiment
+LATEST = "latest"  # run:NAME/latest: where the run ended, not its best.pt
 OWN_KEYS = {"scenario", "frames", "seed", "init", "model"}  # a run's keys, not among its options
 STATE_FILE = "experiment.json"  # in the runs folder: what is done, with its inputs and time
 
@@ -139,10 +141,12 @@ def load_experiment(name_or_path: str | Path) -> Experiment:
         for key in ("a", "b"):
             policy = getattr(e, key)
             run = run_of(policy)
-            if run and (run[0] not in names or run[1] not in ("", *MODES)):
+            if run and (run[0] not in names or run[1] not in ("", *MODES)
+                        or run[2] not in ("", LATEST)):  # fmt: skip
                 where.within(f" [[evaluations]] '{e.name}'").bad(
-                    key, f"a policy name or 'run:NAME' (or 'run:NAME?sample') of a run in "
-                    f"{names}", policy)  # fmt: skip
+                    key, f"a policy name or 'run:NAME' (or 'run:NAME?sample', "
+                    f"'run:NAME/latest', 'run:NAME/latest?sample') of a run in {names}",
+                    policy)  # fmt: skip
     for p in exp.plots:
         for key in ("runs", "baseline"):
             for run in getattr(p, key):
@@ -163,18 +167,20 @@ class Plan:
     def run_dir(self, name: str) -> Path:
         return self.runs / name
 
-    def weights(self, name: str) -> Path:
-        """A run's weights for evaluation: its best.pt by greedy evaluation, else latest.pt."""
+    def weights(self, name: str, latest: bool = False) -> Path:
+        """A run's weights for evaluation: its best.pt by greedy evaluation, else (or with
+        ``latest``) latest.pt, where it ended."""
         best = self.run_dir(name) / "best.pt"
-        return best if best.exists() else self.run_dir(name) / "latest.pt"
+        return best if best.exists() and not latest else self.run_dir(name) / "latest.pt"
 
     def policy(self, spec: str) -> str:
-        """A policy name for ``hpsp compare``: ``run:NAME[?MODE]`` as ``ckpt:WEIGHTS[?MODE]``."""
+        """A policy name for ``hpsp compare``: ``run:NAME[/latest][?MODE]`` as
+        ``ckpt:WEIGHTS[?MODE]``."""
         run = run_of(spec)
         if run is None:
             return spec
-        name, mode = run
-        return f"ckpt:{self.weights(name)}" + (f"?{mode}" if mode else "")
+        name, mode, which = run
+        return f"ckpt:{self.weights(name, which == LATEST)}" + (f"?{mode}" if mode else "")
 
     def frames_done(self, name: str) -> int:
         """Frames in the run's newest checkpoint (0 without one)."""
@@ -218,13 +224,14 @@ def steps(plan: Plan) -> list[tuple[str, str, str]]:
     return out
 
 
-def run_of(spec: str) -> tuple[str, str] | None:
-    """``run:NAME`` or ``run:NAME?MODE`` as (NAME, MODE), MODE "" for greedy; None for a policy
-    name."""
+def run_of(spec: str) -> tuple[str, str, str] | None:
+    """``run:NAME[/WHICH][?MODE]`` as (NAME, MODE, WHICH): MODE "" for greedy, WHICH "" for
+    the best weights or "latest"; None for a policy name."""
     if not spec.startswith(RUN_PREFIX):
         return None
-    name, _, mode = spec[len(RUN_PREFIX) :].partition("?")
-    return name, mode
+    ref, _, mode = spec[len(RUN_PREFIX) :].partition("?")
+    name, _, which = ref.partition("/")
+    return name, mode, which
 
 
 def _inputs(plan: Plan, e: EvaluationSpec) -> dict[str, Any]:
