@@ -13,15 +13,16 @@ An experiment file (``assets/experiments/<name>.toml``, or any ``.toml`` by path
 - ``[[plots]]``: learning curves of some of its runs on one figure.
 
 ``run_experiment`` does what is not done yet: a finished run is kept, an unfinished one resumed
-from its checkpoint, an evaluation played again only when its inputs changed (the spec or the
-frames of a run it uses), and it writes ``results.md`` beside the figures, with the time each
-step took here. Run folders go under ``runs/experiments/<name>/``; figures, comparisons and
-``results.md`` under ``docs/experiments/<name>/``.
+from its checkpoint, an evaluation played again only when its inputs changed (the spec, the
+frames of a run it uses or the FSM agents' code), and it writes ``results.md`` beside the
+figures, with the time each step took here. Run folders go under ``runs/experiments/<name>/``;
+figures, comparisons and ``results.md`` under ``docs/experiments/<name>/``.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import json
 import time
 from dataclasses import dataclass, field
@@ -234,10 +235,27 @@ def run_of(spec: str) -> tuple[str, str, str] | None:
     return name, mode, which
 
 
+def fsm_digest(root: Path | None = None) -> str:
+    """A digest of the FSM agents' source files (``hpsp.agents.fsm``, or those under ``root``):
+    the scripted clearer and defenders an evaluation plays with or against, so that one played
+    before they changed is played again. The simulator's own code is not in it: a change there
+    replays nothing."""
+    if root is None:
+        import hpsp.agents.fsm
+
+        root = Path(hpsp.agents.fsm.__file__).parent
+    digest = hashlib.sha256()
+    for path in sorted(root.rglob("*.py")):
+        digest.update(path.relative_to(root).as_posix().encode() + b"\0" + path.read_bytes())
+    return digest.hexdigest()[:16]
+
+
 def _inputs(plan: Plan, e: EvaluationSpec) -> dict[str, Any]:
-    """What an evaluation's result depends on: its spec and the frames of the runs it uses."""
+    """What an evaluation's result depends on: its spec, the frames of the runs it uses and the
+    FSM agents' code."""
     used = [run[0] for run in map(run_of, (e.a, e.b)) if run]
-    return {"spec": dataclasses.asdict(e), "frames": {n: plan.frames_done(n) for n in used}}
+    return {"spec": dataclasses.asdict(e), "frames": {n: plan.frames_done(n) for n in used},
+            "fsm": fsm_digest()}  # fmt: skip
 
 
 def _train(plan: Plan, r: RunSpec, progress: bool) -> dict[str, Any] | None:

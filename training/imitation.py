@@ -24,6 +24,7 @@ from typing import TYPE_CHECKING, Annotated, Any
 
 import numpy as np
 
+from hpsp.platform.env.spaces import ACTION_NAMES
 from hpsp.platform.fileio import atomic_write_text
 from hpsp.platform.world.validation import Check, Where, validate_fields
 
@@ -56,9 +57,16 @@ class ImitationConfig:
     memory_stride: Annotated[int, Check(1, 64)] = 1
     use_audio: bool = True
     use_features: bool = True
+    # Action branches ("weapon", comma separated) whose teacher's labels are class-balanced in
+    # each minibatch, as kickstart_balance does: the FSM clearer attacks on 2% of its steps.
+    balance: str = ""
+    init: str = ""  # a checkpoint the student starts from (else fresh weights)
 
     def __post_init__(self):
+        from hpsp.training.a3c.config import branch_indices
+
         validate_fields(self, Where("ImitationConfig"))
+        branch_indices(self.balance, "ImitationConfig: parameter 'balance'")
 
     @property
     def held_out(self) -> int:
@@ -77,6 +85,7 @@ class Demonstrations:
     starts: np.ndarray  # (N,) bool: memory cleared before this step (episode start, respawn)
     episode: np.ndarray  # (N,) int: the episode each step belongs to
     kills: list[int]  # the teacher's kills per episode (how good the example was)
+    objective: np.ndarray | None = None  # (N, O) float32: the route hint, where the scenario has it
 
     def __len__(self) -> int:
         return len(self.actions)
@@ -87,7 +96,23 @@ def _a3c_config(cfg: ImitationConfig):
 
     return make_config(scenario=cfg.scenario, memory_steps=cfg.memory_steps,
                        memory_stride=cfg.memory_stride, use_audio=cfg.use_audio,
-                       use_features=cfg.use_features)  # fmt: skip
+                       use_features=cfg.use_features, init=cfg.init)  # fmt: skip
+
+
+def student(cfg: ImitationConfig):
+    """The network that learns: of the scenario's shape, with ``cfg.init``'s weights where it
+    names a checkpoint (ValueError for one of another shape)."""
+    import torch
+
+    from hpsp.training.a3c.trainer import initial_network, make_env
+
+    a3c = _a3c_config(cfg)
+    env = make_env(a3c)
+    try:
+        torch.manual_seed(cfg.seed)  # the initial weights: the same config gives the same run
+        return initial_network(a3c, env)
+    finally:
+        env.close()
 
 
 def make_teacher_env(cfg: ImitationConfig):
@@ -122,8 +147,8 @@ def demonstrate(cfg: ImitationConfig, progress: bool = False) -> Demonstrations:
 
     env, teacher = make_teacher_env(cfg)
     match, slot = env.match, env.slot
-    columns: dict[str, list] = {k: [] for k in ("rgb", "audio", "features", "actions",
-                                               "returns", "starts", "episode")}  # fmt: skip
+    keys = ("rgb", "audio", "features", "objective", "actions", "returns", "starts", "episode")
+    columns: dict[str, list] = {k: [] for k in keys}
     kills = []
     bar = tqdm(total=cfg.episodes, unit="episode", desc="demonstrate", disable=not progress)
     for k in range(cfg.episodes):
@@ -136,6 +161,8 @@ def demonstrate(cfg: ImitationConfig, progress: bool = False) -> Demonstrations:
             columns["rgb"].append(obs["rgb"])
             columns["audio"].append(obs["audio"].astype(np.float16))
             columns["features"].append(obs["features"].astype(np.float32))
+            if "objective" in obs:
+                columns["objective"].append(obs["objective"].astype(np.float32))
             columns["actions"].append(action)
             columns["starts"].append(start)
             columns["episode"].append(k)
@@ -161,6 +188,7 @@ def demonstrate(cfg: ImitationConfig, progress: bool = False) -> Demonstrations:
         np.array(columns["starts"]),
         np.array(columns["episode"]),
         kills,
+        np.stack(columns["objective"]) if columns["objective"] else None,
     )
 
 
@@ -176,11 +204,14 @@ def windows(data: Demonstrations, episodes: set[int], length: int) -> np.ndarray
 def _observations(data: Demonstrations, rows: np.ndarray) -> dict[str, torch.Tensor]:
     import torch
 
-    return {
+    obs = {
         "rgb": torch.from_numpy(data.rgb[rows]),
         "audio": torch.from_numpy(data.audio[rows].astype(np.float32)),
         "features": torch.from_numpy(data.features[rows]),
     }
+    if data.objective is not None:
+        obs["objective"] = torch.from_numpy(data.objective[rows])
+    return obs
 
 
 def window_memories(net, data: Demonstrations, firsts: np.ndarray, length: int) -> torch.Tensor:
@@ -202,23 +233,27 @@ def window_memories(net, data: Demonstrations, firsts: np.ndarray, length: int) 
 
 
 def losses(net, data: Demonstrations, firsts: np.ndarray, cfg: ImitationConfig):
-    """Cross-entropy of the teacher's actions (summed over branches), value loss, and the share
-    of steps where the greedy action equals the teacher's on every branch."""
+    """Cross-entropy of the teacher's actions (summed over branches, ``cfg.balance``'s
+    class-balanced), value loss, the share of steps where the greedy action equals the
+    teacher's on every branch, and each branch's plain cross-entropy."""
     import torch
+
+    from hpsp.training.a3c.config import branch_indices
+    from hpsp.training.a3c.losses import teacher_cross_entropy
 
     length = cfg.window_steps
     memory = window_memories(net, data, firsts, length)
     rows = (firsts[None, :] + np.arange(length)[:, None]).reshape(-1)  # time-major
     out = net(_observations(data, rows), memory)
     actions = torch.from_numpy(data.actions[rows])
-    ce = sum(
-        torch.nn.functional.cross_entropy(logits, actions[:, b])
-        for b, logits in enumerate(out.logits)
-    )
+    ce = teacher_cross_entropy(out.logits, actions, branch_indices(cfg.balance, "balance"))
     value = torch.nn.functional.mse_loss(out.value, torch.from_numpy(data.returns[rows]))
     greedy = torch.stack([logits.argmax(-1) for logits in out.logits], dim=1)
     agree = float((greedy == actions).all(dim=1).float().mean())
-    return ce, value, agree
+    with torch.no_grad():
+        branches = [float(torch.nn.functional.cross_entropy(logits, actions[:, b]))
+                    for b, logits in enumerate(out.logits)]  # fmt: skip
+    return ce, value, agree, branches
 
 
 def fit(net, data: Demonstrations, cfg: ImitationConfig, progress: bool = False) -> list[dict]:
@@ -246,7 +281,7 @@ def fit(net, data: Demonstrations, cfg: ImitationConfig, progress: bool = False)
         sums = np.zeros(3)
         for _ in range(per_epoch):
             firsts = rng.choice(train, size=cfg.batch_windows)
-            ce, value, agree = losses(net, data, firsts, cfg)
+            ce, value, agree, _ = losses(net, data, firsts, cfg)
             optimizer.zero_grad()
             (ce + cfg.value_coef * value).backward()
             torch.nn.utils.clip_grad_norm_(net.parameters(), 1.0)
@@ -259,6 +294,7 @@ def fit(net, data: Demonstrations, cfg: ImitationConfig, progress: bool = False)
             held_out = [losses(net, data, chunk, cfg) for chunk in
                         np.array_split(test, max(1, len(test) // 64))]  # fmt: skip
         mean = sums / per_epoch
+        branches = np.mean([h[3] for h in held_out], axis=0)
         rows.append({
             "epoch": epoch + 1,
             "train_cross_entropy": mean[0],
@@ -266,7 +302,8 @@ def fit(net, data: Demonstrations, cfg: ImitationConfig, progress: bool = False)
             "train_agreement": mean[2],
             "held_out_cross_entropy": float(np.mean([float(h[0]) for h in held_out])),
             "held_out_agreement": float(np.mean([h[2] for h in held_out])),
-        })  # fmt: skip
+        } | {f"held_out_{name}": float(v) for name, v in zip(ACTION_NAMES, branches,
+                                                           strict=True)})  # fmt: skip
     bar.close()
     return rows
 
@@ -297,19 +334,11 @@ def plot_losses(rows: list[dict], path: Path) -> list[Path]:
 def imitate(cfg: ImitationConfig, out: str | Path, progress: bool = True) -> dict[str, Any]:
     """Demonstrates, trains, and writes ``out/``: config.json, imitation.pt, loss.csv and
     loss.png/svg. Returns the summary (steps, teacher kills, the last epoch's figures)."""
-    import torch
-
-    from hpsp.agents.mdsl.network import MemoryDecisionNetwork
     from hpsp.agents.mdsl.policy import save_weights
-    from hpsp.training.a3c.trainer import make_env, network_config
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    a3c = _a3c_config(cfg)
-    env = make_env(a3c)
-    torch.manual_seed(cfg.seed)  # the initial weights: the same config gives the same run
-    net = MemoryDecisionNetwork(network_config(a3c, env))
-    env.close()
+    net = student(cfg)
     data = demonstrate(cfg, progress)
     rows = fit(net, data, cfg, progress)
     atomic_write_text(out / "config.json", json.dumps(dataclasses.asdict(cfg), indent=2) + "\n")

@@ -6,15 +6,19 @@ import json
 import re
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 import torch
 
+from hpsp.training import experiments
 from hpsp.training.experiments import (
     ExperimentError,
     experiment_names,
+    fsm_digest,
     load_experiment,
     plan_for,
+    steps,
 )
 
 TINY = """
@@ -229,3 +233,30 @@ def test_a_run_in_an_evaluation_is_its_best_weights_or_where_it_ended(tmp_path):
     assert plan.policy("run:first/latest") == f"ckpt:{run / 'latest.pt'}"
     second = tmp_path / "runs" / "second" / "latest.pt"
     assert plan.policy(plan.exp.evaluations[0].b) == f"ckpt:{second}?sample"
+
+
+def test_an_evaluation_is_played_again_once_the_fsm_agents_code_changed(tmp_path, monkeypatch):
+    path = tmp_path / "tiny.toml"
+    path.write_text(TINY)
+    plan = plan_for(load_experiment(path), tmp_path / "runs", tmp_path / "docs")
+    e = plan.exp.evaluations[0]
+    (plan.out / e.name).mkdir(parents=True)
+    (plan.out / e.name / "compare.json").write_text("{}")
+    plan.state["evaluations"][e.name] = {"inputs": experiments._inputs(plan, e)}
+    assert ("evaluation", e.name, "done") in steps(plan)
+    monkeypatch.setattr(experiments, "fsm_digest", lambda: "0123456789abcdef")
+    assert ("evaluation", e.name, "done") not in steps(plan), "played against older FSM agents"
+
+
+def test_the_fsm_digest_follows_the_agents_source(tmp_path):
+    import hpsp.agents.fsm
+
+    source = Path(hpsp.agents.fsm.__file__).parent
+    copy = tmp_path / "fsm"
+    copy.mkdir()
+    for f in source.glob("*.py"):
+        (copy / f.name).write_bytes(f.read_bytes())
+    assert fsm_digest(copy) == fsm_digest() == fsm_digest()
+    clearer = copy / "clearer.py"
+    clearer.write_text(clearer.read_text().replace("STAND_AIM_TOL = 3.0", "STAND_AIM_TOL = 4.0"))
+    assert fsm_digest(copy) != fsm_digest()

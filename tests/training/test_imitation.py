@@ -6,9 +6,18 @@ import subprocess
 import sys
 
 import numpy as np
+import pytest
 import torch
 
-from hpsp.training.imitation import Demonstrations, ImitationConfig, demonstrate, imitate, windows
+from hpsp.agents.mdsl.policy import load_network
+from hpsp.training.imitation import (
+    Demonstrations,
+    ImitationConfig,
+    demonstrate,
+    imitate,
+    student,
+    windows,
+)
 
 
 def hpsp(*args):
@@ -68,6 +77,24 @@ def test_the_students_cross_entropy_falls_from_uniform_to_the_teachers_labels(tm
     assert payload["imitation"]["teacher"] == "scripted"
     for name in ("loss.csv", "loss.png", "loss.svg", "config.json"):
         assert (tmp_path / "run" / name).stat().st_size > 0
+
+
+def test_the_building_is_imitated_with_its_route_hint_from_a_checkpoint_attacks_balanced(tmp_path):
+    cfg = ImitationConfig(scenario="building-one-floor", teacher="fsm-clearer", episodes=2,
+                          time_limit_s=3.0, epochs=1, window_steps=2, batch_windows=2,
+                          balance="weapon")  # fmt: skip
+    data = demonstrate(cfg)
+    assert data.objective is not None and data.objective.shape == (len(data), 5)
+    assert np.isfinite(data.objective).all() and data.objective.std() > 0, "the route hint"
+    summary = imitate(cfg, tmp_path / "bc", progress=False)
+    assert np.isfinite([summary[f"held_out_{b}"] for b in ("move", "turn", "weapon")]).all()
+    weights = tmp_path / "bc" / "imitation.pt"
+    assert load_network(str(weights)).cfg.use_objective
+    started = student(ImitationConfig(**(vars(cfg) | {"init": str(weights)})))
+    for k, v in load_network(str(weights)).state_dict().items():
+        torch.testing.assert_close(started.state_dict()[k], v)
+    with pytest.raises(ValueError, match=r"'balance' names no action branch: \['fire'\]"):
+        ImitationConfig(balance="fire")
 
 
 def test_hpsp_imitate_writes_a_policy_that_plays_and_a_start_for_training(tmp_path):

@@ -118,16 +118,21 @@ PRESETS: dict[str, dict[str, Any]] = {
 def kickstart_balanced_branches(cfg: A3CConfig) -> tuple[int, ...]:
     """The indices of the action branches kickstart_balance names; ValueError names an unknown
     one."""
+    return branch_indices(cfg.kickstart_balance, "A3CConfig: parameter 'kickstart_balance'")
+
+
+def branch_indices(names: str, parameter: str) -> tuple[int, ...]:
+    """The indices of comma-separated action branch names ("weapon,move"); ValueError, naming
+    ``parameter``, for an unknown one."""
     from hpsp.platform.env.spaces import ACTION_NAMES
 
-    names = [n.strip() for n in cfg.kickstart_balance.split(",") if n.strip()]
-    unknown = [n for n in names if n not in ACTION_NAMES]
+    listed = [n.strip() for n in names.split(",") if n.strip()]
+    unknown = [n for n in listed if n not in ACTION_NAMES]
     if unknown:
         raise ValueError(
-            f"A3CConfig: parameter 'kickstart_balance' names no action branch: {unknown}; "
-            f"branches: {list(ACTION_NAMES)}"
+            f"{parameter} names no action branch: {unknown}; branches: {list(ACTION_NAMES)}"
         )
-    return tuple(ACTION_NAMES.index(n) for n in names)
+    return tuple(ACTION_NAMES.index(n) for n in listed)
 
 
 def kickstart_weight(cfg: A3CConfig, frames: int) -> float:

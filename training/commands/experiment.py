@@ -16,9 +16,9 @@ def register(sub: argparse._SubParsersAction) -> None:
         description="Runs an experiment file (a shipped name, see --list, or the path of a "
         ".toml file): trains its runs (a finished run is kept, an unfinished one resumed from "
         "its checkpoint), plays its paired evaluations as hpsp compare does (again only when "
-        "their inputs changed), draws its learning curves and writes results.md with the "
-        "tables, the figures and the time each step took. Ctrl-C stops it with a checkpoint; "
-        "the same command goes on from there.",
+        "their inputs changed: the spec, a run's frames, the FSM agents' code), draws its "
+        "learning curves and writes results.md with the tables, the figures and the time each "
+        "step took. Ctrl-C stops it with a checkpoint; the same command goes on from there.",
     )
     p.add_argument("experiment", nargs="?", metavar="NAME", help="experiment name or file")
     p.add_argument("--list", action="store_true", help="list the shipped experiments")

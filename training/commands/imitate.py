@@ -11,7 +11,7 @@ from hpsp.training.commands import UsageError, new_output_dir, refused_as
 
 # ImitationConfig's parameters that options set (parameter batch_windows is --batch-windows).
 PARAMETERS = ("scenario", "teacher", "episodes", "time_limit_s", "seed", "epochs",
-              "batch_windows", "window_steps", "lr", "memory_steps")  # fmt: skip
+              "batch_windows", "window_steps", "lr", "memory_steps", "balance", "init")  # fmt: skip
 OPTIONS = {"time_limit_s": "--time-limit"}
 
 
@@ -56,6 +56,16 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help=f"Adam's learning rate (default {d.lr:g})")  # fmt: skip
     p.add_argument("--memory-steps", type=int, default=d.memory_steps,
                    help=f"K, steps remembered (default {d.memory_steps})")  # fmt: skip
+    p.add_argument("--balance", default=d.balance, metavar="BRANCHES",
+                   help="action branches whose teacher's labels are class-balanced in each "
+                   "minibatch, comma separated (weapon: the teacher's rare attacks weigh as much "
+                   "as its other steps; default none)")  # fmt: skip
+    p.add_argument(
+        "--init",
+        default=d.init,
+        metavar="CKPT",
+        help="a checkpoint the student starts from (default fresh weights)",
+    )
     p.add_argument("--out", type=Path, required=True, help="the run folder (new or empty)")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
     p.set_defaults(func=run, prog=p.prog)
@@ -64,7 +74,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 def config_from_args(args: argparse.Namespace):
     """The run's config, every value checked (scenario and teacher made) before anything runs."""
     from hpsp.platform.env.scenario import ScenarioError, load_scenario
-    from hpsp.training.imitation import ImitationConfig, check_teacher
+    from hpsp.training.imitation import ImitationConfig, check_teacher, student
 
     values = {key: getattr(args, "time_limit" if key == "time_limit_s" else key)
               for key in PARAMETERS}  # fmt: skip
@@ -78,6 +88,11 @@ def config_from_args(args: argparse.Namespace):
         load_scenario(cfg.scenario)
     with refused_as("--teacher", ValueError):  # make_policy's error lists the policies
         check_teacher(cfg)
+    if cfg.init:
+        if not Path(cfg.init).is_file():
+            raise UsageError(f"--init: no checkpoint at '{cfg.init}'")
+        with refused_as("--init", ValueError):  # another network's shape
+            student(cfg)
     return cfg
 
 
