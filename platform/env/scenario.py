@@ -34,7 +34,9 @@ class SlotSpec:
     name: str
     team: str
     policy: str = "idle"  # "learned", or a policy name: idle, random, scripted, fsm:hard, ...
-    spawn: str = "auto"  # a spawn point name, "auto", "rooms" (random room spawns), "outside"
+    # A spawn point name, "auto", "rooms" (random room spawns), "ground-rooms" (those of the
+    # ground floor), "outside", "corridors" or "any".
+    spawn: str = "auto"
     count: Annotated[int, Check(1, 32)] = 1
     health: Annotated[float, Check(0, 100, low_open=True)] = 100.0
     armour: Annotated[float, Check(0, 100)] = 0.0

@@ -15,7 +15,7 @@ TEAM_COLOURS = (
     (0.2, 0.7, 0.25, 1.0),
     (0.85, 0.75, 0.2, 1.0),
 )
-POOL_RULES = ("rooms", "outside", "any", "corridors")
+POOL_RULES = ("rooms", "ground-rooms", "outside", "any", "corridors")
 # Feet this far below the lowest surface of the plan have left the world (walked off its edge).
 FALL_OUT_DEPTH_M = 5.0
 
@@ -116,7 +116,10 @@ class Slots:
 
 
 def in_pool(spawn: Spawn, rule: str) -> bool:
-    """Whether a spawn point belongs to a pool rule (rooms, outside, corridors, any)."""
+    """Whether a spawn point belongs to a pool rule (rooms, ground-rooms: those of the ground
+    floor, outside, corridors, any)."""
+    if rule == "ground-rooms":
+        return in_pool(spawn, "rooms") and spawn.floor == 0
     if rule == "outside":
         return spawn.room == "outside"
     if rule == "rooms":

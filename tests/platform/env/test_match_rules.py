@@ -78,6 +78,17 @@ def test_only_the_clearing_team_clears_rooms():
     assert all(m.metrics(n)["rooms_cleared"] == 0 for n in m.slot_names if n != "blue_0")
 
 
+def test_a_ground_rooms_slot_starts_in_a_room_of_the_ground_floor():
+    m = Match(load_scenario("building-ground-floor", **QUIET))
+    floors = set()
+    for seed in range(6):
+        m.reset(seed=seed)
+        spawn = min(m.plan.spawns, key=lambda s: np.linalg.norm(np.subtract(s.pos, m.position(1))))
+        assert spawn.floor == 0 and spawn.room.startswith("f0_") and "corridor" not in spawn.room
+        floors.update(s.floor for s in m.plan.spawns)
+    assert floors == {0, 1, 2, 3}, "the other floors have room spawns it was kept from"
+
+
 def test_a_body_that_walks_off_the_world_dies_with_the_reason():
     m = Match(load_scenario("building-clearance", policies={"red": "idle"}, **QUIET))
     m.reset(seed=0)

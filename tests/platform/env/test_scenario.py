@@ -22,6 +22,7 @@ def test_shipped_scenarios_load():
         "building-clearance",
         "building-clearance-varied",
         "building-floor",
+        "building-ground-floor",
         "building-one-floor",
         "shooting-range",
         "vizdoom-basic",
