@@ -115,6 +115,8 @@ def test_hpsp_imitate_writes_a_policy_that_plays_and_a_start_for_training(tmp_pa
                    "--no-progress", "--eval-episodes", "0", "--init", str(out / "imitation.pt"),
                    "--out", str(tmp_path / "train"))  # fmt: skip
     assert trained.returncode == 0, trained.stderr
-    refused = hpsp("imitate", "--episodes", "1", "--out", str(tmp_path / "no"))
-    assert refused.returncode == 2 and "--episodes" in refused.stderr
-    assert not (tmp_path / "no").exists()
+    for bad, option in ((("--episodes", "1"), "--episodes"), (("--balance", "fire"), "--balance"),
+                        (("--init", str(tmp_path / "none.pt")), "--init")):  # fmt: skip
+        refused = hpsp("imitate", *bad, "--out", str(tmp_path / "no"))
+        assert refused.returncode == 2 and f"{option}:" in refused.stderr, refused.stderr
+        assert not (tmp_path / "no").exists()
