@@ -10,6 +10,10 @@ on windows of consecutive steps whose memory is built as acting builds it (detac
 the steps before, cleared at episode starts and deaths). The last episodes are held out: their
 action agreement says how well the imitation generalises. The result, ``imitation.pt``, is a
 checkpoint as ``hpsp train`` writes: a policy (``ckpt:``) and a start (``--init``).
+
+The demonstrations are written to disk as they are played, a raw file per input, and read back
+memory-mapped: 600 one-storey episodes (128,648 steps) held 9.5 GB in memory before, and the
+four-storey building's episodes are ten times longer.
 """
 
 from __future__ import annotations
@@ -18,6 +22,7 @@ import csv
 import dataclasses
 import io
 import json
+import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Annotated, Any
@@ -75,7 +80,8 @@ class ImitationConfig:
 
 @dataclass
 class Demonstrations:
-    """Steps of the teacher's episodes, in order: the student's observations and the labels."""
+    """Steps of the teacher's episodes, in order: the student's observations and the labels
+    (``demonstrate`` gives them memory-mapped from its folder)."""
 
     rgb: np.ndarray  # (N, H, W, 3) uint8
     audio: np.ndarray  # (N, 2, S) float16
@@ -140,15 +146,48 @@ def discounted(rewards: np.ndarray, gamma: float) -> np.ndarray:
     return out
 
 
-def demonstrate(cfg: ImitationConfig, progress: bool = False) -> Demonstrations:
+class Columns:
+    """Rows of named arrays appended to one raw file each in ``folder``, read back memory-mapped
+    (each column's dtype and row shape are those of its first row)."""
+
+    def __init__(self, folder: str | Path):
+        self.folder = Path(folder)
+        self.folder.mkdir(parents=True, exist_ok=True)
+        self._files: dict[str, Any] = {}
+        self._rows: dict[str, tuple[np.dtype, tuple[int, ...], int]] = {}
+
+    def append(self, key: str, rows: np.ndarray, many: bool = False) -> None:
+        """Appends one row (or, ``many``, the rows of ``rows``) to column ``key``."""
+        rows = np.asarray(rows)
+        shape = rows.shape[1:] if many else rows.shape
+        if key not in self._files:
+            self._files[key] = open(self.folder / f"{key}.raw", "wb")  # noqa: SIM115 (map())
+            self._rows[key] = (rows.dtype, shape, 0)
+        dtype, first, n = self._rows[key]
+        if rows.dtype != dtype or shape != first:
+            raise ValueError(f"column '{key}': a row of {rows.dtype}{shape}, not {dtype}{first}")
+        self._files[key].write(rows.tobytes())
+        self._rows[key] = (dtype, first, n + (len(rows) if many else 1))
+
+    def __len__(self) -> int:
+        return max((n for _, _, n in self._rows.values()), default=0)
+
+    def map(self) -> dict[str, np.ndarray]:
+        """Closes the files; each column as a read-only memory map of (rows, *row shape)."""
+        for f in self._files.values():
+            f.close()
+        return {key: np.memmap(self.folder / f"{key}.raw", dtype, "r", shape=(n, *shape))
+                for key, (dtype, shape, n) in self._rows.items()}  # fmt: skip
+
+
+def demonstrate(cfg: ImitationConfig, folder: str | Path, progress: bool = False) -> Demonstrations:
     """Plays ``cfg.episodes`` episodes with the teacher in the learned slot, keeping what the
-    student would have seen."""
+    student would have seen, written to ``folder`` as it plays and returned memory-mapped."""
     from tqdm import tqdm
 
     env, teacher = make_teacher_env(cfg)
     match, slot = env.match, env.slot
-    keys = ("rgb", "audio", "features", "objective", "actions", "returns", "starts", "episode")
-    columns: dict[str, list] = {k: [] for k in keys}
+    columns = Columns(folder)
     kills = []
     bar = tqdm(total=cfg.episodes, unit="episode", desc="demonstrate", disable=not progress)
     for k in range(cfg.episodes):
@@ -158,14 +197,14 @@ def demonstrate(cfg: ImitationConfig, progress: bool = False) -> Demonstrations:
         while not done:
             seen = match.perception(slot) if teacher.reads == "perception" else obs
             action = np.asarray(teacher.act(seen), dtype=np.int64)
-            columns["rgb"].append(obs["rgb"])
-            columns["audio"].append(obs["audio"].astype(np.float16))
-            columns["features"].append(obs["features"].astype(np.float32))
+            columns.append("rgb", obs["rgb"])
+            columns.append("audio", obs["audio"].astype(np.float16))
+            columns.append("features", obs["features"].astype(np.float32))
             if "objective" in obs:
-                columns["objective"].append(obs["objective"].astype(np.float32))
-            columns["actions"].append(action)
-            columns["starts"].append(start)
-            columns["episode"].append(k)
+                columns.append("objective", obs["objective"].astype(np.float32))
+            columns.append("actions", action)
+            columns.append("starts", np.bool_(start))
+            columns.append("episode", np.int64(k))
             obs, reward, terminated, truncated, info = env.step(action)
             rewards.append(float(reward))
             start = bool(info.get("died") or info.get("respawned"))
@@ -173,23 +212,16 @@ def demonstrate(cfg: ImitationConfig, progress: bool = False) -> Demonstrations:
                 if info.get(event) and hasattr(teacher, hook):
                     getattr(teacher, hook)()
             done = terminated or truncated
-        columns["returns"].append(discounted(np.array(rewards), cfg.gamma))
+        columns.append("returns", discounted(np.array(rewards), cfg.gamma).astype(np.float32),
+                       many=True)  # fmt: skip
         kills.append(int(info.get("metrics", {}).get("kills", 0)))
         bar.update(1)
-        bar.set_postfix(steps=len(columns["actions"]), kills=f"{np.mean(kills):.2f}")
+        bar.set_postfix(steps=len(columns), kills=f"{np.mean(kills):.2f}")
     bar.close()
     env.close()
-    return Demonstrations(
-        np.stack(columns["rgb"]),
-        np.stack(columns["audio"]),
-        np.stack(columns["features"]),
-        np.stack(columns["actions"]),
-        np.concatenate(columns["returns"]).astype(np.float32),
-        np.array(columns["starts"]),
-        np.array(columns["episode"]),
-        kills,
-        np.stack(columns["objective"]) if columns["objective"] else None,
-    )
+    c = columns.map()
+    return Demonstrations(c["rgb"], c["audio"], c["features"], c["actions"], c["returns"],
+                          c["starts"], c["episode"], kills, c.get("objective"))  # fmt: skip
 
 
 def windows(data: Demonstrations, episodes: set[int], length: int) -> np.ndarray:
@@ -339,8 +371,12 @@ def imitate(cfg: ImitationConfig, out: str | Path, progress: bool = True) -> dic
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     net = student(cfg)
-    data = demonstrate(cfg, progress)
-    rows = fit(net, data, cfg, progress)
+    # The demonstrations live on disk beside the run only while it trains on them.
+    with tempfile.TemporaryDirectory(prefix=".demonstrations-", dir=out) as folder:
+        data = demonstrate(cfg, folder, progress)
+        rows = fit(net, data, cfg, progress)
+        steps, kills = len(data), float(np.mean(data.kills))
+        del data  # the memory maps, before their files go
     atomic_write_text(out / "config.json", json.dumps(dataclasses.asdict(cfg), indent=2) + "\n")
     buf = io.StringIO()
     writer = csv.DictWriter(buf, list(rows[0]), lineterminator="\n")
@@ -348,7 +384,7 @@ def imitate(cfg: ImitationConfig, out: str | Path, progress: bool = True) -> dic
     writer.writerows(rows)
     atomic_write_text(out / "loss.csv", buf.getvalue())
     plot_losses(rows, out / "loss.png")
-    summary = {"steps": len(data), "teacher_kills": float(np.mean(data.kills))} | rows[-1]
+    summary = {"steps": steps, "teacher_kills": kills} | rows[-1]
     save_weights(out / "imitation.pt", net, imitation=dataclasses.asdict(cfg),
                  summary={k: float(v) for k, v in summary.items()})  # fmt: skip
     return summary | {"weights": str(out / "imitation.pt")}

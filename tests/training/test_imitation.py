@@ -11,6 +11,7 @@ import torch
 
 from hpsp.agents.mdsl.policy import load_network
 from hpsp.training.imitation import (
+    Columns,
     Demonstrations,
     ImitationConfig,
     demonstrate,
@@ -46,16 +47,31 @@ def test_windows_stay_inside_one_episode():
     assert windows(data, {2}, 2).tolist() == []
 
 
-def test_the_demonstrations_are_the_teachers_episodes_seen_as_the_student_sees_them():
+def test_the_demonstrations_are_the_teachers_episodes_seen_as_the_student_sees_them(tmp_path):
     cfg = ImitationConfig(scenario="shooting-range", teacher="scripted", episodes=2,
                           time_limit_s=2.0)  # fmt: skip
-    data = demonstrate(cfg)
+    data = demonstrate(cfg, tmp_path / "demos")
     assert set(data.episode.tolist()) == {0, 1} and data.starts[0] and data.starts[len(data) // 2]
     assert data.rgb.shape[1:] == (84, 84, 3) and data.rgb.std() > 0, "first-person pixels"
     assert data.audio.shape[1] == 2 and data.actions.shape[1] == 7
     fired = data.actions[:, 6] == 1  # the weapon branch: the scripted hunter shoots on sight
     assert fired.any() and not fired.all()
     assert np.isfinite(data.returns).all()
+    # On disk, not in memory: each column is mapped from its file, a row per step.
+    for name in ("rgb", "audio", "features", "actions", "returns", "starts", "episode"):
+        column = getattr(data, name)
+        assert isinstance(column, np.memmap) and len(column) == len(data), name
+        assert (tmp_path / "demos" / f"{name}.raw").stat().st_size == column.nbytes
+
+
+def test_columns_refuse_a_row_of_another_shape(tmp_path):
+    columns = Columns(tmp_path)
+    columns.append("x", np.zeros(3, np.float32))
+    columns.append("x", np.ones((2, 3), np.float32), many=True)
+    with pytest.raises(ValueError, match=r"column 'x': a row of float32\(4,\)"):
+        columns.append("x", np.zeros(4, np.float32))
+    mapped = columns.map()["x"]
+    assert mapped.shape == (3, 3) and mapped[1:].tolist() == [[1, 1, 1]] * 2
 
 
 def test_the_students_cross_entropy_falls_from_uniform_to_the_teachers_labels(tmp_path):
@@ -63,7 +79,7 @@ def test_the_students_cross_entropy_falls_from_uniform_to_the_teachers_labels(tm
                           time_limit_s=4.0, epochs=4, window_steps=4, batch_windows=8,
                           lr=1e-3)  # fmt: skip
     summary = imitate(cfg, tmp_path / "run", progress=False)
-    data = demonstrate(cfg)
+    data = demonstrate(cfg, tmp_path / "demos")
     uniform = float(np.log([3, 3, 3, 3, 4, 2, 3]).sum())  # an untrained policy's, about
     frequencies = 0.0  # a student that knows only each branch's action frequencies
     for b in range(data.actions.shape[1]):
@@ -77,13 +93,20 @@ def test_the_students_cross_entropy_falls_from_uniform_to_the_teachers_labels(tm
     assert payload["imitation"]["teacher"] == "scripted"
     for name in ("loss.csv", "loss.png", "loss.svg", "config.json"):
         assert (tmp_path / "run" / name).stat().st_size > 0
+    assert sorted(p.name for p in (tmp_path / "run").iterdir()) == [
+        "config.json",
+        "imitation.pt",
+        "loss.csv",
+        "loss.png",
+        "loss.svg",
+    ], "the demonstrations' files are gone with the run's end"
 
 
 def test_the_building_is_imitated_with_its_route_hint_from_a_checkpoint_attacks_balanced(tmp_path):
     cfg = ImitationConfig(scenario="building-one-floor", teacher="fsm-clearer", episodes=2,
                           time_limit_s=3.0, epochs=1, window_steps=2, batch_windows=2,
                           balance="weapon")  # fmt: skip
-    data = demonstrate(cfg)
+    data = demonstrate(cfg, tmp_path / "demos")
     assert data.objective is not None and data.objective.shape == (len(data), 5)
     assert np.isfinite(data.objective).all() and data.objective.std() > 0, "the route hint"
     summary = imitate(cfg, tmp_path / "bc", progress=False)
