@@ -87,6 +87,10 @@ class PlotSpec:
     # the mark: results.md gives the frames at which each run's moving average first reaches it.
     baseline: list[str] = field(default_factory=list)
     window: Annotated[int, Check(1, 100_000)] = 50  # episodes, for the final and the average
+    # The legend's name of each run (default the runs' labels); with `mean`, the runs that
+    # share one (the seeds of a configuration) are drawn as one mean curve in a band.
+    labels: list[str] = field(default_factory=list)
+    mean: bool = False
 
 
 @dataclass(frozen=True)
@@ -153,6 +157,15 @@ def load_experiment(name_or_path: str | Path) -> Experiment:
             for run in getattr(p, key):
                 if run not in names:
                     where.within(f" [[plots]] '{p.name}'").bad(key, f"names from {names}", run)
+        labels = p.labels or [exp.run(n).label or n for n in p.runs]
+        if len(labels) != len(p.runs):
+            where.within(f" [[plots]] '{p.name}'").bad(
+                "labels", f"one per run ({len(p.runs)})", p.labels
+            )
+        if p.mean and len(set(labels)) == len(labels):
+            entry = where.within(f" [[plots]] '{p.name}'")
+            entry.fail(f"{entry.label('mean')}: no two of its runs share a label; give labels, "
+                       "one for the seeds of each configuration")  # fmt: skip
     return exp
 
 
@@ -452,8 +465,8 @@ def draw_plot(plan: Plan, p: PlotSpec) -> list[Path]:
     from hpsp.training.plots import plot_runs
 
     runs = [plan.run_dir(n) for n in p.runs]
-    labels = [plan.exp.run(n).label or n for n in p.runs]
-    return plot_runs(runs, plan.out / f"{p.name}.png", p.metrics, labels=labels)
+    labels = p.labels or [plan.exp.run(n).label or n for n in p.runs]
+    return plot_runs(runs, plan.out / f"{p.name}.png", p.metrics, labels=labels, mean=p.mean)
 
 
 def reach_table(plan: Plan, p: PlotSpec) -> list[str]:

@@ -21,6 +21,7 @@ MAX_SHORT_RUN_WINDOW_EPISODES = 50
 PANEL_SIZE_IN = (8.0, 3.0)
 DPI = 150
 POINTS_PER_OPAQUE_SPOT = 300  # raw points get alpha 300 / episodes, within [0.03, 0.4]
+MEAN_GRID_POINTS = 200  # where the runs of a label are averaged, across their common frames
 
 
 class PlotInputError(ValueError):
@@ -68,10 +69,19 @@ class PlotRequest:
     metrics: tuple[str, ...]
     windows_episodes: tuple[int, ...]  # of each run's moving average
     out: Path
+    mean: bool = False  # runs that share a label drawn as one mean curve (``mean_curve``)
 
     @property
     def paths(self) -> list[Path]:
         return [self.out, self.out.with_suffix(".svg")]
+
+    def groups(self) -> list[tuple[str, list[int]]]:
+        """(label, the indices of its runs), in the order labels first appear; a run each
+        unless ``mean``."""
+        if not self.mean:
+            return [(label, [i]) for i, label in enumerate(self.labels)]
+        return [(label, [i for i, other in enumerate(self.labels) if other == label])
+                for label in dict.fromkeys(self.labels)]  # fmt: skip
 
 
 def _numbers(cells: list[str | None]) -> np.ndarray | None:
@@ -146,6 +156,23 @@ def frames_to_reach(run: RunLog, metric: str, target: float, window: int) -> int
     return int(frames[reached[0]]) if reached.size else None
 
 
+def mean_curve(
+    logs: Sequence[RunLog], metric: str, windows: Sequence[int]
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None:
+    """The runs' moving averages averaged across runs (seeds): (frames, mean, lowest, highest)
+    at ``MEAN_GRID_POINTS`` frames spanning the frames all of them cover, each run's average
+    interpolated there; None when they cover no frames together."""
+    curves = [log.smoothed(metric, w) for log, w in zip(logs, windows, strict=True)]
+    if any(not len(frames) for frames, _ in curves):
+        return None
+    lo, hi = max(f[0] for f, _ in curves), min(f[-1] for f, _ in curves)
+    if lo >= hi:
+        return None
+    grid = np.linspace(lo, hi, MEAN_GRID_POINTS)
+    values = np.array([np.interp(grid, frames, mean) for frames, mean in curves])
+    return grid, values.mean(axis=0), values.min(axis=0), values.max(axis=0)
+
+
 def default_window(episodes: int) -> int:
     """A tenth of the episodes up to 50, and a hundredth beyond 5,000 episodes.
 
@@ -161,8 +188,11 @@ def prepare(
     metrics: Sequence[str] = DEFAULT_METRICS,
     smooth: int | None = None,
     labels: Sequence[str] | None = None,
+    mean: bool = False,
 ) -> PlotRequest:
-    """Checks every input and reads the runs; nothing is written.
+    """Checks every input and reads the runs; nothing is written. With ``mean``, the runs that
+    share a label (the seeds of one configuration) are drawn as one curve: the mean of their
+    moving averages over the frames they all cover, in a band from the lowest to the highest.
 
     Raises:
         PlotInputError: naming the parameter at fault.
@@ -215,7 +245,21 @@ def prepare(
                 f"give at most {episodes}",
             )
         windows = (smooth,) * len(logs)
-    return PlotRequest(logs, labels, metrics, windows, out)
+    request = PlotRequest(logs, labels, metrics, windows, out, mean)
+    if mean:
+        groups = request.groups()
+        if len(groups) == len(logs):
+            raise PlotInputError("labels", "the mean is over runs that share a label: no two "
+                                 "runs share one")  # fmt: skip
+        for label, members in groups:
+            for metric in metrics:
+                if mean_curve([logs[i] for i in members], metric,
+                              [windows[i] for i in members]) is None:  # fmt: skip
+                    raise PlotInputError(
+                        "runs", f"the runs labelled '{label}' cover no frames together once "
+                        f"smoothed ({metric}): {', '.join(str(logs[i].path) for i in members)}"
+                    )  # fmt: skip
+    return request
 
 
 def _colours(n: int) -> list:
@@ -245,35 +289,49 @@ def draw(request: PlotRequest) -> list[Path]:
     panels = len(request.metrics)
     fig = Figure(figsize=(PANEL_SIZE_IN[0], PANEL_SIZE_IN[1] * panels), layout="constrained")
     axes = fig.subplots(panels, 1, sharex=True, squeeze=False)[:, 0]
-    colours = _colours(len(request.logs))
+    groups = request.groups()
+    colours = _colours(len(groups))
     windows = set(request.windows_episodes)
     for ax, metric in zip(axes, request.metrics, strict=True):
-        runs = zip(request.logs, request.labels, request.windows_episodes, strict=True)
-        for i, (log, label, w) in enumerate(runs):
-            frames, values = log.curve(metric)
+        for g, (label, members) in enumerate(groups):
+            logs = [request.logs[i] for i in members]
+            group_windows = [request.windows_episodes[i] for i in members]
+            values = np.concatenate([log.curve(metric)[1] for log in logs])
             # Raster points keep the SVG small with thousands of episodes; the curves stay vector.
             # Fainter the more points there are, so that a dense run hides neither the others
             # nor where its own points crowd (discrete metrics such as kills pile up).
             alpha = float(np.clip(POINTS_PER_OPAQUE_SPOT / max(len(values), 1), 0.03, 0.4))
-            ax.scatter(frames, values, s=7, color=colours[i], alpha=alpha, linewidths=0,
-                       rasterized=True, zorder=1)  # fmt: skip
+            for log in logs:
+                ax.scatter(*log.curve(metric), s=7, color=colours[g], alpha=alpha, linewidths=0,
+                           rasterized=True, zorder=1)  # fmt: skip
             if len(windows) > 1:
-                label = f"{label} ({w})"
-            (line,) = ax.plot(*log.smoothed(metric, w), color=colours[i], linewidth=1.6,
-                              label=label, zorder=3)  # fmt: skip
-            line.set_gid(f"curve-{metric}-{i}")
+                label = f"{label} ({'/'.join(str(w) for w in dict.fromkeys(group_windows))})"
+            if request.mean:
+                frames, mean, lowest, highest = mean_curve(logs, metric, group_windows)
+                ax.fill_between(frames, lowest, highest, color=colours[g], alpha=0.18,
+                                linewidth=0, zorder=2)  # fmt: skip
+                curve = (frames, mean)
+                label = f"{label}, mean of {len(logs)}"
+            else:
+                curve = logs[0].smoothed(metric, group_windows[0])
+            (line,) = ax.plot(*curve, color=colours[g], linewidth=1.6, label=label, zorder=3)
+            line.set_gid(f"curve-{metric}-{g}")
         ax.set_ylabel(metric)
         ax.grid(alpha=0.3)
     axes[-1].set_xlabel("frames")
     axes[-1].xaxis.set_major_formatter(ticker.EngFormatter(sep=""))
     window = next(iter(windows)) if len(windows) == 1 else "(N)"  # then each label says its N
+    title = f"lines: mean of the last {window} episodes; points: episodes"
+    if request.mean:
+        title = (f"lines: the mean over runs of each run's mean of the last {window} episodes, "
+                 "shaded from the lowest run to the highest; points: episodes")  # fmt: skip
     # Above the panels, so that it never hides a curve (and costs no search among the points).
     fig.legend(
         handles=axes[0].get_lines(),
         loc="outside upper center",
         ncols=legend_columns([line.get_label() for line in axes[0].get_lines()]),
         fontsize="small",
-        title=f"lines: mean of the last {window} episodes; points: episodes",
+        title=title,
         title_fontsize="small",
         frameon=False,
     )
@@ -287,8 +345,10 @@ def plot_runs(
     metrics: Sequence[str] = DEFAULT_METRICS,
     smooth: int | None = None,
     labels: Sequence[str] | None = None,
+    mean: bool = False,
 ) -> list[Path]:
-    """Learning curves of ``runs`` on one figure, one panel per metric, one colour per run.
+    """Learning curves of ``runs`` on one figure, one panel per metric, one colour per run (or,
+    with ``mean``, per label: the runs that share it averaged).
 
     Args:
         runs: training run folders, each with an episodes.csv.
@@ -297,6 +357,8 @@ def plot_runs(
         smooth: episodes in the moving average, at most the shortest run's (default per run:
             ``default_window`` of its episodes).
         labels: the legend's name of each run (default its folder's name).
+        mean: draw the runs that share a label as one curve, the mean of their moving averages
+            over the frames they all cover, shaded from the lowest run to the highest.
 
     Returns:
         The PNG's and the SVG's paths.
@@ -304,4 +366,4 @@ def plot_runs(
     Raises:
         PlotInputError: bad input, naming the parameter; nothing is written.
     """
-    return draw(prepare(runs, out, metrics, smooth, labels))
+    return draw(prepare(runs, out, metrics, smooth, labels, mean))

@@ -113,6 +113,8 @@ def test_an_experiment_runs_whole_then_keeps_what_is_done(tmp_path):
         (('runs = ["first", "second"]', 'runs = ["third"]'), "key 'runs' must be names from"),
         (('baseline = ["first"]', 'baseline = ["zeroth"]'), "key 'baseline' must be names"),
         (("window = 2", "window = 0"), "key 'window' must be"),
+        (("window = 2", 'window = 2\nlabels = ["one"]'), "key 'labels' must be one per run (2)"),
+        (("window = 2", "window = 2\nmean = true"), "no two of its runs share a label"),
         (("workers = 1, envs", "workers = 0, envs"), "parameter 'workers' must be in [1, 64]"),
         (("workers = 1, envs", "seed = 1, envs"), "'seed' is the run's own key"),
         (("frames = 800\nseed = 3", "frames = -1\nseed = 3"), "key 'frames' must be"),

@@ -21,6 +21,7 @@ from hpsp.training.plots import (
     final_value,
     frames_to_reach,
     legend_columns,
+    mean_curve,
     moving_average,
     plot_runs,
     prepare,
@@ -304,3 +305,35 @@ def test_the_legend_has_as_many_columns_as_fit_the_figure():
             "teacher kept, timeout charged -2, weapon labels balanced"]  # fmt: skip
     assert legend_columns(long) == 1
     assert legend_columns(long[:2]) == 2
+
+
+def test_runs_that_share_a_label_are_drawn_as_their_mean_in_a_band(tmp_path):
+    low = make_run(tmp_path / "k5-seed0", episodes(60, lambda i: 0.0))
+    high = make_run(tmp_path / "k5-seed1", episodes(50, lambda i: 2.0, start_frames=110))
+    alone = make_run(tmp_path / "k0-seed0", episodes(60, lambda i: i / 60))
+    logs = [read_run(r) for r in (low, high)]
+    frames, mean, lowest, highest = mean_curve(logs, "return", [10, 10])
+    # Each run's moving average begins at its 10th episode; they overlap from the later start
+    # to the earlier end.
+    assert frames[0] == 1100 and frames[-1] == 5500 and len(frames) == 200
+    assert mean == pytest.approx(1.0) and lowest == pytest.approx(0.0)
+    assert highest == pytest.approx(2.0)
+    request = prepare([low, high, alone], tmp_path / "c.png", smooth=10, mean=True,
+                      labels=["K = 5", "K = 5", "K = 0"])  # fmt: skip
+    assert request.groups() == [("K = 5", [0, 1]), ("K = 0", [2])]
+    svg = plot_runs([low, high, alone], tmp_path / "c.png", smooth=10, mean=True,
+                    labels=["K = 5", "K = 5", "K = 0"])[1]  # fmt: skip
+    assert curves_in_svg(svg) == ["curve-kills-0", "curve-kills-1", "curve-return-0",
+                                  "curve-return-1"]  # fmt: skip
+    assert "K = 5, mean of 2" in svg.read_text() and "K = 0, mean of 1" in svg.read_text()
+
+
+def test_a_mean_is_refused_without_shared_labels_or_common_frames(tmp_path, capsys):
+    early = make_run(tmp_path / "early", episodes(20, lambda i: 0.0))
+    late = make_run(tmp_path / "late", episodes(20, lambda i: 0.0, start_frames=100_000))
+    runs = (str(early), str(late), "--mean", "--out", str(tmp_path / "bad" / "c.png"))
+    line = refused_by_hpsp_plot(capsys, *runs)
+    assert "--label: the mean is over runs that share a label" in line, line
+    line = refused_by_hpsp_plot(capsys, *runs, "--label", "x", "--label", "x")
+    assert "RUN: the runs labelled 'x' cover no frames together" in line, line
+    assert not (tmp_path / "bad").exists()

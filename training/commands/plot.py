@@ -34,6 +34,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--label", action="append", metavar="NAME",
                    help="the legend's name of each run, in order (repeat once per run; "
                    "default the run folder's name)")  # fmt: skip
+    p.add_argument("--mean", action="store_true",
+                   help="draw the runs that share a --label (seeds of one configuration) as one "
+                   "curve: the mean of their moving averages over the frames they all cover, "
+                   "shaded from the lowest run to the highest")  # fmt: skip
     p.set_defaults(func=run, prog=p.prog)
 
 
@@ -47,6 +51,7 @@ def run(args: argparse.Namespace) -> int:
             metrics=args.metric or plots.DEFAULT_METRICS,
             smooth=args.smooth,
             labels=args.label,
+            mean=args.mean,
         )
     except plots.PlotInputError as e:
         raise UsageError(f"{OPTIONS[e.parameter]}: {e.reason}") from e
