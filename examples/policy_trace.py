@@ -26,6 +26,8 @@ from hpsp.agents.mdsl.policy import MemoryPolicy, NetworkActor, load_network
 from hpsp.platform.env.match import Match
 from hpsp.platform.env.scenario import load_scenario
 from hpsp.platform.env.spaces import ACTION_BRANCHES
+from hpsp.training.commands import UsageError
+from hpsp.training.commands.run import parse_slots
 
 INPUTS = ("rgb", "audio", "features", "objective")
 STILL_M = 0.5  # a stretch "stands still" while the feet stay this close to where it began
@@ -67,16 +69,6 @@ def save_views(match: Match, slot: str, rgb: np.ndarray, path: str) -> None:
     if not ok:
         raise RuntimeError(f"could not encode {path}")
     atomic_write_bytes(path, png.tobytes())
-
-
-def parse_slots(values: list[str]) -> dict[str, str]:
-    slots = {}
-    for value in values:
-        slot, sep, policy = value.partition("=")
-        if not sep or not slot or not policy:
-            raise ValueError(f"--slot: give SLOT=POLICY, got '{value}'")
-        slots[slot] = policy
-    return slots
 
 
 def trace(checkpoint: str, scenario: str, seed: int, mode: str = "greedy",
@@ -143,7 +135,7 @@ def main(argv: list[str] | None = None) -> int:
         rows = trace(args.checkpoint, args.scenario, args.seed,
                      "sample" if args.sample else "greedy", parse_slots(args.slot), args.every,
                      view)  # fmt: skip
-    except ValueError as e:
+    except (UsageError, ValueError) as e:
         p.error(str(e))
     feet = np.array([r["feet"] for r in rows])
     start, steps = longest_still(feet)

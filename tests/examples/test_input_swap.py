@@ -3,24 +3,15 @@ scenario, told by swapping each input in from the first."""
 
 from __future__ import annotations
 
-import importlib.util
-import sys
 from pathlib import Path
 
-EXAMPLE = Path(__file__).resolve().parents[2] / "examples" / "input_swap.py"
 MODEL = Path(__file__).resolve().parents[2] / "models" / "clearer-floor.pt"
 
 
-def load_example():
-    spec = importlib.util.spec_from_file_location("input_swap", EXAMPLE)
-    module = importlib.util.module_from_spec(spec)
-    sys.modules["input_swap"] = module
-    spec.loader.exec_module(module)
-    return module
-
-
-def test_the_input_that_differs_is_the_one_whose_swap_brings_the_policy_back(tmp_path, capsys):
-    example = load_example()
+def test_the_input_that_differs_is_the_one_whose_swap_brings_the_policy_back(
+    load_example, tmp_path, capsys
+):
+    example = load_example("input_swap")
     net = example.load_network(MODEL)
     first = example.first_observation("building-floor", 810001)
     # The same view with one input changed: a time limit of 300 s instead of 150 s.

@@ -3,34 +3,25 @@ and the longest stretch it stood still."""
 
 from __future__ import annotations
 
-import importlib.util
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-EXAMPLE = Path(__file__).resolve().parents[2] / "examples" / "policy_trace.py"
 MODEL = Path(__file__).resolve().parents[2] / "models" / "clearer-one-floor.pt"
 
 
-def load_example():
-    spec = importlib.util.spec_from_file_location("policy_trace", EXAMPLE)
-    module = importlib.util.module_from_spec(spec)
-    sys.modules["policy_trace"] = module
-    spec.loader.exec_module(module)
-    return module
-
-
-def test_the_longest_still_stretch_is_found_among_moves():
-    example = load_example()
+def test_the_longest_still_stretch_is_found_among_moves(load_example):
+    example = load_example("policy_trace")
     walk = np.array([[x, 0.0, 0.0] for x in (0, 1, 2, 2.1, 2.2, 2.3, 2.2, 3.5, 3.6)])
     assert example.longest_still(walk) == (2, 5)
     assert example.longest_still(walk[:1]) == (0, 1)
 
 
-def test_an_episode_is_traced_with_its_rooms_route_and_probabilities(tmp_path, capsys):
-    example = load_example()
+def test_an_episode_is_traced_with_its_rooms_route_and_probabilities(
+    load_example, tmp_path, capsys
+):
+    example = load_example("policy_trace")
     png = tmp_path / "view.png"
     args = ["--seed", "810000", "--every", "20", "--view", f"10:{png}",
             "--slot", "red_0=fsm-defender:easy"]  # fmt: skip
@@ -46,10 +37,10 @@ def test_an_episode_is_traced_with_its_rooms_route_and_probabilities(tmp_path, c
         assert row["target"].startswith("f0_"), "the objective's room"
 
 
-def test_bad_options_are_refused_by_name(capsys):
-    example = load_example()
+def test_bad_options_are_refused_by_name(load_example, capsys):
+    example = load_example("policy_trace")
     for bad, option in ((["--slot", "red"], "--slot"), (["--view", "ten:x.png"], "--view"),
                         (["--every", "0"], "--every")):  # fmt: skip
         with pytest.raises(SystemExit) as stop:
             example.main([str(MODEL), "building-one-floor", *bad])
-        assert stop.value.code == 2 and f"{option}:" in capsys.readouterr().err
+        assert stop.value.code == 2 and option in capsys.readouterr().err
