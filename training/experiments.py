@@ -8,8 +8,9 @@ An experiment file (``assets/experiments/<name>.toml``, or any ``.toml`` by path
   ``model = "models/NAME.pt"`` writes its weights there once trained, for a fresh clone);
 - ``[[evaluations]]``: ``hpsp compare`` of two policies in one slot over the same seeds, where
   ``run:NAME`` stands for that run's weights (its ``best.pt``, else ``latest.pt``), acting
-  greedily, ``run:NAME?sample`` sampling its actions, ``run:NAME/latest`` (``?sample``) where
-  it ended (its ``latest.pt``: best.pt is picked on a few greedy episodes);
+  greedily, ``run:NAME?sample`` sampling its actions (``?sample=T`` at temperature T),
+  ``run:NAME/latest`` (``?sample``) where it ended (its ``latest.pt``: best.pt is picked on a
+  few greedy episodes);
 - ``[[plots]]``: learning curves of some of its runs on one figure.
 
 ``run_experiment`` does what is not done yet: a finished run is kept, an unfinished one resumed
@@ -119,7 +120,6 @@ def load_experiment(name_or_path: str | Path) -> Experiment:
         ExperimentError: a malformed file: an unknown or bad key, a duplicate or unknown run
             name, options ``A3CConfig`` refuses, or a run that starts from a later run.
     """
-    from hpsp.agents.mdsl.policy import MODES
     from hpsp.training.a3c.config import make_config
 
     path = find_asset("experiments", name_or_path, "experiment", "experiments")
@@ -146,12 +146,12 @@ def load_experiment(name_or_path: str | Path) -> Experiment:
         for key in ("a", "b"):
             policy = getattr(e, key)
             run = run_of(policy)
-            if run and (run[0] not in names or run[1] not in ("", *MODES)
+            if run and (run[0] not in names or not valid_mode(run[1])
                         or run[2] not in ("", LATEST)):  # fmt: skip
                 where.within(f" [[evaluations]] '{e.name}'").bad(
                     key, f"a policy name or 'run:NAME' (or 'run:NAME?sample', "
-                    f"'run:NAME/latest', 'run:NAME/latest?sample') of a run in {names}",
-                    policy)  # fmt: skip
+                    f"'run:NAME?sample=T', 'run:NAME/latest', 'run:NAME/latest?sample') of a "
+                    f"run in {names}", policy)  # fmt: skip
     for p in exp.plots:
         for key in ("runs", "baseline"):
             for run in getattr(p, key):
@@ -236,6 +236,16 @@ def steps(plan: Plan) -> list[tuple[str, str, str]]:
     for p in plan.exp.plots:
         out.append(("plot", p.name, f"draw {', '.join(p.runs)}"))
     return out
+
+
+def valid_mode(mode: str) -> bool:
+    """Whether a ``run:NAME?MODE`` mode is "" (greedy) or one ``ckpt`` takes."""
+    from hpsp.agents.mdsl.policy import temperature_of
+
+    try:
+        return mode == "" or temperature_of(mode) >= 0
+    except ValueError:
+        return False
 
 
 def run_of(spec: str) -> tuple[str, str, str] | None:

@@ -1,4 +1,6 @@
-"""Learned policies from checkpoints: ``ckpt:PATH`` (greedy) or ``ckpt:PATH?sample``.
+"""Learned policies from checkpoints: ``ckpt:PATH`` (greedy), ``ckpt:PATH?sample`` (actions
+drawn from the policy) or ``ckpt:PATH?sample=T`` (drawn at temperature T: the logits divided by
+T, so T < 1 sharpens the policy towards its greedy action and T > 1 flattens it).
 
 A ``MemoryPolicy`` drives one slot and keeps that slot's memory of past codes; it forgets at
 every episode start, death and respawn. Policies loaded from the same file in one process share
@@ -22,7 +24,25 @@ import torch
 from hpsp.agents.mdsl.network import MemoryDecisionNetwork, NetworkConfig
 
 CHECKPOINT_FORMAT = 1
-MODES = ("greedy", "sample")
+MODES = ("greedy", "sample")  # and "sample=T"
+
+
+def temperature_of(mode: str) -> float:
+    """A ckpt mode as the temperature its actions are drawn at: "greedy" 0 (the most likely
+    action), "sample" 1, "sample=T" T; ValueError for anything else or T not above 0."""
+    if mode in MODES:
+        return float(mode == "sample")
+    name, _, value = mode.partition("=")
+    try:
+        t = float(value)
+    except ValueError:
+        t = float("nan")
+    if name != "sample" or not 0 < t < float("inf"):
+        raise ValueError(
+            "ckpt mode must be 'greedy', 'sample' or 'sample=T' with a temperature T > 0 "
+            f"(ckpt:PATH?MODE), got '{mode}'"
+        )
+    return t
 
 
 def atomic_torch_save(path: str | os.PathLike, payload: dict[str, Any]) -> Path:
@@ -92,9 +112,7 @@ class NetworkActor:
     """Acts for every ``MemoryPolicy`` that shares it, in one forward pass (a ``BatchActor``)."""
 
     def __init__(self, net: MemoryDecisionNetwork, mode: str = "greedy"):
-        if mode not in MODES:
-            raise ValueError(f"mode must be one of {list(MODES)}, got {mode!r}")
-        self.net, self.mode = net, mode
+        self.net, self.mode, self.temperature = net, mode, temperature_of(mode)
 
     @torch.no_grad()
     def act_batch(self, requests: Sequence[tuple[Any, Any]]) -> list[np.ndarray]:
@@ -108,10 +126,10 @@ class NetworkActor:
         out = self.net(obs, memory)
         picks = []
         for logits in out.logits:
-            if self.mode == "greedy":
+            if self.temperature == 0:
                 picks.append(logits.argmax(dim=1))
             else:
-                probs = logits.softmax(dim=1)
+                probs = (logits / self.temperature).softmax(dim=1)
                 picks.append(
                     torch.cat([torch.multinomial(probs[k], 1, generator=p.generator)
                                for k, p in enumerate(policies)])
@@ -153,13 +171,12 @@ _ACTORS: dict[tuple[str, str, float], NetworkActor] = {}
 
 
 def parse(argument: str | None) -> tuple[Path, str]:
-    """``PATH`` or ``PATH?sample`` / ``PATH?greedy`` -> (path, mode)."""
+    """``PATH`` or ``PATH?MODE`` (``greedy``, ``sample``, ``sample=T``) -> (path, mode)."""
     if not argument:
         raise ValueError("policy 'ckpt' needs a checkpoint: ckpt:PATH or ckpt:PATH?sample")
     path, _, mode = argument.partition("?")
     mode = mode or "greedy"
-    if mode not in MODES:
-        raise ValueError(f"ckpt mode must be one of {list(MODES)} (ckpt:PATH?MODE), got '{mode}'")
+    temperature_of(mode)
     return Path(path), mode
 
 

@@ -79,6 +79,30 @@ def test_greedy_play_repeats_itself_and_sampling_follows_the_seed(checkpoint):
                for a, n in zip(row, (3, 3, 3, 3, 4, 2, 3), strict=True))  # fmt: skip
 
 
+def test_a_temperature_sharpens_or_flattens_the_sampled_policy(checkpoint):
+    """Drawn at T = 0.01 the actions are the greedy ones; at T = 1 as ``?sample``; at a high T
+    the draws spread over each branch's actions."""
+    from hpsp.agents.mdsl.policy import MemoryPolicy, NetworkActor, load_network, temperature_of
+
+    assert [temperature_of(m) for m in ("greedy", "sample", "sample=0.5")] == [0.0, 1.0, 0.5]
+    net = load_network(checkpoint)
+    m = Match(load_scenario("arena-deathmatch", **QUIET))
+    m.reset(seed=0)
+    obs = m.observation("red_0")
+
+    def draws(mode, n=40):  # n steps on the same observation, from the same draw seed
+        policy = MemoryPolicy(NetworkActor(net, mode))
+        policy.reset(seed=5)
+        return torch.tensor([policy.act(obs).tolist() for _ in range(n)])
+
+    greedy, cold, one = (draws(m) for m in ("greedy", "sample=0.01", "sample"))
+    assert torch.equal(greedy, cold)
+    assert torch.equal(one, draws("sample=1.0"))
+    assert not torch.equal(one, greedy)
+    spread = [len(set(draws("sample=100")[:, b].tolist())) for b in range(7)]
+    assert spread == [3, 3, 3, 3, 4, 2, 3], spread
+
+
 def test_bad_checkpoints_are_refused_naming_the_file(tmp_path, checkpoint):
     broken = tmp_path / "broken.pt"
     broken.write_bytes(checkpoint.read_bytes()[:100])
@@ -86,7 +110,11 @@ def test_bad_checkpoints_are_refused_naming_the_file(tmp_path, checkpoint):
         ("ckpt", "needs a checkpoint"),
         (f"ckpt:{tmp_path / 'missing.pt'}", "missing.pt' does not exist"),
         (f"ckpt:{broken}", "broken.pt' cannot be read"),
-        (f"ckpt:{checkpoint}?often", "ckpt mode must be one of"),
+        (f"ckpt:{checkpoint}?often", "ckpt mode must be 'greedy', 'sample' or 'sample=T'"),
+        (f"ckpt:{checkpoint}?sample=0", "got 'sample=0'"),
+        (f"ckpt:{checkpoint}?sample=-1", "got 'sample=-1'"),
+        (f"ckpt:{checkpoint}?sample=hot", "got 'sample=hot'"),
+        (f"ckpt:{checkpoint}?greedy=2", "got 'greedy=2'"),
     ]
     for spec, message in cases:
         with pytest.raises(ValueError, match=message):

@@ -109,6 +109,7 @@ def test_an_experiment_runs_whole_then_keeps_what_is_done(tmp_path):
         (('init = "run:first"', 'init = "run:nobody"'), "key 'init' must be 'run:NAME' of a run"),
         (('b = "run:second"', 'b = "run:later"'), "key 'b' must be a policy name or 'run:NAME'"),
         (('b = "run:second"', 'b = "run:second?often"'), "key 'b' must be a policy name or"),
+        (('b = "run:second"', 'b = "run:second?sample=0"'), "key 'b' must be a policy name or"),
         (('b = "run:second"', 'b = "run:second/first"'), "'run:NAME/latest'"),
         (('runs = ["first", "second"]', 'runs = ["third"]'), "key 'runs' must be names from"),
         (('baseline = ["first"]', 'baseline = ["zeroth"]'), "key 'baseline' must be names"),
@@ -222,6 +223,10 @@ def test_a_run_in_an_evaluation_acts_greedily_or_by_sampling(tmp_path):
     assert plan.policy(evaluation.b) == f"ckpt:{tmp_path / 'runs' / 'second' / 'latest.pt'}?sample"
     assert plan.policy("run:first") == f"ckpt:{tmp_path / 'runs' / 'first' / 'latest.pt'}"
     assert plan.policy(evaluation.a) == "random"
+    path.write_text(TINY.replace('b = "run:second"', 'b = "run:second?sample=0.5"'))
+    plan = plan_for(load_experiment(path), tmp_path / "runs", tmp_path / "docs")
+    latest = tmp_path / "runs" / "second" / "latest.pt"
+    assert plan.policy(plan.exp.evaluations[0].b) == f"ckpt:{latest}?sample=0.5"
 
 
 def test_a_run_in_an_evaluation_is_its_best_weights_or_where_it_ended(tmp_path):
