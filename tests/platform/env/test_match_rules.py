@@ -89,6 +89,19 @@ def test_a_ground_rooms_slot_starts_in_a_room_of_the_ground_floor():
     assert floors == {0, 1, 2, 3}, "the other floors have room spawns it was kept from"
 
 
+def test_the_one_defender_stage_posts_its_defender_on_any_floor_of_a_new_layout():
+    m = Match(load_scenario("building-one-defender", **QUIET))
+    floors, layouts = set(), set()
+    for seed in range(12):
+        m.reset(seed=seed)
+        spawn = min(m.plan.spawns, key=lambda s: np.linalg.norm(np.subtract(s.pos, m.position(1))))
+        assert "corridor" not in spawn.room and spawn.room.startswith(f"f{spawn.floor}_")
+        floors.add(spawn.floor)
+        layouts.add(m.plan.seed)
+    assert len(floors) >= 3 and 0 in floors and max(floors) >= 2, floors
+    assert len(layouts) == 12, "a new layout each episode"
+
+
 def test_a_body_that_walks_off_the_world_dies_with_the_reason():
     m = Match(load_scenario("building-clearance", policies={"red": "idle"}, **QUIET))
     m.reset(seed=0)

@@ -23,6 +23,7 @@ def test_shipped_scenarios_load():
         "building-clearance-varied",
         "building-floor",
         "building-ground-floor",
+        "building-one-defender",
         "building-one-floor",
         "shooting-range",
         "vizdoom-basic",
