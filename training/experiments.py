@@ -85,13 +85,18 @@ class PlotSpec:
     runs: list[str]
     metrics: list[str] = field(default_factory=lambda: ["return", "kills"])
     # Runs whose final return (the mean of their last `window` episodes, over these runs) is
-    # the mark: results.md gives the frames at which each run's moving average first reaches it.
+    # the mark: results.md gives the frames at which each run's moving average first reaches it
+    # (with `mean`, also each label's mean curve).
     baseline: list[str] = field(default_factory=list)
     window: Annotated[int, Check(1, 100_000)] = 50  # episodes, for the final and the average
     # The legend's name of each run (default the runs' labels); with `mean`, the runs that
     # share one (the seeds of a configuration) are drawn as one mean curve in a band.
     labels: list[str] = field(default_factory=list)
     mean: bool = False
+
+    def legend(self, exp: Experiment) -> list[str]:
+        """Each run's name in the legend: ``labels``, else the runs' own labels or names."""
+        return self.labels or [exp.run(n).label or n for n in self.runs]
 
 
 @dataclass(frozen=True)
@@ -157,7 +162,7 @@ def load_experiment(name_or_path: str | Path) -> Experiment:
             for run in getattr(p, key):
                 if run not in names:
                     where.within(f" [[plots]] '{p.name}'").bad(key, f"names from {names}", run)
-        labels = p.labels or [exp.run(n).label or n for n in p.runs]
+        labels = p.legend(exp)
         if len(labels) != len(p.runs):
             where.within(f" [[plots]] '{p.name}'").bad(
                 "labels", f"one per run ({len(p.runs)})", p.labels
@@ -475,14 +480,18 @@ def draw_plot(plan: Plan, p: PlotSpec) -> list[Path]:
     from hpsp.training.plots import plot_runs
 
     runs = [plan.run_dir(n) for n in p.runs]
-    labels = p.labels or [plan.exp.run(n).label or n for n in p.runs]
-    return plot_runs(runs, plan.out / f"{p.name}.png", p.metrics, labels=labels, mean=p.mean)
+    return plot_runs(runs, plan.out / f"{p.name}.png", p.metrics, labels=p.legend(plan.exp),
+                     mean=p.mean)  # fmt: skip
 
 
 def reach_table(plan: Plan, p: PlotSpec) -> list[str]:
     """Markdown rows: each run's final return and the frames its moving average took to reach
-    the baseline runs' final return (the mean of theirs), also as a share of their frames."""
-    from hpsp.training.plots import final_value, frames_to_reach, read_run
+    the baseline runs' final return (the mean of theirs), also as a share of their frames; with
+    ``mean``, then each label's: the mean of its runs' finals, and the frames at which the mean
+    of their moving averages first reaches the mark."""
+    import numpy as np
+
+    from hpsp.training.plots import final_value, frames_to_reach, mean_curve, read_run
 
     logs = {n: read_run(plan.run_dir(n)) for n in dict.fromkeys(p.runs + p.baseline)}
     target = sum(final_value(logs[n], "return", p.window) for n in p.baseline) / len(p.baseline)
@@ -499,6 +508,23 @@ def reach_table(plan: Plan, p: PlotSpec) -> list[str]:
             f"{reached:,}", f"{reached / baseline_frames:.2f}")  # fmt: skip
         final = final_value(logs[n], "return", p.window)
         rows.append(f"| {plan.exp.run(n).label or n} | {final:.3f} | {frames} | {share} |")
+    if not p.mean:
+        return rows
+    rows += ["", "The same for the mean curve of each label's runs (the seeds of a "
+             "configuration): the mean of their moving averages, over the frames all of them "
+             "cover.", "",
+             "| runs | final return, mean of the runs' | frames for the mean curve to reach the "
+             "mark | share of the baseline's frames |", "|---|---|---|---|"]  # fmt: skip
+    legend = p.legend(plan.exp)
+    for label in dict.fromkeys(legend):
+        group = [logs[n] for n, other in zip(p.runs, legend, strict=True) if other == label]
+        final = float(np.mean([final_value(log, "return", p.window) for log in group]))
+        curve = mean_curve(group, "return", [p.window] * len(group))
+        frames, share = "not reached", "-"
+        if curve is not None and (curve[1] >= target).any():
+            at = float(curve[0][np.argmax(curve[1] >= target)])
+            frames, share = f"{at:,.0f}", f"{at / baseline_frames:.2f}"
+        rows.append(f"| {label} ({len(group)}) | {final:.3f} | {frames} | {share} |")
     return rows
 
 

@@ -267,3 +267,29 @@ def test_the_fsm_digest_follows_the_agents_source(tmp_path):
     clearer = copy / "clearer.py"
     clearer.write_text(clearer.read_text().replace("STAND_AIM_TOL = 3.0", "STAND_AIM_TOL = 4.0"))
     assert fsm_digest(copy) != fsm_digest()
+
+
+def test_a_mean_plot_gives_the_frames_each_labels_mean_curve_takes_to_the_mark(tmp_path):
+    """Two baseline seeds climbing to a final return of 0.95, and two seeds of another
+    configuration at 1.0 and 0.92 throughout: one of those never reaches the mark alone, their
+    mean (0.96) does from its first moving average on."""
+    runs = {"a1": [k / 10 for k in range(1, 11)], "a2": [k / 10 for k in range(1, 11)],
+            "b1": [1.0] * 10, "b2": [0.92] * 10}  # fmt: skip
+    text = 'name = "means"\ndescription = "synthetic"\n'
+    for name, returns in runs.items():
+        text += f'[[runs]]\nname = "{name}"\nscenario = "basic"\nframes = 1000\n'
+        folder = tmp_path / "runs" / name
+        folder.mkdir(parents=True)
+        rows = "".join(f"{100 * (k + 1)},{r}\n" for k, r in enumerate(returns))
+        (folder / "episodes.csv").write_text("frames,return\n" + rows)
+    text += ('[[plots]]\nname = "curves"\nruns = ["a1", "a2", "b1", "b2"]\n'
+             'labels = ["A", "A", "B", "B"]\nbaseline = ["a1", "a2"]\n'
+             'mean = true\nwindow = 2\n')  # fmt: skip
+    path = tmp_path / "means.toml"
+    path.write_text(text)
+    plan = plan_for(load_experiment(path), tmp_path / "runs", tmp_path / "docs")
+    rows = experiments.reach_table(plan, plan.exp.plots[0])
+    assert "| b1 | 1.000 | 200 | 0.20 |" in rows
+    assert "| b2 | 0.920 | not reached | - |" in rows
+    assert "| B (2) | 0.960 | 200 | 0.20 |" in rows
+    assert any(row.startswith("| A (2) | 0.950 | ") for row in rows), rows
