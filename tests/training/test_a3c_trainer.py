@@ -69,6 +69,23 @@ def test_a_resumed_run_continues_from_exactly_where_its_checkpoint_stood(tmp_pat
     assert more["frames"] >= saved["frames"] + 200 and more["updates"] > saved["updates"]
 
 
+def test_one_worker_repeats_its_run_from_the_seed_and_another_seed_starts_elsewhere(tmp_path):
+    """The seed fixes the fresh weights too (they were drawn from the process's own random
+    state before): one worker's run is the same run again, update for update."""
+    one = {**SMALL, "workers": 1, "eval_episodes": 0}
+    runs = {name: tmp_path / name for name in ("a", "again", "other")}
+    for name, folder in runs.items():
+        torch.manual_seed(1234 + len(name))  # what the process's state was must not matter
+        train(make_config(frames=400, seed=7 if name != "other" else 8, **one), folder,
+              progress=False)  # fmt: skip
+    a, again, other = (torch.load(f / "latest.pt", weights_only=True) for f in runs.values())
+    for k, v in a["model"].items():
+        assert torch.equal(v, again["model"][k]), k
+    losses = [[u["policy_loss"] for u in rows(f / "updates.csv")] for f in runs.values()]
+    assert losses[0] == losses[1] and losses[0][0] != losses[2][0]
+    assert not all(torch.equal(v, other["model"][k]) for k, v in a["model"].items())
+
+
 def test_a_corrupt_newest_checkpoint_falls_back_to_the_one_before(tmp_path, caplog):
     train(make_config(frames=300, checkpoint_every_frames=100, **SMALL), tmp_path, progress=False)
     previous = torch.load(tmp_path / "previous.pt", weights_only=True)

@@ -607,6 +607,8 @@ def train(
         payload, _ = load_training_checkpoint(run)
         cfg = resumed_config(payload, cfg.frames)
         torch.set_rng_state(payload["rng"]["main"])
+    else:
+        torch.manual_seed(cfg.seed)  # the fresh weights follow the run's seed
     atomic_write_text(run / "config.json", json.dumps(cfg.as_dict(), indent=2) + "\n")
     env = make_env(cfg)
     net = (
