@@ -116,7 +116,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("checkpoint", help="a policy checkpoint (models/clearer-ground.pt)")
     p.add_argument("scenario", help="a scenario name or TOML file (building-clearance)")
     p.add_argument("--seed", type=int, default=810000, help="the episode's seed")
-    p.add_argument("--sample", action="store_true", help="sample actions (default greedy)")
+    p.add_argument("--sample", type=float, nargs="?", const=1.0, metavar="T",
+                   help="sample actions, at temperature T if given (default greedy)")  # fmt: skip
     p.add_argument("--slot", action="append", default=[], metavar="SLOT=POLICY",
                    help="another slot's policy, as hpsp run takes it (repeatable)")  # fmt: skip
     p.add_argument("--every", type=int, default=50, metavar="N", help="print every N-th step")
@@ -125,6 +126,8 @@ def main(argv: list[str] | None = None) -> int:
     args = p.parse_args(argv)
     if args.every < 1:
         p.error(f"--every: must be at least 1, got {args.every}")
+    if args.sample is not None and not 0 < args.sample < float("inf"):
+        p.error(f"--sample: the temperature must be above 0, got {args.sample}")
     view = None
     if args.view:
         step, sep, path = args.view.partition(":")
@@ -133,7 +136,8 @@ def main(argv: list[str] | None = None) -> int:
         view = (int(step), path)
     try:
         rows = trace(args.checkpoint, args.scenario, args.seed,
-                     "sample" if args.sample else "greedy", parse_slots(args.slot), args.every,
+                     "greedy" if args.sample is None else f"sample={args.sample}",
+                     parse_slots(args.slot), args.every,
                      view)  # fmt: skip
     except (UsageError, ValueError) as e:
         p.error(str(e))

@@ -40,7 +40,23 @@ def test_an_episode_is_traced_with_its_rooms_route_and_probabilities(
 def test_bad_options_are_refused_by_name(load_example, capsys):
     example = load_example("policy_trace")
     for bad, option in ((["--slot", "red"], "--slot"), (["--view", "ten:x.png"], "--view"),
-                        (["--every", "0"], "--every")):  # fmt: skip
+                        (["--every", "0"], "--every"), (["--sample", "0"], "--sample"),
+                        (["--sample", "-1"], "--sample")):  # fmt: skip
         with pytest.raises(SystemExit) as stop:
             example.main([str(MODEL), "building-one-floor", *bad])
         assert stop.value.code == 2 and option in capsys.readouterr().err
+
+
+def test_sample_takes_a_temperature_and_passes_it_on_as_the_ckpt_mode(load_example, monkeypatch):
+    example = load_example("policy_trace")
+    seen = []
+
+    def fake_trace(checkpoint, scenario, seed, mode, *rest):
+        seen.append(mode)
+        return [{"step": 0, "time_s": 0.0, "feet": (0.0, 0.0, 0.0), "room": "-",
+                 "target": "-", "path_m": 0.0, "probs": [np.full(3, 1 / 3)]}]  # fmt: skip
+
+    monkeypatch.setattr(example, "trace", fake_trace)
+    for extra in ([], ["--sample"], ["--sample", "0.5"]):
+        assert example.main([str(MODEL), "building-one-floor", *extra]) == 0
+    assert seen == ["greedy", "sample=1.0", "sample=0.5"]
