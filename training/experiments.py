@@ -247,10 +247,13 @@ def valid_mode(mode: str) -> bool:
     """Whether a ``run:NAME?MODE`` mode is "" (greedy) or one ``ckpt`` takes."""
     from hpsp.agents.mdsl.policy import temperature_of
 
+    if mode == "":
+        return True
     try:
-        return mode == "" or temperature_of(mode) >= 0
+        temperature_of(mode)
     except ValueError:
         return False
+    return True
 
 
 def run_of(spec: str) -> tuple[str, str, str] | None:
