@@ -494,7 +494,14 @@ def reach_table(plan: Plan, p: PlotSpec) -> list[str]:
     of their moving averages first reaches the mark."""
     import numpy as np
 
-    from hpsp.training.plots import final_value, frames_to_reach, mean_curve, read_run
+    from hpsp.training.plots import (
+        final_value,
+        first_reach,
+        frames_to_reach,
+        label_groups,
+        mean_curve,
+        read_run,
+    )
 
     logs = {n: read_run(plan.run_dir(n)) for n in dict.fromkeys(p.runs + p.baseline)}
     target = sum(final_value(logs[n], "return", p.window) for n in p.baseline) / len(p.baseline)
@@ -518,15 +525,13 @@ def reach_table(plan: Plan, p: PlotSpec) -> list[str]:
              "cover.", "",
              "| runs | final return, mean of the runs' | frames for the mean curve to reach the "
              "mark | share of the baseline's frames |", "|---|---|---|---|"]  # fmt: skip
-    legend = p.legend(plan.exp)
-    for label in dict.fromkeys(legend):
-        group = [logs[n] for n, other in zip(p.runs, legend, strict=True) if other == label]
+    for label, indices in label_groups(p.legend(plan.exp)):
+        group = [logs[p.runs[i]] for i in indices]
         final = float(np.mean([final_value(log, "return", p.window) for log in group]))
         curve = mean_curve(group, "return", [p.window] * len(group))
-        frames, share = "not reached", "-"
-        if curve is not None and (curve[1] >= target).any():
-            at = float(curve[0][np.argmax(curve[1] >= target)])
-            frames, share = f"{at:,.0f}", f"{at / baseline_frames:.2f}"
+        at = None if curve is None else first_reach(curve[0], curve[1], target)
+        frames, share = ("not reached", "-") if at is None else (
+            f"{at:,.0f}", f"{at / baseline_frames:.2f}")  # fmt: skip
         rows.append(f"| {label} ({len(group)}) | {final:.3f} | {frames} | {share} |")
     return rows
 

@@ -80,8 +80,13 @@ class PlotRequest:
         unless ``mean``."""
         if not self.mean:
             return [(label, [i]) for i, label in enumerate(self.labels)]
-        return [(label, [i for i, other in enumerate(self.labels) if other == label])
-                for label in dict.fromkeys(self.labels)]  # fmt: skip
+        return label_groups(self.labels)
+
+
+def label_groups(labels: Sequence[str]) -> list[tuple[str, list[int]]]:
+    """(label, the indices that carry it), in the order labels first appear."""
+    return [(label, [i for i, other in enumerate(labels) if other == label])
+            for label in dict.fromkeys(labels)]  # fmt: skip
 
 
 def _numbers(cells: list[str | None]) -> np.ndarray | None:
@@ -151,9 +156,14 @@ def final_value(run: RunLog, metric: str, window: int) -> float:
 def frames_to_reach(run: RunLog, metric: str, target: float, window: int) -> int | None:
     """The frames at which the moving average of ``metric`` over ``window`` episodes first
     reaches ``target`` (None: it never does, or the run has fewer episodes than ``window``)."""
-    frames, mean = run.smoothed(metric, check_window(window))
-    reached = np.flatnonzero(mean >= target)
-    return int(frames[reached[0]]) if reached.size else None
+    reached = first_reach(*run.smoothed(metric, check_window(window)), target)
+    return None if reached is None else int(reached)
+
+
+def first_reach(frames: np.ndarray, values: np.ndarray, target: float) -> float | None:
+    """The frames of the first value at or above ``target`` (None: none is)."""
+    reached = np.flatnonzero(values >= target)
+    return float(frames[reached[0]]) if reached.size else None
 
 
 def mean_curve(
