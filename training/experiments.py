@@ -6,6 +6,10 @@ An experiment file (``assets/experiments/<name>.toml``, or any ``.toml`` by path
   ``options``; ``init = "run:NAME"`` starts from another run of the file where it ended (its
   ``latest.pt``), a curriculum step;
   ``model = "models/NAME.pt"`` writes its weights there once trained, for a fresh clone);
+- ``[[imitations]]``: warm starts by imitation (``hpsp imitate``: scenario, teacher, episodes,
+  seed, a checkpoint ``init``, any ``ImitationConfig`` field under ``options``), done before
+  the runs; ``run:NAME`` stands for its ``imitation.pt`` in a run's ``init`` or an evaluation;
+  ``model`` as for a run;
 - ``[[evaluations]]``: ``hpsp compare`` of two policies in one slot over the same seeds, where
   ``run:NAME`` stands for that run's weights (its ``best.pt``, else ``latest.pt``), acting
   greedily, ``run:NAME?sample`` sampling its actions (``?sample=T`` at temperature T),
@@ -14,10 +18,12 @@ An experiment file (``assets/experiments/<name>.toml``, or any ``.toml`` by path
 - ``[[plots]]``: learning curves of some of its runs on one figure.
 
 ``run_experiment`` does what is not done yet: a finished run is kept, an unfinished one resumed
-from its checkpoint, an evaluation played again only when its inputs changed (the spec, the
-frames of a run it uses or the FSM agents' code), and it writes ``results.md`` beside the
-figures, with the time each step took here. Run folders go under ``runs/experiments/<name>/``;
-figures, comparisons and ``results.md`` under ``docs/experiments/<name>/``.
+from its checkpoint, an imitation done again only when its file's config is not the spec's (one
+cut off starts over), an evaluation played again only when its inputs changed (the spec, the
+frames of a run it uses, the imitation it uses or the FSM agents' code), and it writes
+``results.md`` beside the figures, with the time each step took here. Run folders go under
+``runs/experiments/<name>/``; figures, comparisons and ``results.md`` under
+``docs/experiments/<name>/``.
 """
 
 from __future__ import annotations
@@ -37,6 +43,7 @@ from hpsp.platform.world.validation import Check, Where, build, read_toml
 RUN_PREFIX = "run:"  # a policy or an init naming a run of the same experiment
 LATEST = "latest"  # run:NAME/latest: where the run ended, not its best.pt
 OWN_KEYS = {"scenario", "frames", "seed", "init", "model"}  # a run's keys, not among its options
+IMITATION_KEYS = {"scenario", "teacher", "episodes", "seed", "init"}  # an imitation's own keys
 STATE_FILE = "experiment.json"  # in the runs folder: what is done, with its inputs and time
 
 
@@ -60,6 +67,28 @@ class RunSpec:
     options: dict = field(default_factory=dict)  # more A3CConfig fields (memory_steps = 0)
     label: str = ""  # the name in figures and tables (default the run's name)
     model: str = ""  # where its weights go once trained (models/NAME.pt: 16-bit, weights only)
+
+
+@dataclass(frozen=True)
+class ImitationSpec:
+    """One warm start by imitation (``hpsp imitate``); ``run:NAME`` stands for its weights."""
+
+    name: str
+    scenario: str
+    episodes: Annotated[int, Check(2, 100_000)]
+    teacher: str = "fsm"
+    seed: Annotated[int, Check(0, 2**31 - 1)] = 500_000
+    init: str = ""  # a checkpoint the student starts from ("" fresh weights)
+    options: dict = field(default_factory=dict)  # more ImitationConfig fields (epochs = 2)
+    label: str = ""
+    model: str = ""  # as a run's
+
+    def config(self):
+        """Its ``ImitationConfig`` (ValueError naming a bad option)."""
+        from hpsp.training.imitation import ImitationConfig
+
+        own = {key: getattr(self, key) for key in IMITATION_KEYS}
+        return ImitationConfig(**(self.options | own))
 
 
 @dataclass(frozen=True)
@@ -103,12 +132,16 @@ class PlotSpec:
 class Experiment:
     name: str
     description: str
-    runs: list[RunSpec]
+    runs: list[RunSpec] = field(default_factory=list)
     evaluations: list[EvaluationSpec] = field(default_factory=list)
     plots: list[PlotSpec] = field(default_factory=list)
+    imitations: list[ImitationSpec] = field(default_factory=list)
 
     def run(self, name: str) -> RunSpec:
         return next(r for r in self.runs if r.name == name)
+
+    def imitation(self, name: str) -> ImitationSpec | None:
+        return next((m for m in self.imitations if m.name == name), None)
 
 
 def experiment_names() -> list[str]:
@@ -131,18 +164,34 @@ def load_experiment(name_or_path: str | Path) -> Experiment:
     where = Where(f"experiment file '{path}'", "key", ExperimentError)
     exp = build(Experiment, read_toml(path, "experiment file", ExperimentError), where)
     names = [r.name for r in exp.runs]
-    for what, entries in (("runs", exp.runs), ("evaluations", exp.evaluations),
+    imitated = [m.name for m in exp.imitations]
+    for what, entries in (("runs", exp.runs + exp.imitations), ("evaluations", exp.evaluations),
                           ("plots", exp.plots)):  # fmt: skip
         seen = [e.name for e in entries]
         for n in seen:
             if seen.count(n) > 1 or not n or "/" in n:
-                where.fail(f"[[{what}]] name '{n}' must be unique, not empty, without '/'")
+                where.fail(
+                    f"[[{what}]] name '{n}' must be unique, not empty, without '/'"
+                    + (" (among the runs and the imitations)" if what == "runs" else "")
+                )
+    for m in exp.imitations:
+        entry = where.within(f" [[imitations]] '{m.name}'")
+        for key in IMITATION_KEYS & set(m.options):
+            entry.fail(f"options: '{key}' is the imitation's own key, not an option")
+        if m.init.startswith(RUN_PREFIX):
+            entry.bad("init", "a checkpoint's path (imitations are done before the runs)", m.init)
+        try:
+            m.config()
+        except (TypeError, ValueError) as e:
+            entry.fail(f"options: {e}")
     for k, r in enumerate(exp.runs):
         entry = where.within(f" [[runs]] '{r.name}'")
         for key in OWN_KEYS & set(r.options):
             entry.fail(f"options: '{key}' is the run's own key, not an option")
-        if r.init.startswith(RUN_PREFIX) and r.init[len(RUN_PREFIX) :] not in names[:k]:
-            entry.bad("init", f"'run:NAME' of a run listed before it ({names[:k]})", r.init)
+        before = imitated + names[:k]
+        if r.init.startswith(RUN_PREFIX) and r.init[len(RUN_PREFIX) :] not in before:
+            entry.bad("init", f"'run:NAME' of an imitation or a run listed before it ({before})",
+                      r.init)  # fmt: skip
         try:
             make_config(**(r.options | {"scenario": r.scenario, "frames": r.frames}))
         except (TypeError, ValueError) as e:
@@ -151,12 +200,14 @@ def load_experiment(name_or_path: str | Path) -> Experiment:
         for key in ("a", "b"):
             policy = getattr(e, key)
             run = run_of(policy)
-            if run and (run[0] not in names or not valid_mode(run[1])
-                        or run[2] not in ("", LATEST)):  # fmt: skip
+            latest_ok = ("", LATEST) if run and run[0] in names else ("",)
+            if run and (run[0] not in names + imitated or not valid_mode(run[1])
+                        or run[2] not in latest_ok):  # fmt: skip
                 where.within(f" [[evaluations]] '{e.name}'").bad(
                     key, f"a policy name or 'run:NAME' (or 'run:NAME?sample', "
                     f"'run:NAME?sample=T', 'run:NAME/latest', 'run:NAME/latest?sample') of a "
-                    f"run in {names}", policy)  # fmt: skip
+                    f"run in {names}, or 'run:NAME[?MODE]' of an imitation in {imitated}",
+                    policy)  # fmt: skip
     for p in exp.plots:
         for key in ("runs", "baseline"):
             for run in getattr(p, key):
@@ -188,7 +239,9 @@ class Plan:
 
     def weights(self, name: str, latest: bool = False) -> Path:
         """A run's weights for evaluation: its best.pt by greedy evaluation, else (or with
-        ``latest``) latest.pt, where it ended."""
+        ``latest``) latest.pt, where it ended; an imitation's imitation.pt."""
+        if self.exp.imitation(name):
+            return self.run_dir(name) / "imitation.pt"
         best = self.run_dir(name) / "best.pt"
         return best if best.exists() and not latest else self.run_dir(name) / "latest.pt"
 
@@ -210,6 +263,18 @@ class Plan:
             return 0
         return int(torch.load(latest, weights_only=True, map_location="cpu")["frames"])
 
+    def imitated(self, name: str) -> dict | None:
+        """The summary of an imitation done as its spec says (its file's config is the spec's);
+        None where it is not."""
+        import torch
+
+        path = self.weights(name)
+        if not path.exists():
+            return None
+        done = torch.load(path, weights_only=True, map_location="cpu")
+        spec = dataclasses.asdict(self.exp.imitation(name).config())
+        return done["summary"] if done.get("imitation") == spec else None
+
     def save_state(self) -> None:
         atomic_write_text(self.runs / STATE_FILE, json.dumps(self.state, indent=2) + "\n")
 
@@ -220,14 +285,18 @@ def plan_for(exp: Experiment, runs: Path | None = None, out: Path | None = None)
     state_file = plan.runs / STATE_FILE
     if state_file.exists():
         plan.state = json.loads(state_file.read_text())
-    plan.state.setdefault("runs", {})
-    plan.state.setdefault("evaluations", {})
+    for kind in ("imitations", "runs", "evaluations"):
+        plan.state.setdefault(kind, {})
     return plan
 
 
 def steps(plan: Plan) -> list[tuple[str, str, str]]:
     """What the experiment would do now: (kind, name, what), in order; "done" where done."""
     out = []
+    for m in plan.exp.imitations:
+        what = ("done" if plan.imitated(m.name) else f"imitate {m.teacher}: {m.episodes} "
+                f"episodes of {m.scenario}")  # fmt: skip
+        out.append(("imitation", m.name, what))
     for r in plan.exp.runs:
         done = plan.frames_done(r.name)
         what = ("done" if done >= r.frames else f"resume at {done:,} of {r.frames:,} frames"
@@ -282,11 +351,15 @@ def fsm_digest(root: Path | None = None) -> str:
 
 
 def _inputs(plan: Plan, e: EvaluationSpec) -> dict[str, Any]:
-    """What an evaluation's result depends on: its spec, the frames of the runs it uses and the
-    FSM agents' code."""
+    """What an evaluation's result depends on: its spec, the frames of the runs it uses, the
+    imitations it uses and the FSM agents' code."""
     used = [run[0] for run in map(run_of, (e.a, e.b)) if run]
-    return {"spec": dataclasses.asdict(e), "frames": {n: plan.frames_done(n) for n in used},
-            "fsm": fsm_digest()}  # fmt: skip
+    runs = [n for n in used if not plan.exp.imitation(n)]
+    inputs = {"spec": dataclasses.asdict(e), "frames": {n: plan.frames_done(n) for n in runs},
+              "fsm": fsm_digest()}  # fmt: skip
+    if len(runs) < len(used):  # the key only where one is used: older records stay fresh
+        inputs["imitations"] = {n: plan.imitated(n) for n in used if n not in runs}
+    return inputs
 
 
 def _train(plan: Plan, r: RunSpec, progress: bool) -> dict[str, Any] | None:
@@ -299,16 +372,35 @@ def _train(plan: Plan, r: RunSpec, progress: bool) -> dict[str, Any] | None:
         return None
     init = r.init
     if init.startswith(RUN_PREFIX):  # a curriculum goes on from where the stage before ended
-        init = str(plan.run_dir(init[len(RUN_PREFIX) :]) / "latest.pt")
+        init = str(plan.weights(init[len(RUN_PREFIX) :], latest=True))
     values = r.options | {"scenario": r.scenario, "frames": r.frames, "seed": r.seed}
     cfg = make_config(**values, init="" if done else init)
     return train(cfg, plan.run_dir(r.name), resume=done > 0, progress=progress)
 
 
-def _record_run(plan: Plan, name: str, seconds: float) -> None:
-    record = plan.state["runs"].setdefault(name, {"seconds": 0.0})
+def _record_run(plan: Plan, name: str, seconds: float, kind: str = "runs") -> None:
+    record = plan.state[kind].setdefault(name, {"seconds": 0.0})
     record["seconds"] += seconds
     plan.save_state()
+
+
+def imitate_run(plan: Plan, m: ImitationSpec, progress: bool = True) -> dict[str, Any] | None:
+    """Does one imitation (``hpsp imitate``) into its folder, unless it is done as its spec
+    says; None when it was. One cut off (Ctrl-C) keeps nothing and starts over."""
+    import shutil
+
+    from hpsp.training.imitation import imitate
+
+    if plan.imitated(m.name):
+        return None
+    folder = plan.run_dir(m.name)
+    for leftover in folder.glob(".demonstrations-*"):  # of a process killed outright
+        shutil.rmtree(leftover)
+    started = time.perf_counter()
+    summary = imitate(m.config(), folder, progress=progress)
+    plan.state["imitations"][m.name] = {"seconds": 0.0}  # this imitation's time alone
+    _record_run(plan, m.name, time.perf_counter() - started, "imitations")
+    return summary
 
 
 def train_run(plan: Plan, r: RunSpec, progress: bool = True) -> dict[str, Any] | None:
@@ -375,6 +467,7 @@ def train_parallel(plan: Plan, jobs: int, path: str, progress: bool = True) -> N
     todo = [r for r in plan.exp.runs if done_before[r.name] < r.frames]
     to_train = list(todo)
     finished = {r.name for r in plan.exp.runs} - {r.name for r in todo}
+    finished |= {m.name for m in plan.exp.imitations}  # done before the runs
     running: dict[str, tuple[Any, float, int | None]] = {}  # name: (process, start, core)
     failed: list[str] = []
     bar = tqdm(total=sum(r.frames for r in todo), unit="frame", unit_scale=True,
@@ -441,7 +534,7 @@ def train_parallel(plan: Plan, jobs: int, path: str, progress: bool = True) -> N
         raise RunFailedError(f"runs {failed} failed: see {logs}")
 
 
-def publish(plan: Plan, r: RunSpec) -> Path:
+def publish(plan: Plan, r: RunSpec | ImitationSpec) -> Path:
     """The run's weights for evaluation (``Plan.weights``) written to ``r.model`` in 16 bits,
     weights only (a few MB, for git: a fresh clone plays ``ckpt:models/NAME.pt``)."""
     import torch
@@ -541,9 +634,25 @@ def results_markdown(plan: Plan, docs: dict[str, dict], command: str) -> str:
     from hpsp.training.compare import compare_table
 
     exp = plan.exp
-    lines = [f"# Experiment `{exp.name}`", "", exp.description.strip(), "",
-             f"Reproduce: `{command}` (resumes what is done). Times are this machine's.", "",
-             "## Runs", "", "| run | scenario | frames | seed | init | options | time (h) |",
+    reproduce = f"Reproduce: `{command}` (resumes what is done). Times are this machine's."
+    lines = [f"# Experiment `{exp.name}`", "", exp.description.strip(), "", reproduce, ""]
+    if exp.imitations:
+        lines += ["## Imitations", "", "| imitation | scenario | teacher | episodes | steps | "
+                  "held-out cross-entropy | greedy action the teacher's (held out) | init | "
+                  "time (h) |", "|---|---|---|---|---|---|---|---|---|"]  # fmt: skip
+    for m in exp.imitations:
+        seconds = plan.state["imitations"].get(m.name, {}).get("seconds", 0.0)
+        done = plan.imitated(m.name)
+        figures = ("not done",) * 3
+        if done:
+            figures = (f"{done['steps']:,.0f}", f"{done['held_out_cross_entropy']:.3f}",
+                       f"{done['held_out_agreement']:.0%}")  # fmt: skip
+        lines.append(
+            f"| {m.label or m.name} | {m.scenario} | {m.teacher} | {m.episodes} | "
+            f"{' | '.join(figures)} | {m.init or '-'} | {seconds / 3600:.2f} |"
+        )
+    lines += [""] if exp.imitations else []
+    lines += ["## Runs", "", "| run | scenario | frames | seed | init | options | time (h) |",
              "|---|---|---|---|---|---|---|"]  # fmt: skip
     for r in exp.runs:
         seconds = plan.state["runs"].get(r.name, {}).get("seconds", 0.0)
@@ -589,6 +698,11 @@ def run_experiment(
     plan = plan_for(exp, runs, out)
     plan.runs.mkdir(parents=True, exist_ok=True)
     plan.out.mkdir(parents=True, exist_ok=True)
+    for m in exp.imitations:  # first: runs may start from them
+        print(f"imitation {m.name}: {m.teacher} in {m.scenario}, {m.episodes} episodes")
+        imitate_run(plan, m, progress)
+        if m.model:
+            print(f"model {m.name}: {publish(plan, m)}")
     if jobs > 1:
         train_parallel(plan, jobs, str(name_or_path), progress)
     for r in exp.runs:  # in this process (with jobs > 1 they are done by now)

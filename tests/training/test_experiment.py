@@ -106,7 +106,10 @@ def test_an_experiment_runs_whole_then_keeps_what_is_done(tmp_path):
 @pytest.mark.parametrize(
     ("change", "message"),
     [
-        (('init = "run:first"', 'init = "run:nobody"'), "key 'init' must be 'run:NAME' of a run"),
+        (
+            ('init = "run:first"', 'init = "run:nobody"'),
+            "'init' must be 'run:NAME' of an imitation or a run",
+        ),
         (('b = "run:second"', 'b = "run:later"'), "key 'b' must be a policy name or 'run:NAME'"),
         (('b = "run:second"', 'b = "run:second?often"'), "key 'b' must be a policy name or"),
         (('b = "run:second"', 'b = "run:second?sample=0"'), "key 'b' must be a policy name or"),
@@ -138,7 +141,7 @@ def test_the_shipped_experiments_load_and_an_unknown_name_lists_them():
     assert names, "experiments are shipped"
     for name in names:
         exp = load_experiment(name)
-        assert exp.name == name and exp.runs
+        assert exp.name == name and (exp.runs or exp.imitations)
     out = hpsp("experiment", "nothing-such")
     assert out.returncode == 2 and "unknown experiment 'nothing-such'" in out.stderr
     assert all(n in out.stderr for n in names)
@@ -293,3 +296,89 @@ def test_a_mean_plot_gives_the_frames_each_labels_mean_curve_takes_to_the_mark(t
     assert "| b2 | 0.920 | not reached | - |" in rows
     assert "| B (2) | 0.960 | 200 | 0.20 |" in rows
     assert any(row.startswith("| A (2) | 0.950 | ") for row in rows), rows
+
+
+IMITATED = """
+name = "imitated"
+description = "A warm start by imitation, a run from it and an evaluation of it."
+
+[[imitations]]
+name = "bc"
+scenario = "shooting-range"
+teacher = "scripted"
+episodes = 2
+options = { time_limit_s = 2.0, epochs = 1, window_steps = 4, batch_windows = 4 }
+model = "MODEL"
+
+[[runs]]
+name = "tuned"
+scenario = "shooting-range"
+frames = 200
+init = "run:bc"
+options = { workers = 1, eval_episodes = 0 }
+
+[[evaluations]]
+name = "bc-vs-random"
+scenario = "shooting-range"
+a = "random"
+b = "run:bc?sample"
+trials = 2
+seed = 900000
+"""
+
+
+def test_an_imitation_is_done_first_then_started_from_evaluated_and_kept(tmp_path):
+    path, model = tmp_path / "imitated.toml", tmp_path / "models" / "bc.pt"
+    path.write_text(IMITATED.replace("MODEL", str(model)))
+    runs, out = tmp_path / "runs", tmp_path / "docs"
+    args = ("experiment", str(path), "--runs", str(runs), "--out", str(out), "--no-progress")
+    first = hpsp(*args)
+    assert first.returncode == 0, first.stderr
+    weights = runs / "bc" / "imitation.pt"
+    assert torch.load(weights, weights_only=True)["imitation"]["teacher"] == "scripted"
+    assert json.loads((runs / "tuned" / "config.json").read_text())["init"] == str(weights)
+    doc = json.loads((out / "bc-vs-random" / "compare.json").read_text())
+    assert doc["policies"]["B"] == f"ckpt:{weights}?sample"
+    results = (out / "results.md").read_text()
+    assert "## Imitations" in results
+    assert re.search(r"\n\| bc \| shooting-range \| scripted \| 2 \| [\d,]+ \| \d\.\d{3} \| "
+                     r"\d+% \| - \| \d\.\d\d \|\n", results), results  # fmt: skip
+    assert torch.load(model, weights_only=True)["run"] == "bc"
+    stamps = {p: p.stat().st_mtime_ns for p in (weights, out / "bc-vs-random" / "compare.json")}
+    again = hpsp(*args)
+    assert again.returncode == 0, again.stderr
+    done = [line.split()[:2] for line in again.stdout.splitlines() if line.endswith(" done")]
+    assert done == [["imitation", "bc"], ["run", "tuned"], ["evaluation", "bc-vs-random"]], done
+    assert {p: p.stat().st_mtime_ns for p in stamps} == stamps, "nothing done twice"
+    # Another spec: the imitation is to be done again, and the evaluation of it played again.
+    path.write_text(IMITATED.replace("MODEL", str(model)).replace("epochs = 1", "epochs = 2"))
+    todo = dict(((kind, name), what) for kind, name, what in
+                steps(plan_for(load_experiment(path), runs, out)))  # fmt: skip
+    assert todo[("imitation", "bc")] == "imitate scripted: 2 episodes of shooting-range"
+    assert todo[("evaluation", "bc-vs-random")] != "done"
+    assert todo[("run", "tuned")] == "done"
+
+
+@pytest.mark.parametrize(
+    ("change", "message"),
+    [
+        (
+            ('name = "tuned"', 'name = "bc"'),
+            "name 'bc' must be unique, not empty, without '/' (among the runs and the imitations)",
+        ),
+        (("epochs = 1,", "episodes = 3, epochs = 1,"), "'episodes' is the imitation's own key"),
+        (("epochs = 1,", "epochs = 0,"), "parameter 'epochs' must be"),
+        (
+            ('teacher = "scripted"', 'teacher = "scripted"\ninit = "run:tuned"'),
+            "key 'init' must be a checkpoint's path",
+        ),
+        (('b = "run:bc?sample"', 'b = "run:bc/latest"'), "of an imitation in ['bc']"),
+        (('init = "run:bc"', 'init = "run:cb"'), "an imitation or a run listed before it (['bc'"),
+    ],
+)
+def test_a_malformed_imitation_is_refused_naming_the_entry_and_key(tmp_path, change, message):
+    path = tmp_path / "bad.toml"
+    path.write_text(IMITATED.replace(*change, 1))
+    with pytest.raises(ExperimentError) as e:
+        load_experiment(path)
+    assert message in str(e.value) and str(path) in str(e.value), str(e.value)

@@ -14,9 +14,10 @@ def register(sub: argparse._SubParsersAction) -> None:
         "experiment",
         help="run an experiment: its training runs, paired evaluations and figures",
         description="Runs an experiment file (a shipped name, see --list, or the path of a "
-        ".toml file): trains its runs (a finished run is kept, an unfinished one resumed from "
-        "its checkpoint), plays its paired evaluations as hpsp compare does (again only when "
-        "their inputs changed: the spec, a run's frames, the FSM agents' code), draws its "
+        ".toml file): does its imitations (hpsp imitate; again only when the spec changed), "
+        "trains its runs (a finished run is kept, an unfinished one resumed from its "
+        "checkpoint), plays its paired evaluations as hpsp compare does (again only when their "
+        "inputs changed: the spec, a run's frames, an imitation, the FSM agents' code), draws its "
         "learning curves and writes results.md with the tables, the figures and the time each "
         "step took. Ctrl-C stops it with a checkpoint; the same command goes on from there.",
     )
