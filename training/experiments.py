@@ -271,9 +271,13 @@ class Plan:
         path = self.weights(name)
         if not path.exists():
             return None
+        from hpsp.training.imitation import ImitationConfig
+
         done = torch.load(path, weights_only=True, map_location="cpu")
         spec = dataclasses.asdict(self.exp.imitation(name).config())
-        return done["summary"] if done.get("imitation") == spec else None
+        # A field the file lacks is one added since: it was made with its default.
+        made = dataclasses.asdict(ImitationConfig()) | done.get("imitation", {})
+        return done["summary"] if made == spec else None
 
     def save_state(self) -> None:
         atomic_write_text(self.runs / STATE_FILE, json.dumps(self.state, indent=2) + "\n")

@@ -23,7 +23,7 @@ import dataclasses
 import io
 import json
 import tempfile
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Annotated, Any
 
@@ -66,12 +66,15 @@ class ImitationConfig:
     # each minibatch, as kickstart_balance does: the FSM clearer attacks on 2% of its steps.
     balance: str = ""
     init: str = ""  # a checkpoint the student starts from (else fresh weights)
+    # The other slots' policies, as `hpsp run --slot` gives them ({"red": "fsm-defender:normal"}).
+    policies: dict = field(default_factory=dict)
 
     def __post_init__(self):
-        from hpsp.training.a3c.config import branch_indices
+        from hpsp.training.a3c.config import branch_indices, check_policy_names
 
         validate_fields(self, Where("ImitationConfig"))
         branch_indices(self.balance, "ImitationConfig: parameter 'balance'")
+        check_policy_names("ImitationConfig", [("policies", p) for p in self.policies.values()])
 
     @property
     def held_out(self) -> int:
@@ -102,7 +105,8 @@ def _a3c_config(cfg: ImitationConfig):
 
     return make_config(scenario=cfg.scenario, memory_steps=cfg.memory_steps,
                        memory_stride=cfg.memory_stride, use_audio=cfg.use_audio,
-                       use_features=cfg.use_features, init=cfg.init)  # fmt: skip
+                       use_features=cfg.use_features, init=cfg.init,
+                       policies=cfg.policies)  # fmt: skip
 
 
 def student(cfg: ImitationConfig):
@@ -127,7 +131,7 @@ def make_teacher_env(cfg: ImitationConfig):
     from hpsp.training.a3c.worker import learned_slot_policy
 
     overrides = {} if cfg.time_limit_s is None else {"time_limit_s": cfg.time_limit_s}
-    env = HpspEnv(cfg.scenario, **overrides)
+    env = HpspEnv(cfg.scenario, policies=cfg.policies, **overrides)
     return env, learned_slot_policy(env, cfg.teacher)
 
 

@@ -16,6 +16,7 @@ from hpsp.training.imitation import (
     ImitationConfig,
     demonstrate,
     imitate,
+    make_teacher_env,
     student,
     windows,
 )
@@ -118,6 +119,26 @@ def test_the_building_is_imitated_with_its_route_hint_from_a_checkpoint_attacks_
         torch.testing.assert_close(started.state_dict()[k], v)
     with pytest.raises(ValueError, match=r"'balance' names no action branch: \['fire'\]"):
         ImitationConfig(balance="fire")
+
+
+def test_the_other_slots_play_the_policies_given_and_unknown_ones_are_refused(tmp_path):
+    cfg = ImitationConfig(scenario="shooting-range", teacher="scripted",
+                          policies={"target": "idle"})  # fmt: skip
+    env, _ = make_teacher_env(cfg)
+    try:
+        others = [s.policy for n, s in env.scenario.slot_specs() if n != "blue_0"]
+    finally:
+        env.close()
+    assert others == ["idle"], "the scenario's own is 'strafe'"
+    with pytest.raises(ValueError, match=r"parameter 'policies' must be a policy of .*'nobody'"):
+        ImitationConfig(policies={"red": "nobody"})
+    refusals = (("target=nobody", "--slot: ImitationConfig: parameter 'policies'"),
+                ("red_9=idle", "--slot:"), ("target", "--slot must be SLOT=POLICY"))  # fmt: skip
+    for slot, message in refusals:
+        refused = hpsp("imitate", "--scenario", "shooting-range", "--slot", slot,
+                       "--out", str(tmp_path / "no"))  # fmt: skip
+        assert refused.returncode == 2 and message in refused.stderr, refused.stderr
+        assert not (tmp_path / "no").exists()
 
 
 def test_hpsp_imitate_writes_a_policy_that_plays_and_a_start_for_training(tmp_path):

@@ -77,18 +77,23 @@ class A3CConfig:
         _check_rewards(self.rewards)
         kickstart_balanced_branches(self)
         named = [("kickstart_teacher", self.kickstart_teacher)] if self.kickstart_teacher else []
-        named += [("policies", p) for p in self.policies.values()]
-        if named:
-            from hpsp.platform.env.policies import available_policies
-
-            kinds = available_policies()
-            for key, policy in named:
-                if not isinstance(policy, str) or policy.partition(":")[0] not in kinds:
-                    raise ValueError(f"A3CConfig: parameter '{key}' must be a policy of "
-                                     f"{kinds}, got '{policy}'")  # fmt: skip
+        check_policy_names("A3CConfig", named + [("policies", p) for p in self.policies.values()])
 
     def as_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
+
+
+def check_policy_names(owner: str, named: list[tuple[str, Any]]) -> None:
+    """Refuses a (parameter, policy) pair whose policy is no policy kind, naming the parameter."""
+    if not named:
+        return
+    from hpsp.platform.env.policies import available_policies
+
+    kinds = available_policies()
+    for key, policy in named:
+        if not isinstance(policy, str) or policy.partition(":")[0] not in kinds:
+            raise ValueError(f"{owner}: parameter '{key}' must be a policy of {kinds}, got "
+                             f"'{policy}'")  # fmt: skip
 
 
 def _check_rewards(rewards: dict) -> None:

@@ -8,11 +8,12 @@ import json
 from pathlib import Path
 
 from hpsp.training.commands import UsageError, new_output_dir, refused_as
+from hpsp.training.commands.run import parse_slots
 
 # ImitationConfig's parameters that options set (parameter batch_windows is --batch-windows).
 PARAMETERS = ("scenario", "teacher", "episodes", "time_limit_s", "seed", "epochs",
               "batch_windows", "window_steps", "lr", "memory_steps", "balance", "init")  # fmt: skip
-OPTIONS = {"time_limit_s": "--time-limit"}
+OPTIONS = {"time_limit_s": "--time-limit", "policies": "--slot"}
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -42,6 +43,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--time-limit", type=float, default=None, metavar="S",
                    help="episode length, seconds (default the scenario's)")  # fmt: skip
+    p.add_argument("--slot", action="append", default=[], metavar="SLOT=POLICY",
+                   help="another slot's policy, as hpsp run takes it (red=fsm-defender:normal; "
+                   "repeatable; default the scenario's)")  # fmt: skip
     p.add_argument("--seed", type=int, default=d.seed,
                    help="episode k plays seed + k; also the minibatch order (default "
                    f"{d.seed})")  # fmt: skip
@@ -78,6 +82,7 @@ def config_from_args(args: argparse.Namespace):
 
     values = {key: getattr(args, "time_limit" if key == "time_limit_s" else key)
               for key in PARAMETERS}  # fmt: skip
+    values["policies"] = parse_slots(args.slot)
     try:
         cfg = ImitationConfig(**values)
     except ValueError as e:
@@ -86,6 +91,8 @@ def config_from_args(args: argparse.Namespace):
         raise UsageError(f"{option}: {e}" if option else str(e)) from e
     with refused_as("--scenario", ScenarioError):
         load_scenario(cfg.scenario)
+    with refused_as("--slot", ScenarioError):  # a slot the scenario lacks
+        load_scenario(cfg.scenario, policies=cfg.policies)
     with refused_as("--teacher", ValueError):  # make_policy's error lists the policies
         check_teacher(cfg)
     if cfg.init:
