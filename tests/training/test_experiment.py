@@ -126,14 +126,20 @@ def test_an_experiment_runs_whole_then_keeps_what_is_done(tmp_path):
     ],
 )
 def test_a_malformed_file_is_refused_naming_the_entry_and_key(tmp_path, change, message):
-    path = tmp_path / "bad.toml"
-    path.write_text(TINY.replace(*change, 1))
-    with pytest.raises(ExperimentError) as e:
-        load_experiment(path)
-    assert message in str(e.value) and str(path) in str(e.value)
+    path = refused(tmp_path, TINY.replace(*change, 1), message)
     out = hpsp("experiment", str(path), "--runs", str(tmp_path / "r"), "--out", str(tmp_path / "o"))
     assert out.returncode == 2 and message in out.stderr
     assert not (tmp_path / "r").exists() and not (tmp_path / "o").exists()
+
+
+def refused(tmp_path: Path, text: str, message: str) -> Path:
+    """The file written, refused by ``load_experiment`` with ``message`` and its path."""
+    path = tmp_path / "bad.toml"
+    path.write_text(text)
+    with pytest.raises(ExperimentError) as e:
+        load_experiment(path)
+    assert message in str(e.value) and str(path) in str(e.value), str(e.value)
+    return path
 
 
 def test_the_shipped_experiments_load_and_an_unknown_name_lists_them():
@@ -377,8 +383,4 @@ def test_an_imitation_is_done_first_then_started_from_evaluated_and_kept(tmp_pat
     ],
 )
 def test_a_malformed_imitation_is_refused_naming_the_entry_and_key(tmp_path, change, message):
-    path = tmp_path / "bad.toml"
-    path.write_text(IMITATED.replace(*change, 1))
-    with pytest.raises(ExperimentError) as e:
-        load_experiment(path)
-    assert message in str(e.value) and str(path) in str(e.value), str(e.value)
+    refused(tmp_path, IMITATED.replace(*change, 1), message)
