@@ -655,9 +655,10 @@ def results_markdown(plan: Plan, docs: dict[str, dict], command: str) -> str:
             f"| {m.label or m.name} | {m.scenario} | {m.teacher} | {m.episodes} | "
             f"{' | '.join(figures)} | {m.init or '-'} | {seconds / 3600:.2f} |"
         )
-    lines += [""] if exp.imitations else []
-    lines += ["## Runs", "", "| run | scenario | frames | seed | init | options | time (h) |",
-             "|---|---|---|---|---|---|---|"]  # fmt: skip
+    if exp.runs:
+        lines += [""] if exp.imitations else []
+        lines += ["## Runs", "", "| run | scenario | frames | seed | init | options | time (h) |",
+                  "|---|---|---|---|---|---|---|"]  # fmt: skip
     for r in exp.runs:
         seconds = plan.state["runs"].get(r.name, {}).get("seconds", 0.0)
         options = ", ".join(f"{k}={v}" for k, v in r.options.items()) or "-"
