@@ -382,8 +382,8 @@ def _train(plan: Plan, r: RunSpec, progress: bool) -> dict[str, Any] | None:
     return train(cfg, plan.run_dir(r.name), resume=done > 0, progress=progress)
 
 
-def _record_run(plan: Plan, name: str, seconds: float, kind: str = "runs") -> None:
-    record = plan.state[kind].setdefault(name, {"seconds": 0.0})
+def _record_run(plan: Plan, name: str, seconds: float) -> None:
+    record = plan.state["runs"].setdefault(name, {"seconds": 0.0})
     record["seconds"] += seconds
     plan.save_state()
 
@@ -402,8 +402,9 @@ def imitate_run(plan: Plan, m: ImitationSpec, progress: bool = True) -> dict[str
         shutil.rmtree(leftover)
     started = time.perf_counter()
     summary = imitate(m.config(), folder, progress=progress)
-    plan.state["imitations"][m.name] = {"seconds": 0.0}  # this imitation's time alone
-    _record_run(plan, m.name, time.perf_counter() - started, "imitations")
+    seconds = time.perf_counter() - started  # a new imitation's time alone, not added on
+    plan.state["imitations"][m.name] = {"seconds": seconds}
+    plan.save_state()
     return summary
 
 
