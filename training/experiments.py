@@ -32,6 +32,7 @@ import dataclasses
 import hashlib
 import json
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Annotated, Any
@@ -279,18 +280,31 @@ class Plan:
         made = dataclasses.asdict(ImitationConfig()) | done.get("imitation", {})
         return done["summary"] if made == spec else None
 
-    def save_state(self) -> None:
-        atomic_write_text(self.runs / STATE_FILE, json.dumps(self.state, indent=2) + "\n")
+    def put(self, kind: str, name: str, change: Callable[[dict], dict]) -> None:
+        """Sets one record of the state file to ``change(record)``. The file is read again
+        under a lock first, so two processes on one experiment (an evaluation played beside a
+        run) keep each other's records."""
+        import fcntl
+
+        self.runs.mkdir(parents=True, exist_ok=True)
+        with open(self.runs / f".{STATE_FILE}.lock", "w") as lock:
+            fcntl.flock(lock, fcntl.LOCK_EX)
+            self.state = _read_state(self.runs / STATE_FILE)
+            self.state[kind][name] = change(self.state[kind].get(name, {}))
+            atomic_write_text(self.runs / STATE_FILE, json.dumps(self.state, indent=2) + "\n")
+
+
+def _read_state(path: Path) -> dict[str, Any]:
+    state = json.loads(path.read_text()) if path.exists() else {}
+    for kind in ("imitations", "runs", "evaluations"):
+        state.setdefault(kind, {})
+    return state
 
 
 def plan_for(exp: Experiment, runs: Path | None = None, out: Path | None = None) -> Plan:
     plan = Plan(exp, Path(runs or Path("runs/experiments") / exp.name),
                 Path(out or Path("docs/experiments") / exp.name))  # fmt: skip
-    state_file = plan.runs / STATE_FILE
-    if state_file.exists():
-        plan.state = json.loads(state_file.read_text())
-    for kind in ("imitations", "runs", "evaluations"):
-        plan.state.setdefault(kind, {})
+    plan.state = _read_state(plan.runs / STATE_FILE)
     return plan
 
 
@@ -383,9 +397,7 @@ def _train(plan: Plan, r: RunSpec, progress: bool) -> dict[str, Any] | None:
 
 
 def _record_run(plan: Plan, name: str, seconds: float) -> None:
-    record = plan.state["runs"].setdefault(name, {"seconds": 0.0})
-    record["seconds"] += seconds
-    plan.save_state()
+    plan.put("runs", name, lambda record: {"seconds": record.get("seconds", 0.0) + seconds})
 
 
 def imitate_run(plan: Plan, m: ImitationSpec, progress: bool = True) -> dict[str, Any] | None:
@@ -403,8 +415,7 @@ def imitate_run(plan: Plan, m: ImitationSpec, progress: bool = True) -> dict[str
     started = time.perf_counter()
     summary = imitate(m.config(), folder, progress=progress)
     seconds = time.perf_counter() - started  # a new imitation's time alone, not added on
-    plan.state["imitations"][m.name] = {"seconds": seconds}
-    plan.save_state()
+    plan.put("imitations", m.name, lambda record: {"seconds": seconds})
     return summary
 
 
@@ -571,9 +582,8 @@ def evaluate(plan: Plan, e: EvaluationSpec, workers: int = 1, progress: bool = T
         e.scenario, e.slot, plan.policy(e.a), plan.policy(e.b), dict(e.policies), e.trials,
         e.seed, workers, e.time_limit_s, plan.out / e.name, progress=progress,
     )  # fmt: skip
-    plan.state["evaluations"][e.name] = {"inputs": inputs,
-                                         "seconds": time.perf_counter() - started}  # fmt: skip
-    plan.save_state()
+    seconds = time.perf_counter() - started
+    plan.put("evaluations", e.name, lambda record: {"inputs": inputs, "seconds": seconds})
     return result["comparison"]
 
 

@@ -264,6 +264,21 @@ def test_an_evaluation_is_played_again_once_the_fsm_agents_code_changed(tmp_path
     assert ("evaluation", e.name, "done") not in steps(plan), "played against older FSM agents"
 
 
+def test_two_processes_on_one_experiment_keep_each_others_records(tmp_path):
+    path = tmp_path / "tiny.toml"
+    path.write_text(TINY)
+    runs, docs = tmp_path / "runs", tmp_path / "docs"
+    evaluating = plan_for(load_experiment(path), runs, docs)  # loaded before either wrote
+    training = plan_for(load_experiment(path), runs, docs)
+    evaluating.put("evaluations", "e", lambda record: {"inputs": {"k": 1}, "seconds": 5.0})
+    training.put("runs", "first", lambda record: {"seconds": record.get("seconds", 0.0) + 2.0})
+    training.put("runs", "first", lambda record: {"seconds": record.get("seconds", 0.0) + 3.0})
+    state = json.loads((runs / experiments.STATE_FILE).read_text())
+    assert state["evaluations"] == {"e": {"inputs": {"k": 1}, "seconds": 5.0}}
+    assert state["runs"] == {"first": {"seconds": 5.0}}
+    assert plan_for(load_experiment(path), runs, docs).state == state == training.state
+
+
 def test_the_fsm_digest_follows_the_agents_source(tmp_path):
     import hpsp.agents.fsm
 
