@@ -17,6 +17,7 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
+from hpsp.platform.env.metrics import counted_task_time_s as counted_time
 from hpsp.platform.env.scenario import Scenario
 from hpsp.platform.fileio import atomic_write_text
 from hpsp.training.workers import run_in_workers
@@ -71,9 +72,8 @@ class Episode:
 
 
 def counted_task_time_s(e: Episode) -> float:
-    """The episode's task time as the figures count it: when it succeeded, else the time limit
-    (DESIGN.md section 6: a failed clearance must not score better for dying early)."""
-    return e.task_time_s if e.outcome == "success" else e.time_limit_s
+    """The episode's task time as the figures count it (a failure at the time limit)."""
+    return counted_time(e.outcome, e.task_time_s, e.time_limit_s)
 
 
 def play_episode(backend, episode: int, seed: int) -> Episode:

@@ -14,6 +14,12 @@ class SlotRecord:
     left_world: int = 0  # times the body walked off the world's edge and was removed
 
 
+def counted_task_time_s(outcome: str, time_s: float, time_limit_s: float) -> float:
+    """An episode's task time as the figures count it: its time when it succeeded, else the
+    time limit (DESIGN.md section 6: a failed clearance must not score better for dying early)."""
+    return time_s if outcome == "success" else time_limit_s
+
+
 def slot_metrics(
     outcome: str,
     counters,

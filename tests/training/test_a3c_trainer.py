@@ -48,6 +48,10 @@ def test_a_run_writes_its_config_logs_and_checkpoints(tmp_path):
     assert episodes and {"seed", "length", "reward_hit", "reward_time"} <= set(episodes[0])
     assert all(int(e["length"]) == 88 or e["outcome"] != "timeout" for e in episodes)
     assert sum(float(e["reward_time"]) for e in episodes) < 0
+    limit_s = make_env(cfg).scenario.time_limit_s  # a failure's task time, as the figures count
+    for e in episodes:
+        counted = float(e["episode_time_s"]) if e["outcome"] == "success" else limit_s
+        assert float(e["task_time_s"]) == pytest.approx(counted)
     assert list((tmp_path / "tb").glob("events.out.tfevents.*")), "TensorBoard logs"
 
 
@@ -175,6 +179,13 @@ def test_a_log_resumed_by_a_newer_hpsp_keeps_the_columns_it_started_with(tmp_pat
     log.write({"update": 2, "frames": 80, "kickstart": 0.5})
     log.close()
     assert path.read_text().splitlines() == ["update,frames", "1,40", "2,80"]
+    old = tmp_path / "episodes.csv"  # task_time_s held the episode's own time then
+    old.write_text("frames,task_time_s\n40,3.5\n")
+    log = CsvLog(old, ("frames", "task_time_s", "episode_time_s"),
+                 former={"task_time_s": "episode_time_s"})  # fmt: skip
+    log.write({"frames": 80, "task_time_s": 10.0, "episode_time_s": 4.5})
+    log.close()
+    assert old.read_text().splitlines() == ["frames,task_time_s", "40,3.5", "80,4.5"]
     fresh = CsvLog(tmp_path / "new.csv", ("update", "kickstart"))
     fresh.write({"update": 1, "kickstart": 0.5})
     fresh.close()

@@ -45,7 +45,7 @@ log = logging.getLogger(__name__)
 UPDATE_FIELDS = ("update", "frames", "worker", "steps", "policy_loss", "value_loss", "entropy",
                  "grad_norm", "skipped", "fps", "restarts", "kickstart")  # fmt: skip
 EPISODE_FIELDS = ("frames", "worker", "seed", "return", "length", "outcome", "kills", "deaths",
-                  "hits", "shots", "task_time_s")  # fmt: skip
+                  "hits", "shots", "task_time_s", "episode_time_s")  # fmt: skip
 # Greedy evaluation episodes for best.pt are seeded here; training episodes draw theirs at random.
 EVAL_SEED = 2_000_000_000
 RECENT = 100  # episodes in the "recent" figures of the progress bar and the summary
@@ -260,20 +260,25 @@ def resumed_config(payload: dict, frames: int) -> A3CConfig:
 
 
 class CsvLog:
-    """A CSV file appended row by row (resumed runs append to the same file)."""
+    """A CSV file appended row by row (resumed runs append to the same file). A run resumed by
+    a newer hpsp goes on under the columns it started with; ``former`` maps such a file's column
+    to the field whose values it held before that field had a column of its own."""
 
-    def __init__(self, path: Path, fields: tuple[str, ...]):
+    def __init__(self, path: Path, fields: tuple[str, ...], former: dict[str, str] | None = None):
         new = not path.exists() or path.stat().st_size == 0
-        if not new:  # a run resumed by a newer hpsp goes on under the columns it started with
+        if not new:
             with open(path, newline="") as f:
                 fields = tuple(next(csv.reader(f), fields))
+        self.former = {old: now for old, now in (former or {}).items()
+                       if old in fields and now not in fields}  # fmt: skip
         self.file = open(path, "a", newline="")  # noqa: SIM115  (closed by close())
         self.writer = csv.DictWriter(self.file, fieldnames=fields, extrasaction="ignore")
         if new:
             self.writer.writeheader()
 
     def write(self, row: dict) -> None:
-        self.writer.writerow(row)
+        formerly = {old: row[now] for old, now in self.former.items() if now in row}
+        self.writer.writerow(row | formerly)
         self.file.flush()
 
     def close(self) -> None:
@@ -333,7 +338,9 @@ class RunState:
         self.frames0 = int(payload.get("frames", 0))
         self.updates0 = int(payload.get("updates", 0))
         self.updates_log = CsvLog(run / "updates.csv", UPDATE_FIELDS)
-        self.episodes_log = CsvLog(run / "episodes.csv", fields)
+        # A run begun before episode_time_s keeps the episode's own time under task_time_s.
+        self.episodes_log = CsvLog(run / "episodes.csv", fields,
+                                   former={"task_time_s": "episode_time_s"})  # fmt: skip
         self.tb = SummaryWriter(str(run / "tb"))
         self.returns: deque[float] = deque(maxlen=RECENT)
         self.kills: deque[float] = deque(maxlen=RECENT)

@@ -13,6 +13,7 @@ import numpy as np
 import torch
 
 from hpsp.agents.mdsl.network import MemoryDecisionNetwork
+from hpsp.platform.env.metrics import counted_task_time_s
 from hpsp.training.a3c.losses import (
     LossParts,
     actor_critic_loss,
@@ -192,7 +193,8 @@ class Worker:
                         if info.get(event) and hasattr(self.teachers[k], hook):
                             getattr(self.teachers[k], hook)()
                 if t or u:
-                    finished.append(record | info.get("metrics", {}))
+                    limit_s = env.unwrapped.scenario.time_limit_s
+                    finished.append(episode_row(record, info.get("metrics", {}), limit_s))
                     if u:
                         final[k] = obs
                     obs, reset_info = env.reset()
@@ -284,6 +286,18 @@ class Worker:
     def close(self) -> None:
         for env in self.envs:
             env.close()
+
+
+def episode_row(record: dict, metrics: dict, time_limit_s: float) -> dict:
+    """An ended episode's row of episodes.csv: its running record and its metrics, with the
+    episode's own time as ``episode_time_s`` and ``task_time_s`` as the figures count it (a
+    failure at the time limit)."""
+    row = record | metrics
+    if "task_time_s" in metrics:
+        time_s = metrics["task_time_s"]
+        counted = counted_task_time_s(metrics["outcome"], time_s, time_limit_s)
+        row |= {"episode_time_s": time_s, "task_time_s": counted}
+    return row
 
 
 def _forget(memory: torch.Tensor, row: int) -> torch.Tensor:
