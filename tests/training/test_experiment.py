@@ -12,6 +12,7 @@ import pytest
 import torch
 
 from hpsp.training import experiments
+from hpsp.training.cli import main
 from hpsp.training.experiments import (
     ExperimentError,
     experiment_names,
@@ -125,10 +126,12 @@ def test_an_experiment_runs_whole_then_keeps_what_is_done(tmp_path):
         (('name = "second"\n', 'name = "first"\n'), "name 'first' must be unique"),
     ],
 )
-def test_a_malformed_file_is_refused_naming_the_entry_and_key(tmp_path, change, message):
+def test_a_malformed_file_is_refused_naming_the_entry_and_key(tmp_path, capsys, change, message):
     path = refused(tmp_path, TINY.replace(*change, 1), message)
-    out = hpsp("experiment", str(path), "--runs", str(tmp_path / "r"), "--out", str(tmp_path / "o"))
-    assert out.returncode == 2 and message in out.stderr
+    # The console script's own entry point, in this process: the same exit status and stderr.
+    status = main(["experiment", str(path), "--runs", str(tmp_path / "r"), "--out",
+                   str(tmp_path / "o")])  # fmt: skip
+    assert status == 2 and message in capsys.readouterr().err
     assert not (tmp_path / "r").exists() and not (tmp_path / "o").exists()
 
 
