@@ -62,6 +62,7 @@ class ImitationConfig:
     memory_stride: Annotated[int, Check(1, 64)] = 1
     use_audio: bool = True
     use_features: bool = True
+    use_objective: bool = True  # off: the student reads no route hint (the teacher plays as ever)
     # Action branches ("weapon", comma separated) whose teacher's labels are class-balanced in
     # each minibatch, as kickstart_balance does: the FSM clearer attacks on 2% of its steps.
     balance: str = ""
@@ -105,7 +106,8 @@ def _a3c_config(cfg: ImitationConfig):
 
     return make_config(scenario=cfg.scenario, memory_steps=cfg.memory_steps,
                        memory_stride=cfg.memory_stride, use_audio=cfg.use_audio,
-                       use_features=cfg.use_features, init=cfg.init,
+                       use_features=cfg.use_features, use_objective=cfg.use_objective,
+                       init=cfg.init,
                        policies=cfg.policies)  # fmt: skip
 
 

@@ -1,6 +1,8 @@
 """A3C with the objective feature on: the run's network takes it, its checkpoint records it, and
 the checkpoint starts another run and plays as a ``ckpt:`` policy."""
 
+import dataclasses
+
 import pytest
 import torch
 
@@ -9,6 +11,10 @@ from hpsp.platform.env.match import Match
 from hpsp.platform.env.scenario import load_scenario
 from hpsp.training.a3c.config import make_config
 from hpsp.training.a3c.trainer import initial_network, make_env, train
+from hpsp.training.cli import build_parser
+from hpsp.training.commands import imitate
+from hpsp.training.commands import train as train_command
+from hpsp.training.imitation import ImitationConfig, student
 
 SCENARIO = """
 name = "objective-one-floor"
@@ -107,3 +113,25 @@ def test_its_checkpoint_plays_as_a_ckpt_policy(trained):
     assert m.steps == 20
     assert m.policies["blue_0"].memory.abs().sum() > 0  # it acted through its network
     m.close()
+
+
+def test_the_objective_switched_off_leaves_the_route_hint_out_of_the_inputs(tmp_path):
+    """The objective lever's ablation: the scenario gives the route hint, the learner reads none."""
+    path = scenario(tmp_path)
+    cfg = make_config(scenario=path, use_objective=False, **SMALL)
+    env = make_env(cfg)
+    try:
+        assert "objective" not in env.observation_space.spaces
+        assert not initial_network(cfg, env).cfg.use_objective
+    finally:
+        env.close()
+    bc = ImitationConfig(scenario=path, use_objective=False, use_audio=False)
+    assert not student(bc).cfg.use_objective
+    assert student(dataclasses.replace(bc, use_objective=True)).cfg.use_objective
+    parser = build_parser()
+    for command, module in (("train", train_command), ("imitate", imitate)):
+        args = parser.parse_args([command, "--scenario", path, "--out", str(tmp_path / "o")])
+        assert module.config_from_args(args).use_objective
+        args = parser.parse_args([command, "--scenario", path, "--out", str(tmp_path / "o"),
+                                  "--no-objective"])  # fmt: skip
+        assert not module.config_from_args(args).use_objective

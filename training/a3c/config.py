@@ -40,6 +40,9 @@ class A3CConfig:
     memory_stride: Annotated[int, Check(1, 64)] = 1
     use_audio: bool = True
     use_features: bool = True
+    # Off: the scenario's route hint (its [observation] objective) left out of the inputs, the
+    # objective lever's ablation. On, the inputs have it where the scenario gives it.
+    use_objective: bool = True
     render: bool = True  # off: zero images (fast smoke runs)
     init: str = ""  # a checkpoint whose weights the run starts from (arena -> building)
     encoders: str = ""  # an hpsp pretrain folder (or its encoders.pt) the encoders start from

@@ -54,8 +54,9 @@ RECENT = 100  # episodes in the "recent" figures of the progress bar and the sum
 def make_env(cfg: A3CConfig):
     from hpsp.platform.env.gym_env import HpspEnv
 
+    off = {} if cfg.use_objective else {"objective": False}  # else the scenario's own
     return HpspEnv(cfg.scenario, render=cfg.render, audio=cfg.use_audio, policies=cfg.policies,
-                   rewards=cfg.rewards)  # fmt: skip
+                   rewards=cfg.rewards, **off)  # fmt: skip
 
 
 def episode_fields(env) -> tuple[str, ...]:

@@ -70,6 +70,9 @@ def register(sub: argparse._SubParsersAction) -> None:
         metavar="CKPT",
         help="a checkpoint the student starts from (default fresh weights)",
     )
+    p.add_argument("--no-objective", action="store_true",
+                   help="ablation: the student reads no route hint where the scenario gives one "
+                   "(the teacher plays as ever)")  # fmt: skip
     p.add_argument("--out", type=Path, required=True, help="the run folder (new or empty)")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
     p.set_defaults(func=run, prog=p.prog)
@@ -83,6 +86,7 @@ def config_from_args(args: argparse.Namespace):
     values = {key: getattr(args, "time_limit" if key == "time_limit_s" else key)
               for key in PARAMETERS}  # fmt: skip
     values["policies"] = parse_slots(args.slot)
+    values["use_objective"] = not args.no_objective
     try:
         cfg = ImitationConfig(**values)
     except ValueError as e:

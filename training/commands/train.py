@@ -94,6 +94,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                         "mission)")  # fmt: skip
     p.add_argument("--no-audio", action="store_true", help="ablation: no audio input")
     p.add_argument("--no-features", action="store_true", help="ablation: no game features")
+    p.add_argument("--no-objective", action="store_true",
+                   help="ablation: no route hint where the scenario gives one")  # fmt: skip
     p.add_argument("--no-render", action="store_true", help="zero images (smoke runs)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     add_backend_options(p, "the workers")
@@ -120,6 +122,7 @@ def config_from_args(args: argparse.Namespace):
         "scenario": args.scenario,
         "use_audio": not args.no_audio,
         "use_features": not args.no_features,
+        "use_objective": not args.no_objective,
         "render": not args.no_render,
         "policies": policies,
         "rewards": parse_rewards(args.reward),
