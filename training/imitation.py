@@ -63,6 +63,8 @@ class ImitationConfig:
     use_audio: bool = True
     use_features: bool = True
     use_objective: bool = True  # off: the student reads no route hint (the teacher plays as ever)
+    # A new layout every so many episodes, 0 one layout for all; None: the scenario's own.
+    regenerate_every: Annotated[int, Check(0, 100_000)] | None = None
     # Action branches ("weapon", comma separated) whose teacher's labels are class-balanced in
     # each minibatch, as kickstart_balance does: the FSM clearer attacks on 2% of its steps.
     balance: str = ""
@@ -107,7 +109,7 @@ def _a3c_config(cfg: ImitationConfig):
     return make_config(scenario=cfg.scenario, memory_steps=cfg.memory_steps,
                        memory_stride=cfg.memory_stride, use_audio=cfg.use_audio,
                        use_features=cfg.use_features, use_objective=cfg.use_objective,
-                       init=cfg.init,
+                       regenerate_every=cfg.regenerate_every, init=cfg.init,
                        policies=cfg.policies)  # fmt: skip
 
 
@@ -133,6 +135,8 @@ def make_teacher_env(cfg: ImitationConfig):
     from hpsp.training.a3c.worker import learned_slot_policy
 
     overrides = {} if cfg.time_limit_s is None else {"time_limit_s": cfg.time_limit_s}
+    if cfg.regenerate_every is not None:  # the demonstrations' layouts
+        overrides["regenerate_every"] = cfg.regenerate_every
     env = HpspEnv(cfg.scenario, policies=cfg.policies, **overrides)
     return env, learned_slot_policy(env, cfg.teacher)
 

@@ -14,7 +14,7 @@ from hpsp.training.a3c.trainer import initial_network, make_env, train
 from hpsp.training.cli import build_parser
 from hpsp.training.commands import imitate
 from hpsp.training.commands import train as train_command
-from hpsp.training.imitation import ImitationConfig, student
+from hpsp.training.imitation import ImitationConfig, make_teacher_env, student
 
 SCENARIO = """
 name = "objective-one-floor"
@@ -135,3 +135,24 @@ def test_the_objective_switched_off_leaves_the_route_hint_out_of_the_inputs(tmp_
         args = parser.parse_args([command, "--scenario", path, "--out", str(tmp_path / "o"),
                                   "--no-objective"])  # fmt: skip
         assert not module.config_from_args(args).use_objective
+
+
+def test_one_layout_for_every_episode_where_the_scenario_draws_a_new_one_each():
+    """The varied layouts lever's ablation: building-one-floor draws a layout per episode."""
+    assert load_scenario("building-one-floor").regenerate_every == 1
+    for regenerate_every in (0, 3):
+        cfg = make_config(scenario="building-one-floor", regenerate_every=regenerate_every, **SMALL)
+        env = make_env(cfg)
+        assert env.scenario.regenerate_every == regenerate_every
+        env.close()
+        bc = ImitationConfig(scenario="building-one-floor", teacher="fsm-clearer",
+                             regenerate_every=regenerate_every)  # fmt: skip
+        env, _ = make_teacher_env(bc)
+        assert env.scenario.regenerate_every == regenerate_every, "the demonstrations' layouts"
+        env.close()
+    args = build_parser().parse_args(["imitate", "--regenerate-every", "0", "--out", "o"])
+    assert imitate.config_from_args(args).regenerate_every == 0
+    args = build_parser().parse_args(["train", "--scenario", "building-one-floor"])
+    assert train_command.config_from_args(args).regenerate_every is None
+    with pytest.raises(ValueError, match="parameter 'regenerate_every' must be"):
+        ImitationConfig(regenerate_every=-1)

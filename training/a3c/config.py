@@ -43,6 +43,9 @@ class A3CConfig:
     # Off: the scenario's route hint (its [observation] objective) left out of the inputs, the
     # objective lever's ablation. On, the inputs have it where the scenario gives it.
     use_objective: bool = True
+    # A new layout every so many episodes, 0 the scenario's layout_seed for all (the varied
+    # layouts lever's ablation); None: the scenario's own regenerate_every.
+    regenerate_every: Annotated[int, Check(0, 100_000)] | None = None
     render: bool = True  # off: zero images (fast smoke runs)
     init: str = ""  # a checkpoint whose weights the run starts from (arena -> building)
     encoders: str = ""  # an hpsp pretrain folder (or its encoders.pt) the encoders start from

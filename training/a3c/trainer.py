@@ -54,9 +54,16 @@ RECENT = 100  # episodes in the "recent" figures of the progress bar and the sum
 def make_env(cfg: A3CConfig):
     from hpsp.platform.env.gym_env import HpspEnv
 
-    off = {} if cfg.use_objective else {"objective": False}  # else the scenario's own
     return HpspEnv(cfg.scenario, render=cfg.render, audio=cfg.use_audio, policies=cfg.policies,
-                   rewards=cfg.rewards, **off)  # fmt: skip
+                   rewards=cfg.rewards, **scenario_overrides(cfg))  # fmt: skip
+
+
+def scenario_overrides(cfg) -> dict:
+    """The scenario keys a run's (or an imitation's) switches override; the scenario's own else."""
+    out = {} if cfg.use_objective else {"objective": False}
+    if cfg.regenerate_every is not None:
+        out["regenerate_every"] = cfg.regenerate_every
+    return out
 
 
 def episode_fields(env) -> tuple[str, ...]:

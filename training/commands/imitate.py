@@ -12,7 +12,8 @@ from hpsp.training.commands.run import parse_slots
 
 # ImitationConfig's parameters that options set (parameter batch_windows is --batch-windows).
 PARAMETERS = ("scenario", "teacher", "episodes", "time_limit_s", "seed", "epochs",
-              "batch_windows", "window_steps", "lr", "memory_steps", "balance", "init")  # fmt: skip
+              "batch_windows", "window_steps", "lr", "memory_steps", "balance", "init",
+              "regenerate_every")  # fmt: skip
 OPTIONS = {"time_limit_s": "--time-limit", "policies": "--slot"}
 
 
@@ -70,6 +71,9 @@ def register(sub: argparse._SubParsersAction) -> None:
         metavar="CKPT",
         help="a checkpoint the student starts from (default fresh weights)",
     )
+    p.add_argument("--regenerate-every", type=int, default=None, metavar="N",
+                   help="the demonstrations' layouts: a new one every N episodes, 0 the "
+                   "scenario's one layout for all (default the scenario's own)")  # fmt: skip
     p.add_argument("--no-objective", action="store_true",
                    help="ablation: the student reads no route hint where the scenario gives one "
                    "(the teacher plays as ever)")  # fmt: skip

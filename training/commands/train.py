@@ -27,6 +27,7 @@ SETTINGS: tuple[tuple[str, type, str], ...] = (
     ("max_grad_norm", float, "gradients clipped to this norm"),
     ("memory_steps", int, "K, the steps remembered (0, 3, 5)"),
     ("memory_stride", int, "steps between remembered ones (9: about a second apart)"),
+    ("regenerate_every", int, "a new layout every N episodes, 0 the scenario's one for all"),
     ("checkpoint_every_frames", int, "frames between checkpoints"),
     ("eval_every_frames", int, "frames between greedy evaluations for best.pt"),
     ("eval_episodes", int, "episodes a greedy evaluation plays, 0 for none"),
@@ -80,8 +81,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                    f"{', '.join(f'{k} {v}' for k, v in PRESETS['paper'].items())})")  # fmt: skip
     for field, kind, what in SETTINGS:
         default = getattr(d, field)
-        shown = f"{default:,}" if kind is int else f"{default:g}" if kind is float else (
-            default or "none")  # fmt: skip
+        shown = ("the scenario's own" if default is None else f"{default:,}" if kind is int
+                 else f"{default:g}" if kind is float else default or "none")  # fmt: skip
         p.add_argument(f"--{field.replace('_', '-')}", type=kind, default=None,
                        choices=("rmsprop", "adam") if field == "optimizer" else None,
                        help=f"{what} (default {shown})")  # fmt: skip
