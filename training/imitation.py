@@ -71,13 +71,21 @@ class ImitationConfig:
     init: str = ""  # a checkpoint the student starts from (else fresh weights)
     # The other slots' policies, as `hpsp run --slot` gives them ({"red": "fsm-defender:normal"}).
     policies: dict = field(default_factory=dict)
+    # DAgger: a policy (the student so far, "ckpt:PATH?sample") that plays rollout_share of the
+    # demonstrations' steps while the teacher labels every state, so that the student learns
+    # the teacher's action in the states it reaches itself (an empty magazine, say), which the
+    # teacher's own episodes seldom visit. "" is off: the teacher plays every step.
+    rollout: str = ""
+    rollout_share: Annotated[float, Check(0.0, 1.0)] = 1.0
 
     def __post_init__(self):
         from hpsp.training.a3c.config import branch_indices, check_policy_names
 
         validate_fields(self, Where("ImitationConfig"))
         branch_indices(self.balance, "ImitationConfig: parameter 'balance'")
-        check_policy_names("ImitationConfig", [("policies", p) for p in self.policies.values()])
+        named = [("policies", p) for p in self.policies.values()]
+        named += [("rollout", self.rollout)] if self.rollout else []
+        check_policy_names("ImitationConfig", named)
 
     @property
     def held_out(self) -> int:
@@ -130,7 +138,8 @@ def student(cfg: ImitationConfig):
 
 
 def make_teacher_env(cfg: ImitationConfig):
-    """The scenario with its learned slot open, and the teacher made for that slot."""
+    """The scenario with its learned slot open, and the teacher made for that slot (and the
+    rollout policy, where ``cfg.rollout`` names one, by ``make_rollout``)."""
     from hpsp.platform.env.gym_env import HpspEnv
     from hpsp.training.a3c.worker import learned_slot_policy
 
@@ -141,10 +150,21 @@ def make_teacher_env(cfg: ImitationConfig):
     return env, learned_slot_policy(env, cfg.teacher)
 
 
+def make_rollout(cfg: ImitationConfig, env):
+    """The policy that plays the demonstrations' steps beside the teacher (DAgger); None off."""
+    from hpsp.training.a3c.worker import learned_slot_policy
+
+    return learned_slot_policy(env, cfg.rollout) if cfg.rollout else None
+
+
 def check_teacher(cfg: ImitationConfig) -> None:
-    """Refuses an unknown scenario or teacher (ValueError naming it) before anything runs."""
+    """Refuses an unknown scenario, teacher or rollout policy (ValueError naming it; a rollout
+    checkpoint of another shape too) before anything runs."""
     env, _ = make_teacher_env(dataclasses.replace(cfg, time_limit_s=1.0))
-    env.close()
+    try:
+        make_rollout(cfg, env)
+    finally:
+        env.close()
 
 
 def discounted(rewards: np.ndarray, gamma: float) -> np.ndarray:
@@ -192,21 +212,31 @@ class Columns:
 
 def demonstrate(cfg: ImitationConfig, folder: str | Path, progress: bool = False) -> Demonstrations:
     """Plays ``cfg.episodes`` episodes with the teacher in the learned slot, keeping what the
-    student would have seen, written to ``folder`` as it plays and returned memory-mapped."""
+    student would have seen and the teacher's action, written to ``folder`` as it plays and
+    returned memory-mapped. With ``cfg.rollout``, that policy plays ``cfg.rollout_share`` of
+    the steps (drawn from the seed) and the teacher is only asked."""
     from tqdm import tqdm
 
     env, teacher = make_teacher_env(cfg)
+    rollout = make_rollout(cfg, env)
+    players = [teacher] + ([rollout] if rollout else [])
     match, slot = env.match, env.slot
     columns = Columns(folder)
     kills = []
+    share = np.random.default_rng(cfg.seed)
     bar = tqdm(total=cfg.episodes, unit="episode", desc="demonstrate", disable=not progress)
     for k in range(cfg.episodes):
         obs, _ = env.reset(seed=cfg.seed + k)
-        teacher.reset(cfg.seed + k)
+        for player in players:
+            player.reset(cfg.seed + k)
         rewards, start, done = [], True, False
         while not done:
             seen = match.perception(slot) if teacher.reads == "perception" else obs
             action = np.asarray(teacher.act(seen), dtype=np.int64)
+            played = action
+            if rollout is not None:  # asked every step, so that its memory follows the episode
+                proposed = np.asarray(rollout.act(obs), dtype=np.int64)
+                played = proposed if share.random() < cfg.rollout_share else action
             columns.append("rgb", obs["rgb"])
             columns.append("audio", obs["audio"].astype(np.float16))
             columns.append("features", obs["features"].astype(np.float32))
@@ -215,12 +245,13 @@ def demonstrate(cfg: ImitationConfig, folder: str | Path, progress: bool = False
             columns.append("actions", action)
             columns.append("starts", np.bool_(start))
             columns.append("episode", np.int64(k))
-            obs, reward, terminated, truncated, info = env.step(action)
+            obs, reward, terminated, truncated, info = env.step(played)
             rewards.append(float(reward))
             start = bool(info.get("died") or info.get("respawned"))
             for event, hook in (("died", "on_death"), ("respawned", "on_respawn")):
-                if info.get(event) and hasattr(teacher, hook):
-                    getattr(teacher, hook)()
+                for player in players:
+                    if info.get(event) and hasattr(player, hook):
+                        getattr(player, hook)()
             done = terminated or truncated
         columns.append("returns", discounted(np.array(rewards), cfg.gamma).astype(np.float32),
                        many=True)  # fmt: skip

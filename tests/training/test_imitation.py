@@ -2,6 +2,7 @@
 sees, windows that never cross an episode, a loss that falls to the teacher's labels, and
 ``hpsp imitate`` writing a checkpoint that drives a slot and starts training."""
 
+import dataclasses
 import subprocess
 import sys
 
@@ -63,6 +64,29 @@ def test_the_demonstrations_are_the_teachers_episodes_seen_as_the_student_sees_t
         column = getattr(data, name)
         assert isinstance(column, np.memmap) and len(column) == len(data), name
         assert (tmp_path / "demos" / f"{name}.raw").stat().st_size == column.nbytes
+
+
+def test_a_rollout_plays_while_the_teacher_labels_every_state(tmp_path):
+    """DAgger: the states are the rollout policy's, the labels the teacher's."""
+    from hpsp.platform.env.features import FEATURE_NAMES
+
+    magazine = FEATURE_NAMES.index("magazine")
+    cfg = ImitationConfig(scenario="shooting-range", teacher="scripted", episodes=2,
+                          time_limit_s=2.0)  # fmt: skip
+    taught = demonstrate(cfg, tmp_path / "teacher")
+    assert (np.diff(taught.features[:, magazine]) < 0).any(), "the teacher fires"
+    idle = demonstrate(dataclasses.replace(cfg, rollout="idle"), tmp_path / "idle")
+    assert (idle.actions[:, 6] == 1).any(), "asked, the teacher would fire"
+    assert (idle.features[:, magazine] == idle.features[0, magazine]).all(), "the rollout did not"
+    assert idle.kills == [0, 0]
+    asked = demonstrate(dataclasses.replace(cfg, rollout="idle", rollout_share=0.0),
+                        tmp_path / "none")  # fmt: skip
+    np.testing.assert_array_equal(asked.actions, taught.actions)
+    np.testing.assert_array_equal(asked.features, taught.features)
+    with pytest.raises(ValueError, match="parameter 'rollout' must be a policy of"):
+        ImitationConfig(rollout="nobody")
+    with pytest.raises(ValueError, match="parameter 'rollout_share' must be"):
+        ImitationConfig(rollout="idle", rollout_share=1.5)
 
 
 def test_columns_refuse_a_row_of_another_shape(tmp_path):

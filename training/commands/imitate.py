@@ -13,7 +13,7 @@ from hpsp.training.commands.run import parse_slots
 # ImitationConfig's parameters that options set (parameter batch_windows is --batch-windows).
 PARAMETERS = ("scenario", "teacher", "episodes", "time_limit_s", "seed", "epochs",
               "batch_windows", "window_steps", "lr", "memory_steps", "balance", "init",
-              "regenerate_every")  # fmt: skip
+              "regenerate_every", "rollout", "rollout_share")  # fmt: skip
 OPTIONS = {"time_limit_s": "--time-limit", "policies": "--slot"}
 
 
@@ -71,6 +71,13 @@ def register(sub: argparse._SubParsersAction) -> None:
         metavar="CKPT",
         help="a checkpoint the student starts from (default fresh weights)",
     )
+    p.add_argument("--rollout", default=d.rollout, metavar="POLICY",
+                   help="DAgger: a policy (the student so far, ckpt:PATH?sample) that plays the "
+                   "demonstrations while the teacher labels every state it reaches (default "
+                   "none: the teacher plays)")  # fmt: skip
+    p.add_argument("--rollout-share", type=float, default=d.rollout_share, metavar="P",
+                   help="with --rollout: the share of steps it plays, the rest the teacher's "
+                   f"(default {d.rollout_share:g})")  # fmt: skip
     p.add_argument("--regenerate-every", type=int, default=None, metavar="N",
                    help="the demonstrations' layouts: a new one every N episodes, 0 the "
                    "scenario's one layout for all (default the scenario's own)")  # fmt: skip
@@ -119,7 +126,8 @@ def run(args: argparse.Namespace) -> int:
     print(json.dumps(dataclasses.asdict(cfg), indent=2))
     with refused_as("--window-steps", ShortEpisodesError):
         s = imitate(cfg, out, progress=not args.no_progress)
-    print(f"teacher: {s['teacher_kills']:.2f} kills an episode over {s['steps']:,} steps")
+    played = "the rollout (the teacher labelling)" if cfg.rollout else "teacher"
+    print(f"{played}: {s['teacher_kills']:.2f} kills an episode over {s['steps']:,} steps")
     print(f"held-out episodes: cross-entropy {s['held_out_cross_entropy']:.3f}, greedy action "
           f"the teacher's on {s['held_out_agreement']:.0%} of steps")  # fmt: skip
     print(f"weights: {s['weights']}  (use them: --slot blue_0=ckpt:{s['weights']} or "
