@@ -138,8 +138,7 @@ def student(cfg: ImitationConfig):
 
 
 def make_teacher_env(cfg: ImitationConfig):
-    """The scenario with its learned slot open, and the teacher made for that slot (and the
-    rollout policy, where ``cfg.rollout`` names one, by ``make_rollout``)."""
+    """The scenario with its learned slot open, and the teacher made for that slot."""
     from hpsp.platform.env.gym_env import HpspEnv
     from hpsp.training.a3c.worker import learned_slot_policy
 
@@ -158,8 +157,8 @@ def make_rollout(cfg: ImitationConfig, env):
 
 
 def check_teacher(cfg: ImitationConfig) -> None:
-    """Refuses an unknown scenario, teacher or rollout policy (ValueError naming it; a rollout
-    checkpoint of another shape too) before anything runs."""
+    """Refuses an unknown scenario, teacher or rollout policy (ValueError naming it) before
+    anything runs."""
     env, _ = make_teacher_env(dataclasses.replace(cfg, time_limit_s=1.0))
     try:
         make_rollout(cfg, env)
