@@ -77,6 +77,9 @@ class ImitationConfig:
     # teacher's own episodes seldom visit. "" is off: the teacher plays every step.
     rollout: str = ""
     rollout_share: Annotated[float, Check(0.0, 1.0)] = 1.0
+    # The first episode the rollout plays: the ones before are the teacher's own (DAgger's
+    # aggregate, the teacher's demonstrations beside the student's labelled states).
+    rollout_from: Annotated[int, Check(0, 100_000)] = 0
 
     def __post_init__(self):
         from hpsp.training.a3c.config import branch_indices, check_policy_names
@@ -213,7 +216,8 @@ def demonstrate(cfg: ImitationConfig, folder: str | Path, progress: bool = False
     """Plays ``cfg.episodes`` episodes with the teacher in the learned slot, keeping what the
     student would have seen and the teacher's action, written to ``folder`` as it plays and
     returned memory-mapped. With ``cfg.rollout``, that policy plays ``cfg.rollout_share`` of
-    the steps (drawn from the seed) and the teacher is only asked."""
+    the steps (drawn from the seed) of the episodes from ``cfg.rollout_from`` on, and the
+    teacher is only asked there."""
     from tqdm import tqdm
 
     env, teacher = make_teacher_env(cfg)
@@ -224,7 +228,7 @@ def demonstrate(cfg: ImitationConfig, folder: str | Path, progress: bool = False
     kills = []
     share = np.random.default_rng(cfg.seed)
     bar = tqdm(total=cfg.episodes, unit="episode", desc="demonstrate", disable=not progress)
-    for k in range(cfg.episodes):
+    for k in range(cfg.episodes):  # the teacher's own episodes first, then the rollout's
         obs, _ = env.reset(seed=cfg.seed + k)
         for player in players:
             player.reset(cfg.seed + k)
@@ -233,7 +237,7 @@ def demonstrate(cfg: ImitationConfig, folder: str | Path, progress: bool = False
             seen = match.perception(slot) if teacher.reads == "perception" else obs
             action = np.asarray(teacher.act(seen), dtype=np.int64)
             played = action
-            if rollout is not None:  # asked every step, so that its memory follows the episode
+            if rollout is not None and k >= cfg.rollout_from:  # asked every step: its memory
                 proposed = np.asarray(rollout.act(obs), dtype=np.int64)
                 played = proposed if share.random() < cfg.rollout_share else action
             columns.append("rgb", obs["rgb"])

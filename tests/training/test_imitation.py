@@ -83,6 +83,11 @@ def test_a_rollout_plays_while_the_teacher_labels_every_state(tmp_path):
                         tmp_path / "none")  # fmt: skip
     np.testing.assert_array_equal(asked.actions, taught.actions)
     np.testing.assert_array_equal(asked.features, taught.features)
+    both = demonstrate(dataclasses.replace(cfg, rollout="idle", rollout_from=1), tmp_path / "both")
+    first = both.episode == 0  # the teacher's own episode, then the rollout's
+    np.testing.assert_array_equal(both.actions[first], taught.actions[taught.episode == 0])
+    second = both.features[~first, magazine]
+    assert (second == second[0]).all() and both.kills[1] == 0
     with pytest.raises(ValueError, match="parameter 'rollout' must be a policy of"):
         ImitationConfig(rollout="nobody")
     with pytest.raises(ValueError, match="parameter 'rollout_share' must be"):

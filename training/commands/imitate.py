@@ -13,7 +13,7 @@ from hpsp.training.commands.run import parse_slots
 # ImitationConfig's parameters that options set (parameter batch_windows is --batch-windows).
 PARAMETERS = ("scenario", "teacher", "episodes", "time_limit_s", "seed", "epochs",
               "batch_windows", "window_steps", "lr", "memory_steps", "balance", "init",
-              "regenerate_every", "rollout", "rollout_share")  # fmt: skip
+              "regenerate_every", "rollout", "rollout_share", "rollout_from")  # fmt: skip
 OPTIONS = {"time_limit_s": "--time-limit", "policies": "--slot"}
 
 
@@ -78,6 +78,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--rollout-share", type=float, default=d.rollout_share, metavar="P",
                    help="with --rollout: the share of steps it plays, the rest the teacher's "
                    f"(default {d.rollout_share:g})")  # fmt: skip
+    p.add_argument("--rollout-from", type=int, default=d.rollout_from, metavar="K",
+                   help="with --rollout: the first episode it plays, the ones before the "
+                   "teacher's own (DAgger's aggregate; default 0, all the rollout's)")  # fmt: skip
     p.add_argument("--regenerate-every", type=int, default=None, metavar="N",
                    help="the demonstrations' layouts: a new one every N episodes, 0 the "
                    "scenario's one layout for all (default the scenario's own)")  # fmt: skip
