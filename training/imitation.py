@@ -49,7 +49,7 @@ class ImitationConfig:
 
     scenario: str = "arena-deathmatch"
     teacher: str = "fsm"  # a policy name for the learned slot (it reads Perception)
-    episodes: Annotated[int, Check(2, 100_000)] = 24  # the last sixth (at least one) held out
+    episodes: Annotated[int, Check(2, 100_000)] = 24  # the last sixth held out (held_out)
     time_limit_s: Annotated[float, Check(0.0, 3600.0, low_open=True)] | None = None
     seed: Annotated[int, Check(0, 2**31 - 1)] = 500_000  # episode k plays seed + k
     epochs: Annotated[int, Check(1, 1000)] = 8
@@ -90,9 +90,15 @@ class ImitationConfig:
         named += [("rollout", self.rollout)] if self.rollout else []
         check_policy_names("ImitationConfig", named)
 
-    @property
-    def held_out(self) -> int:
-        return max(1, self.episodes // 6)
+    def held_out(self) -> list[int]:
+        """The episodes held out: the last sixth (at least one). With an aggregate (the
+        teacher's episodes, then the rollout's from ``rollout_from``), the last sixth of each
+        part, so that the student trains on its own labelled states and is tested on them."""
+        parts = [range(self.episodes)]
+        if self.rollout and 0 < self.rollout_from < self.episodes:
+            parts = [range(self.rollout_from), range(self.rollout_from, self.episodes)]
+        held = [k for part in parts for k in part[len(part) - len(part) // 6 :]]
+        return held or [self.episodes - 1]
 
 
 @dataclass
@@ -338,7 +344,7 @@ def fit(net, data: Demonstrations, cfg: ImitationConfig, progress: bool = False)
     from tqdm import tqdm
 
     episodes = sorted(set(data.episode.tolist()))
-    held = set(episodes[-cfg.held_out :])
+    held = set(cfg.held_out()) & set(episodes)
     train = windows(data, set(episodes) - held, cfg.window_steps)
     test = windows(data, held, cfg.window_steps)
     if not len(train) or not len(test):

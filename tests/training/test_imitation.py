@@ -94,6 +94,18 @@ def test_a_rollout_plays_while_the_teacher_labels_every_state(tmp_path):
         ImitationConfig(rollout="idle", rollout_share=1.5)
 
 
+def test_an_aggregate_holds_out_the_last_sixth_of_each_part():
+    assert ImitationConfig(episodes=24).held_out() == [20, 21, 22, 23]
+    assert ImitationConfig(episodes=24, rollout_from=12).held_out() == [20, 21, 22, 23], (
+        "no rollout"
+    )
+    dagger = ImitationConfig(episodes=24, rollout="idle", rollout_from=12)
+    assert dagger.held_out() == [10, 11, 22, 23], "the teacher's and the student's episodes tested"
+    big = ImitationConfig(episodes=240, rollout="idle", rollout_from=200).held_out()
+    assert big == [*range(167, 200), *range(234, 240)]
+    assert ImitationConfig(episodes=3, rollout="idle", rollout_from=1).held_out() == [2]
+
+
 def test_columns_refuse_a_row_of_another_shape(tmp_path):
     columns = Columns(tmp_path)
     columns.append("x", np.zeros(3, np.float32))

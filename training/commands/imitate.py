@@ -28,7 +28,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         "in its learned slot, keeping what the learner would see there (image, audio, game "
         "features) and the teacher's actions, then trains the memory-decision network to act "
         "as the teacher did (cross-entropy over the action branches; its value head on the "
-        "teacher's returns). The last sixth of the episodes is held out. The folder --out "
+        "teacher's returns). The last sixth of the episodes is held out (of each part with --rollout-from). The folder --out "
         "gets imitation.pt (a checkpoint: use it as --slot blue_0=ckpt:OUT/imitation.pt or "
         "hpsp train --init OUT/imitation.pt), loss.csv, loss.png and loss.svg, config.json.",
     )
