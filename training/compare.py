@@ -34,6 +34,7 @@ from hpsp.platform.env.scenario import Scenario, with_policies
 from hpsp.platform.fileio import atomic_write_text
 from hpsp.training.evaluation import (
     Episode,
+    Journal,
     counted_task_time_s,
     mean_interval,
     rate_interval,
@@ -203,6 +204,7 @@ def compare(
     workers: int = 1,
     progress: bool = False,
     backend: str = "local",
+    journal: Path | None = None,
 ) -> dict[str, Any]:
     """Plays ``trials`` paired trials of ``slot`` with ``policy_a`` and with ``policy_b``.
 
@@ -219,6 +221,8 @@ def compare(
         workers: processes to play in, at least 1; the results do not depend on it.
         progress: show a progress bar over the ``2 * trials`` episodes.
         backend: ``local`` processes or ``ray`` actors; the results do not depend on it.
+        journal: a file the finished episodes are appended to (``evaluation.Journal``); the
+            episodes it already holds for the same side, seeds and code are not played again.
 
     Returns:
         The document ``write_compare`` stores: a header (scenario, slot, policies, trials,
@@ -248,13 +252,13 @@ def compare(
         except ValueError as e:
             raise ValueError(f"policy_{side.lower()}: {e}") from e
     limit_s = scenario.time_limit_s
+    kept = Journal(journal) if journal is not None else None
     bar = tqdm(total=2 * trials, unit="episode", disable=not progress, leave=False)
     rows: dict[str, list[dict]] = {}
     for side, variant in variants.items():
         bar.set_description(f"{side} {policies[side]}")
-        played = run_episodes(
-            variant, trials, seed, workers, on_episode=lambda _: bar.update(1), backend=backend
-        )
+        played = run_episodes(variant, trials, seed, workers, on_episode=lambda _: bar.update(1),
+                              backend=backend, journal=kept)  # fmt: skip
         rows[side] = [trial_row(k, side, e, slot) for k, e in enumerate(played)]
     bar.close()
     values = {side: figure_values(rows[side]) for side in SIDES}

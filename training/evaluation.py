@@ -9,6 +9,7 @@ confidence intervals (Student t for means, Wilson for rates), and ``write_json``
 from __future__ import annotations
 
 import csv
+import hashlib
 import io
 import json
 import math
@@ -116,6 +117,73 @@ def _play(match, job: tuple[int, int]) -> Episode:
     return play_episode(match, *job)
 
 
+def source_digest(root: Path) -> str:
+    """A digest of the Python files under ``root``, their paths and bytes."""
+    digest = hashlib.sha256()
+    for path in sorted(Path(root).rglob("*.py")):
+        digest.update(path.relative_to(root).as_posix().encode() + b"\0" + path.read_bytes())
+    return digest.hexdigest()[:16]
+
+
+def episode_key(scenario: Scenario) -> str:
+    """What an episode of ``scenario`` depends on besides its index and seed: the scenario (its
+    slots' policies among it), the bytes of the checkpoints those policies play and hpsp's own
+    code (``hpsp.platform``, ``hpsp.agents``, ``hpsp.training``). A journal's episode is reused
+    only under the same key, so a change to any of them plays it again."""
+    import hpsp.agents
+    import hpsp.platform
+    import hpsp.training
+
+    digest = hashlib.sha256(json.dumps(asdict(scenario), sort_keys=True, default=str).encode())
+    for _, spec in scenario.slot_specs():
+        kind, _, argument = spec.policy.partition(":")
+        if kind == "ckpt":
+            path = Path(argument.partition("?")[0])
+            digest.update(path.read_bytes() if path.is_file() else b"no file")
+    for package in (hpsp.platform, hpsp.agents, hpsp.training):
+        digest.update(source_digest(Path(next(iter(package.__path__)))).encode())
+    return digest.hexdigest()[:16]
+
+
+class Journal:
+    """Episodes appended to a JSON-lines file as they finish, each under its key
+    (``episode_key``), so that an evaluation cut off (Ctrl-C, a lost machine) goes on where it
+    stopped: ``run_episodes`` plays only the episodes the file does not hold under the key."""
+
+    def __init__(self, path: str | Path):
+        self.path = Path(path)
+
+    def episodes(self, key: str) -> dict[int, Episode]:
+        """The episodes held under ``key``, by index (a line cut off mid-write is skipped)."""
+        found: dict[int, Episode] = {}
+        if not self.path.is_file():
+            return found
+        for line in self.path.read_text(encoding="utf-8").splitlines():
+            try:
+                record = json.loads(line)
+                if record["key"] == key:
+                    e = Episode(**record["episode"])
+                    found[e.episode] = e
+            except (json.JSONDecodeError, KeyError, TypeError):
+                continue
+        return found
+
+    def add(self, key: str, e: Episode) -> None:
+        line = json.dumps({"key": key, "episode": asdict(e)}, default=_plain) + "\n"
+        with open(self.path, "a+b") as f:
+            if f.tell() and (f.seek(-1, 2), f.read(1))[1] != b"\n":
+                line = "\n" + line  # after a line cut off mid-write
+            f.write(line.encode("utf-8"))
+
+    def remove(self) -> None:
+        self.path.unlink(missing_ok=True)
+
+
+def _plain(value):
+    """A numpy scalar as the Python number it holds (for json)."""
+    return value.item()
+
+
 def run_episodes(
     scenario: Scenario,
     episodes: int,
@@ -123,6 +191,7 @@ def run_episodes(
     workers: int = 1,
     on_episode: Callable[[Episode], None] | None = None,
     backend: str = "local",
+    journal: Journal | None = None,
 ) -> list[Episode]:
     """Plays ``episodes`` episodes with seeds ``seed .. seed + episodes - 1``.
 
@@ -135,6 +204,8 @@ def run_episodes(
         on_episode: called with each episode as it finishes (in finishing order).
         backend: ``local`` processes or ``ray`` actors (``run_in_workers``); the episodes do
             not depend on it either.
+        journal: where finished episodes are kept; those it already holds for this scenario
+            (``episode_key``) and seeds are taken from it, not played.
 
     Returns:
         The episodes in episode order.
@@ -147,9 +218,17 @@ def run_episodes(
         raise ValueError(
             f"slots {scenario.learned_slots} are learned: give each a policy to evaluate"
         )
-    jobs = [(k, seed + k) for k in range(episodes)]
-    done: list[Episode] = []
+    key = episode_key(scenario) if journal is not None else ""
+    kept = journal.episodes(key) if journal is not None else {}
+    done = [kept[k] for k in range(episodes) if k in kept and kept[k].seed == seed + k]
+    played = {e.episode for e in done}
+    jobs = [(k, seed + k) for k in range(episodes) if k not in played]
+    for episode in done:
+        if on_episode is not None:
+            on_episode(episode)
     for _, episode in run_in_workers(_play, jobs, workers, _new_match, (scenario,), backend):
+        if journal is not None:
+            journal.add(key, episode)
         done.append(episode)
         if on_episode is not None:
             on_episode(episode)

@@ -29,7 +29,6 @@ frames of a run it uses, the imitation it uses or the FSM agents' code), and it 
 from __future__ import annotations
 
 import dataclasses
-import hashlib
 import json
 import time
 from collections.abc import Callable
@@ -358,14 +357,13 @@ def fsm_digest(root: Path | None = None) -> str:
     the scripted clearer and defenders an evaluation plays with or against, so that one played
     before they changed is played again. The simulator's own code is not in it: a change there
     replays nothing."""
+    from hpsp.training.evaluation import source_digest
+
     if root is None:
         import hpsp.agents.fsm
 
         root = Path(hpsp.agents.fsm.__file__).parent
-    digest = hashlib.sha256()
-    for path in sorted(root.rglob("*.py")):
-        digest.update(path.relative_to(root).as_posix().encode() + b"\0" + path.read_bytes())
-    return digest.hexdigest()[:16]
+    return source_digest(root)
 
 
 def _inputs(plan: Plan, e: EvaluationSpec) -> dict[str, Any]:
@@ -570,7 +568,7 @@ def publish(plan: Plan, r: RunSpec | ImitationSpec) -> Path:
 def evaluate(plan: Plan, e: EvaluationSpec, workers: int = 1, progress: bool = True) -> dict:
     """Plays one evaluation (``hpsp compare``) into ``out/<name>/``, unless its inputs are as
     they were when it last ran."""
-    from hpsp.training.commands.compare import compare_scenario
+    from hpsp.training.commands.compare import JOURNAL, compare_scenario
 
     inputs = _inputs(plan, e)
     record = plan.state["evaluations"].get(e.name, {})
@@ -581,6 +579,7 @@ def evaluate(plan: Plan, e: EvaluationSpec, workers: int = 1, progress: bool = T
     result = compare_scenario(
         e.scenario, e.slot, plan.policy(e.a), plan.policy(e.b), dict(e.policies), e.trials,
         e.seed, workers, e.time_limit_s, plan.out / e.name, progress=progress,
+        journal=plan.runs / f"{e.name}.{JOURNAL}",  # beside the runs, not among the docs
     )  # fmt: skip
     seconds = time.perf_counter() - started
     plan.put("evaluations", e.name, lambda record: {"inputs": inputs, "seconds": seconds})

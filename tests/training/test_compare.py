@@ -4,6 +4,7 @@ numbers, task time counted at the limit for failures, refusals before any episod
 from __future__ import annotations
 
 import csv
+import dataclasses
 import json
 import math
 import subprocess
@@ -13,7 +14,7 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from hpsp.platform.env.scenario import load_scenario
+from hpsp.platform.env.scenario import load_scenario, with_policies
 from hpsp.training.commands import UsageError
 from hpsp.training.commands.compare import compare_scenario
 from hpsp.training.compare import compare, compare_table, relative_difference
@@ -203,6 +204,40 @@ def test_the_python_call_refuses_bad_input_by_parameter(bad, message):
     assert message in str(refused.value)
 
 
+def test_a_comparison_cut_off_goes_on_where_it_stopped(tmp_path, monkeypatch):
+    from hpsp.training import evaluation
+
+    basic = load_scenario("basic", render=False, audio=False)
+    journal = tmp_path / "trials.partial.jsonl"
+    whole = compare(basic, "blue_0", "random", "idle", trials=4, seed=4, journal=journal)
+    lines = journal.read_text().splitlines()
+    assert len(lines) == 8
+    journal.write_text("\n".join(lines[:3]) + "\n" + lines[3][:40])  # cut off mid-line
+    played = []
+    play = evaluation._play
+    monkeypatch.setattr(evaluation, "_play", lambda m, job: played.append(job) or play(m, job))
+    again = compare(basic, "blue_0", "random", "idle", trials=4, seed=4, journal=journal)
+    assert again["rows"] == whole["rows"] and again["differences"] == whole["differences"]
+    assert len(played) == 5, "the three whole lines kept, the cut one and the rest played"
+    assert len(journal.read_text().splitlines()) == 9  # the cut line, then five on lines of theirs
+    shorter = with_policies(basic, {})
+    shorter = dataclasses.replace(shorter, time_limit_s=basic.time_limit_s / 2)
+    compare(shorter, "blue_0", "random", "idle", trials=4, seed=4, journal=journal)
+    assert len(played) == 13, "another scenario reuses nothing"
+
+
+def test_an_episode_key_follows_the_checkpoints_bytes(tmp_path):
+    from hpsp.training.evaluation import episode_key
+
+    ckpt = tmp_path / "a.pt"
+    ckpt.write_bytes(b"one")
+    scenario = with_policies(load_scenario("basic"), {"blue_0": f"ckpt:{ckpt}?sample"})
+    before = episode_key(scenario)
+    assert episode_key(scenario) == before
+    ckpt.write_bytes(b"two")
+    assert episode_key(scenario) != before
+
+
 # --- the command line ------------------------------------------------------------------------
 
 
@@ -221,6 +256,7 @@ def test_compare_cli_plays_paired_trials_prints_tables_and_writes_json_and_csv(t
     assert doc["policies"] == {"A": "fsm-clearer", "B": "fsm-clearer:easy"}
     assert doc["other_policies"] == {"red_0": "fsm:hard", "red_1": "fsm:hard", "red_2": "fsm:hard"}
     assert doc["trials"] == 3 and doc["seeds"] == [2, 3, 4] and doc["time_limit_s"] == 30.0
+    assert not (tmp_path / "trials.partial.jsonl").exists(), "the journal goes once it is done"
     rows = list(csv.DictReader((tmp_path / "compare.csv").open()))
     assert [(r["trial"], r["seed"], r["side"]) for r in rows] == [
         (str(k), str(2 + k), side) for side in "AB" for k in range(3)

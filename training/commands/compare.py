@@ -17,6 +17,8 @@ from hpsp.training.commands.run import (
 )
 from hpsp.training.videos import DEFAULT_SIZE, parse_size, render_episodes
 
+JOURNAL = "trials.partial.jsonl"  # the episodes played so far, in --out, until it is done
+
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
@@ -27,7 +29,9 @@ def register(sub: argparse._SubParsersAction) -> None:
         "each policy's kills, task time (a failure counts at the time limit), time over "
         "successes alone, survival and "
         "ammunition used with 95% intervals, and the differences B - A and (B - A) / A with "
-        "95% intervals from the paired trials; writes compare.json, compare.csv and compare.png.",
+        "95% intervals from the paired trials; writes compare.json, compare.csv and compare.png. "
+        "Cut off, it goes on where it stopped when run again with the same --out (the "
+        f"episodes played so far are kept in {JOURNAL} there until the results are written).",
     )
     p.add_argument("scenario", help="a shipped scenario name or the path of a .toml file")
     p.add_argument(
@@ -77,6 +81,7 @@ def compare_scenario(
     video_size: tuple[int, int] = FRAME_SIZE,
     backend: str = "local",
     address: str | None = None,
+    journal: Path | None = None,
 ) -> dict[str, Any]:
     """Checks every input, plays the paired trials, prints the table, writes JSON and CSV.
 
@@ -100,6 +105,10 @@ def compare_scenario(
         backend: ``local`` processes or ``ray`` actors; the results do not depend on it.
         address: with ``backend="ray"``, the cluster (``auto`` or ``HOST:PORT``); None
             starts a local one.
+        journal: the file finished episodes are kept in until the results are written (default
+            ``out/trials.partial.jsonl``): a comparison cut off goes on from there when run
+            again, playing only the episodes it lacks (those whose scenario, checkpoints or
+            hpsp code changed are played again).
 
     Returns:
         The comparison document (``hpsp.training.compare.compare``) and the paths written
@@ -133,9 +142,13 @@ def compare_scenario(
         check_number("--video-episodes", video_episodes, 1, trials)
         video = output_dir(video, "--video")
     out = output_dir(out if out is not None else Path("runs/compare") / s.name)
+    journal = Path(journal) if journal is not None else out / JOURNAL
     start_backend(backend, address)
     print(f"playing {trials} trials with {policy_a} (A), then with {policy_b} (B), in {slot}")
-    doc = cmp.compare(base, slot, policy_a, policy_b, trials, seed, workers, progress, backend)
+    if journal.is_file():
+        print(f"going on from {journal}: the episodes played there before are kept")
+    doc = cmp.compare(base, slot, policy_a, policy_b, trials, seed, workers, progress, backend,
+                      journal)  # fmt: skip
     print(cmp.compare_table(doc))
     paths = cmp.write_compare(doc, out)
     labels = {f"{side}: {doc['summaries'][side]['policy']}": doc["summaries"][side]
@@ -143,6 +156,7 @@ def compare_scenario(
     paths["figure"] = summary_figure(
         labels, out / "compare.png", f"{s.name}, {slot}: {trials} trials"
     )
+    journal.unlink(missing_ok=True)  # the results are written
     print(f"\ncomparison: {paths['json']}\ntrials: {paths['csv']}\nfigure: {paths['figure']}")
     if video is not None:
         paths["videos"] = []

@@ -28,9 +28,10 @@ def register(sub: argparse._SubParsersAction) -> None:
         "in its learned slot, keeping what the learner would see there (image, audio, game "
         "features) and the teacher's actions, then trains the memory-decision network to act "
         "as the teacher did (cross-entropy over the action branches; its value head on the "
-        "teacher's returns). The last sixth of the episodes is held out (of each part with --rollout-from). The folder --out "
-        "gets imitation.pt (a checkpoint: use it as --slot blue_0=ckpt:OUT/imitation.pt or "
-        "hpsp train --init OUT/imitation.pt), loss.csv, loss.png and loss.svg, config.json.",
+        "teacher's returns). The last sixth of the episodes is held out (of each part with "
+        "--rollout-from). The folder --out gets imitation.pt (a checkpoint: use it as --slot "
+        "blue_0=ckpt:OUT/imitation.pt or hpsp train --init OUT/imitation.pt), loss.csv, "
+        "loss.png and loss.svg, config.json.",
     )
     p.add_argument("--scenario", default=d.scenario,
                    help=f"scenario with one learned slot (default {d.scenario})")  # fmt: skip
