@@ -9,6 +9,9 @@ States and transitions, in the order they are checked (the first that holds is t
     engage -> hold                 out of sight and a body fell: hold for the next one
     engage -> peek                 lost contact while looking into a room: peek again, wait
     engage -> hunt                 the enemy out of sight for a moment: go where it was seen
+    (moving or looking) -> reload  magazine empty, out of a fight: sweep, peek, enter, scan,
+                                   check and hunt (its own empties in fights; a student's
+                                   that it labels in imitation, anywhere)
     sweep|scan -> check            a sound of a fight, or steps close by: turn to it
     peek -> check                  such a sound from behind while looking into a room
     hold -> reload                 magazine low: reload where it holds
@@ -66,6 +69,8 @@ CHECK_S = 1.0
 BEHIND_RAD = math.pi / 2  # a sound farther off the heading than this came from behind
 QUICK_TURN_RAD = 2.3  # farther than this (about 130 deg): the quick 180-degree turn first
 HUNT_S = 8.0
+# The states left for a reload when the magazine is empty (a fight's own rule is engage's).
+DRY_RELOAD = ("sweep", "peek", "enter", "scan", "check", "hunt")
 HOLD_S = 6.0  # after downing a defender: the others, alarmed by the shots, come within this
 DOWNED_S = 2.0  # a death heard this lately counts as one downed in the fight
 FALLBACK_HOLD_S = 8.0
@@ -189,6 +194,7 @@ class Clearer(S.Behaviour):
             Transition("engage", "hold", self._downed_one, "one down: hold for the next"),
             Transition("engage", "peek", self._lost_contact_at_peek, "lost contact: peek again"),
             Transition("engage", "hunt", self._lost_contact, "lost contact"),
+            *(Transition(state, "reload", self._dry, "magazine empty") for state in DRY_RELOAD),
             Transition("sweep", "check", self._heard_something, "heard"),
             Transition("scan", "check", self._heard_something, "heard"),
             Transition("peek", "check", self._heard_behind, "heard behind"),

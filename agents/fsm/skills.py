@@ -207,6 +207,10 @@ class Behaviour:
     def _lost_contact(self, p: Perception) -> bool:
         return not p.enemies_in_view and p.time_s - self.threat_seen_s > LOST_CONTACT_S
 
+    def _dry(self, p: Perception) -> bool:
+        """The magazine empty, with rounds left to load."""
+        return p.magazine == 0 and p.ammo > 0
+
     def _magazine_low(self, p: Perception) -> bool:
         return p.ammo > p.magazine and p.magazine < self.profile.reload_below * p.magazine_size
 

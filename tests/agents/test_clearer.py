@@ -40,6 +40,27 @@ def test_the_clearer_visits_every_room_of_an_empty_building_in_time():
     print("time to visit all 32 rooms (s):", [round(t, 1) for t in times])
 
 
+def test_an_empty_magazine_out_of_a_fight_is_reloaded_where_the_clearer_is():
+    # Its own magazine empties only in fights, which reload; a student it labels in imitation
+    # empties one anywhere, and the label there must be the reload, not walking on dry.
+    m = empty_building(0)
+    m.reset(0)
+    for _ in range(20):
+        m.step({})
+    clearer = m.policies["blue_0"]
+    assert clearer.state in ("clearer:sweep", "clearer:peek", "clearer:enter"), clearer.state
+    weapon = m.combat.weapon(0)
+    weapon.magazine = 0
+    states = []
+    for _ in range(60):
+        m.step({})
+        states.append(clearer.state)
+        if weapon.magazine == weapon.spec.magazine_size:
+            break
+    assert states[0] == "clearer:reload", states[:5]
+    assert weapon.magazine == weapon.spec.magazine_size, f"not reloaded: {states}"
+
+
 def test_the_clearer_engages_an_enemy_in_view():
     m = empty_building(0)
     raw_slots = [
