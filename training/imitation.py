@@ -353,6 +353,11 @@ def fit(net, data: Demonstrations, cfg: ImitationConfig, progress: bool = False)
             f"{cfg.window_steps} steps in both the training and the held-out ones: give more "
             "or longer episodes, or shorter windows"
         )
+    # An aggregate's held-out rollout episodes alone too: the teacher's action in the states the
+    # student reaches (an empty magazine, say) is what DAgger is for.
+    own = {k for k in held if cfg.rollout and cfg.rollout_from and k >= cfg.rollout_from}
+    own_test = windows(data, own, cfg.window_steps) if own != held else test[:0]
+    tests = {"held_out": test} | ({"held_out_rollout": own_test} if len(own_test) else {})
     rng = np.random.default_rng(cfg.seed)
     optimizer = torch.optim.Adam(net.parameters(), lr=cfg.lr, eps=1e-5)
     per_epoch = max(1, len(train) // (cfg.batch_windows * cfg.window_steps))
@@ -372,22 +377,28 @@ def fit(net, data: Demonstrations, cfg: ImitationConfig, progress: bool = False)
             bar.update(1)
             bar.set_postfix(ce=f"{float(ce.detach()):.3f}", agree=f"{agree:.2f}")
         net.eval()
-        with torch.no_grad():
-            held_out = [losses(net, data, chunk, cfg) for chunk in
-                        np.array_split(test, max(1, len(test) // 64))]  # fmt: skip
         mean = sums / per_epoch
-        branches = np.mean([h[3] for h in held_out], axis=0)
-        rows.append({
-            "epoch": epoch + 1,
-            "train_cross_entropy": mean[0],
-            "train_value_loss": mean[1],
-            "train_agreement": mean[2],
-            "held_out_cross_entropy": float(np.mean([float(h[0]) for h in held_out])),
-            "held_out_agreement": float(np.mean([h[2] for h in held_out])),
-        } | {f"held_out_{name}": float(v) for name, v in zip(ACTION_NAMES, branches,
-                                                           strict=True)})  # fmt: skip
+        row = {"epoch": epoch + 1, "train_cross_entropy": mean[0],
+               "train_value_loss": mean[1], "train_agreement": mean[2]}  # fmt: skip
+        for prefix, firsts in tests.items():
+            row |= {f"{prefix}_{k}": v for k, v in evaluate_windows(net, data, firsts, cfg).items()}
+        rows.append(row)
     bar.close()
     return rows
+
+
+def evaluate_windows(net, data: Demonstrations, firsts: np.ndarray, cfg: ImitationConfig) -> dict:
+    """The mean cross-entropy, whole-action agreement and each branch's cross-entropy over the
+    windows starting at ``firsts``, without gradients."""
+    import torch
+
+    with torch.no_grad():
+        chunks = [losses(net, data, chunk, cfg)
+                  for chunk in np.array_split(firsts, max(1, len(firsts) // 64))]  # fmt: skip
+    branches = np.mean([h[3] for h in chunks], axis=0)
+    return {"cross_entropy": float(np.mean([float(h[0]) for h in chunks])),
+            "agreement": float(np.mean([h[2] for h in chunks]))} | {
+        name: float(v) for name, v in zip(ACTION_NAMES, branches, strict=True)}  # fmt: skip
 
 
 def plot_losses(rows: list[dict], path: Path) -> list[Path]:

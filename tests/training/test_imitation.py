@@ -182,6 +182,20 @@ def test_the_other_slots_play_the_policies_given_and_unknown_ones_are_refused(tm
         assert not (tmp_path / "no").exists()
 
 
+def test_an_aggregate_reports_the_rollouts_held_out_states_apart(tmp_path):
+    cfg = ImitationConfig(scenario="shooting-range", teacher="scripted", episodes=12,
+                          time_limit_s=3.0, epochs=1, window_steps=4, batch_windows=8,
+                          rollout="idle", rollout_from=6)  # fmt: skip
+    summary = imitate(cfg, tmp_path / "dagger", progress=False)
+    own = summary["held_out_rollout_cross_entropy"]
+    assert own > 0 and 0 <= summary["held_out_rollout_agreement"] <= 1
+    assert own != summary["held_out_cross_entropy"], "episodes 4, 5 (the teacher's) and 10, 11"
+    header = (tmp_path / "dagger" / "loss.csv").read_text().splitlines()[0].split(",")
+    assert {"held_out_rollout_cross_entropy", "held_out_rollout_weapon"} <= set(header)
+    plain = imitate(dataclasses.replace(cfg, rollout=""), tmp_path / "bc", progress=False)
+    assert "held_out_rollout_cross_entropy" not in plain
+
+
 def test_hpsp_imitate_writes_a_policy_that_plays_and_a_start_for_training(tmp_path):
     out = tmp_path / "bc"
     made = hpsp("imitate", "--scenario", "shooting-range", "--teacher", "scripted",

@@ -134,6 +134,10 @@ def run(args: argparse.Namespace) -> int:
     print(f"{played}: {s['teacher_kills']:.2f} kills an episode over {s['steps']:,} steps")
     print(f"held-out episodes: cross-entropy {s['held_out_cross_entropy']:.3f}, greedy action "
           f"the teacher's on {s['held_out_agreement']:.0%} of steps")  # fmt: skip
+    if "held_out_rollout_cross_entropy" in s:
+        ce, agree = s["held_out_rollout_cross_entropy"], s["held_out_rollout_agreement"]
+        print(f"  the rollout's own of them: cross-entropy {ce:.3f}, greedy action the teacher's "
+              f"on {agree:.0%}")  # fmt: skip
     print(f"weights: {s['weights']}  (use them: --slot blue_0=ckpt:{s['weights']} or "
           f"hpsp train --init {s['weights']})")  # fmt: skip
     return 0
