@@ -226,6 +226,31 @@ def test_a_comparison_cut_off_goes_on_where_it_stopped(tmp_path, monkeypatch):
     assert len(played) == 13, "another scenario reuses nothing"
 
 
+def test_ctrl_c_keeps_the_episodes_played_and_the_same_command_goes_on(tmp_path):
+    import signal
+    import time
+
+    args = [sys.executable, "-m", "hpsp.training.cli", "compare", "basic", "--in", "blue_0",
+            "--a", "random", "--b", "idle", "--trials", "400", "--out", str(tmp_path),
+            "--no-progress"]  # fmt: skip
+    journal = tmp_path / "trials.partial.jsonl"
+    run = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 120
+    while not (journal.exists() and journal.read_text().count("\n") >= 3):
+        assert run.poll() is None and time.monotonic() < deadline, run.communicate()
+        time.sleep(0.1)
+    run.send_signal(signal.SIGINT)
+    _, err = run.communicate(timeout=60)
+    assert run.returncode == 130, err
+    assert f"kept in {journal}; the same command goes on" in err
+    kept = journal.read_text().count("\n")
+    assert 3 <= kept < 800 and not (tmp_path / "compare.json").exists()
+    again = subprocess.run(args, capture_output=True, text=True)
+    assert again.returncode == 0, again.stderr
+    assert "going on from" in again.stdout and not journal.exists()
+    assert json.loads((tmp_path / "compare.json").read_text())["trials"] == 400
+
+
 def test_an_episode_key_follows_the_checkpoints_bytes(tmp_path):
     from hpsp.training.evaluation import episode_key
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -147,8 +148,13 @@ def compare_scenario(
     print(f"playing {trials} trials with {policy_a} (A), then with {policy_b} (B), in {slot}")
     if journal.is_file():
         print(f"going on from {journal}: the episodes played there before are kept")
-    doc = cmp.compare(base, slot, policy_a, policy_b, trials, seed, workers, progress, backend,
-                      journal)  # fmt: skip
+    try:
+        doc = cmp.compare(base, slot, policy_a, policy_b, trials, seed, workers, progress, backend,
+                          journal)  # fmt: skip
+    except KeyboardInterrupt:
+        print(f"\ninterrupted: the episodes played so far are kept in {journal}; the same "
+              "command goes on from there", file=sys.stderr)  # fmt: skip
+        raise
     print(cmp.compare_table(doc))
     paths = cmp.write_compare(doc, out)
     labels = {f"{side}: {doc['summaries'][side]['policy']}": doc["summaries"][side]
@@ -173,6 +179,14 @@ def compare_scenario(
 
 
 def run(args: argparse.Namespace) -> int:
+    try:
+        _compare(args)
+    except KeyboardInterrupt:
+        return 130  # the shell's code for a command stopped by Ctrl-C
+    return 0
+
+
+def _compare(args: argparse.Namespace) -> None:
     compare_scenario(
         args.scenario,
         args.compared_slot,
@@ -191,4 +205,3 @@ def run(args: argparse.Namespace) -> int:
         backend=args.backend,
         address=args.address,
     )
-    return 0
