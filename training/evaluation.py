@@ -175,9 +175,6 @@ class Journal:
                 line = "\n" + line  # after a line cut off mid-write
             f.write(line.encode("utf-8"))
 
-    def remove(self) -> None:
-        self.path.unlink(missing_ok=True)
-
 
 def _plain(value):
     """A numpy scalar as the Python number it holds (for json)."""
