@@ -90,14 +90,17 @@ class ImitationConfig:
         named += [("rollout", self.rollout)] if self.rollout else []
         check_policy_names("ImitationConfig", named)
 
-    def held_out(self) -> list[int]:
-        """The episodes held out: the last sixth (at least one). With an aggregate (the
-        teacher's episodes, then the rollout's from ``rollout_from``), the last sixth of each
-        part, so that the student trains on its own labelled states and is tested on them."""
-        parts = [range(self.episodes)]
+    def parts(self) -> list[range]:
+        """The episodes in one part, or in two for an aggregate: the teacher's, then the
+        rollout's from ``rollout_from``."""
         if self.rollout and 0 < self.rollout_from < self.episodes:
-            parts = [range(self.rollout_from), range(self.rollout_from, self.episodes)]
-        held = [k for part in parts for k in part[len(part) - len(part) // 6 :]]
+            return [range(self.rollout_from), range(self.rollout_from, self.episodes)]
+        return [range(self.episodes)]
+
+    def held_out(self) -> list[int]:
+        """The episodes held out: the last sixth of each part (at least one in all), so that
+        an aggregate's student trains on its own labelled states and is tested on them."""
+        held = [k for part in self.parts() for k in part[len(part) - len(part) // 6 :]]
         return held or [self.episodes - 1]
 
 
@@ -355,7 +358,8 @@ def fit(net, data: Demonstrations, cfg: ImitationConfig, progress: bool = False)
         )
     # An aggregate's held-out rollout episodes alone too: the teacher's action in the states the
     # student reaches (an empty magazine, say) is what DAgger is for.
-    own = {k for k in held if cfg.rollout and cfg.rollout_from and k >= cfg.rollout_from}
+    parts = cfg.parts()
+    own = held & set(parts[-1]) if len(parts) == 2 else set()
     own_test = windows(data, own, cfg.window_steps) if own != held else test[:0]
     tests = {"held_out": test} | ({"held_out_rollout": own_test} if len(own_test) else {})
     rng = np.random.default_rng(cfg.seed)

@@ -180,28 +180,24 @@ def compare_scenario(
 
 def run(args: argparse.Namespace) -> int:
     try:
-        _compare(args)
+        compare_scenario(
+            args.scenario,
+            args.compared_slot,
+            args.policy_a,
+            args.policy_b,
+            parse_slots(args.slot),
+            args.trials,
+            args.seed,
+            args.workers,
+            args.time_limit,
+            args.out,
+            progress=not args.no_progress,
+            video=args.video,
+            video_episodes=args.video_episodes,
+            video_size=parse_size(args.video_size, "--video-size"),
+            backend=args.backend,
+            address=args.address,
+        )
     except KeyboardInterrupt:
         return 130  # the shell's code for a command stopped by Ctrl-C
     return 0
-
-
-def _compare(args: argparse.Namespace) -> None:
-    compare_scenario(
-        args.scenario,
-        args.compared_slot,
-        args.policy_a,
-        args.policy_b,
-        parse_slots(args.slot),
-        args.trials,
-        args.seed,
-        args.workers,
-        args.time_limit,
-        args.out,
-        progress=not args.no_progress,
-        video=args.video,
-        video_episodes=args.video_episodes,
-        video_size=parse_size(args.video_size, "--video-size"),
-        backend=args.backend,
-        address=args.address,
-    )
