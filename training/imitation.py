@@ -80,6 +80,11 @@ class ImitationConfig:
     # The first episode the rollout plays: the ones before are the teacher's own (DAgger's
     # aggregate, the teacher's demonstrations beside the student's labelled states).
     rollout_from: Annotated[int, Check(0, 100_000)] = 0
+    # The share of each minibatch's windows drawn from those where the teacher had an enemy in
+    # view on some step (its Perception, kept beside the labels to weigh them, never an input):
+    # the FSM clearer fights on about 1% of its steps, so aiming is 1% of what it shows. 0
+    # draws every window alike.
+    engaged_share: Annotated[float, Check(0.0, 1.0)] = 0.0
 
     def __post_init__(self):
         from hpsp.training.a3c.config import branch_indices, check_policy_names
@@ -118,6 +123,8 @@ class Demonstrations:
     episode: np.ndarray  # (N,) int: the episode each step belongs to
     kills: list[int]  # the teacher's kills per episode (how good the example was)
     objective: np.ndarray | None = None  # (N, O) float32: the route hint, where the scenario has it
+    # (N,) bool: the teacher had an enemy in view (weighs windows; the student never reads it)
+    engaged: np.ndarray | None = None
 
     def __len__(self) -> int:
         return len(self.actions)
@@ -243,7 +250,8 @@ def demonstrate(cfg: ImitationConfig, folder: str | Path, progress: bool = False
             player.reset(cfg.seed + k)
         rewards, start, done = [], True, False
         while not done:
-            seen = match.perception(slot) if teacher.reads == "perception" else obs
+            perception = match.perception(slot)
+            seen = perception if teacher.reads == "perception" else obs
             action = np.asarray(teacher.act(seen), dtype=np.int64)
             played = action
             if rollout is not None and k >= cfg.rollout_from:  # asked every step: its memory
@@ -257,6 +265,7 @@ def demonstrate(cfg: ImitationConfig, folder: str | Path, progress: bool = False
             columns.append("actions", action)
             columns.append("starts", np.bool_(start))
             columns.append("episode", np.int64(k))
+            columns.append("engaged", np.bool_(bool(perception.enemies_in_view)))
             obs, reward, terminated, truncated, info = env.step(played)
             rewards.append(float(reward))
             start = bool(info.get("died") or info.get("respawned"))
@@ -274,7 +283,8 @@ def demonstrate(cfg: ImitationConfig, folder: str | Path, progress: bool = False
     env.close()
     c = columns.map()
     return Demonstrations(c["rgb"], c["audio"], c["features"], c["actions"], c["returns"],
-                          c["starts"], c["episode"], kills, c.get("objective"))  # fmt: skip
+                          c["starts"], c["episode"], kills, c.get("objective"),
+                          c.get("engaged"))  # fmt: skip
 
 
 def windows(data: Demonstrations, episodes: set[int], length: int) -> np.ndarray:
@@ -284,6 +294,15 @@ def windows(data: Demonstrations, episodes: set[int], length: int) -> np.ndarray
     ok = ends < len(data)
     index, ends = index[ok], ends[ok]
     return index[data.episode[ends] == data.episode[index]]
+
+
+def engaged_windows(data: Demonstrations, firsts: np.ndarray, length: int) -> np.ndarray:
+    """Those of the windows starting at ``firsts`` with a step where the teacher had an enemy
+    in view (none where the demonstrations do not say)."""
+    if data.engaged is None:
+        return firsts[:0]
+    count = np.concatenate([[0], np.cumsum(data.engaged, dtype=np.int64)])
+    return firsts[count[firsts + length] > count[firsts]]
 
 
 def _observations(data: Demonstrations, rows: np.ndarray) -> dict[str, torch.Tensor]:
@@ -362,6 +381,11 @@ def fit(net, data: Demonstrations, cfg: ImitationConfig, progress: bool = False)
     own = held & set(parts[-1]) if len(parts) == 2 else set()
     own_test = windows(data, own, cfg.window_steps) if own != held else test[:0]
     tests = {"held_out": test} | ({"held_out_rollout": own_test} if len(own_test) else {})
+    # And the windows where the teacher saw an enemy: its aim, a percent of its steps.
+    fights = engaged_windows(data, test, cfg.window_steps)
+    tests |= {"held_out_engaged": fights} if len(fights) else {}
+    engaged = engaged_windows(data, train, cfg.window_steps)
+    focused = round(cfg.engaged_share * cfg.batch_windows) if len(engaged) else 0
     rng = np.random.default_rng(cfg.seed)
     optimizer = torch.optim.Adam(net.parameters(), lr=cfg.lr, eps=1e-5)
     per_epoch = max(1, len(train) // (cfg.batch_windows * cfg.window_steps))
@@ -371,7 +395,9 @@ def fit(net, data: Demonstrations, cfg: ImitationConfig, progress: bool = False)
         net.train()
         sums = np.zeros(3)
         for _ in range(per_epoch):
-            firsts = rng.choice(train, size=cfg.batch_windows)
+            firsts = rng.choice(train, size=cfg.batch_windows - focused)
+            if focused:
+                firsts = np.concatenate([rng.choice(engaged, size=focused), firsts])
             ce, value, agree, _ = losses(net, data, firsts, cfg)
             optimizer.zero_grad()
             (ce + cfg.value_coef * value).backward()
@@ -383,7 +409,8 @@ def fit(net, data: Demonstrations, cfg: ImitationConfig, progress: bool = False)
         net.eval()
         mean = sums / per_epoch
         row = {"epoch": epoch + 1, "train_cross_entropy": mean[0],
-               "train_value_loss": mean[1], "train_agreement": mean[2]}  # fmt: skip
+               "train_value_loss": mean[1], "train_agreement": mean[2],
+               "train_engaged_windows": len(engaged)}  # fmt: skip
         for prefix, firsts in tests.items():
             row |= {f"{prefix}_{k}": v for k, v in evaluate_windows(net, data, firsts, cfg).items()}
         rows.append(row)

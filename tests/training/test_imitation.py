@@ -16,6 +16,8 @@ from hpsp.training.imitation import (
     Demonstrations,
     ImitationConfig,
     demonstrate,
+    engaged_windows,
+    fit,
     imitate,
     make_teacher_env,
     student,
@@ -49,6 +51,15 @@ def test_windows_stay_inside_one_episode():
     assert windows(data, {2}, 2).tolist() == []
 
 
+def test_engaged_windows_are_those_with_a_step_where_the_teacher_saw_an_enemy():
+    data = fake([0, 0, 0, 0, 0, 1, 1, 1])
+    firsts = windows(data, {0, 1}, 2)
+    assert engaged_windows(data, firsts, 2).tolist() == [], "no engaged column: none"
+    data.engaged = np.array([0, 0, 1, 0, 0, 0, 0, 1], bool)
+    assert firsts.tolist() == [0, 1, 2, 3, 5, 6]
+    assert engaged_windows(data, firsts, 2).tolist() == [1, 2, 6]
+
+
 def test_the_demonstrations_are_the_teachers_episodes_seen_as_the_student_sees_them(tmp_path):
     cfg = ImitationConfig(scenario="shooting-range", teacher="scripted", episodes=2,
                           time_limit_s=2.0)  # fmt: skip
@@ -60,7 +71,7 @@ def test_the_demonstrations_are_the_teachers_episodes_seen_as_the_student_sees_t
     assert fired.any() and not fired.all()
     assert np.isfinite(data.returns).all()
     # On disk, not in memory: each column is mapped from its file, a row per step.
-    for name in ("rgb", "audio", "features", "actions", "returns", "starts", "episode"):
+    for name in ("rgb", "audio", "features", "actions", "returns", "starts", "episode", "engaged"):
         column = getattr(data, name)
         assert isinstance(column, np.memmap) and len(column) == len(data), name
         assert (tmp_path / "demos" / f"{name}.raw").stat().st_size == column.nbytes
@@ -196,6 +207,35 @@ def test_an_aggregate_reports_the_rollouts_held_out_states_apart(tmp_path):
     assert "held_out_rollout_cross_entropy" not in plain
 
 
+def test_engaged_share_draws_that_share_of_each_minibatch_from_the_teachers_fights(
+    tmp_path, monkeypatch
+):
+    import hpsp.training.imitation as imitation
+
+    cfg = ImitationConfig(scenario="arena-easy", teacher="fsm", episodes=6, time_limit_s=6.0,
+                          epochs=1, window_steps=4, batch_windows=8)  # fmt: skip
+    data = demonstrate(cfg, tmp_path / "demos")
+    fired = data.actions[:, 6] == 1  # the FSM agent shoots at what it sees, and not always sees
+    assert fired.any() and data.engaged[fired].all() and 0.05 < data.engaged.mean() < 0.5
+    drawn, real = [], imitation.losses
+    monkeypatch.setattr(imitation, "losses", lambda net, d, firsts, c: (
+        drawn.append((c.engaged_share, firsts)) or real(net, d, firsts, c)))  # fmt: skip
+    for share in (0.0, 0.5):
+        rows = fit(student(cfg), data, dataclasses.replace(cfg, engaged_share=share))
+        assert rows[-1]["train_engaged_windows"] > 0
+        assert np.isfinite(rows[-1]["held_out_engaged_weapon"]), "the fights held out, apart"
+    train = windows(data, set(range(5)), 4)
+    fights = set(engaged_windows(data, train, 4).tolist())
+    for share, least in ((0.0, 0), (0.5, 4)):
+        batches = [f for s, f in drawn if s == share and len(f) == 8]  # not the held-out chunks
+        counts = [sum(int(w) in fights for w in firsts) for firsts in batches]
+        assert batches and min(counts) >= least, (share, counts)
+    share_of_fights = len(fights) / len(train)
+    assert share_of_fights < 0.5, "without the share, a batch is mostly not fighting"
+    with pytest.raises(ValueError, match="'engaged_share'"):
+        ImitationConfig(engaged_share=1.5)
+
+
 def test_hpsp_imitate_writes_a_policy_that_plays_and_a_start_for_training(tmp_path):
     out = tmp_path / "bc"
     made = hpsp("imitate", "--scenario", "shooting-range", "--teacher", "scripted",
@@ -215,7 +255,8 @@ def test_hpsp_imitate_writes_a_policy_that_plays_and_a_start_for_training(tmp_pa
                    "--out", str(tmp_path / "train"))  # fmt: skip
     assert trained.returncode == 0, trained.stderr
     for bad, option in ((("--episodes", "1"), "--episodes"), (("--balance", "fire"), "--balance"),
-                        (("--init", str(tmp_path / "none.pt")), "--init")):  # fmt: skip
+                        (("--init", str(tmp_path / "none.pt")), "--init"),
+                        (("--engaged-share", "2"), "--engaged-share")):  # fmt: skip
         refused = hpsp("imitate", *bad, "--out", str(tmp_path / "no"))
         assert refused.returncode == 2 and f"{option}:" in refused.stderr, refused.stderr
         assert not (tmp_path / "no").exists()

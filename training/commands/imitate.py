@@ -13,7 +13,8 @@ from hpsp.training.commands.run import parse_slots
 # ImitationConfig's parameters that options set (parameter batch_windows is --batch-windows).
 PARAMETERS = ("scenario", "teacher", "episodes", "time_limit_s", "seed", "epochs",
               "batch_windows", "window_steps", "lr", "memory_steps", "balance", "init",
-              "regenerate_every", "rollout", "rollout_share", "rollout_from")  # fmt: skip
+              "regenerate_every", "rollout", "rollout_share", "rollout_from",
+              "engaged_share")  # fmt: skip
 OPTIONS = {"time_limit_s": "--time-limit", "policies": "--slot"}
 
 
@@ -82,6 +83,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--rollout-from", type=int, default=d.rollout_from, metavar="K",
                    help="with --rollout: the first episode it plays, the ones before the "
                    "teacher's own (DAgger's aggregate; default 0, all the rollout's)")  # fmt: skip
+    p.add_argument("--engaged-share", type=float, default=d.engaged_share, metavar="P",
+                   help="the share of each minibatch's windows drawn from those where the "
+                   "teacher had an enemy in view (its aim; default 0: all alike)")  # fmt: skip
     p.add_argument("--regenerate-every", type=int, default=None, metavar="N",
                    help="the demonstrations' layouts: a new one every N episodes, 0 the "
                    "scenario's one layout for all (default the scenario's own)")  # fmt: skip
