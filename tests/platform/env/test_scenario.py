@@ -23,6 +23,7 @@ def test_shipped_scenarios_load():
         "building-clearance-varied",
         "building-floor",
         "building-ground-floor",
+        "building-ground-three",
         "building-one-defender",
         "building-one-floor",
         "shooting-range",
