@@ -29,7 +29,7 @@ from typing import TYPE_CHECKING, Annotated, Any
 
 import numpy as np
 
-from hpsp.platform.env.spaces import ACTION_NAMES
+from hpsp.platform.env.spaces import ACTION_BRANCHES, ACTION_NAMES, ACTION_SIZES
 from hpsp.platform.fileio import atomic_write_text
 from hpsp.platform.world.validation import Check, Where, validate_fields
 
@@ -85,12 +85,20 @@ class ImitationConfig:
     # the FSM clearer fights on about 1% of its steps, so aiming is 1% of what it shows. 0
     # draws every window alike.
     engaged_share: Annotated[float, Check(0.0, 1.0)] = 0.0
+    # Logit adjustment after training: each balanced branch's logits are moved by
+    # prior_correction * log(the share of each of its labels in the training episodes), so that
+    # the attacks the balance taught as often as "none" come back to the teacher's rate (1: all
+    # the way; 0: the balanced student as it learnt).
+    prior_correction: Annotated[float, Check(0.0, 2.0)] = 0.0
 
     def __post_init__(self):
         from hpsp.training.a3c.config import branch_indices, check_policy_names
 
         validate_fields(self, Where("ImitationConfig"))
         branch_indices(self.balance, "ImitationConfig: parameter 'balance'")
+        if self.prior_correction and not self.balance:
+            raise ValueError("ImitationConfig: parameter 'prior_correction' corrects the branches "
+                             "'balance' names, and it names none")  # fmt: skip
         named = [("policies", p) for p in self.policies.values()]
         named += [("rollout", self.rollout)] if self.rollout else []
         check_policy_names("ImitationConfig", named)
@@ -432,6 +440,28 @@ def evaluate_windows(net, data: Demonstrations, firsts: np.ndarray, cfg: Imitati
         name: float(v) for name, v in zip(ACTION_NAMES, branches, strict=True)}  # fmt: skip
 
 
+def label_shares(data: Demonstrations, episodes: set[int], branches: list[int]) -> dict:
+    """Each branch's share of each of its values among the teacher's labels in ``episodes``."""
+    rows = np.isin(data.episode, list(episodes))
+    return {b: np.bincount(data.actions[rows, b], minlength=ACTION_SIZES[b]) / max(rows.sum(), 1)
+            for b in branches}  # fmt: skip
+
+
+def correct_priors(net, shares: dict[int, np.ndarray], strength: float) -> None:
+    """Logit adjustment (Menon et al., 2021): adds ``strength * log(share / largest share)`` to
+    the policy head's bias of each branch in ``shares``, for the values the teacher took. A
+    student trained class-balanced has learnt each value as if they were equally common; this
+    gives back the teacher's base rates. A value the teacher never took is left as it is."""
+    import torch
+
+    with torch.no_grad():
+        for b, share in shares.items():
+            took = share > 0
+            shift = np.zeros(len(share))
+            shift[took] = strength * np.log(share[took] / share.max())
+            net.policy[b].bias += torch.as_tensor(shift, dtype=net.policy[b].bias.dtype)
+
+
 def plot_losses(rows: list[dict], path: Path) -> list[Path]:
     import matplotlib
 
@@ -468,6 +498,13 @@ def imitate(cfg: ImitationConfig, out: str | Path, progress: bool = True) -> dic
         data = demonstrate(cfg, folder, progress)
         rows = fit(net, data, cfg, progress)
         steps, kills = len(data), float(np.mean(data.kills))
+        shares = {}
+        if cfg.prior_correction:
+            from hpsp.training.a3c.config import branch_indices
+
+            trained = set(data.episode.tolist()) - set(cfg.held_out())
+            shares = label_shares(data, trained, branch_indices(cfg.balance, "balance"))
+            correct_priors(net, shares, cfg.prior_correction)
         del data  # the memory maps, before their files go
     atomic_write_text(out / "config.json", json.dumps(dataclasses.asdict(cfg), indent=2) + "\n")
     buf = io.StringIO()
@@ -477,6 +514,9 @@ def imitate(cfg: ImitationConfig, out: str | Path, progress: bool = True) -> dic
     atomic_write_text(out / "loss.csv", buf.getvalue())
     plot_losses(rows, out / "loss.png")
     summary = {"steps": steps, "teacher_kills": kills} | rows[-1]
+    summary |= {f"label_share_{ACTION_NAMES[b]}_{value}": float(v)
+                for b, share in shares.items()
+                for value, v in zip(ACTION_BRANCHES[b][1], share, strict=True)}  # fmt: skip
     save_weights(out / "imitation.pt", net, imitation=dataclasses.asdict(cfg),
                  summary={k: float(v) for k, v in summary.items()})  # fmt: skip
     return summary | {"weights": str(out / "imitation.pt")}

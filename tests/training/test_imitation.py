@@ -236,6 +236,28 @@ def test_engaged_share_draws_that_share_of_each_minibatch_from_the_teachers_figh
         ImitationConfig(engaged_share=1.5)
 
 
+def test_prior_correction_gives_the_balanced_branch_back_the_teachers_base_rates(tmp_path):
+    """Logit adjustment: the same run with and without it differs only in the weapon head's bias,
+    by the log of the labels' shares; with sampled play the attack becomes as rare as the
+    teacher's."""
+    cfg = ImitationConfig(scenario="arena-easy", teacher="fsm", episodes=4, time_limit_s=6.0,
+                          epochs=1, window_steps=4, batch_windows=8, balance="weapon")  # fmt: skip
+    plain = imitate(cfg, tmp_path / "plain", progress=False)
+    corrected = imitate(dataclasses.replace(cfg, prior_correction=1.0), tmp_path / "corrected",
+                        progress=False)  # fmt: skip
+    assert "label_share_weapon_attack" not in plain
+    share = np.array([corrected[f"label_share_weapon_{v}"] for v in ("none", "attack", "reload")])
+    assert share.sum() == pytest.approx(1) and 0 < share[1] < 0.2 and share[2] == 0
+    before = load_network(str(tmp_path / "plain" / "imitation.pt")).state_dict()
+    after = load_network(str(tmp_path / "corrected" / "imitation.pt")).state_dict()
+    changed = [k for k in before if not torch.equal(before[k], after[k])]
+    assert changed == ["policy.6.bias"], changed
+    shift = (after["policy.6.bias"] - before["policy.6.bias"]).numpy()
+    np.testing.assert_allclose(shift, [0, np.log(share[1] / share[0]), 0], atol=2e-3)
+    with pytest.raises(ValueError, match="'prior_correction' corrects the branches 'balance'"):
+        ImitationConfig(prior_correction=1.0)
+
+
 def test_hpsp_imitate_writes_a_policy_that_plays_and_a_start_for_training(tmp_path):
     out = tmp_path / "bc"
     made = hpsp("imitate", "--scenario", "shooting-range", "--teacher", "scripted",
@@ -256,7 +278,8 @@ def test_hpsp_imitate_writes_a_policy_that_plays_and_a_start_for_training(tmp_pa
     assert trained.returncode == 0, trained.stderr
     for bad, option in ((("--episodes", "1"), "--episodes"), (("--balance", "fire"), "--balance"),
                         (("--init", str(tmp_path / "none.pt")), "--init"),
-                        (("--engaged-share", "2"), "--engaged-share")):  # fmt: skip
+                        (("--engaged-share", "2"), "--engaged-share"),
+                        (("--prior-correction", "1"), "--prior-correction")):  # fmt: skip
         refused = hpsp("imitate", *bad, "--out", str(tmp_path / "no"))
         assert refused.returncode == 2 and f"{option}:" in refused.stderr, refused.stderr
         assert not (tmp_path / "no").exists()

@@ -14,7 +14,7 @@ from hpsp.training.commands.run import parse_slots
 PARAMETERS = ("scenario", "teacher", "episodes", "time_limit_s", "seed", "epochs",
               "batch_windows", "window_steps", "lr", "memory_steps", "balance", "init",
               "regenerate_every", "rollout", "rollout_share", "rollout_from",
-              "engaged_share")  # fmt: skip
+              "engaged_share", "prior_correction")  # fmt: skip
 OPTIONS = {"time_limit_s": "--time-limit", "policies": "--slot"}
 
 
@@ -86,6 +86,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--engaged-share", type=float, default=d.engaged_share, metavar="P",
                    help="the share of each minibatch's windows drawn from those where the "
                    "teacher had an enemy in view (its aim; default 0: all alike)")  # fmt: skip
+    p.add_argument("--prior-correction", type=float, default=d.prior_correction, metavar="T",
+                   help="with --balance: after training, move the balanced branches' logits by T "
+                   "* log(each label's share), giving back the teacher's base rates (logit "
+                   "adjustment; 1 all the way; default 0, none)")  # fmt: skip
     p.add_argument("--regenerate-every", type=int, default=None, metavar="N",
                    help="the demonstrations' layouts: a new one every N episodes, 0 the "
                    "scenario's one layout for all (default the scenario's own)")  # fmt: skip
