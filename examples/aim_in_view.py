@@ -34,6 +34,7 @@ from hpsp.training.commands.run import parse_slots
 
 WEAPON = [name for name, _ in ACTION_BRANCHES].index("weapon")
 ATTACK = 1
+RECENT = 8  # agent steps, about 0.9 s
 
 
 def image_width_px(distance_m: float, width_px: int, fovy_deg: float) -> float:
@@ -45,7 +46,8 @@ def image_width_px(distance_m: float, width_px: int, fovy_deg: float) -> float:
 
 def play(name: str, scenario: str, policies: dict, seeds: list[int]) -> dict:
     """Per-step records of ``name`` playing ``seeds``: the nearest enemy in view (distance,
-    azimuth) or None, and whether it fired; and the episodes' shots and hits."""
+    azimuth) or None, whether it fired and the episode's seed; and the episodes' shots and
+    hits."""
     env = HpspEnv(scenario, policies=policies)
     policy = learned_slot_policy(env, name)
     match, slot = env.match, env.slot
@@ -59,7 +61,7 @@ def play(name: str, scenario: str, policies: dict, seeds: list[int]) -> dict:
             action = policy.act(p if policy.reads == "perception" else obs)
             near = min(p.enemies_in_view, key=lambda s: s.distance_m, default=None)
             fired = int(action[WEAPON]) == ATTACK and p.magazine > 0 and not p.reloading
-            steps.append((near and (near.distance_m, near.azimuth_rad), fired))
+            steps.append((near and (near.distance_m, near.azimuth_rad), fired, seed))
             obs, _, terminated, truncated, info = env.step(action)
             for event, hook in (("died", "on_death"), ("respawned", "on_respawn")):
                 if info.get(event) and hasattr(policy, hook):
@@ -74,8 +76,16 @@ def play(name: str, scenario: str, policies: dict, seeds: list[int]) -> dict:
 
 def summary(rec: dict) -> dict:
     steps, width = rec["steps"], rec["width"]
-    seen = [s for s, _ in steps if s]
-    fired = [s for s, f in steps if f]
+    seen = [s for s, _, _ in steps if s]
+    fired = [s for s, f, _ in steps if f]
+    # Fired with none in view, but one was within the last RECENT steps of the same episode
+    # (a burst that goes on after the enemy fell or stepped out of sight).
+    last_seen, after = {}, 0
+    for t, (s, f, episode) in enumerate(steps):
+        if s:
+            last_seen[episode] = t
+        elif f and t - last_seen.get(episode, -RECENT - 1) <= RECENT:
+            after += 1
     fired_seen = [s for s in fired if s]
     dist = np.array([d for d, _ in seen]) if seen else np.zeros(0)
     px = np.array([image_width_px(d, width, body.FOVY_DEG) for d in dist])
@@ -90,6 +100,8 @@ def summary(rec: dict) -> dict:
         "width px <= 4": float(np.mean(px <= 4)) if len(px) else math.nan,
         "steps fired": len(fired),
         "fired, none in view": 1 - len(fired_seen) / max(len(fired), 1),
+        f"  of them, one in the last {RECENT}": after / max(len(fired) - len(fired_seen), 1),
+        "in view: fired": len(fired_seen) / max(len(seen), 1),
         "fired: |azimuth| deg (median)": float(np.median(off)) if len(off) else math.nan,
         "fired: aim off the body": float(np.mean(off > np.array(half))) if len(off) else math.nan,
         "hits per round": rec["hits"] / max(rec["shots"], 1),
@@ -115,10 +127,10 @@ def main(argv: list[str] | None = None) -> int:
     seeds = list(range(args.seed, args.seed + args.episodes))
     rows = {name: summary(play(name, args.scenario, policies, seeds)) for name in args.policies}
     keys = list(next(iter(rows.values())))
-    print(f"{'':34}" + "".join(f"{n[-28:]:>30}" for n in rows))
+    print(f"{'':36}" + "".join(f"{n[-28:]:>30}" for n in rows))
     for k in keys:
         cells = [rows[n][k] for n in rows]
-        print(f"{k:34}" + "".join(f"{c:>30.3f}" if isinstance(c, float) else f"{c:>30}"
+        print(f"{k:36}" + "".join(f"{c:>30.3f}" if isinstance(c, float) else f"{c:>30}"
                                   for c in cells))  # fmt: skip
     return 0
 
