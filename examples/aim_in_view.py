@@ -1,5 +1,5 @@
 """What a clearer sees of the defenders it fights, and how far off its aim is when it fires
-(docs/results.md, "What the learned clearer sees of a defender").
+(docs/results.md, "Where the learned clearer's rounds go").
 
     python examples/aim_in_view.py ckpt:models/clearer-bc-one-defender.pt?sample fsm-clearer \\
         --scenario building-clearance --slot red=fsm-defender:normal --episodes 10
@@ -9,19 +9,23 @@ the slot's ``Perception`` for the analysis only (the learned policy is given not
 whether an enemy is in view and with a clear line of sight, how far off the centre of view the
 nearest one is (its azimuth; the weapon fires at the centre) and how many pixels wide its body
 is in the camera image. It prints one table: the share of steps with an enemy in view, the
-distances and image widths then, the steps fired and how far off the fired shots' nearest enemy
-was, and the hits per round from the episode metrics.
+distances and image widths then, the steps fired (with none in view, and of those how many
+followed one seen in the last second) and how far off the fired shots' nearest enemy was, and
+the hits per round from the episode metrics. ``--frames DIR`` keeps, as PNG files, what each
+policy saw on its first 12 steps fired blind: what it was shooting at.
 """
 
 from __future__ import annotations
 
 import argparse
 import math
+from pathlib import Path
 
 # Before mujoco: the offscreen GL backend (MUJOCO_GL) is chosen on import.
 from hpsp.platform import glsetup  # noqa: F401
 
 # isort: split
+import cv2
 import numpy as np
 from tqdm import tqdm
 
@@ -44,14 +48,22 @@ def image_width_px(distance_m: float, width_px: int, fovy_deg: float) -> float:
     return 2 * focal_px * math.atan(body.RADIUS_M / max(distance_m, body.RADIUS_M))
 
 
-def play(name: str, scenario: str, policies: dict, seeds: list[int]) -> dict:
+def play(
+    name: str,
+    scenario: str,
+    policies: dict,
+    seeds: list[int],
+    frames: Path | None = None,
+    most: int = 12,
+) -> dict:
     """Per-step records of ``name`` playing ``seeds``: the nearest enemy in view (distance,
     azimuth) or None, whether it fired and the episode's seed; and the episodes' shots and
-    hits."""
+    hits. With ``frames``, the image the policy saw on its first ``most`` steps fired blind (no
+    enemy in view, none in the last RECENT steps) goes there as PNG files."""
     env = HpspEnv(scenario, policies=policies)
     policy = learned_slot_policy(env, name)
     match, slot = env.match, env.slot
-    steps, shots, hits = [], 0, 0
+    steps, shots, hits, saved = [], 0, 0, 0
     for seed in tqdm(seeds, desc=name, unit="episode"):
         obs, _ = env.reset(seed=seed)
         policy.reset(seed)
@@ -62,6 +74,11 @@ def play(name: str, scenario: str, policies: dict, seeds: list[int]) -> dict:
             near = min(p.enemies_in_view, key=lambda s: s.distance_m, default=None)
             fired = int(action[WEAPON]) == ATTACK and p.magazine > 0 and not p.reloading
             steps.append((near and (near.distance_m, near.azimuth_rad), fired, seed))
+            if frames is not None and saved < most and fired and blind(steps):
+                frames.mkdir(parents=True, exist_ok=True)
+                png = frames / f"{safe(name)}-{seed}-{p.tick}.png"
+                cv2.imwrite(str(png), cv2.cvtColor(obs["rgb"], cv2.COLOR_RGB2BGR))
+                saved += 1
             obs, _, terminated, truncated, info = env.step(action)
             for event, hook in (("died", "on_death"), ("respawned", "on_respawn")):
                 if info.get(event) and hasattr(policy, hook):
@@ -72,6 +89,16 @@ def play(name: str, scenario: str, policies: dict, seeds: list[int]) -> dict:
     width = env.observation_space["rgb"].shape[1]
     env.close()
     return {"steps": steps, "shots": shots, "hits": hits, "width": width}
+
+
+def blind(steps: list) -> bool:
+    """Whether none of the last RECENT + 1 steps of this episode had an enemy in view."""
+    episode = steps[-1][2]
+    return not any(s for s, _, e in steps[-RECENT - 1 :] if e == episode)
+
+
+def safe(name: str) -> str:
+    return "".join(c if c.isalnum() or c in "-_." else "_" for c in name)[-60:]
 
 
 def summary(rec: dict) -> dict:
@@ -117,6 +144,8 @@ def main(argv: list[str] | None = None) -> int:
                     help="another slot's policy, as hpsp run gives it")  # fmt: skip
     ap.add_argument("--episodes", type=int, default=10)
     ap.add_argument("--seed", type=int, default=700_000, help="the first episode's seed")
+    ap.add_argument("--frames", type=Path, metavar="DIR",
+                    help="keep the images of each policy's first 12 steps fired blind")  # fmt: skip
     args = ap.parse_args(argv)
     if args.episodes < 1:
         ap.error(f"parameter 'episodes' must be at least 1, not {args.episodes}")
@@ -125,7 +154,8 @@ def main(argv: list[str] | None = None) -> int:
     except UsageError as e:
         ap.error(str(e))
     seeds = list(range(args.seed, args.seed + args.episodes))
-    rows = {name: summary(play(name, args.scenario, policies, seeds)) for name in args.policies}
+    rows = {name: summary(play(name, args.scenario, policies, seeds, args.frames))
+            for name in args.policies}  # fmt: skip
     keys = list(next(iter(rows.values())))
     print(f"{'':36}" + "".join(f"{n[-28:]:>30}" for n in rows))
     for k in keys:

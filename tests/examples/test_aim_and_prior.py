@@ -39,6 +39,17 @@ def test_the_fsm_agent_fires_at_what_it_sees(load_example, capsys):
     assert "parameter 'episodes'" in capsys.readouterr().err
 
 
+def test_the_frames_fired_blind_are_kept_and_only_those(load_example, tmp_path):
+    """Random play fires at nothing; the FSM agent never does."""
+    example = load_example("aim_in_view")
+    rec = example.play("random", "arena-easy", {}, [3], frames=tmp_path / "blind", most=3)
+    kept = sorted((tmp_path / "blind").glob("random-3-*.png"))
+    assert len(kept) == 3 and all(p.stat().st_size > 0 for p in kept)
+    assert example.summary(rec)["fired, none in view"] > 0.5
+    example.play("fsm", "arena-duel", {}, [5], frames=tmp_path / "fsm")
+    assert not (tmp_path / "fsm").exists()
+
+
 def test_the_weapon_bias_alone_is_moved_by_the_log_of_the_shares(load_example, tmp_path, capsys):
     example = load_example("correct_prior")
     out = tmp_path / "corrected.pt"
