@@ -82,8 +82,8 @@ class ImitationConfig:
     rollout_from: Annotated[int, Check(0, 100_000)] = 0
     # The share of each minibatch's windows drawn from those where the teacher had an enemy in
     # view on some step (its Perception, kept beside the labels to weigh them, never an input):
-    # the FSM clearer fights on about 1% of its steps, so aiming is 1% of what it shows. 0
-    # draws every window alike.
+    # the FSM clearer has an enemy in view on about 2% of its steps in the headline's building,
+    # so fighting is 2% of what it shows. 0 draws every window alike.
     engaged_share: Annotated[float, Check(0.0, 1.0)] = 0.0
     # Logit adjustment after training: each balanced branch's logits are moved by
     # prior_correction * log(the share of each of its labels in the training episodes), so that
@@ -97,8 +97,8 @@ class ImitationConfig:
         validate_fields(self, Where("ImitationConfig"))
         branch_indices(self.balance, "ImitationConfig: parameter 'balance'")
         if self.prior_correction and not self.balance:
-            raise ValueError("ImitationConfig: parameter 'prior_correction' corrects the branches "
-                             "'balance' names, and it names none")  # fmt: skip
+            raise ValueError("ImitationConfig: parameter 'prior_correction' corrects the balanced "
+                             "branches, and there are none (give balance)")  # fmt: skip
         named = [("policies", p) for p in self.policies.values()]
         named += [("rollout", self.rollout)] if self.rollout else []
         check_policy_names("ImitationConfig", named)

@@ -254,7 +254,7 @@ def test_prior_correction_gives_the_balanced_branch_back_the_teachers_base_rates
     assert changed == ["policy.6.bias"], changed
     shift = (after["policy.6.bias"] - before["policy.6.bias"]).numpy()
     np.testing.assert_allclose(shift, [0, np.log(share[1] / share[0]), 0], atol=2e-3)
-    with pytest.raises(ValueError, match="'prior_correction' corrects the branches 'balance'"):
+    with pytest.raises(ValueError, match="'prior_correction' corrects the balanced branches"):
         ImitationConfig(prior_correction=1.0)
 
 
