@@ -63,7 +63,7 @@ def play(
     env = HpspEnv(scenario, policies=policies)
     policy = learned_slot_policy(env, name)
     match, slot = env.match, env.slot
-    steps, shots, hits, saved = [], 0, 0, 0
+    steps, shots, hits, saved, fallen = [], 0, 0, 0, 0
     for seed in tqdm(seeds, desc=name, unit="episode"):
         obs, _ = env.reset(seed=seed)
         policy.reset(seed)
@@ -74,6 +74,7 @@ def play(
             near = min(p.enemies_in_view, key=lambda s: s.distance_m, default=None)
             fired = int(action[WEAPON]) == ATTACK and p.magazine > 0 and not p.reloading
             steps.append((near and (near.distance_m, near.azimuth_rad), fired, seed))
+            fallen += fired and not near and fallen_in_sight(match, p.index)
             if frames is not None and saved < most and fired and blind(steps):
                 frames.mkdir(parents=True, exist_ok=True)
                 png = frames / f"{safe(name)}-{seed}-{p.tick}.png"
@@ -88,7 +89,18 @@ def play(
         shots, hits = shots + metrics.get("shots", 0), hits + metrics.get("hits", 0)
     width = env.observation_space["rgb"].shape[1]
     env.close()
-    return {"steps": steps, "shots": shots, "hits": hits, "width": width}
+    return {"steps": steps, "shots": shots, "hits": hits, "width": width, "fallen": fallen}
+
+
+def fallen_in_sight(match, observer: int) -> bool:
+    """Whether an enemy killed earlier is in the observer's view with a clear line of sight
+    (``Perception`` shows the living only; a killed body stays standing where it fell)."""
+    sim = match.sim
+    everyone = np.ones(len(sim.alive), dtype=bool)
+    seen = match.sight.matrix(sim.data, everyone)[observer]
+    team = match.teams
+    return any(seen[i] >= 0 and not sim.alive[i] and team[i] != team[observer]
+               for i in range(len(seen)))  # fmt: skip
 
 
 def blind(steps: list) -> bool:
@@ -128,6 +140,8 @@ def summary(rec: dict) -> dict:
         "steps fired": len(fired),
         "fired, none in view": 1 - len(fired_seen) / max(len(fired), 1),
         f"  of them, one in the last {RECENT}": after / max(len(fired) - len(fired_seen), 1),
+        "  of them, a killed enemy in sight": rec.get("fallen", 0)
+        / max(len(fired) - len(fired_seen), 1),
         "in view: fired": len(fired_seen) / max(len(seen), 1),
         "fired: |azimuth| deg (median)": float(np.median(off)) if len(off) else math.nan,
         "fired: aim off the body": float(np.mean(off > np.array(half))) if len(off) else math.nan,

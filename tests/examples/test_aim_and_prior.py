@@ -39,6 +39,28 @@ def test_the_fsm_agent_fires_at_what_it_sees(load_example, capsys):
     assert "parameter 'episodes'" in capsys.readouterr().err
 
 
+def test_a_killed_enemy_stays_in_sight_where_perception_no_longer_shows_it(load_example):
+    """The body of a killed agent stands where it fell; the FSM agent that killed it still has
+    it in sight (the diagnostic counts rounds fired at such bodies)."""
+    from hpsp.platform.env.gym_env import HpspEnv
+    from hpsp.training.a3c.worker import learned_slot_policy
+
+    example = load_example("aim_in_view")
+    env = HpspEnv("arena-duel", time_limit_s=30.0)
+    policy = learned_slot_policy(env, "fsm")
+    env.reset(seed=5)
+    policy.reset(5)
+    match, slot = env.match, env.slot
+    me = match.perception(slot).index
+    before = []
+    while all(match.sim.alive):
+        before.append(example.fallen_in_sight(match, me))
+        env.step(policy.act(match.perception(slot)))
+    assert before and not any(before), "no one has fallen yet"
+    assert example.fallen_in_sight(match, me) and not match.perception(slot).enemies_in_view
+    env.close()
+
+
 def test_the_frames_fired_blind_are_kept_and_only_those(load_example, tmp_path):
     """Random play fires at nothing; the FSM agent never does."""
     example = load_example("aim_in_view")
