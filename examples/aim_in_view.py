@@ -94,7 +94,7 @@ def play(
 
 def fallen_in_sight(match, observer: int) -> bool:
     """Whether an enemy killed earlier is in the observer's view with a clear line of sight
-    (``Perception`` shows the living only; a killed body stays standing where it fell)."""
+    (``Perception`` shows the living only; the body lies where it fell)."""
     sim = match.sim
     everyone = np.ones(len(sim.alive), dtype=bool)
     seen = match.sight.matrix(sim.data, everyone)[observer]

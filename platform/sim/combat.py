@@ -46,6 +46,11 @@ AIM_REACH_M = 500.0
 DeathCallback = Callable[["object", int, int], None]  # (sim, victim, killer)
 
 
+# A killed body's geoms that would stand higher than this once it lies (the rifle, held out
+# forward) are dropped flat on the floor at this height instead.
+DROPPED_ABOVE_M, DROPPED_AT_M = 0.3, 0.05
+
+
 @dataclass(frozen=True)
 class CombatConfig:
     """How combat is scored and what bodies carry.
@@ -158,6 +163,16 @@ class Combat:
             for g in a.collider_geoms
         }
         self._fovy = np.array([m.cam_fovy[a.camera_id] for a in world.agents], dtype=float)
+        # What each body shows (hit zones, clothes, weapon): laid on the floor at its death, so
+        # a killed body looks killed, and stood up again when it comes back.
+        shown = np.isin(m.geom_group, (body.GROUP_HITZONE, body.GROUP_VISUAL))
+        root = m.body_rootid[m.geom_bodyid]
+        self._shown = [np.flatnonzero(shown & (root == a.body_id)) for a in world.agents]
+        self._standing = [
+            (m.geom_pos[g].copy(), m.geom_quat[g].copy(), m.geom_sameframe[g].copy())
+            for g in self._shown
+        ]
+        self._lying = [False] * n
         self._zoomed = [False] * n  # whether each camera is set to its weapon's zoom now
 
     # --- scenario API -------------------------------------------------------------------------
@@ -311,8 +326,56 @@ class Combat:
         fovy = self.weapon(i).spec.zoom_fovy_deg if zoomed else float(self._fovy[i])
         self.world.model.cam_fovy[a.camera_id] = fovy
 
+    def _lay_down(self, sim, i: int, killer: int) -> None:
+        """Lays agent ``i``'s body on the floor, fallen away from ``killer`` (backwards where
+        there is none): each geom it shows turned a quarter about a horizontal axis through
+        the feet, then raised by a body's radius so it lies on the floor, not in it. Only how it
+        looks changes: a dead body has no colliders or hit zones."""
+        m, d, a = self.world.model, sim.data, self.world.agents[i]
+        # Upright first, as the body's idle joints go on to hold it: the laid geoms ride on the
+        # upper body's crouch slide and the head's pitch hinge.
+        for joint in ("crouch", "pitch"):
+            d.qpos[a.qpos[joint]], d.qvel[a.dof[joint]] = 0.0, 0.0
+        sim.locomotion.pitch_target[i] = 0.0
+        mujoco.mj_kinematics(m, d)
+        feet = np.array(self._agent_pos(sim, i))
+        yaw = float(d.qpos[a.qpos["yaw"]]) + math.pi  # backwards
+        if 0 <= killer != i:
+            away = feet - np.array(self._agent_pos(sim, killer))
+            if math.hypot(away[0], away[1]) > 1e-6:
+                yaw = math.atan2(away[1], away[0])
+        axis = np.array([-math.sin(yaw), math.cos(yaw), 0.0])  # turns +z onto the fall
+        turn = np.zeros(4)
+        mujoco.mju_axisAngle2Quat(turn, axis, math.pi / 2)
+        rot = np.zeros(9)
+        mujoco.mju_quat2Mat(rot, turn)
+        rot = rot.reshape(3, 3)
+        lift = np.array([0.0, 0.0, body.RADIUS_M * 0.6])
+        c, s_ = math.cos(yaw), math.sin(yaw)
+        flat = np.array([[c, -s_, 0.0], [s_, c, 0.0], [0.0, 0.0, 1.0]])  # along the fall
+        for g in self._shown[i]:
+            b = m.geom_bodyid[g]
+            body_rot = d.xmat[b].reshape(3, 3)
+            pos = feet + rot @ (d.geom_xpos[g] - feet) + lift
+            orientation = rot @ d.geom_xmat[g].reshape(3, 3)
+            if pos[2] - feet[2] > DROPPED_ABOVE_M:  # the rifle, held out: dropped flat beside it
+                pos[2], orientation = feet[2] + DROPPED_AT_M, flat
+            m.geom_pos[g] = body_rot.T @ (pos - d.xpos[b])
+            mujoco.mju_mat2Quat(m.geom_quat[g], (body_rot.T @ orientation).ravel())
+        # A geom in its body's own frame (the head) is placed without reading its pose.
+        m.geom_sameframe[self._shown[i]] = 0
+        self._lying[i] = True
+
+    def _stand_up(self, i: int) -> None:
+        if self._lying[i]:
+            pos, quat, same = self._standing[i]
+            m, g = self.world.model, self._shown[i]
+            m.geom_pos[g], m.geom_quat[g], m.geom_sameframe[g] = pos, quat, same
+            self._lying[i] = False
+
     def _revive(self, i: int) -> None:
         m, a = self.world.model, self.world.agents[i]
+        self._stand_up(i)
         for g in a.collider_geoms:
             m.geom_contype[g], m.geom_conaffinity[g] = self._collider_bits[g]
         self.ballistics.zone_enabled[i] = True
@@ -451,6 +514,7 @@ class Combat:
             m.geom_conaffinity[g] = 0
         for w in self.arsenal[victim]:
             w.interrupt()
+        self._lay_down(sim, victim, killer)
         self._set_zoom(a, victim, False)
         self._clicked[victim] = False
         self.counters[victim].deaths += 1

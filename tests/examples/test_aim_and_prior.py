@@ -40,7 +40,7 @@ def test_the_fsm_agent_fires_at_what_it_sees(load_example, capsys):
 
 
 def test_a_killed_enemy_stays_in_sight_where_perception_no_longer_shows_it(load_example):
-    """The body of a killed agent stands where it fell; the FSM agent that killed it still has
+    """The body of a killed agent lies where it fell; the FSM agent that killed it still has
     it in sight (the diagnostic counts rounds fired at such bodies)."""
     from hpsp.platform.env.gym_env import HpspEnv
     from hpsp.training.a3c.worker import learned_slot_policy

@@ -4,6 +4,7 @@ import dataclasses
 import math
 
 import mujoco
+import numpy as np
 import pytest
 
 from hpsp.platform.sim import AgentCommand, Simulation
@@ -258,6 +259,42 @@ def test_stays_dead_without_respawn_and_a_new_episode_restores_everyone():
     sim.reset()
     assert sim.alive.all() and combat.health[1] == 100.0 and combat.counters[0].kills == 0
     assert all(sim.model.geom_contype[g] != 0 for g in sim.world.agents[1].collider_geoms)
+
+
+def shown_geoms(sim, agent):
+    """World positions of what an agent's body shows: legs, torso, head, weapon."""
+    m = sim.model
+    root = m.body_rootid[m.geom_bodyid]
+    mine = (root == sim.world.agents[agent].body_id) & np.isin(m.geom_group, (1, 2))
+    return sim.data.geom_xpos[np.flatnonzero(mine)].copy()
+
+
+def test_a_killed_body_falls_away_from_its_killer_and_stands_again_when_it_comes_back():
+    """Dead is seen: a killed body lies on the floor, not standing as it stood alive."""
+    sim, combat = duel(config=CombatConfig(respawn_delay_s=1.0))
+    sim.step()
+    standing = shown_geoms(sim, 1)
+    assert standing[:, 2].max() > 1.5, "the head, standing"
+    aim(sim, 0, HEAD)
+    shoot(sim, ticks=1)
+    assert not sim.alive[1]
+    for _ in range(5):
+        sim.step()
+        lying = shown_geoms(sim, 1)
+        assert lying[:, 2].max() < 0.5 and lying[:, 2].min() > 0.0, "on the floor, not in it"
+    # Away from the shooter at the origin: along +x from the feet at x = 10, the head farthest.
+    assert lying[:, 0].min() > 9.9 and lying[:, 0].max() > 11.3
+    assert abs(lying[:, 1]).max() < 0.5
+    while not sim.alive[1]:
+        sim.step()
+    sim.step()
+    np.testing.assert_allclose(shown_geoms(sim, 1)[:, 2], standing[:, 2], atol=0.05)
+    combat.kill(sim, 1)  # and a new episode stands everyone up
+    sim.step()
+    assert shown_geoms(sim, 1)[:, 2].max() < 0.5
+    sim.reset()
+    sim.step()
+    assert shown_geoms(sim, 1)[:, 2].max() > 1.5
 
 
 def test_zoom_narrows_the_field_of_view():
