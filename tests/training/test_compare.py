@@ -234,7 +234,14 @@ def test_ctrl_c_keeps_the_episodes_played_and_the_same_command_goes_on(tmp_path)
             "--a", "random", "--b", "idle", "--trials", "400", "--out", str(tmp_path),
             "--no-progress"]  # fmt: skip
     journal = tmp_path / "trials.partial.jsonl"
-    run = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+    # A shell's background job ignores SIGINT, and its children inherit that (a test suite run
+    # with nohup ... &): Ctrl-C's default is given back to the command.
+    def interruptible():
+        signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+    run = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                           preexec_fn=interruptible)  # fmt: skip
     deadline = time.monotonic() + 120
     while not (journal.exists() and journal.read_text().count("\n") >= 3):
         assert run.poll() is None and time.monotonic() < deadline, run.communicate()
