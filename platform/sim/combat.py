@@ -329,8 +329,8 @@ class Combat:
     def _lay_down(self, sim, i: int, killer: int) -> None:
         """Lays agent ``i``'s body on the floor, fallen away from ``killer`` (backwards where
         there is none): each geom it shows turned a quarter about a horizontal axis through
-        the feet, then raised by a body's radius so it lies on the floor, not in it. Only how it
-        looks changes: a dead body has no colliders or hit zones."""
+        the feet, then raised by most of a limb's thickness so it lies on the floor, not in
+        it. Only how it looks changes: a dead body has no colliders or hit zones."""
         m, d, a = self.world.model, sim.data, self.world.agents[i]
         # Upright first, as the body's idle joints go on to hold it: the laid geoms ride on the
         # upper body's crouch slide and the head's pitch hinge.
