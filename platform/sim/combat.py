@@ -165,9 +165,7 @@ class Combat:
         self._fovy = np.array([m.cam_fovy[a.camera_id] for a in world.agents], dtype=float)
         # What each body shows (hit zones, clothes, weapon): laid on the floor at its death, so
         # a killed body looks killed, and stood up again when it comes back.
-        shown = np.isin(m.geom_group, (body.GROUP_HITZONE, body.GROUP_VISUAL))
-        root = m.body_rootid[m.geom_bodyid]
-        self._shown = [np.flatnonzero(shown & (root == a.body_id)) for a in world.agents]
+        self._shown = world.shown_geoms()
         self._standing = [
             (m.geom_pos[g].copy(), m.geom_quat[g].copy(), m.geom_sameframe[g].copy())
             for g in self._shown

@@ -125,9 +125,7 @@ class BodyCulling:
 
     def __init__(self, world: World):
         m = world.model
-        shown = np.isin(m.geom_group, (GROUP_HITZONE, GROUP_VISUAL))
-        root = m.body_rootid[m.geom_bodyid]
-        per_agent = [np.flatnonzero(shown & (root == a.body_id)) for a in world.agents]
+        per_agent = world.shown_geoms()
         width = max((len(g) for g in per_agent), default=0)
         # (agents, geoms), padded with each agent's first geom so the arrays stay rectangular.
         self.geoms = np.array(

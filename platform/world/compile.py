@@ -70,6 +70,14 @@ class World:
     def tick_s(self) -> float:
         return self.model.opt.timestep * self.substeps
 
+    def shown_geoms(self) -> list[np.ndarray]:
+        """Each agent's geoms that cameras show (hit zones and visual ones: legs, torso, head,
+        weapon), by agent index."""
+        m = self.model
+        shown = np.isin(m.geom_group, (body.GROUP_HITZONE, body.GROUP_VISUAL))
+        root = m.body_rootid[m.geom_bodyid]
+        return [np.flatnonzero(shown & (root == a.body_id)) for a in self.agents]
+
     def agent(self, name: str) -> AgentHandle:
         for a in self.agents:
             if a.name == name:
