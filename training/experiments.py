@@ -20,8 +20,9 @@ An experiment file (``assets/experiments/<name>.toml``, or any ``.toml`` by path
 ``run_experiment`` does what is not done yet: a finished run is kept, an unfinished one resumed
 from its checkpoint, an imitation done again only when its file's config is not the spec's (one
 cut off starts over), an evaluation played again only when its inputs changed (the spec, the
-frames of a run it uses, the imitation it uses or the FSM agents' code), and it writes
-``results.md`` beside the figures, with the time each step took here. Run folders go under
+frames of a run it uses, the imitation it uses or the FSM agents' code) or when asked
+(``replay``; one played with an older simulator is marked, not played again unasked), and it
+writes ``results.md`` beside the figures, with the time each step took here. Run folders go under
 ``runs/experiments/<name>/``; figures, comparisons and ``results.md`` under
 ``docs/experiments/<name>/``.
 """
@@ -31,7 +32,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Collection
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Annotated, Any
@@ -45,6 +46,7 @@ LATEST = "latest"  # run:NAME/latest: where the run ended, not its best.pt
 OWN_KEYS = {"scenario", "frames", "seed", "init", "model"}  # a run's keys, not among its options
 IMITATION_KEYS = {"scenario", "teacher", "episodes", "seed", "init"}  # an imitation's own keys
 STATE_FILE = "experiment.json"  # in the runs folder: what is done, with its inputs and time
+JSON = "compare.json"  # an evaluation's table, in out/<name>/
 
 
 class ExperimentError(ValueError):
@@ -307,8 +309,9 @@ def plan_for(exp: Experiment, runs: Path | None = None, out: Path | None = None)
     return plan
 
 
-def steps(plan: Plan) -> list[tuple[str, str, str]]:
-    """What the experiment would do now: (kind, name, what), in order; "done" where done."""
+def steps(plan: Plan, replay: Collection[str] = ()) -> list[tuple[str, str, str]]:
+    """What the experiment would do now: (kind, name, what), in order; "done" where done. An
+    evaluation in ``replay`` is played again; one done with an older simulator says so."""
     out = []
     for m in plan.exp.imitations:
         what = ("done" if plan.imitated(m.name) else f"imitate {m.teacher}: {m.episodes} "
@@ -320,9 +323,12 @@ def steps(plan: Plan) -> list[tuple[str, str, str]]:
                 if done else f"train {r.frames:,} frames")  # fmt: skip
         out.append(("run", r.name, what))
     for e in plan.exp.evaluations:
-        fresh = plan.state["evaluations"].get(e.name, {}).get("inputs") == _inputs(plan, e)
-        what = "done" if fresh and (plan.out / e.name / "compare.json").exists() else (
-            f"compare {e.a} (A) with {e.b} (B), {e.trials} trials")  # fmt: skip
+        what = f"compare {e.a} (A) with {e.b} (B), {e.trials} trials"
+        if e.name in replay:
+            what = f"play again (--replay): {what}"
+        elif _fresh(plan, e):
+            older = _older_simulator(plan, e.name)
+            what = f"done, {older} (--replay {e.name} plays it again)" if older else "done"
         out.append(("evaluation", e.name, what))
     for p in plan.exp.plots:
         out.append(("plot", p.name, f"draw {', '.join(p.runs)}"))
@@ -356,7 +362,8 @@ def fsm_digest(root: Path | None = None) -> str:
     """A digest of the FSM agents' source files (``hpsp.agents.fsm``, or those under ``root``):
     the scripted clearer and defenders an evaluation plays with or against, so that one played
     before they changed is played again. The simulator's own code is not in it: a change there
-    replays nothing."""
+    replays nothing by itself (``simulator_digest`` marks such an evaluation, ``replay`` plays
+    it again)."""
     from hpsp.training.evaluation import source_digest
 
     if root is None:
@@ -364,6 +371,38 @@ def fsm_digest(root: Path | None = None) -> str:
 
         root = Path(hpsp.agents.fsm.__file__).parent
     return source_digest(root)
+
+
+def simulator_digest(root: Path | None = None) -> str:
+    """A digest of the simulator's source files (``hpsp.platform``, or those under ``root``),
+    kept with each evaluation played. A change there can change what an evaluation measures (a
+    killed body that stood now falls, so a learned clearer stops firing at it), but most do not,
+    and an evaluation can take hours: one played before the change is marked, in the step list
+    and in results.md, not played again unasked."""
+    from hpsp.training.evaluation import source_digest
+
+    if root is None:
+        import hpsp.platform
+
+        root = Path(next(iter(hpsp.platform.__path__)))
+    return source_digest(root)
+
+
+def _older_simulator(plan: Plan, name: str) -> str:
+    """Empty where evaluation ``name`` was played with the simulator as it is now; else a
+    phrase saying it was not."""
+    played = plan.state["evaluations"].get(name, {}).get("simulator")
+    if played == simulator_digest():
+        return ""
+    if played is None:
+        return "played before the simulator's digest was kept"
+    return f"played with an older simulator (hpsp.platform {played}, now {simulator_digest()})"
+
+
+def _fresh(plan: Plan, e: EvaluationSpec) -> bool:
+    """Whether evaluation ``e`` was played with its inputs as they are now."""
+    record = plan.state["evaluations"].get(e.name, {})
+    return record.get("inputs") == _inputs(plan, e) and (plan.out / e.name / JSON).exists()
 
 
 def _inputs(plan: Plan, e: EvaluationSpec) -> dict[str, Any]:
@@ -565,16 +604,16 @@ def publish(plan: Plan, r: RunSpec | ImitationSpec) -> Path:
     return save_weights(target, load_network(source), half=True, **stamp)
 
 
-def evaluate(plan: Plan, e: EvaluationSpec, workers: int = 1, progress: bool = True) -> dict:
+def evaluate(
+    plan: Plan, e: EvaluationSpec, workers: int = 1, progress: bool = True, replay: bool = False
+) -> dict:
     """Plays one evaluation (``hpsp compare``) into ``out/<name>/``, unless its inputs are as
-    they were when it last ran."""
+    they were when it last ran (``replay``: whatever they are)."""
     from hpsp.training.commands.compare import JOURNAL, compare_scenario
 
-    inputs = _inputs(plan, e)
-    record = plan.state["evaluations"].get(e.name, {})
-    doc_path = plan.out / e.name / "compare.json"
-    if record.get("inputs") == inputs and doc_path.exists():
-        return json.loads(doc_path.read_text())
+    if _fresh(plan, e) and not replay:
+        return json.loads((plan.out / e.name / JSON).read_text())
+    inputs, simulator = _inputs(plan, e), simulator_digest()
     started = time.perf_counter()
     result = compare_scenario(
         e.scenario, e.slot, plan.policy(e.a), plan.policy(e.b), dict(e.policies), e.trials,
@@ -582,7 +621,8 @@ def evaluate(plan: Plan, e: EvaluationSpec, workers: int = 1, progress: bool = T
         journal=plan.runs / f"{e.name}.{JOURNAL}",  # beside the runs, not among the docs
     )  # fmt: skip
     seconds = time.perf_counter() - started
-    plan.put("evaluations", e.name, lambda record: {"inputs": inputs, "seconds": seconds})
+    record = {"inputs": inputs, "simulator": simulator, "seconds": seconds}
+    plan.put("evaluations", e.name, lambda _: record)
     return result["comparison"]
 
 
@@ -686,11 +726,23 @@ def results_markdown(plan: Plan, docs: dict[str, dict], command: str) -> str:
                   f"trials from seed {e.seed}; played in {seconds / 60:.1f} min.", "",
                   "```", compare_table(docs[e.name]), "```", "",
                   f"![{e.name}]({e.name}/compare.png)"]  # fmt: skip
+        if older := _older_simulator(plan, e.name):
+            lines += ["", f"Note: {older}; `{command} --replay {e.name}` plays it again."]
     for p in exp.plots:
         lines += ["", f"## {p.name}", "", f"![{p.name}]({p.name}.png)"]
         if p.baseline:
             lines += ["", *reach_table(plan, p)]
     return "\n".join(lines) + "\n"
+
+
+def check_replay(exp: Experiment, replay: Collection[str]) -> None:
+    """Refuses a ``replay`` name that is not one of the experiment's evaluations."""
+    names = [e.name for e in exp.evaluations]
+    if unknown := sorted(set(replay) - set(names)):
+        raise ExperimentError(
+            f"--replay: {', '.join(map(repr, unknown))} is not an evaluation of {exp.name} "
+            f"(its evaluations: {', '.join(names) or 'none'})"
+        )
 
 
 def run_experiment(
@@ -700,16 +752,19 @@ def run_experiment(
     workers: int = 1,
     progress: bool = True,
     jobs: int = 1,
+    replay: Collection[str] = (),
 ) -> Plan:
     """Does every step of the experiment not done yet, then writes its ``results.md``.
 
     ``jobs`` > 1 trains that many runs at a time, each in a process of its own pinned to a core
-    (``train_parallel``); ``workers`` is the evaluations' processes.
+    (``train_parallel``); ``workers`` is the evaluations' processes. The evaluations named in
+    ``replay`` are played again whether or not their inputs changed.
 
     A run cut off (Ctrl-C, SIGTERM) keeps its checkpoint and raises KeyboardInterrupt: the same
     call resumes it.
     """
     exp = load_experiment(name_or_path)
+    check_replay(exp, replay)
     plan = plan_for(exp, runs, out)
     plan.runs.mkdir(parents=True, exist_ok=True)
     plan.out.mkdir(parents=True, exist_ok=True)
@@ -730,7 +785,7 @@ def run_experiment(
     docs = {}
     for e in exp.evaluations:
         print(f"evaluation {e.name}: {e.a} (A) against {e.b} (B) in {e.scenario}")
-        docs[e.name] = evaluate(plan, e, workers, progress)
+        docs[e.name] = evaluate(plan, e, workers, progress, e.name in replay)
     for p in exp.plots:
         print("plot:", ", ".join(str(path) for path in draw_plot(plan, p)))
     command = f"hpsp experiment {name_or_path}"

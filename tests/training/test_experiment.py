@@ -261,10 +261,84 @@ def test_an_evaluation_is_played_again_once_the_fsm_agents_code_changed(tmp_path
     e = plan.exp.evaluations[0]
     (plan.out / e.name).mkdir(parents=True)
     (plan.out / e.name / "compare.json").write_text("{}")
-    plan.state["evaluations"][e.name] = {"inputs": experiments._inputs(plan, e)}
+    simulator = experiments.simulator_digest()
+    plan.state["evaluations"][e.name] = {"inputs": experiments._inputs(plan, e),
+                                         "simulator": simulator}  # fmt: skip
     assert ("evaluation", e.name, "done") in steps(plan)
     monkeypatch.setattr(experiments, "fsm_digest", lambda: "0123456789abcdef")
     assert ("evaluation", e.name, "done") not in steps(plan), "played against older FSM agents"
+
+
+REPLAYED = """
+name = "replayed"
+description = "One short comparison on the shooting range."
+
+[[evaluations]]
+name = "range"
+scenario = "shooting-range"
+a = "scripted"
+b = "idle"
+trials = 1
+seed = 2
+time_limit_s = 3.0
+"""
+
+
+def test_an_evaluation_played_with_an_older_simulator_is_marked_and_replayed_when_named(tmp_path):
+    path = tmp_path / "replayed.toml"
+    path.write_text(REPLAYED)
+    runs, out = tmp_path / "runs", tmp_path / "docs"
+    args = ("experiment", str(path), "--runs", str(runs), "--out", str(out), "--no-progress")
+    table, state = out / "range" / "compare.json", runs / experiments.STATE_FILE
+
+    def played():
+        return table.stat().st_mtime_ns
+
+    def record():
+        return json.loads(state.read_text())["evaluations"]["range"]
+
+    assert hpsp(*args).returncode == 0
+    assert record()["simulator"] == experiments.simulator_digest()
+    first = played()
+    again = hpsp(*args)
+    assert again.returncode == 0 and "range  done\n" in again.stdout and played() == first
+    assert "Note:" not in (out / "results.md").read_text()
+    older = json.loads(state.read_text())
+    older["evaluations"]["range"]["simulator"] = "0123456789abcdef"
+    state.write_text(json.dumps(older))
+    marked = hpsp(*args)  # not played again unasked, but marked in the steps and in results.md
+    assert marked.returncode == 0 and played() == first
+    assert "done, played with an older simulator (hpsp.platform 0123456789abcdef, now " in (
+        marked.stdout
+    )
+    assert "(--replay range plays it again)" in marked.stdout
+    assert f"`hpsp experiment {path} --replay range` plays it again." in (
+        (out / "results.md").read_text()
+    )
+    refused = hpsp(*args, "--replay", "rang")
+    assert refused.returncode == 2 and played() == first
+    assert "--replay: 'rang' is not an evaluation of replayed (its evaluations: range)" in (
+        refused.stderr
+    )
+    replayed = hpsp(*args, "--replay", "range")
+    assert replayed.returncode == 0 and "range  play again (--replay): compare" in replayed.stdout
+    assert played() != first and record()["simulator"] == experiments.simulator_digest()
+    assert "Note:" not in (out / "results.md").read_text()
+
+
+def test_the_simulator_digest_follows_the_platforms_source(tmp_path):
+    import hpsp.platform
+
+    source = Path(next(iter(hpsp.platform.__path__))) / "sim"
+    copy = tmp_path / "sim"
+    copy.mkdir()
+    for f in source.glob("*.py"):
+        (copy / f.name).write_bytes(f.read_bytes())
+    assert experiments.simulator_digest(copy) == experiments.simulator_digest(source)
+    combat = copy / "combat.py"
+    combat.write_text(combat.read_text() + "\n# changed\n")
+    assert experiments.simulator_digest(copy) != experiments.simulator_digest(source)
+    assert experiments.simulator_digest(source) != experiments.simulator_digest()  # all of it
 
 
 def test_two_processes_on_one_experiment_keep_each_others_records(tmp_path):

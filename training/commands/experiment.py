@@ -17,7 +17,8 @@ def register(sub: argparse._SubParsersAction) -> None:
         ".toml file): does its imitations (hpsp imitate; again only when the spec changed), "
         "trains its runs (a finished run is kept, an unfinished one resumed from its "
         "checkpoint), plays its paired evaluations as hpsp compare does (again only when their "
-        "inputs changed: the spec, a run's frames, an imitation, the FSM agents' code), draws its "
+        "inputs changed: the spec, a run's frames, an imitation, the FSM agents' code, or when "
+        "named in --replay; one played with an older simulator is marked as such), draws its "
         "learning curves and writes results.md with the tables, the figures and the time each "
         "step took. Ctrl-C stops it with a checkpoint; the same command goes on from there.",
     )
@@ -41,6 +42,14 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="training runs at a time, each in its own process pinned to a core of its own "
         "(default 1); their output goes to each run's experiment.log",
     )
+    p.add_argument(
+        "--replay",
+        action="append",
+        default=[],
+        metavar="NAME",
+        help="play evaluation NAME again even if its inputs are unchanged (after a change to "
+        "the simulator, say); repeat for more",
+    )
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
     p.set_defaults(func=run, prog=p.prog)
 
@@ -58,8 +67,10 @@ def run(args: argparse.Namespace) -> int:
     check_number("--jobs", args.jobs, 1)
     with refused_as("NAME", ValueError):  # an unknown name or a malformed file
         exp = ex.load_experiment(args.experiment)
+    with refused_as(None, ValueError):  # it names --replay
+        ex.check_replay(exp, args.replay)
     plan = ex.plan_for(exp, args.runs, args.out)
-    rows = ex.steps(plan)
+    rows = ex.steps(plan, args.replay)
     width = max(len(name) for _, name, _ in rows)
     for kind, name, what in rows:
         print(f"{kind:10s} {name:{width}s}  {what}")
@@ -69,7 +80,7 @@ def run(args: argparse.Namespace) -> int:
     output_dir(plan.out, "--out")
     try:
         ex.run_experiment(args.experiment, plan.runs, plan.out, args.workers,
-                          not args.no_progress, args.jobs)  # fmt: skip
+                          not args.no_progress, args.jobs, args.replay)  # fmt: skip
     except KeyboardInterrupt:
         print("interrupted: the same command resumes the experiment", file=sys.stderr)
         return 130
