@@ -12,7 +12,8 @@ An experiment file (``assets/experiments/<name>.toml``, or any ``.toml`` by path
   ``model`` as for a run;
 - ``[[evaluations]]``: ``hpsp compare`` of two policies in one slot over the same seeds, where
   ``run:NAME`` stands for that run's weights (its ``best.pt``, else ``latest.pt``), acting
-  greedily, ``run:NAME?sample`` sampling its actions (``?sample=T`` at temperature T),
+  greedily, ``run:NAME?sample`` sampling its actions (``?sample=T`` at temperature T,
+  ``&hold=K`` its draws' noise held K steps),
   ``run:NAME/latest`` (``?sample``) where it ended (its ``latest.pt``: best.pt is picked on a
   few greedy episodes);
 - ``[[plots]]``: learning curves of some of its runs on one figure.
@@ -337,12 +338,12 @@ def steps(plan: Plan, replay: Collection[str] = ()) -> list[tuple[str, str, str]
 
 def valid_mode(mode: str) -> bool:
     """Whether a ``run:NAME?MODE`` mode is "" (greedy) or one ``ckpt`` takes."""
-    from hpsp.agents.mdsl.policy import temperature_of
+    from hpsp.agents.mdsl.policy import mode_of
 
     if mode == "":
         return True
     try:
-        temperature_of(mode)
+        mode_of(mode)
     except ValueError:
         return False
     return True

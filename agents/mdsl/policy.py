@@ -2,6 +2,13 @@
 drawn from the policy) or ``ckpt:PATH?sample=T`` (drawn at temperature T: the logits divided by
 T, so T < 1 sharpens the policy towards its greedy action and T > 1 flattens it).
 
+``&hold=K`` after a sampling mode (``ckpt:PATH?sample&hold=8``) draws with noise held for K
+steps: each branch's action is the argmax of its logits / T plus Gumbel noise, and the noise is
+drawn afresh every K steps (and at every episode start, death and respawn). At every step the
+action is still a draw from that step's policy, as with ``?sample``; but while the policy stays
+about the same the draws agree with each other, so a policy torn between two courses (walk on,
+or wait at a corner) follows one of them for K steps instead of mixing them step by step.
+
 A ``MemoryPolicy`` drives one slot and keeps that slot's memory of past codes; it forgets at
 every episode start, death and respawn. Policies loaded from the same file in one process share
 one ``NetworkActor`` (their ``batch``), so a match asks the network once a step for all of them.
@@ -24,7 +31,8 @@ import torch
 from hpsp.agents.mdsl.network import MemoryDecisionNetwork, NetworkConfig
 
 CHECKPOINT_FORMAT = 1
-MODES = ("greedy", "sample")  # and "sample=T"
+MODES = ("greedy", "sample")  # and "sample=T"; either sampling mode with "&hold=K"
+MAX_HOLD = 10_000
 
 
 def temperature_of(mode: str) -> float:
@@ -43,6 +51,27 @@ def temperature_of(mode: str) -> float:
             f"(ckpt:PATH?MODE), got '{mode}'"
         )
     return t
+
+
+def mode_of(mode: str) -> tuple[float, int]:
+    """A ckpt mode as (temperature, hold): ``temperature_of`` its draw, and the steps its noise
+    is held (1 unless it ends in "&hold=K"); ValueError naming the mode for anything else."""
+    draw, sep, held = mode.partition("&")
+    t = temperature_of(draw)
+    if not sep:
+        return t, 1
+    name, _, value = held.partition("=")
+    if t == 0 or name != "hold" or not value.isdigit() or not 1 <= int(value) <= MAX_HOLD:
+        raise ValueError(
+            f"ckpt mode '&hold=K' follows a sampling mode ('sample&hold=8', 'sample=0.5&hold=8') "
+            f"with K a whole number of steps in [1, {MAX_HOLD}], got '{mode}'"
+        )
+    return t, int(value)
+
+
+def gumbel(size: int, generator: torch.Generator) -> torch.Tensor:
+    """``size`` standard Gumbel draws: argmax(logits + these) is a draw from softmax(logits)."""
+    return -torch.log(-torch.log(torch.rand(size, generator=generator)))
 
 
 def atomic_torch_save(path: str | os.PathLike, payload: dict[str, Any]) -> Path:
@@ -112,7 +141,8 @@ class NetworkActor:
     """Acts for every ``MemoryPolicy`` that shares it, in one forward pass (a ``BatchActor``)."""
 
     def __init__(self, net: MemoryDecisionNetwork, mode: str = "greedy"):
-        self.net, self.mode, self.temperature = net, mode, temperature_of(mode)
+        self.net, self.mode = net, mode
+        self.temperature, self.hold = mode_of(mode)
 
     @torch.no_grad()
     def act_batch(self, requests: Sequence[tuple[Any, Any]]) -> list[np.ndarray]:
@@ -125,9 +155,15 @@ class NetworkActor:
         memory = torch.cat([p.memory for p in policies])
         out = self.net(obs, memory)
         picks = []
-        for logits in out.logits:
+        if self.hold > 1:
+            sizes = [logits.shape[1] for logits in out.logits]
+            noise = [p.held_noise(sizes, self.hold) for p in policies]
+        for b, logits in enumerate(out.logits):
             if self.temperature == 0:
                 picks.append(logits.argmax(dim=1))
+            elif self.hold > 1:
+                held = torch.stack([n[b] for n in noise])
+                picks.append((logits / self.temperature + held).argmax(dim=1))
             else:
                 probs = (logits / self.temperature).softmax(dim=1)
                 picks.append(
@@ -149,9 +185,20 @@ class MemoryPolicy:
         self.batch = actor
         self.generator = torch.Generator().manual_seed(0)
         self.memory = actor.net.initial_memory(1)
+        self.noise: list[torch.Tensor] | None = None  # a held draw's Gumbel noise, per branch
+        self.noise_age = 0  # the steps it has been used for
 
     def forget(self) -> None:
         self.memory = self.batch.net.initial_memory(1)
+        self.noise = None
+
+    def held_noise(self, sizes: Sequence[int], hold: int) -> list[torch.Tensor]:
+        """This step's Gumbel noise for branches of ``sizes`` actions: the last step's, drawn
+        afresh once it has served ``hold`` steps or the policy forgot."""
+        if self.noise is None or self.noise_age >= hold:
+            self.noise, self.noise_age = [gumbel(n, self.generator) for n in sizes], 0
+        self.noise_age += 1
+        return self.noise
 
     def reset(self, seed: int | None = None) -> None:
         self.forget()
@@ -171,12 +218,13 @@ _ACTORS: dict[tuple[str, str, float], NetworkActor] = {}
 
 
 def parse(argument: str | None) -> tuple[Path, str]:
-    """``PATH`` or ``PATH?MODE`` (``greedy``, ``sample``, ``sample=T``) -> (path, mode)."""
+    """``PATH`` or ``PATH?MODE`` (``greedy``, ``sample``, ``sample=T``, either of the last two
+    with ``&hold=K``) -> (path, mode)."""
     if not argument:
         raise ValueError("policy 'ckpt' needs a checkpoint: ckpt:PATH or ckpt:PATH?sample")
     path, _, mode = argument.partition("?")
     mode = mode or "greedy"
-    temperature_of(mode)
+    mode_of(mode)
     return Path(path), mode
 
 

@@ -119,3 +119,58 @@ def test_bad_checkpoints_are_refused_naming_the_file(tmp_path, checkpoint):
     for spec, message in cases:
         with pytest.raises(ValueError, match=message):
             Match(load_scenario("arena-deathmatch", policies={"red_0": spec}, **QUIET))
+
+
+def test_held_noise_draws_from_each_steps_policy_and_changes_only_every_k_steps(checkpoint):
+    """On one observation the policy is the same every step: with the noise held 5 steps the
+    action changes only at steps 5, 10, ..., and over many draws each branch's actions still
+    come in the policy's proportions; a death starts a new stretch."""
+    from hpsp.agents.mdsl.policy import MemoryPolicy, NetworkActor, load_network, mode_of
+
+    assert mode_of("sample&hold=5") == (1.0, 5) and mode_of("sample=0.5") == (0.5, 1)
+    net = load_network(checkpoint)
+    m = Match(load_scenario("arena-deathmatch", **QUIET))
+    m.reset(seed=0)
+    obs = m.observation("red_0")
+    policy = MemoryPolicy(NetworkActor(net, "sample=3&hold=5"))  # hot: every branch spreads
+
+    def act():
+        policy.memory = net.initial_memory(1)  # the same policy every step
+        return policy.act(obs).tolist()
+
+    def play(steps):
+        policy.reset(seed=7)
+        return torch.tensor([act() for _ in range(steps)])
+
+    rows = play(2000)
+    changes = {t for t in range(1, len(rows)) if not torch.equal(rows[t], rows[t - 1])}
+    assert changes and all(t % 5 == 0 for t in changes), sorted(changes)[:10]
+    assert torch.equal(rows[:100], play(100)), "the draws follow the seed"
+    with torch.no_grad():
+        logits = net({k: torch.as_tensor(v)[None] for k, v in obs.items()
+                      if k in ("rgb", "audio", "features", "objective")},
+                     net.initial_memory(1)).logits  # fmt: skip
+    held = rows[::5]  # one draw per held stretch: 400 independent draws
+    for b, branch in enumerate(logits):
+        expected = (branch[0] / 3).softmax(0)
+        shares = torch.bincount(held[:, b], minlength=len(expected)) / len(held)
+        assert (shares - expected).abs().max() < 0.07, (b, shares, expected)
+    policy.reset(seed=7)
+    first = [act() for _ in range(2)]
+    policy.forget()  # a death: the stretch after it starts with new noise
+    after = torch.tensor(first + [act() for _ in range(300)])
+    changes = {t for t in range(1, len(after)) if not torch.equal(after[t], after[t - 1])}
+    assert changes and all((t - 2) % 5 == 0 for t in changes), sorted(changes)[:10]
+
+
+def test_a_hold_is_refused_unless_it_follows_a_sampling_mode(checkpoint):
+    from hpsp.agents.mdsl.policy import mode_of
+
+    for mode in ("greedy&hold=4", "sample&hold=0", "sample&hold=2.5", "sample&wait=4",
+                 "sample&hold=100001"):  # fmt: skip
+        with pytest.raises(ValueError, match=f"got '{mode}'"):
+            mode_of(mode)
+    s = load_scenario("arena-deathmatch", policies={"red_0": f"ckpt:{checkpoint}?sample&hold=0"},
+                      **QUIET)  # fmt: skip
+    with pytest.raises(ValueError, match="'&hold=K' follows a sampling mode"):
+        Match(s)
