@@ -365,13 +365,9 @@ def fsm_digest(root: Path | None = None) -> str:
     before they changed is played again. The simulator's own code is not in it: a change there
     replays nothing by itself (``simulator_digest`` marks such an evaluation, ``replay`` plays
     it again)."""
-    from hpsp.training.evaluation import source_digest
+    import hpsp.agents.fsm
 
-    if root is None:
-        import hpsp.agents.fsm
-
-        root = Path(hpsp.agents.fsm.__file__).parent
-    return source_digest(root)
+    return _source_digest(hpsp.agents.fsm, root)
 
 
 def simulator_digest(root: Path | None = None) -> str:
@@ -380,24 +376,27 @@ def simulator_digest(root: Path | None = None) -> str:
     killed body that stood now falls, so a learned clearer stops firing at it), but most do not,
     and an evaluation can take hours: one played before the change is marked, in the step list
     and in results.md, not played again unasked."""
+    import hpsp.platform
+
+    return _source_digest(hpsp.platform, root)
+
+
+def _source_digest(package: Any, root: Path | None) -> str:
+    """``source_digest`` of the files under ``root``, else under the package's own folder."""
     from hpsp.training.evaluation import source_digest
 
-    if root is None:
-        import hpsp.platform
-
-        root = Path(next(iter(hpsp.platform.__path__)))
-    return source_digest(root)
+    return source_digest(Path(next(iter(package.__path__))) if root is None else root)
 
 
 def _older_simulator(plan: Plan, name: str) -> str:
     """Empty where evaluation ``name`` was played with the simulator as it is now; else a
     phrase saying it was not."""
-    played = plan.state["evaluations"].get(name, {}).get("simulator")
-    if played == simulator_digest():
+    played, now = plan.state["evaluations"].get(name, {}).get("simulator"), simulator_digest()
+    if played == now:
         return ""
     if played is None:
         return "played before the simulator's digest was kept"
-    return f"played with an older simulator (hpsp.platform {played}, now {simulator_digest()})"
+    return f"played with an older simulator (hpsp.platform {played}, now {now})"
 
 
 def _fresh(plan: Plan, e: EvaluationSpec) -> bool:
