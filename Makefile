@@ -18,8 +18,11 @@ $(STAMP): pyproject.toml | $(BIN)/python
 demo: $(STAMP)
 	$(BIN)/hpsp demo --out runs/demo
 
+# The suite on TEST_WORKERS processes (pytest-xdist; 0 runs it in this one). Tests sharing the
+# session's Ray cluster are kept on one worker (tests/conftest.py).
+TEST_WORKERS ?= 2
 test: $(STAMP)
-	$(BIN)/python -m pytest -q
+	$(BIN)/python -m pytest -q -n $(TEST_WORKERS) --dist loadgroup
 
 lint: $(STAMP)
 	$(BIN)/ruff check .

@@ -56,6 +56,14 @@ def install_policies(tmp_path, monkeypatch):
         sys.modules.pop(module, None)
 
 
+def pytest_collection_modifyitems(items):
+    """Under pytest-xdist (``make test``), the tests that use the session's Ray cluster run on one
+    worker (``--dist loadgroup``), so the machine starts one cluster, not one per worker."""
+    for item in items:
+        if "ray_cluster" in getattr(item, "fixturenames", ()):
+            item.add_marker(pytest.mark.xdist_group("ray"))
+
+
 @pytest.fixture(scope="session")
 def ray_cluster():
     """One local cluster for the test session (loopback, 2 CPUs, no dashboard)."""
