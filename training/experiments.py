@@ -13,7 +13,8 @@ An experiment file (``assets/experiments/<name>.toml``, or any ``.toml`` by path
 - ``[[evaluations]]``: ``hpsp compare`` of two policies in one slot over the same seeds, where
   ``run:NAME`` stands for that run's weights (its ``best.pt``, else ``latest.pt``), acting
   greedily, ``run:NAME?sample`` sampling its actions (``?sample=T`` at temperature T,
-  ``&hold=K`` its draws' noise held K steps),
+  ``&hold=K`` its draws' noise held K steps, ``&hold=K&branches=move,turn`` on those action
+  branches only),
   ``run:NAME/latest`` (``?sample``) where it ended (its ``latest.pt``: best.pt is picked on a
   few greedy episodes);
 - ``[[plots]]``: learning curves of some of its runs on one figure.

@@ -17,6 +17,7 @@ from torch import nn
 # The shared contract's action branches (hpsp.platform.env.spaces.ACTION_SIZES) and feature count;
 # repeated here as plain numbers so the network stays free of the platform.
 DEFAULT_ACTION_SIZES = (3, 3, 3, 3, 4, 2, 3)
+DEFAULT_ACTION_NAMES = ("move", "strafe", "turn", "look", "stance", "zoom", "weapon")
 DEFAULT_FEATURES = 20
 DEFAULT_OBJECTIVE = 5  # hpsp.platform.env.spaces.OBJECTIVE's elements
 

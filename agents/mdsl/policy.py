@@ -8,6 +8,8 @@ drawn afresh every K steps (and at every episode start, death and respawn). At e
 action is still a draw from that step's policy, as with ``?sample``; but while the policy stays
 about the same the draws agree with each other, so a policy torn between two courses (walk on,
 or wait at a corner) follows one of them for K steps instead of mixing them step by step.
+``&branches=move,strafe`` after it holds only the named action branches' noise; the others
+are drawn afresh every step (``ckpt:PATH?sample&hold=8&branches=move,strafe``).
 
 A ``MemoryPolicy`` drives one slot and keeps that slot's memory of past codes; it forgets at
 every episode start, death and respawn. Policies loaded from the same file in one process share
@@ -23,15 +25,15 @@ import os
 import tempfile
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 import torch
 
-from hpsp.agents.mdsl.network import MemoryDecisionNetwork, NetworkConfig
+from hpsp.agents.mdsl.network import DEFAULT_ACTION_NAMES, MemoryDecisionNetwork, NetworkConfig
 
 CHECKPOINT_FORMAT = 1
-MODES = ("greedy", "sample")  # and "sample=T"; either sampling mode with "&hold=K"
+MODES = ("greedy", "sample")  # and "sample=T"; either sampling mode with "&hold=K[&branches=...]"
 MAX_HOLD = 10_000
 
 
@@ -53,20 +55,45 @@ def temperature_of(mode: str) -> float:
     return t
 
 
-def mode_of(mode: str) -> tuple[float, int]:
-    """A ckpt mode as (temperature, hold): ``temperature_of`` its draw, and the steps its noise
-    is held (1 unless it ends in "&hold=K"); ValueError naming the mode for anything else."""
-    draw, sep, held = mode.partition("&")
+class Draw(NamedTuple):
+    """How a ckpt mode draws: at ``temperature`` (0 greedy), its noise held ``hold`` steps on
+    the action branches ``held`` (their indices; every branch unless "&branches=" names some)."""
+
+    temperature: float
+    hold: int = 1
+    held: tuple[int, ...] = tuple(range(len(DEFAULT_ACTION_NAMES)))
+
+
+def mode_of(mode: str) -> Draw:
+    """A ckpt mode as its ``Draw``: ``temperature_of`` its draw, the steps its noise is held (1
+    unless "&hold=K" follows) and on which branches ("&branches=move,strafe" after the hold);
+    ValueError naming the mode for anything else."""
+    draw, sep, rest = mode.partition("&")
     t = temperature_of(draw)
     if not sep:
-        return t, 1
+        return Draw(t)
+    held, _, branches = rest.partition("&")
     name, _, value = held.partition("=")
     if t == 0 or name != "hold" or not value.isdigit() or not 1 <= int(value) <= MAX_HOLD:
         raise ValueError(
             f"ckpt mode '&hold=K' follows a sampling mode ('sample&hold=8', 'sample=0.5&hold=8') "
             f"with K a whole number of steps in [1, {MAX_HOLD}], got '{mode}'"
         )
-    return t, int(value)
+    if not branches:
+        return Draw(t, int(value))
+    name, _, value_b = branches.partition("=")
+    names = value_b.split(",")
+    if (
+        name != "branches"
+        or not set(names) <= set(DEFAULT_ACTION_NAMES)
+        or len(set(names)) < len(names)
+    ):
+        raise ValueError(
+            f"ckpt mode '&branches=' follows '&hold=K' and names action branches once each, "
+            f"comma separated, of {', '.join(DEFAULT_ACTION_NAMES)} "
+            f"('sample&hold=8&branches=move,strafe'), got '{mode}'"
+        )
+    return Draw(t, int(value), tuple(sorted(DEFAULT_ACTION_NAMES.index(n) for n in names)))
 
 
 def gumbel(size: int, generator: torch.Generator) -> torch.Tensor:
@@ -142,7 +169,7 @@ class NetworkActor:
 
     def __init__(self, net: MemoryDecisionNetwork, mode: str = "greedy"):
         self.net, self.mode = net, mode
-        self.temperature, self.hold = mode_of(mode)
+        self.temperature, self.hold, self.held = mode_of(mode)
 
     @torch.no_grad()
     def act_batch(self, requests: Sequence[tuple[Any, Any]]) -> list[np.ndarray]:
@@ -157,7 +184,7 @@ class NetworkActor:
         picks = []
         if self.hold > 1:
             sizes = [logits.shape[1] for logits in out.logits]
-            noise = [p.held_noise(sizes, self.hold) for p in policies]
+            noise = [p.held_noise(sizes, self.hold, self.held) for p in policies]
         for b, logits in enumerate(out.logits):
             if self.temperature == 0:
                 picks.append(logits.argmax(dim=1))
@@ -192,13 +219,19 @@ class MemoryPolicy:
         self.memory = self.batch.net.initial_memory(1)
         self.noise = None
 
-    def held_noise(self, sizes: Sequence[int], hold: int) -> list[torch.Tensor]:
-        """This step's Gumbel noise for branches of ``sizes`` actions: the last step's, drawn
-        afresh once it has served ``hold`` steps or the policy forgot."""
+    def held_noise(
+        self, sizes: Sequence[int], hold: int, held: Sequence[int]
+    ) -> list[torch.Tensor]:
+        """This step's Gumbel noise for branches of ``sizes`` actions: on the ``held`` branches
+        the last step's, drawn afresh once it has served ``hold`` steps or the policy forgot; on
+        the others new at every step."""
         if self.noise is None or self.noise_age >= hold:
             self.noise, self.noise_age = [gumbel(n, self.generator) for n in sizes], 0
         self.noise_age += 1
-        return self.noise
+        return [
+            noise if b in held else gumbel(sizes[b], self.generator)
+            for b, noise in enumerate(self.noise)
+        ]
 
     def reset(self, seed: int | None = None) -> None:
         self.forget()
@@ -219,7 +252,7 @@ _ACTORS: dict[tuple[str, str, float], NetworkActor] = {}
 
 def parse(argument: str | None) -> tuple[Path, str]:
     """``PATH`` or ``PATH?MODE`` (``greedy``, ``sample``, ``sample=T``, either of the last two
-    with ``&hold=K``) -> (path, mode)."""
+    with ``&hold=K`` and after it ``&branches=NAMES``) -> (path, mode)."""
     if not argument:
         raise ValueError("policy 'ckpt' needs a checkpoint: ckpt:PATH or ckpt:PATH?sample")
     path, _, mode = argument.partition("?")

@@ -127,7 +127,7 @@ def test_held_noise_draws_from_each_steps_policy_and_changes_only_every_k_steps(
     come in the policy's proportions; a death starts a new stretch."""
     from hpsp.agents.mdsl.policy import MemoryPolicy, NetworkActor, load_network, mode_of
 
-    assert mode_of("sample&hold=5") == (1.0, 5) and mode_of("sample=0.5") == (0.5, 1)
+    assert mode_of("sample&hold=5")[:2] == (1.0, 5) and mode_of("sample=0.5")[:2] == (0.5, 1)
     net = load_network(checkpoint)
     m = Match(load_scenario("arena-deathmatch", **QUIET))
     m.reset(seed=0)
@@ -163,12 +163,50 @@ def test_held_noise_draws_from_each_steps_policy_and_changes_only_every_k_steps(
     assert changes and all((t - 2) % 5 == 0 for t in changes), sorted(changes)[:10]
 
 
+def test_a_hold_on_some_branches_draws_the_others_afresh_every_step(checkpoint):
+    """``&branches=move,turn``: those branches change only every K steps, the others also in
+    between; naming every branch is the plain hold, draw for draw."""
+    from hpsp.agents.mdsl.network import DEFAULT_ACTION_NAMES, DEFAULT_ACTION_SIZES
+    from hpsp.agents.mdsl.policy import MemoryPolicy, NetworkActor, load_network, mode_of
+    from hpsp.platform.env.spaces import ACTION_NAMES, ACTION_SIZES
+
+    assert (DEFAULT_ACTION_NAMES, DEFAULT_ACTION_SIZES) == (ACTION_NAMES, ACTION_SIZES)
+    assert mode_of("sample&hold=5&branches=turn,move") == (1.0, 5, (0, 2))
+    net = load_network(checkpoint)
+    m = Match(load_scenario("arena-deathmatch", **QUIET))
+    m.reset(seed=0)
+    obs = m.observation("red_0")
+
+    def play(mode, steps=600):
+        policy = MemoryPolicy(NetworkActor(net, mode))
+        policy.reset(seed=7)
+        rows = []
+        for _ in range(steps):
+            policy.memory = net.initial_memory(1)  # the same policy every step
+            rows.append(policy.act(obs).tolist())
+        return torch.tensor(rows)
+
+    rows = play("sample=3&hold=5&branches=move,turn")
+    for b in range(rows.shape[1]):
+        changes = {t for t in range(1, len(rows)) if rows[t, b] != rows[t - 1, b]}
+        assert changes, b
+        off_beat = any(t % 5 for t in changes)
+        assert off_beat == (b not in (0, 2)), (b, sorted(changes)[:10])
+    every = ",".join(reversed(DEFAULT_ACTION_NAMES))
+    assert torch.equal(play(f"sample=3&hold=5&branches={every}"), play("sample=3&hold=5"))
+
+
 def test_a_hold_is_refused_unless_it_follows_a_sampling_mode(checkpoint):
     from hpsp.agents.mdsl.policy import mode_of
 
     for mode in ("greedy&hold=4", "sample&hold=0", "sample&hold=2.5", "sample&wait=4",
-                 "sample&hold=100001"):  # fmt: skip
+                 "sample&hold=100001", "sample&branches=move"):  # fmt: skip
         with pytest.raises(ValueError, match=f"got '{mode}'"):
+            mode_of(mode)
+    for mode in ("sample&hold=4&branches=aim", "sample&hold=4&branches=move,move",
+                 "sample&hold=4&branches=", "sample&hold=4&on=move",
+                 "sample&hold=4&branches=move&hold=2"):  # fmt: skip
+        with pytest.raises(ValueError, match=f"'&branches=' follows '&hold=K'.*got '{mode}'"):
             mode_of(mode)
     s = load_scenario("arena-deathmatch", policies={"red_0": f"ckpt:{checkpoint}?sample&hold=0"},
                       **QUIET)  # fmt: skip
