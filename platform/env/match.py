@@ -230,6 +230,8 @@ class Match:
             policy.reset(seed * 1000 + k + self.index[name])
         self.records = [SlotRecord() for _ in self.slot_names]
         self.rooms.reset()
+        if self.observer.objective is not None:
+            self.observer.objective.reset()
         self.outcome = "running"
         self.snapshots.invalidate()
         self.steps = 0

@@ -5,7 +5,10 @@ then has the key ``"objective"``, the elements of ``spaces.OBJECTIVE`` (the shar
 table of names, units and scales) in that order. The target is the
 room (kind "room") not yet cleared by the clearing team (``RoomTracker.cleared``) that is nearest
 along the plan's navigation graph; the bearing is that of the next waypoint on the shortest path
-to it. It tells the learner where to go and nothing of the simulator's hidden state (no enemy).
+to it. With ``keep`` (``[observation] objective_target = "kept"``) a body's target, once chosen,
+is kept until it is cleared (the FSM clearer's rule: it goes on to the room it set out for, however
+near another one comes on the way), then the nearest left from there. It tells the learner where
+to go and nothing of the simulator's hidden state (no enemy).
 
 Path lengths are tabled once per layout (one Dijkstra from every room over the graph), so a step
 costs a few array operations (docs/objective.md has the measurement).
@@ -52,10 +55,12 @@ class Objective:
     Args:
         plan: the layout's plan (its rooms and navigation graph).
         rooms: the match's tracker, whose ``cleared`` set is read at every call.
+        keep: each body keeps its target room until it is cleared (``reset`` forgets them all).
     """
 
-    def __init__(self, plan: Plan, rooms: RoomTracker):
-        self.plan, self.rooms = plan, rooms
+    def __init__(self, plan: Plan, rooms: RoomTracker, keep: bool = False):
+        self.plan, self.rooms, self.keep = plan, rooms, keep
+        self.kept: dict[int, str] = {}  # with keep: body -> the room it is led to
         self._tables: tuple | None = None
         self._ids: list[str] = []
 
@@ -102,9 +107,14 @@ class Objective:
         self._ids = ids
         return index, points, names, target_floor, dist, hop, lo, hi, members
 
-    def route(self, feet: tuple[float, float, float]) -> Route | None:
-        """The route from feet at ``feet`` to the nearest room left to clear; None when no room
-        is left or none can be reached."""
+    def reset(self) -> None:
+        """A new episode: no body keeps a target."""
+        self.kept.clear()
+
+    def route(self, feet: tuple[float, float, float], body: int | None = None) -> Route | None:
+        """The route from feet at ``feet`` to the nearest room left to clear (with ``keep``, to
+        the room ``body`` was led to while it is left and can be reached); None when no room is
+        left or none can be reached."""
         if self._tables is None:
             self._tables = self._build()
         index, points, names, target_floor, dist, hop, lo, hi, members = self._tables
@@ -119,9 +129,16 @@ class Objective:
         off = np.linalg.norm(points[joins] - p, axis=1)
         total = dist[left][:, joins] + off  # (rooms left, nodes to join the graph at)
         best = int(np.argmin(total))
+        kept = self.kept.get(body, "") if self.keep and body is not None else ""
+        if kept in names and names.index(kept) in left:
+            row = left.index(names.index(kept))
+            if np.isfinite(total[row]).any():
+                best = row * joins.size + int(np.argmin(total[row]))
         if not np.isfinite(total.flat[best]):
             return None
         t, c = left[best // joins.size], best % joins.size
+        if self.keep and body is not None:
+            self.kept[body] = names[t]
         waypoint = int(joins[c])
         if off[c] < REACHED_M and hop[t, waypoint] >= 0:
             waypoint = int(hop[t, waypoint])
@@ -129,9 +146,12 @@ class Objective:
         floor_delta = int(target_floor[t]) - self._floor(p[2])
         return Route(names[t], self._ids[waypoint], tuple(points[waypoint]), path_m, floor_delta)
 
-    def vector(self, feet: tuple[float, float, float], yaw_rad: float) -> np.ndarray:
-        """``spaces.OBJECTIVE``'s elements for a body with feet at ``feet`` facing ``yaw_rad``."""
-        route = self.route(feet)
+    def vector(
+        self, feet: tuple[float, float, float], yaw_rad: float, body: int | None = None
+    ) -> np.ndarray:
+        """``spaces.OBJECTIVE``'s elements for a body with feet at ``feet`` facing ``yaw_rad``
+        (``body``: whose target is kept, with ``keep``)."""
+        route = self.route(feet, body)
         if route is None:
             return NO_ROOM_LEFT.copy()
         bearing = math.atan2(route.waypoint_pos[1] - feet[1], route.waypoint_pos[0] - feet[0])

@@ -48,7 +48,7 @@ class Observer:
         if spec.objective:
             if rooms is None:
                 raise ValueError("[observation] objective = true needs the match's room tracker")
-            self.objective = Objective(world.plan, rooms)
+            self.objective = Objective(world.plan, rooms, keep=spec.objective_target == "kept")
 
     def features(self, i: int) -> np.ndarray:
         """The game features of ``features.FEATURES``, in that order."""
@@ -86,7 +86,7 @@ class Observer:
             out["audio"] = np.zeros((2, self.audio_samples), np.float32)
         if self.objective is not None:
             f = self.snapshots.frame()
-            out["objective"] = self.objective.vector(f.pos[i], f.pose[i][0])
+            out["objective"] = self.objective.vector(f.pos[i], f.pose[i][0], i)
         return dict(sorted(out.items()))
 
     def render_view(self, i: int, width: int = 320, height: int = 240) -> np.ndarray:

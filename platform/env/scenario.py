@@ -18,6 +18,7 @@ from hpsp.platform.world.tables import asset_path, find_asset
 from hpsp.platform.world.validation import Check, Where, build, read_toml
 
 GOALS = ("none", "clear", "targets")
+OBJECTIVE_TARGETS = ("nearest", "kept")  # how the route hint picks its room
 # The parameters each world kind takes, checked when a scenario loads: the MuJoCo generators'
 # and ViZDoom's (its params module imports no vizdoom, so loading never needs the extra).
 WORLD_PARAMS = PARAMS | {VIZDOOM: VizdoomParams}
@@ -59,6 +60,9 @@ class ObservationSpec:
     # The route hint "objective" (platform/env/objective.py): bearing and path distance to the
     # nearest room not yet cleared, as a real squad is given its route.
     objective: bool = False
+    # Its target: "nearest", the nearest room left at every step; "kept", a room once chosen is
+    # kept until it is cleared (the FSM clearer's rule), then the nearest left from there.
+    objective_target: Annotated[str, Check(choices=OBJECTIVE_TARGETS)] = "nearest"
 
 
 @dataclass(frozen=True)

@@ -14,7 +14,7 @@ from hpsp.platform.env.match import Match
 from hpsp.platform.env.objective import Objective
 from hpsp.platform.env.parallel import parallel_env
 from hpsp.platform.env.rooms import RoomTracker
-from hpsp.platform.env.scenario import load_scenario
+from hpsp.platform.env.scenario import ScenarioError, load_scenario
 from hpsp.platform.env.spaces import OBJECTIVE_NAMES, action_from_names
 from hpsp.platform.world.plan import open_ground
 
@@ -153,6 +153,39 @@ def test_the_upper_floor_is_next_when_the_ground_floor_is_cleared_then_no_room_i
             assert match.observer.objective.route(match.position("blue_0")).room.startswith("f1_")
     assert v[K["no_room_left"]] == 1 and not v[: K["no_room_left"]].any()
     assert len(match.rooms.cleared) == 8
+
+
+def test_a_kept_target_stays_until_it_is_cleared_then_the_nearest_left_follows(scenario_file):
+    """``objective_target = "kept"``: at another room's doorway, nearer than the room the learner
+    set out for, the hint still leads to the first room; once that is cleared, to the nearest
+    left from there; a new episode forgets it. The nearest rule (no body given) moves on."""
+    path = scenario_file().with_name("kept.toml")
+    path.write_text(scenario_file().read_text().replace(
+        "objective = true\n", 'objective = true\nobjective_target = "kept"\n'))  # fmt: skip
+    m = Match(load_scenario(path))
+    m.reset(seed=0)
+    objective, nav = m.observer.objective, m.plan.nav
+    first = objective.route(m.position("blue_0"), 0).room
+    assert first == nearest_room(m, "entrance") and objective.kept == {0: first}
+    # A doorway (outside its room) from which another room is the nearest.
+    doorway = next(
+        path[-2] for room in m.rooms.rooms if room.name != first
+        for path in [nav.shortest_path("entrance", room.name)]
+        if objective.route(nav.nodes[path[-2]].pos).room == room.name
+    )  # fmt: skip
+    v = stand(m, nav.nodes[doorway].pos)
+    assert not m.rooms.cleared and objective.route(m.position("blue_0"), 0).room == first
+    nearest = objective.route(m.position("blue_0"))
+    assert nearest.room != first and v[K["path_m"]] > nearest.path_m + 1.0
+    stand(m, m.plan.room(first).center)
+    assert m.rooms.cleared == {first}
+    route = objective.route(m.position("blue_0"), 0)
+    assert route.room == nearest_room(m, first) and objective.kept == {0: route.room}
+    m.reset(seed=0)
+    assert objective.kept == {0: first}  # forgotten, then chosen again from the entrance
+    with pytest.raises(ScenarioError, match="objective_target"):
+        load_scenario(path, objective_target="furthest")
+    m.close()
 
 
 def test_a_world_without_rooms_has_no_room_left():
