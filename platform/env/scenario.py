@@ -138,8 +138,39 @@ def load_scenario(name_or_path: str | Path, **overrides: Any) -> Scenario:
         path = find_asset("scenarios", name_or_path, "scenario", "shipped scenarios")
     except ValueError as e:
         raise ScenarioError(str(e)) from None
+    return scenario_from_dict(_scenario_tables(path), source=str(path), **overrides)
+
+
+# A scenario file's tables merged key by key with those of the scenario it extends; any other
+# key (the slots among them) replaces the base's.
+MERGED_TABLES = ("observation", "world_params", "rewards")
+MAX_EXTENDS = 8
+
+
+def _scenario_tables(path: Path, depth: int = 0) -> dict[str, Any]:
+    """A scenario file's tables; with ``extends = "NAME"`` (a shipped scenario, or a .toml file,
+    relative to this one), the base's tables with this file's over them (``MERGED_TABLES``
+    merged key by key)."""
     raw = read_toml(path, "scenario file", ScenarioError)
-    return scenario_from_dict(raw, source=str(path), **overrides)
+    if "extends" not in raw:
+        return raw
+    base = raw.pop("extends")
+    if not isinstance(base, str) or not base:
+        raise ScenarioError(
+            f"{path}: key 'extends' names a shipped scenario or a .toml file, got {base!r}"
+        )
+    if depth >= MAX_EXTENDS:
+        raise ScenarioError(f"{path}: key 'extends' goes more than {MAX_EXTENDS} files deep")
+    beside = path.parent / base
+    try:
+        found = beside if base.endswith(".toml") and beside.is_file() else find_asset(
+            "scenarios", base, "scenario", "shipped scenarios")  # fmt: skip
+    except ValueError as e:
+        raise ScenarioError(f"{path}: key 'extends': {e}") from None
+    tables = _scenario_tables(Path(found), depth + 1)
+    for key, value in raw.items():
+        tables[key] = _merged(tables.get(key, {}), value) if key in MERGED_TABLES else value
+    return tables
 
 
 def scenario_from_dict(raw: dict[str, Any], source: str = "scenario", **overrides: Any) -> Scenario:

@@ -1,5 +1,7 @@
 """Scenario files and policies: validated on load, swappable per slot, found by name."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -20,11 +22,13 @@ def test_shipped_scenarios_load():
         "arena-hunt",
         "basic",
         "building-clearance",
+        "building-clearance-kept",
         "building-clearance-varied",
         "building-floor",
         "building-ground-floor",
         "building-ground-three",
         "building-one-defender",
+        "building-one-defender-kept",
         "building-one-floor",
         "shooting-range",
         "vizdoom-basic",
@@ -33,6 +37,41 @@ def test_shipped_scenarios_load():
     for name in scenario_names():
         s = load_scenario(name)
         assert s.name == name and len(s.learned_slots) == 1
+
+
+def test_a_file_extends_another_its_tables_merged_key_by_key(tmp_path):
+    """``extends``: the base's keys, this file's over them; [observation], [world_params] and
+    [rewards] merged key by key, [[slots]] replaced; a file beside it by its .toml name."""
+    base = load_scenario("building-clearance")
+    kept = load_scenario("building-clearance-kept")
+    assert kept.observation.objective_target == "kept" and base.observation.objective_target
+    assert kept.observation == dataclasses.replace(base.observation, objective_target="kept")
+    assert (kept.world_params, kept.rewards, kept.slots) == (base.world_params, base.rewards,
+                                                             base.slots)  # fmt: skip
+    (tmp_path / "mine.toml").write_text(MINIMAL)
+    (tmp_path / "more.toml").write_text(
+        'extends = "mine.toml"\nname = "more"\ntime_limit_s = 9.0\n'
+        '[rewards]\nkill = 2.0\n[[slots]]\nname = "solo"\nteam = "blue"\npolicy = "learned"\n'
+    )
+    more = load_scenario(tmp_path / "more.toml")
+    mine = load_scenario(tmp_path / "mine.toml")
+    assert (more.name, more.time_limit_s, more.world) == ("more", 9.0, mine.world)
+    assert more.rewards.kill == 2.0 and more.slot_names == ["solo"]
+
+
+@pytest.mark.parametrize(
+    ("extends", "message"),
+    [
+        ('"nowhere"', "key 'extends': .*nowhere"),
+        ("3", "key 'extends' names a shipped scenario or a .toml file, got 3"),
+        ('"loop.toml"', "key 'extends' goes more than 8 files deep"),
+    ],
+)
+def test_a_bad_extends_is_refused_by_name(tmp_path, extends, message):
+    path = tmp_path / "loop.toml"
+    path.write_text(f"extends = {extends}\n" + MINIMAL)
+    with pytest.raises(ScenarioError, match=message):
+        load_scenario(path)
 
 
 def test_a_users_file_by_path_and_overrides(tmp_path):
