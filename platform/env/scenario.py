@@ -161,13 +161,13 @@ def _scenario_tables(path: Path, depth: int = 0) -> dict[str, Any]:
         )
     if depth >= MAX_EXTENDS:
         raise ScenarioError(f"{path}: key 'extends' goes more than {MAX_EXTENDS} files deep")
-    beside = path.parent / base
-    try:
-        found = beside if base.endswith(".toml") and beside.is_file() else find_asset(
-            "scenarios", base, "scenario", "shipped scenarios")  # fmt: skip
-    except ValueError as e:
-        raise ScenarioError(f"{path}: key 'extends': {e}") from None
-    tables = _scenario_tables(Path(found), depth + 1)
+    found = path.parent / base
+    if not (base.endswith(".toml") and found.is_file()):
+        try:
+            found = Path(find_asset("scenarios", base, "scenario", "shipped scenarios"))
+        except ValueError as e:
+            raise ScenarioError(f"{path}: key 'extends': {e}") from None
+    tables = _scenario_tables(found, depth + 1)
     for key, value in raw.items():
         tables[key] = _merged(tables.get(key, {}), value) if key in MERGED_TABLES else value
     return tables
