@@ -60,6 +60,11 @@ class ImitationConfig:
     gamma: Annotated[float, Check(0.0, 1.0)] = 0.99
     memory_steps: Annotated[int, Check(0, 32)] = 5
     memory_stride: Annotated[int, Check(1, 64)] = 1
+    # A window's memory first filled from the memory's span of steps before it in its episode
+    # (their codes computed, no loss on them), as acting has it. Off, a window starts with an
+    # empty memory: with K = 5 and 8-step windows, 5 of a window's 8 steps are learnt with a
+    # memory partly empty, which acting sees only in an episode's first K steps.
+    warm_memory: bool = False
     use_audio: bool = True
     use_features: bool = True
     use_objective: bool = True  # off: the student reads no route hint (the teacher plays as ever)
@@ -326,22 +331,37 @@ def _observations(data: Demonstrations, rows: np.ndarray) -> dict[str, torch.Ten
     return obs
 
 
-def window_memories(net, data: Demonstrations, firsts: np.ndarray, length: int) -> torch.Tensor:
+def window_memories(
+    net, data: Demonstrations, firsts: np.ndarray, length: int, burn: int = 0
+) -> torch.Tensor:
     """The memory each step of each window is acted on, built as acting builds it: (length *
-    windows, span, code), time-major. A window starts with an empty memory, as an episode does
-    (its earlier steps' codes are not computed: windows are short against episodes)."""
+    windows, span, code), time-major. Slot j of step t's memory (newest last) holds the detached
+    code of the step ``span - j`` before it, or zeros where that step is before the window's
+    ``burn`` steps of burn-in, before the episode or before the last memory clearing (episode
+    start, respawn). ``burn = 0``: a window starts with an empty memory; ``burn = span``: with
+    the memory acting had there. The codes are computed in one batch."""
     import torch
 
-    memory = net.initial_memory(len(firsts))
-    out = []
+    span, n = net.cfg.memory_span, len(firsts)
+    memory = net.initial_memory(n * length)
+    encoded = np.arange(-burn, length - 1)  # offsets from a window's first step a memory holds
+    if not span or not n or not len(encoded):
+        return memory
+    # The last clearing at or before each window step t, as an offset (-burn - 1: none seen).
+    seen = np.arange(-burn, length)[:, None]
+    region = firsts[None, :] + seen
+    cleared = data.starts[np.maximum(region, 0)] & (region >= 0)
+    last = np.maximum.accumulate(np.where(cleared, seen, -burn - 1), axis=0)[burn:]
+    held = np.arange(length)[:, None] - span + np.arange(span)[None, :]  # (length, span)
+    valid = (held[:, None, :] >= -burn) & (held[:, None, :] >= last[:, :, None])
+    valid &= firsts[None, :, None] + held[:, None, :] >= 0
+    rows = np.maximum(firsts[None, :] + encoded[:, None], 0).reshape(-1)
     with torch.no_grad():
-        for t in range(length):
-            rows = firsts + t
-            starts = torch.from_numpy(data.starts[rows]).view(-1, 1, 1)
-            memory = torch.where(starts, torch.zeros_like(memory), memory)
-            out.append(memory)
-            memory = net(_observations(data, rows), memory).memory
-    return torch.cat(out)
+        codes = net.encode(_observations(data, rows)).view(len(encoded), n, -1)
+    index = torch.from_numpy(np.clip(held + burn, 0, len(encoded) - 1))
+    past = codes[index].permute(0, 2, 1, 3)  # (length, windows, span, code)
+    past = torch.where(torch.from_numpy(valid).unsqueeze(-1), past, 0.0)
+    return past.reshape(length * n, span, -1)
 
 
 def losses(net, data: Demonstrations, firsts: np.ndarray, cfg: ImitationConfig):
@@ -354,7 +374,8 @@ def losses(net, data: Demonstrations, firsts: np.ndarray, cfg: ImitationConfig):
     from hpsp.training.a3c.losses import teacher_cross_entropy
 
     length = cfg.window_steps
-    memory = window_memories(net, data, firsts, length)
+    burn = net.cfg.memory_span if cfg.warm_memory else 0
+    memory = window_memories(net, data, firsts, length, burn)
     rows = (firsts[None, :] + np.arange(length)[:, None]).reshape(-1)  # time-major
     out = net(_observations(data, rows), memory)
     actions = torch.from_numpy(data.actions[rows])

@@ -133,6 +133,13 @@ def test_a_run_can_start_from_another_runs_weights(tmp_path):
     net = initial_network(cfg, env)
     for k, v in saved.items():
         assert torch.equal(net.state_dict()[k], v), k
+    # Remembered steps further apart: every weight keeps its shape, so they all carry over.
+    init = str(first / "latest.pt")
+    strided = make_config(frames=200, init=init, **(SMALL | {"memory_stride": 4}))
+    net = initial_network(strided, env)
+    assert net.cfg.memory_stride == 4 and net.cfg.memory_span == 4 * SMALL["memory_steps"]
+    for k, v in saved.items():
+        assert torch.equal(net.state_dict()[k], v), k
     other = make_config(frames=200, init=str(first / "latest.pt"), **(SMALL | {"memory_steps": 3}))
     with pytest.raises(ValueError, match=r"another network: memory_steps 2 \(this run 3\)"):
         initial_network(other, env)

@@ -21,6 +21,7 @@ from hpsp.training.imitation import (
     imitate,
     make_teacher_env,
     student,
+    window_memories,
     windows,
 )
 
@@ -49,6 +50,57 @@ def test_windows_stay_inside_one_episode():
     assert windows(data, {0, 1, 2}, 3).tolist() == [0, 3, 4]
     assert windows(data, {1}, 2).tolist() == [3, 4, 5]
     assert windows(data, {2}, 2).tolist() == []
+
+
+def acted_memories(net, data, rows) -> torch.Tensor:
+    """The memory acting holds before each of ``rows`` (consecutive), stepped one at a time
+    from the first, cleared where the demonstrations say."""
+    memory, out = net.initial_memory(1), []
+    with torch.no_grad():
+        for r in rows:
+            if data.starts[r]:
+                memory = torch.zeros_like(memory)
+            out.append(memory[0])
+            obs = {"rgb": torch.from_numpy(data.rgb[[r]]),
+                   "audio": torch.from_numpy(data.audio[[r]].astype(np.float32)),
+                   "features": torch.from_numpy(data.features[[r]])}  # fmt: skip
+            memory = net(obs, memory).memory
+    return torch.stack(out)
+
+
+def test_a_windows_memory_is_empty_at_its_start_or_warmed_as_acting_had_it():
+    from hpsp.agents.mdsl.network import MemoryDecisionNetwork, NetworkConfig
+
+    torch.manual_seed(0)
+    net = MemoryDecisionNetwork(NetworkConfig(memory_steps=3, memory_stride=2, n_features=1))
+    rng = np.random.default_rng(0)
+    n = 24  # episode 0: steps 0-13, a respawn at 9; episode 1: steps 14-23
+    data = fake([0] * 14 + [1] * 10)
+    data.rgb = rng.integers(0, 255, (n, 84, 84, 3), dtype=np.uint8)
+    data.audio = rng.normal(size=(n, 2, 2520)).astype(np.float16)
+    data.starts[[0, 9, 14]] = True
+    firsts, length = np.array([0, 3, 8, 12, 16]), 4
+    span = net.cfg.memory_span
+    assert span == 6
+    cold = window_memories(net, data, firsts, length).view(length, len(firsts), span, -1)
+    warm = window_memories(net, data, firsts, length, burn=span)
+    warm = warm.view(length, len(firsts), span, -1)
+    for w, first in enumerate(firsts):
+        window = range(first, first + length)
+        # Cold: as an episode starting at the window's first step (and its clearings kept).
+        starts = data.starts.copy()
+        data.starts[first] = True
+        torch.testing.assert_close(cold[:, w], acted_memories(net, data, window))
+        data.starts = starts
+        # Warm: as acting from the episode's first step had it.
+        episode_start = 0 if first < 14 else 14
+        acted = acted_memories(net, data, range(episode_start, first + length))
+        torch.testing.assert_close(warm[:, w], acted[first - episode_start :])
+    assert not torch.equal(cold, warm)
+    assert warm[0, 1].abs().sum(-1).gt(0).tolist() == [0, 0, 0, 1, 1, 1], "steps 0-2 before 3"
+    assert warm[1, 2].abs().sum(-1).eq(0).all(), "step 9 follows the respawn"
+    one = window_memories(net, data, np.array([5]), 1)
+    assert one.shape == (1, span, net.code_size) and not one.any()
 
 
 def test_engaged_windows_are_those_with_a_step_where_the_teacher_saw_an_enemy():
@@ -127,10 +179,11 @@ def test_columns_refuse_a_row_of_another_shape(tmp_path):
     assert mapped.shape == (3, 3) and mapped[1:].tolist() == [[1, 1, 1]] * 2
 
 
-def test_the_students_cross_entropy_falls_from_uniform_to_the_teachers_labels(tmp_path):
+@pytest.mark.parametrize("warm", [False, True], ids=["cold", "warm"])
+def test_the_students_cross_entropy_falls_from_uniform_to_the_teachers_labels(tmp_path, warm):
     cfg = ImitationConfig(scenario="shooting-range", teacher="scripted", episodes=8,
                           time_limit_s=4.0, epochs=4, window_steps=4, batch_windows=8,
-                          lr=1e-3)  # fmt: skip
+                          lr=1e-3, warm_memory=warm)  # fmt: skip
     summary = imitate(cfg, tmp_path / "run", progress=False)
     data = demonstrate(cfg, tmp_path / "demos")
     uniform = float(np.log([3, 3, 3, 3, 4, 2, 3]).sum())  # an untrained policy's, about
@@ -144,6 +197,7 @@ def test_the_students_cross_entropy_falls_from_uniform_to_the_teachers_labels(tm
     assert summary["held_out_agreement"] > 0.3
     payload = torch.load(tmp_path / "run" / "imitation.pt", weights_only=True)
     assert payload["imitation"]["teacher"] == "scripted"
+    assert payload["imitation"]["warm_memory"] is warm
     for name in ("loss.csv", "loss.png", "loss.svg", "config.json"):
         assert (tmp_path / "run" / name).stat().st_size > 0
     assert sorted(p.name for p in (tmp_path / "run").iterdir()) == [
@@ -279,7 +333,21 @@ def test_hpsp_imitate_writes_a_policy_that_plays_and_a_start_for_training(tmp_pa
     for bad, option in ((("--episodes", "1"), "--episodes"), (("--balance", "fire"), "--balance"),
                         (("--init", str(tmp_path / "none.pt")), "--init"),
                         (("--engaged-share", "2"), "--engaged-share"),
-                        (("--prior-correction", "1"), "--prior-correction")):  # fmt: skip
+                        (("--prior-correction", "1"), "--prior-correction"),
+                        (("--memory-stride", "0"), "--memory-stride")):  # fmt: skip
         refused = hpsp("imitate", *bad, "--out", str(tmp_path / "no"))
         assert refused.returncode == 2 and f"{option}:" in refused.stderr, refused.stderr
         assert not (tmp_path / "no").exists()
+
+
+def test_hpsp_imitate_takes_the_memorys_stride_and_warming():
+    from hpsp.training.cli import build_parser
+    from hpsp.training.commands import imitate as command
+
+    parser = build_parser()
+    plain = command.config_from_args(parser.parse_args(["imitate", "--out", "o"]))
+    assert (plain.memory_stride, plain.warm_memory) == (1, False)
+    args = parser.parse_args(["imitate", "--memory-stride", "4", "--warm-memory", "--out", "o"])
+    cfg = command.config_from_args(args)
+    assert (cfg.memory_stride, cfg.warm_memory) == (4, True)
+    assert student(cfg).cfg.memory_span == 20

@@ -107,6 +107,9 @@ def encoders_file(cfg: A3CConfig) -> Path:
 
 
 OBJECTIVE_FIELDS = ("use_objective", "n_objective", "objective_scales")
+# Network fields a run may change from its init checkpoint's: every weight keeps its shape (the
+# memory layer then reads steps further apart, and learns to).
+FREE_FIELDS = ("memory_stride",)
 
 
 def with_objective_inputs(state: dict, net: MemoryDecisionNetwork) -> dict:
@@ -124,9 +127,9 @@ def with_objective_inputs(state: dict, net: MemoryDecisionNetwork) -> dict:
 
 def initial_network(cfg: A3CConfig, env) -> MemoryDecisionNetwork:
     """A fresh network of the run's shape, with the weights of ``cfg.init`` when it names a
-    checkpoint (one without the objective fits a run with it: ``with_objective_inputs``), then
-    the pretrained encoders of ``cfg.encoders`` (ValueError when either was made for another
-    shape)."""
+    checkpoint (one without the objective fits a run with it: ``with_objective_inputs``; one of
+    another ``memory_stride`` too, ``FREE_FIELDS``), then the pretrained encoders of
+    ``cfg.encoders`` (ValueError when either was made for another shape)."""
     from hpsp.agents.mdsl.autoencoder import freeze_encoders, load_encoders
 
     net = MemoryDecisionNetwork(network_config(cfg, env))
@@ -134,6 +137,7 @@ def initial_network(cfg: A3CConfig, env) -> MemoryDecisionNetwork:
         source = load_network(cfg.init)
         theirs, ours = dataclasses.asdict(source.cfg), dataclasses.asdict(net.cfg)
         state = source.state_dict()
+        theirs |= {k: ours[k] for k in FREE_FIELDS}
         if ours["use_objective"] and not theirs["use_objective"]:
             theirs |= {k: ours[k] for k in OBJECTIVE_FIELDS}
             state = with_objective_inputs(state, net)

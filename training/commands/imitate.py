@@ -12,8 +12,8 @@ from hpsp.training.commands.run import parse_slots
 
 # ImitationConfig's parameters that options set (parameter batch_windows is --batch-windows).
 PARAMETERS = ("scenario", "teacher", "episodes", "time_limit_s", "seed", "epochs",
-              "batch_windows", "window_steps", "lr", "memory_steps", "balance", "init",
-              "regenerate_every", "rollout", "rollout_share", "rollout_from",
+              "batch_windows", "window_steps", "lr", "memory_steps", "memory_stride", "balance",
+              "init", "regenerate_every", "rollout", "rollout_share", "rollout_from",
               "engaged_share", "prior_correction")  # fmt: skip
 OPTIONS = {"time_limit_s": "--time-limit", "policies": "--slot"}
 
@@ -63,6 +63,13 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help=f"Adam's learning rate (default {d.lr:g})")  # fmt: skip
     p.add_argument("--memory-steps", type=int, default=d.memory_steps,
                    help=f"K, steps remembered (default {d.memory_steps})")  # fmt: skip
+    p.add_argument("--memory-stride", type=int, default=d.memory_stride,
+                   help="steps between remembered ones (4: K = 5 spans 20 steps, 2.3 s; default "
+                   f"{d.memory_stride})")  # fmt: skip
+    p.add_argument("--warm-memory", action="store_true",
+                   help="each window's memory first filled from the steps before it in its "
+                   "episode, as acting has it (default: a window starts with an empty "
+                   "memory)")  # fmt: skip
     p.add_argument("--balance", default=d.balance, metavar="BRANCHES",
                    help="action branches whose teacher's labels are class-balanced in each "
                    "minibatch, comma separated (weapon: the teacher's rare attacks weigh as much "
@@ -110,6 +117,7 @@ def config_from_args(args: argparse.Namespace):
               for key in PARAMETERS}  # fmt: skip
     values["policies"] = parse_slots(args.slot)
     values["use_objective"] = not args.no_objective
+    values["warm_memory"] = args.warm_memory
     try:
         cfg = ImitationConfig(**values)
     except ValueError as e:
