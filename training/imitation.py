@@ -7,7 +7,8 @@ game features), the teacher's action, the reward and the episode and death bound
 network is then trained to give the teacher's action the highest probability (cross-entropy
 summed over the action branches) and its value head to predict the teacher's discounted return,
 on windows of consecutive steps whose memory is built as acting builds it (detached codes of
-the steps before, cleared at episode starts and deaths). The last episodes are held out: their
+the steps before, cleared at episode starts and deaths), empty at a window's start or, with
+``warm_memory``, filled from the steps before it. The last episodes are held out: their
 action agreement says how well the imitation generalises. The result, ``imitation.pt``, is a
 checkpoint as ``hpsp train`` writes: a policy (``ckpt:``) and a start (``--init``).
 
