@@ -15,6 +15,7 @@ from hpsp.training.imitation import (
     Columns,
     Demonstrations,
     ImitationConfig,
+    _observations,
     demonstrate,
     engaged_windows,
     fit,
@@ -61,10 +62,7 @@ def acted_memories(net, data, rows) -> torch.Tensor:
             if data.starts[r]:
                 memory = torch.zeros_like(memory)
             out.append(memory[0])
-            obs = {"rgb": torch.from_numpy(data.rgb[[r]]),
-                   "audio": torch.from_numpy(data.audio[[r]].astype(np.float32)),
-                   "features": torch.from_numpy(data.features[[r]])}  # fmt: skip
-            memory = net(obs, memory).memory
+            memory = net(_observations(data, np.array([r])), memory).memory
     return torch.stack(out)
 
 

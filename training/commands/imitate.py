@@ -14,7 +14,7 @@ from hpsp.training.commands.run import parse_slots
 PARAMETERS = ("scenario", "teacher", "episodes", "time_limit_s", "seed", "epochs",
               "batch_windows", "window_steps", "lr", "memory_steps", "memory_stride", "balance",
               "init", "regenerate_every", "rollout", "rollout_share", "rollout_from",
-              "engaged_share", "prior_correction")  # fmt: skip
+              "engaged_share", "prior_correction", "warm_memory")  # fmt: skip
 OPTIONS = {"time_limit_s": "--time-limit", "policies": "--slot"}
 
 
@@ -117,7 +117,6 @@ def config_from_args(args: argparse.Namespace):
               for key in PARAMETERS}  # fmt: skip
     values["policies"] = parse_slots(args.slot)
     values["use_objective"] = not args.no_objective
-    values["warm_memory"] = args.warm_memory
     try:
         cfg = ImitationConfig(**values)
     except ValueError as e:
