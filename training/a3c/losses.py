@@ -68,6 +68,17 @@ def actor_critic_loss(
         values: (T,) the critic's values (with gradient).
         returns: (T,) n-step returns (no gradient).
     """
+    terms = loss_terms(logits, actions, values, returns)
+    total = terms["policy"] + value_coef * terms["value"] - entropy_coef * terms["entropy"]
+    return LossParts(total, *(float(terms[k].detach()) for k in ("policy", "value", "entropy")))
+
+
+def loss_terms(
+    logits: list[torch.Tensor], actions: torch.Tensor, values: torch.Tensor, returns: torch.Tensor
+) -> dict[str, torch.Tensor]:
+    """The actor-critic loss's terms, unweighted and with their gradients: "policy" (the policy
+    gradient's surrogate, the advantage detached), "value" (the critic's squared error) and
+    "entropy" (the policy's, summed over the branches), each a mean over the steps."""
     advantage = returns - values
     log_prob = torch.zeros_like(values)
     entropy = torch.zeros_like(values)
@@ -75,13 +86,11 @@ def actor_critic_loss(
         logp = torch.log_softmax(branch, dim=-1)
         log_prob = log_prob + logp.gather(1, actions[:, b : b + 1]).squeeze(1)
         entropy = entropy - (logp.exp() * logp).sum(dim=-1)
-    policy_loss = -(log_prob * advantage.detach()).mean()
-    value_loss = advantage.pow(2).mean()
-    entropy_mean = entropy.mean()
-    total = policy_loss + value_coef * value_loss - entropy_coef * entropy_mean
-    return LossParts(
-        total, float(policy_loss.detach()), float(value_loss.detach()), float(entropy_mean.detach())
-    )
+    return {
+        "policy": -(log_prob * advantage.detach()).mean(),
+        "value": advantage.pow(2).mean(),
+        "entropy": entropy.mean(),
+    }
 
 
 def teacher_cross_entropy(
