@@ -18,7 +18,8 @@ the rollouts of:
   learning rate, for a plain gradient step (-<g_t, h>, h the gradient of that mean) and for an Adam
   step (each weight's gradient divided by the square root of Adam's second moment, from the
   run's latest.pt, as Adam divides it; momentum left out). Positive: the term asks for the
-  action more often.
+  action more often. Given on the rollout's own states, and on the previous rollout's, which
+  the gradient did not see: what the step does to the policy where it was not taken.
 
 The mean probability of ACTION in the states visited, and how often the teacher took it there,
 are given beside.
@@ -84,10 +85,14 @@ def term_weights(cfg, frames: int) -> dict[str, float]:
     return out | ({"kickstart": kickstart_weight(cfg, frames)} if cfg.kickstart_teacher else {})
 
 
-def rollout_figures(worker, rollout, weights: dict, action: tuple[int, int],
-                    scale: torch.Tensor | None = None) -> dict:  # fmt: skip
-    """One rollout's figures: {term: {"loss", "norm", "share", "push_sgd", "push_adam"}},
-    "p_action" and "teacher_action"."""
+def rollout_figures(
+    worker, rollout, weights: dict, action: tuple[int, int], scale=None, elsewhere=None
+) -> tuple[dict, torch.Tensor]:
+    """One rollout's figures, {term: {"loss", "norm", "share", "push_{plain,adam}_{here,
+    elsewhere}"}}, "p_action" and "teacher_action", and h, the gradient of the mean
+    probability of ``action`` over the rollout's states. The pushes are on those states ("here") and on the states whose h is
+    ``elsewhere`` (another rollout's), for a plain and an Adam step (NaN without ``scale`` or
+    ``elsewhere``)."""
     branch, value = action
     params = [p for p in worker.net.parameters() if p.requires_grad]
     out = worker.net(rollout.observations, rollout.memory)
@@ -108,14 +113,17 @@ def rollout_figures(worker, rollout, weights: dict, action: tuple[int, int],
     g = {t: w * grad(parts[t]) for t, w in weights.items()}
     total = sum(g.values())
     for t, gt in g.items():
+        steps = {"plain": gt, "adam": None if scale is None else gt * scale}
         figures[t] = {
             "loss": float(parts[t].detach()),
             "norm": float(gt.norm()),
             "share": float(gt @ total / (total @ total).clamp(min=1e-30)),
-            "push_sgd": float(-(gt @ h)),
-            "push_adam": np.nan if scale is None else float(-((gt * scale) @ h)),
+        } | {
+            f"push_{step}_{where}": np.nan if d is None or on is None else float(-(d @ on))
+            for step, d in steps.items()
+            for where, on in (("here", h), ("elsewhere", elsewhere))
         }
-    return figures
+    return figures, h
 
 
 def measure(run: Path, checkpoint: str, rollouts: int, action: tuple[int, int], seed: int,
@@ -134,16 +142,24 @@ def measure(run: Path, checkpoint: str, rollouts: int, action: tuple[int, int], 
     worker = make_worker(cfg, net.cfg, seed)
     worker.pull(net.state_dict())
     scale = adam_scale(run, worker.net)
-    rows = []
+    rows, h = [], None
     try:
         for _ in tqdm(range(rollouts), desc=Path(checkpoint).name, disable=not progress):
-            rows.append(rollout_figures(worker, worker.collect(), weights, action, scale))
+            figures, h = rollout_figures(worker, worker.collect(), weights, action, scale, h)
+            rows.append(figures)
     finally:
         worker.close()
     out = {k: float(np.mean([r[k] for r in rows])) for k in ("p_action", "teacher_action")}
     for t, w in weights.items():
-        out[t] = {k: float(np.mean([r[t][k] for r in rows])) for k in rows[0][t]} | {"weight": w}
+        out[t] = {k: mean([r[t][k] for r in rows]) for k in rows[0][t]} | {"weight": w}
     return out
+
+
+def mean(values) -> float:
+    """The mean of the values that are not NaN (the first rollout has no previous one)."""
+    values = np.asarray(values, dtype=float)
+    known = values[~np.isnan(values)]
+    return float(known.mean()) if known.size else np.nan
 
 
 def table(name: str, figures: dict, action: str) -> str:
@@ -151,14 +167,16 @@ def table(name: str, figures: dict, action: str) -> str:
              f"p({action}) in the states visited: {figures['p_action']:.4f}; "
              f"the teacher's {action} there: {figures['teacher_action']:.4f}", "",
              f"| term | weight | loss | gradient norm | share of the update "
-             f"| push on p({action}), plain step | Adam step |",
-             "|---|---|---|---|---|---|---|"]  # fmt: skip
+             f"| push on p({action}), plain step | Adam step "
+             "| on the previous rollout's states, plain step | Adam step |",
+             "|---|---|---|---|---|---|---|---|---|"]  # fmt: skip
     for t in TERMS:
         if t in figures:
             f = figures[t]
             lines.append(f"| {t} | {f['weight']:g} | {f['loss']:.4f} | {f['norm']:.4f} "
-                         f"| {f['share']:+.3f} | {f['push_sgd']:+.3g} "
-                         f"| {f['push_adam']:+.3g} |")  # fmt: skip
+                         f"| {f['share']:+.3f} | {f['push_plain_here']:+.3g} "
+                         f"| {f['push_adam_here']:+.3g} | {f['push_plain_elsewhere']:+.3g} "
+                         f"| {f['push_adam_elsewhere']:+.3g} |")  # fmt: skip
     return "\n".join(lines)
 
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 
+import numpy as np
 import pytest
 import torch
 
@@ -39,7 +40,11 @@ def test_a_terms_push_is_the_change_a_small_step_along_it_makes(load_example, ru
     weights = example.term_weights(cfg, frames=0)
     assert set(weights) == {"policy", "value", "entropy", "kickstart"}
     rollout = worker.collect()
-    figures = example.rollout_figures(worker, rollout, weights, action)
+    figures, h = example.rollout_figures(worker, rollout, weights, action)
+    assert all(np.isnan(figures[t]["push_plain_elsewhere"]) for t in weights)
+    again, _ = example.rollout_figures(worker, rollout, weights, action, elsewhere=h)
+    for t in weights:  # the same states elsewhere: the same push
+        assert again[t]["push_plain_elsewhere"] == pytest.approx(figures[t]["push_plain_here"])
     assert sum(figures[t]["share"] for t in weights) == pytest.approx(1.0, abs=1e-4)
     assert 0 < figures["p_action"] < 1 and 0 <= figures["teacher_action"] <= 1
 
@@ -50,7 +55,7 @@ def test_a_terms_push_is_the_change_a_small_step_along_it_makes(load_example, ru
 
     before, lr = mean_p(), 1e-3
     for term in ("kickstart", "entropy"):
-        push = figures[term]["push_sgd"]
+        push = figures[term]["push_plain_here"]
         worker.pull(net.state_dict())
         out = worker.net(rollout.observations, rollout.memory)
         if term == "kickstart":
