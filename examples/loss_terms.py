@@ -90,17 +90,18 @@ def rollout_figures(
 ) -> tuple[dict, torch.Tensor]:
     """One rollout's figures, {term: {"loss", "norm", "share", "push_{plain,adam}_{here,
     elsewhere}"}}, "p_action" and "teacher_action", and h, the gradient of the mean
-    probability of ``action`` over the rollout's states. The pushes are on those states ("here") and on the states whose h is
-    ``elsewhere`` (another rollout's), for a plain and an Adam step (NaN without ``scale`` or
-    ``elsewhere``)."""
+    probability of ``action`` over the rollout's states. The pushes are on those states
+    ("here") and on the states whose h is ``elsewhere`` (another rollout's), for a plain and an
+    Adam step (NaN without ``scale`` or ``elsewhere``)."""
     branch, value = action
     params = [p for p in worker.net.parameters() if p.requires_grad]
     out = worker.net(rollout.observations, rollout.memory)
     parts = loss_terms(out.logits, rollout.actions, out.value, rollout.returns)
     figures = {"teacher_action": np.nan}
     if "kickstart" in weights:
-        parts["kickstart"] = teacher_cross_entropy(out.logits, rollout.teacher_actions,
-                                                   worker.balanced)  # fmt: skip
+        parts["kickstart"] = teacher_cross_entropy(
+            out.logits, rollout.teacher_actions, worker.balanced, worker.taught
+        )
         taken = rollout.teacher_actions[:, branch] == value
         figures["teacher_action"] = float(taken.float().mean())
     p_action = torch.softmax(out.logits[branch], dim=-1)[:, value].mean()

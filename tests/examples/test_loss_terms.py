@@ -60,7 +60,7 @@ def test_a_terms_push_is_the_change_a_small_step_along_it_makes(load_example, ru
         out = worker.net(rollout.observations, rollout.memory)
         if term == "kickstart":
             loss = example.teacher_cross_entropy(
-                out.logits, rollout.teacher_actions, worker.balanced
+                out.logits, rollout.teacher_actions, worker.balanced, worker.taught
             )
         else:
             loss = example.loss_terms(out.logits, rollout.actions, out.value, rollout.returns)[term]

@@ -8,7 +8,12 @@ import torch
 
 import hpsp.platform.env  # noqa: F401  (registers the ids)
 from hpsp.agents.mdsl.network import MemoryDecisionNetwork, NetworkConfig
-from hpsp.training.a3c.config import kickstart_balanced_branches, kickstart_weight, make_config
+from hpsp.training.a3c.config import (
+    kickstart_balanced_branches,
+    kickstart_taught_branches,
+    kickstart_weight,
+    make_config,
+)
 from hpsp.training.a3c.losses import teacher_cross_entropy
 from hpsp.training.a3c.worker import Worker
 
@@ -124,6 +129,34 @@ def test_a_balanced_branch_counts_each_teacher_value_alike_however_rare():
     first = teacher_cross_entropy([logits[0]], labels[:, :1])
     assert torch.allclose(plain - first, ce.mean())
     assert torch.allclose(balanced - first, (ce[labels[:, 1] == 0].mean() + ce[5]) / 2)
+
+
+def test_the_teacher_teaches_only_the_branches_it_is_given():
+    torch.manual_seed(3)
+    logits = [torch.randn(6, 3), torch.randn(6, 3), torch.randn(6, 3)]
+    labels = torch.tensor([[0, 1, 2], [1, 2, 0], [2, 0, 1], [0, 0, 0], [1, 1, 1], [2, 2, 2]])
+    each = [
+        teacher_cross_entropy([branch], labels[:, b : b + 1]) for b, branch in enumerate(logits)
+    ]
+    assert torch.allclose(teacher_cross_entropy(logits, labels, taught=(0, 2)), each[0] + each[2])
+    assert torch.allclose(teacher_cross_entropy(logits, labels, taught=None), sum(each))
+    cfg = make_config(kickstart_teacher="idle", kickstart_branches="move, turn")
+    assert kickstart_taught_branches(cfg) == (0, 2)
+    assert kickstart_taught_branches(make_config(kickstart_teacher="idle")) is None, "all"
+    with pytest.raises(ValueError, match=r"'kickstart_branches' names no action branch"):
+        make_config(kickstart_teacher="idle", kickstart_branches="move,fire")
+
+
+def test_a_worker_kickstarts_only_the_branches_it_is_given():
+    w = make_worker("idle")
+    w.taught, w.kickstart_weight = (0,), 1.0  # the move branch only
+    rollout = w.collect()
+    _, stats = w.gradients(rollout)
+    with torch.no_grad():
+        move = w.net(rollout.observations, rollout.memory).logits[0]
+    by_hand = torch.nn.functional.cross_entropy(move, rollout.teacher_actions[:, 0])
+    assert stats.loss.kickstart == pytest.approx(float(by_hand), rel=1e-5)
+    w.close()
 
 
 def test_kickstart_balance_names_action_branches():

@@ -61,11 +61,14 @@ class A3CConfig:
     # where it stays. "" is off. kickstart_balance names action branches ("weapon", comma
     # separated) whose teacher's labels are class-balanced in the term: each value the teacher
     # took in a batch counts as much as any other, so a rare one (attack) is not outvoted.
+    # kickstart_branches names the branches the teacher teaches ("" all of them): the others
+    # are left to the return alone.
     kickstart_teacher: str = ""
     kickstart_coef: Annotated[float, Check(0.0, 100.0)] = 1.0
     kickstart_frames: Annotated[int, Check(1, 10**10)] = 2_000_000
     kickstart_floor: Annotated[float, Check(0.0, 100.0)] = 0.0
     kickstart_balance: str = ""
+    kickstart_branches: str = ""
     # The other slots' policies, as `hpsp run --slot` gives them ({"red": "fsm-defender:normal"}):
     # the opponents the learner trains against where the scenario's own are not the ones wanted.
     policies: dict = dataclasses.field(default_factory=dict)
@@ -82,6 +85,7 @@ class A3CConfig:
             )
         _check_rewards(self.rewards)
         kickstart_balanced_branches(self)
+        kickstart_taught_branches(self)
         named = [("kickstart_teacher", self.kickstart_teacher)] if self.kickstart_teacher else []
         check_policy_names("A3CConfig", named + [("policies", p) for p in self.policies.values()])
 
@@ -130,6 +134,13 @@ def kickstart_balanced_branches(cfg: A3CConfig) -> tuple[int, ...]:
     """The indices of the action branches kickstart_balance names; ValueError names an unknown
     one."""
     return branch_indices(cfg.kickstart_balance, "A3CConfig: parameter 'kickstart_balance'")
+
+
+def kickstart_taught_branches(cfg: A3CConfig) -> tuple[int, ...] | None:
+    """The indices of the action branches the teacher teaches (None: every branch);
+    ValueError names an unknown one."""
+    taught = branch_indices(cfg.kickstart_branches, "A3CConfig: parameter 'kickstart_branches'")
+    return taught or None
 
 
 def branch_indices(names: str, parameter: str) -> tuple[int, ...]:

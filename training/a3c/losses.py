@@ -94,10 +94,14 @@ def loss_terms(
 
 
 def teacher_cross_entropy(
-    logits: list[torch.Tensor], teacher_actions: torch.Tensor, balanced: Sequence[int] = ()
+    logits: list[torch.Tensor],
+    teacher_actions: torch.Tensor,
+    balanced: Sequence[int] = (),
+    taught: Sequence[int] | None = None,
 ) -> torch.Tensor:
     """Kickstarting's term: the cross-entropy of the teacher's actions under the policy, summed
-    over the action branches, averaged over the steps.
+    over the action branches (those in ``taught``, every one when None), averaged over the
+    steps.
 
     Args:
         logits: one (T, n_b) tensor per branch.
@@ -109,6 +113,8 @@ def teacher_cross_entropy(
     """
     total = torch.zeros(())
     for b, branch in enumerate(logits):
+        if taught is not None and b not in taught:
+            continue
         labels = teacher_actions[:, b]
         weight = None
         if b in balanced:

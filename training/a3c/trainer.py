@@ -37,7 +37,12 @@ import torch.multiprocessing as tmp
 from hpsp.agents.mdsl.network import MemoryDecisionNetwork, NetworkConfig
 from hpsp.agents.mdsl.policy import CHECKPOINT_FORMAT, load_network, save_weights
 from hpsp.platform.fileio import atomic_write_text
-from hpsp.training.a3c.config import A3CConfig, kickstart_balanced_branches, kickstart_weight
+from hpsp.training.a3c.config import (
+    A3CConfig,
+    kickstart_balanced_branches,
+    kickstart_taught_branches,
+    kickstart_weight,
+)
 from hpsp.training.a3c.optim import SharedAdam, SharedRMSprop, warmup_lr
 from hpsp.training.workers import enter_worker, worker_cores
 
@@ -199,6 +204,7 @@ def make_worker(cfg: A3CConfig, net_cfg: NetworkConfig, seed: int, rng: dict | N
         num_envs=cfg.envs_per_worker,
         teacher=cfg.kickstart_teacher,
         balanced=kickstart_balanced_branches(cfg),
+        taught=kickstart_taught_branches(cfg),
     )
     if rng is not None:
         worker.set_rng_state(rng)

@@ -73,6 +73,7 @@ class Worker:
             for its action in every state the learner visits; ``kickstart_weight`` (set before
             each rollout) weighs the cross-entropy of those actions in the loss.
         balanced: the branches whose teacher's labels that term class-balances.
+        taught: the branches that term covers (None: every one).
     """
 
     def __init__(
@@ -88,13 +89,14 @@ class Worker:
         num_envs: int = 1,
         teacher: str = "",
         balanced: tuple[int, ...] = (),
+        taught: tuple[int, ...] | None = None,
     ):
         if num_envs < 1:
             raise ValueError(f"num_envs must be at least 1, got {num_envs}")
         self.envs = [make_env() for _ in range(num_envs)]
         self.teachers = [learned_slot_policy(env, teacher) for env in self.envs] if teacher else []
         self.kickstart_weight = 0.0
-        self.balanced = balanced
+        self.balanced, self.taught = balanced, taught
         self.net = make_net()
         self.n_steps, self.gamma = n_steps, gamma
         self.value_coef, self.entropy_coef, self.max_grad_norm = (
@@ -262,7 +264,9 @@ class Worker:
             self.entropy_coef,
         )
         if rollout.teacher_actions is not None:
-            kickstart = teacher_cross_entropy(out.logits, rollout.teacher_actions, self.balanced)
+            kickstart = teacher_cross_entropy(
+                out.logits, rollout.teacher_actions, self.balanced, self.taught
+            )
             parts.kickstart = float(kickstart.detach())
             if self.kickstart_weight > 0:
                 parts.total = parts.total + self.kickstart_weight * kickstart

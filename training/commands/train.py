@@ -46,6 +46,12 @@ SETTINGS: tuple[tuple[str, type, str], ...] = (
         "kickstarting: action branches (weapon, comma separated) whose teacher's "
         "values count alike however rare, '' none",
     ),
+    (
+        "kickstart_branches",
+        str,
+        "kickstarting: the action branches the teacher teaches (move,turn, comma separated; "
+        "the others are left to the return), '' all",
+    ),
 )
 
 # config fields whose option is not named after them
