@@ -29,7 +29,13 @@ import numpy as np
 from hpsp.agents.mdsl.policy import load_network
 from hpsp.training.commands import UsageError
 from hpsp.training.commands.run import parse_slots
-from hpsp.training.imitation import ImitationConfig, demonstrate, evaluate_windows, windows
+from hpsp.training.imitation import (
+    ImitationConfig,
+    demonstrate,
+    evaluate_windows,
+    spaced_windows,
+    windows,
+)
 
 MEMORIES = {"cold": False, "warm": True}
 
@@ -43,8 +49,7 @@ def fit(paths: list[str], cfg: ImitationConfig, progress: bool = True) -> dict:
     with tempfile.TemporaryDirectory(prefix="imitation-fit-") as folder:
         data = demonstrate(cfg, folder, progress)
         firsts = windows(data, set(range(cfg.episodes)), cfg.window_steps)
-        start = np.searchsorted(data.episode, data.episode[firsts])  # each window's episode start
-        firsts = firsts[(firsts - start) % cfg.window_steps == 0]
+        firsts = spaced_windows(data, firsts, cfg.window_steps)
         out |= {"steps": len(data), "teacher_kills": float(np.mean(data.kills))}
         for path, net in nets.items():
             for memory, warm in MEMORIES.items():

@@ -96,6 +96,11 @@ class ImitationConfig:
     # the attacks the balance taught as often as "none" come back to the teacher's rate (1: all
     # the way; 0: the balanced student as it learnt).
     prior_correction: Annotated[float, Check(0.0, 2.0)] = 0.0
+    # The held-out figures after each epoch read the window starting every so many steps of
+    # each held-out episode (spaced_windows): 1 every window, window_steps each step once, at
+    # a window_steps-th of the cost (with the memory warmed, the evaluation can take longer
+    # than the training). Spaced, the figures move by about 0.02 nats.
+    held_out_every: Annotated[int, Check(1, 1000)] = 1
 
     def __post_init__(self):
         from hpsp.training.a3c.config import branch_indices, check_policy_names
@@ -310,6 +315,13 @@ def windows(data: Demonstrations, episodes: set[int], length: int) -> np.ndarray
     return index[data.episode[ends] == data.episode[index]]
 
 
+def spaced_windows(data: Demonstrations, firsts: np.ndarray, every: int) -> np.ndarray:
+    """Those of the windows starting at ``firsts`` that start 0, ``every``, 2 ``every``...
+    steps into their episode."""
+    start = np.searchsorted(data.episode, data.episode[firsts])  # each window's episode start
+    return firsts[(firsts - start) % every == 0]
+
+
 def engaged_windows(data: Demonstrations, firsts: np.ndarray, length: int) -> np.ndarray:
     """Those of the windows starting at ``firsts`` with a step where the teacher had an enemy
     in view (none where the demonstrations do not say)."""
@@ -398,7 +410,7 @@ def fit(net, data: Demonstrations, cfg: ImitationConfig, progress: bool = False)
     episodes = sorted(set(data.episode.tolist()))
     held = set(cfg.held_out()) & set(episodes)
     train = windows(data, set(episodes) - held, cfg.window_steps)
-    test = windows(data, held, cfg.window_steps)
+    test = spaced_windows(data, windows(data, held, cfg.window_steps), cfg.held_out_every)
     if not len(train) or not len(test):
         raise ShortEpisodesError(
             f"the teacher's episodes ({len(data)} steps in {len(episodes)}) hold no window of "
@@ -410,6 +422,7 @@ def fit(net, data: Demonstrations, cfg: ImitationConfig, progress: bool = False)
     parts = cfg.parts()
     own = held & set(parts[-1]) if len(parts) == 2 else set()
     own_test = windows(data, own, cfg.window_steps) if own != held else test[:0]
+    own_test = spaced_windows(data, own_test, cfg.held_out_every)
     tests = {"held_out": test} | ({"held_out_rollout": own_test} if len(own_test) else {})
     # And the windows where the teacher saw an enemy: its aim, a percent of its steps.
     fights = engaged_windows(data, test, cfg.window_steps)

@@ -11,6 +11,7 @@ import pytest
 import torch
 
 from hpsp.agents.mdsl.policy import load_network
+from hpsp.training.commands import UsageError
 from hpsp.training.imitation import (
     Columns,
     Demonstrations,
@@ -18,9 +19,11 @@ from hpsp.training.imitation import (
     _observations,
     demonstrate,
     engaged_windows,
+    evaluate_windows,
     fit,
     imitate,
     make_teacher_env,
+    spaced_windows,
     student,
     window_memories,
     windows,
@@ -51,6 +54,31 @@ def test_windows_stay_inside_one_episode():
     assert windows(data, {0, 1, 2}, 3).tolist() == [0, 3, 4]
     assert windows(data, {1}, 2).tolist() == [3, 4, 5]
     assert windows(data, {2}, 2).tolist() == []
+
+
+def test_spaced_windows_start_every_so_many_steps_into_their_episode():
+    data = fake([0] * 7 + [1] * 5 + [2])
+    firsts = windows(data, {0, 1, 2}, 2)
+    assert firsts.tolist() == [0, 1, 2, 3, 4, 5, 7, 8, 9, 10]
+    assert spaced_windows(data, firsts, 1).tolist() == firsts.tolist()
+    assert spaced_windows(data, firsts, 3).tolist() == [0, 3, 7, 10]
+    assert spaced_windows(data, windows(data, {1}, 2), 2).tolist() == [7, 9]
+
+
+def test_the_held_out_figures_read_the_spaced_windows(tmp_path):
+    cfg = ImitationConfig(scenario="shooting-range", teacher="scripted", episodes=6,
+                          time_limit_s=3.0, epochs=1, window_steps=4, batch_windows=4,
+                          held_out_every=4)  # fmt: skip
+    data = demonstrate(cfg, tmp_path / "demos")
+    net = student(cfg)
+    row = fit(net, data, cfg)[-1]
+    every = windows(data, set(cfg.held_out()), cfg.window_steps)
+    spaced = spaced_windows(data, every, 4)
+    assert 0 < len(spaced) < len(every) / 3
+    assert row["held_out_cross_entropy"] == pytest.approx(
+        evaluate_windows(net, data, spaced, cfg)["cross_entropy"]
+    )
+    assert row["held_out_cross_entropy"] != evaluate_windows(net, data, every, cfg)["cross_entropy"]
 
 
 def acted_memories(net, data, rows) -> torch.Tensor:
@@ -349,3 +377,9 @@ def test_hpsp_imitate_takes_the_memorys_stride_and_warming():
     cfg = command.config_from_args(args)
     assert (cfg.memory_stride, cfg.warm_memory) == (4, True)
     assert student(cfg).cfg.memory_span == 20
+    assert plain.held_out_every == 1
+    spaced = parser.parse_args(["imitate", "--held-out-every", "8", "--out", "o"])
+    assert command.config_from_args(spaced).held_out_every == 8
+    with pytest.raises(UsageError, match="--held-out-every"):
+        command.config_from_args(parser.parse_args(["imitate", "--held-out-every", "0",
+                                                    "--out", "o"]))  # fmt: skip

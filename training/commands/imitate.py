@@ -14,7 +14,7 @@ from hpsp.training.commands.run import parse_slots
 PARAMETERS = ("scenario", "teacher", "episodes", "time_limit_s", "seed", "epochs",
               "batch_windows", "window_steps", "lr", "memory_steps", "memory_stride", "balance",
               "init", "regenerate_every", "rollout", "rollout_share", "rollout_from",
-              "engaged_share", "prior_correction", "warm_memory")  # fmt: skip
+              "engaged_share", "prior_correction", "warm_memory", "held_out_every")  # fmt: skip
 OPTIONS = {"time_limit_s": "--time-limit", "policies": "--slot"}
 
 
@@ -97,6 +97,10 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="with --balance: after training, move the balanced branches' logits by T "
                    "* log(each label's share), giving back the teacher's base rates (logit "
                    "adjustment; 1 all the way; default 0, none)")  # fmt: skip
+    p.add_argument("--held-out-every", type=int, default=d.held_out_every, metavar="N",
+                   help="the held-out figures after each epoch from the window starting every N "
+                   "steps of each held-out episode (8 with 8-step windows: each step once, an "
+                   f"eighth of the cost; default {d.held_out_every}, every window)")  # fmt: skip
     p.add_argument("--regenerate-every", type=int, default=None, metavar="N",
                    help="the demonstrations' layouts: a new one every N episodes, 0 the "
                    "scenario's one layout for all (default the scenario's own)")  # fmt: skip
