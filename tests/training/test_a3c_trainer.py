@@ -15,6 +15,7 @@ import torch
 
 from hpsp.training.a3c.config import make_config
 from hpsp.training.a3c.trainer import (
+    LocalWorkers,
     initial_network,
     load_training_checkpoint,
     make_env,
@@ -220,3 +221,27 @@ def test_a_runs_reward_weights_override_the_scenarios_and_leave_the_rest():
     assert shaped.scenario.rewards == expected and plain.scenario.rewards.timeout == 0.0
     plain.close()
     shaped.close()
+
+
+class StoppedWhileReading(LocalWorkers):
+    """Workers whose driver gets SIGTERM in the middle of reading their messages: after it has
+    taken an update off the queue and before it has logged it."""
+
+    def receive(self, timeout_s: float) -> list[tuple]:
+        messages = super().receive(timeout_s)
+        if any(m[0] == "update" for m in messages) and not self.shared.stop.is_set():
+            os.kill(os.getpid(), signal.SIGTERM)
+        return messages
+
+
+def test_a_stop_that_lands_while_messages_are_read_loses_none_of_them(tmp_path):
+    cfg = make_config(frames=10**7, **SMALL)
+    summary = train(cfg, tmp_path, progress=False, pool=StoppedWhileReading)
+    assert summary["interrupted"]
+    latest = torch.load(tmp_path / "latest.pt", weights_only=True)
+    assert latest["frames"] == summary["frames"] and latest["updates"] == summary["updates"]
+    # Every update the global model took is in the log (a read message dropped by the stop
+    # would leave one out), and so are its frames.
+    updates = rows(tmp_path / "updates.csv")
+    assert summary["updates"] >= 1 and len(updates) >= summary["updates"]
+    assert max(int(u["frames"]) for u in updates) == summary["frames"]

@@ -607,8 +607,27 @@ def _plain(rng: dict | None) -> dict | None:
     return None if rng is None else rng | {"actions": torch.as_tensor(rng["actions"])}
 
 
-def _interrupt(signum, frame) -> None:
-    raise KeyboardInterrupt
+class _StopSignals:
+    """SIGINT (Ctrl-C) and SIGTERM (a scheduler's or a plain kill's stop) while a run is driven:
+    the first asks the driver to stop at its next turn, so that a stop never lands inside a
+    message half read (a rollout the parameter server counted but the logs lost); a second
+    raises KeyboardInterrupt at once. Background jobs of a non-interactive shell ignore SIGINT,
+    so SIGTERM is their only clean stop, and an ignored SIGINT stays ignored."""
+
+    def __init__(self) -> None:
+        self.requested = False
+        self.previous = {signal.SIGTERM: signal.signal(signal.SIGTERM, self._handle)}
+        if signal.getsignal(signal.SIGINT) is not signal.SIG_IGN:
+            self.previous[signal.SIGINT] = signal.signal(signal.SIGINT, self._handle)
+
+    def _handle(self, signum, frame) -> None:
+        if self.requested:
+            raise KeyboardInterrupt
+        self.requested = True
+
+    def restore(self) -> None:
+        for signum, handler in self.previous.items():
+            signal.signal(signum, handler)
 
 
 def train(
@@ -663,11 +682,9 @@ def _drive(cfg: A3CConfig, pool: WorkerPool, state: RunState) -> dict:
     frames are done or the run is stopped; then the final evaluation and checkpoint."""
     interrupted = finished = False
     final: dict[str, float] = {}
-    # SIGTERM (a scheduler's or a plain kill's stop) stops the run as Ctrl-C does; background
-    # jobs of a non-interactive shell ignore SIGINT, so it is their only clean stop.
-    previous_sigterm = signal.signal(signal.SIGTERM, _interrupt)
+    stop = _StopSignals()
     try:
-        while True:
+        while not stop.requested:
             for message in pool.receive(timeout_s=1.0):
                 state.receive(message)
             state.on_schedule(pool)
@@ -675,22 +692,27 @@ def _drive(cfg: A3CConfig, pool: WorkerPool, state: RunState) -> dict:
             if pool.finished():
                 finished = True
                 break
+        interrupted = not finished
     except KeyboardInterrupt:
         interrupted = True
-        log.warning("interrupted: writing a checkpoint")
     finally:
-        signal.signal(signal.SIGTERM, previous_sigterm)
+        if interrupted:
+            log.warning("interrupted: writing a checkpoint")
         pool.stop()
         # A worker ends only once what it sent is read: read on while they finish, and then
         # what is still queued (a worker that has ended may have left messages in the pipe).
+        stop.requested = True  # from here a signal (a second Ctrl-C) stops them at once
         deadline = time.monotonic() + 60
-        with contextlib.suppress(KeyboardInterrupt):  # a second Ctrl-C: stop them now
-            while time.monotonic() < deadline:
-                messages = pool.receive(timeout_s=0.2)
-                for message in messages:
-                    state.receive(message)
-                if not messages and not pool.running():
-                    break
+        try:
+            with contextlib.suppress(KeyboardInterrupt):
+                while time.monotonic() < deadline:
+                    messages = pool.receive(timeout_s=0.2)
+                    for message in messages:
+                        state.receive(message)
+                    if not messages and not pool.running():
+                        break
+        finally:
+            stop.restore()
         pool.terminate()
         state.bar.close()
         try:
@@ -701,5 +723,6 @@ def _drive(cfg: A3CConfig, pool: WorkerPool, state: RunState) -> dict:
         finally:
             pool.close()
             state.close()
-    frames, updates = pool.counters()
-    return state.summary(frames, updates, final, interrupted)
+    # The checkpoint's counters: a Ray worker stopped in the middle of its call may have pushed
+    # a rollout whose reply the driver never read.
+    return state.summary(snapshot.frames, snapshot.updates, final, interrupted)
