@@ -223,6 +223,25 @@ def test_a_runs_reward_weights_override_the_scenarios_and_leave_the_rest():
     shaped.close()
 
 
+def test_a_mixed_run_plays_each_scenario_on_every_worker_and_logs_which(tmp_path):
+    cfg = make_config(frames=3600, scenario="basic", mix="shooting-range", **SMALL)
+    train(cfg, tmp_path, progress=False)
+    episodes = rows(tmp_path / "episodes.csv")
+    played = {(e["worker"], e["scenario"]) for e in episodes}
+    assert played == {(w, s) for w in "01" for s in ("basic", "shooting-range")}
+    # Each scenario's own reward terms have their columns, filled where it was played.
+    assert {"reward_hit", "reward_time"} <= set(episodes[0])
+    assert json.loads((tmp_path / "config.json").read_text())["mix"] == "shooting-range"
+
+
+def test_a_mix_whose_inputs_differ_is_refused_before_anything_is_written(tmp_path):
+    cfg = make_config(scenario="basic", mix="building-one-defender", **SMALL)
+    with pytest.raises(ValueError, match="parameter 'mix': scenario 'building-one-defender' "
+                                         "has another observation space"):  # fmt: skip
+        train(cfg, tmp_path / "run", progress=False)
+    assert list((tmp_path / "run").iterdir()) == []
+
+
 class StoppedWhileReading(LocalWorkers):
     """Workers whose driver gets SIGTERM in the middle of reading their messages: after it has
     taken an update off the queue and before it has logged it."""

@@ -65,6 +65,18 @@ def test_bad_options_are_refused_before_anything_starts(tmp_path):
         (("--reward", "bravery=1"), "--reward: A3CConfig: parameter 'rewards' takes"),
         (("--reward", "kill=nan"), "--reward: A3CConfig: parameter 'rewards' takes"),
         (("--kickstart-floor", "2"), "--kickstart-floor: A3CConfig: parameter 'kickstart_floor'"),
+        (("--mix", "nowhere"), "--mix: unknown scenario 'nowhere'"),
+        (("--mix", "basic"), "--mix: A3CConfig: parameter 'mix' must name scenarios other than"),
+        (("--mix", "arena-easy,,arena-duel"), "--mix: A3CConfig: parameter 'mix' must name"),
+        (
+            ("--mix", "arena-easy", "--envs-per-worker", "1"),
+            "--mix: A3CConfig: parameter 'mix' gives 2 scenarios for envs_per_worker 1",
+        ),
+        (
+            ("--mix", "building-one-defender"),
+            "--mix: A3CConfig: parameter 'mix': scenario "
+            "'building-one-defender' has another observation space than 'basic'",
+        ),
     ]:
         out = hpsp("train", *args, "--out", str(tmp_path / "r"))
         assert out.returncode == 2 and message in out.stderr, (args, out.stderr)

@@ -21,6 +21,11 @@ class A3CConfig:
     """
 
     scenario: str = "basic"
+    # Scenarios whose episodes are mixed with the scenario's ("" none; comma separated names or
+    # .toml paths): a worker's environment k plays the k-th of [scenario, *mix], in turn, so
+    # every worker plays each. They share the scenario's spaces and frame skip; the greedy
+    # evaluations for best.pt play the scenario alone.
+    mix: str = ""
     workers: Annotated[int, Check(1, 64)] = 2
     envs_per_worker: Annotated[int, Check(1, 64)] = 8  # stepped side by side, inferred together
     frames: Annotated[int, Check(1, 10**10)] = 1_000_000
@@ -86,6 +91,13 @@ class A3CConfig:
         _check_rewards(self.rewards)
         kickstart_balanced_branches(self)
         kickstart_taught_branches(self)
+        scenarios = run_scenarios(self)
+        if len(scenarios) > self.envs_per_worker:
+            raise ValueError(
+                f"A3CConfig: parameter 'mix' gives {len(scenarios)} scenarios for "
+                f"envs_per_worker {self.envs_per_worker}: a worker plays each in an environment "
+                "of its own"
+            )
         named = [("kickstart_teacher", self.kickstart_teacher)] if self.kickstart_teacher else []
         check_policy_names("A3CConfig", named + [("policies", p) for p in self.policies.values()])
 
@@ -134,6 +146,21 @@ def kickstart_balanced_branches(cfg: A3CConfig) -> tuple[int, ...]:
     """The indices of the action branches kickstart_balance names; ValueError names an unknown
     one."""
     return branch_indices(cfg.kickstart_balance, "A3CConfig: parameter 'kickstart_balance'")
+
+
+def run_scenarios(cfg: A3CConfig) -> tuple[str, ...]:
+    """The scenarios a run's environments play, in turn: its scenario, then its mix's;
+    ValueError, naming 'mix', for an empty or repeated entry."""
+    if not cfg.mix.strip():
+        return (cfg.scenario,)
+    mixed = [m.strip() for m in cfg.mix.split(",")]
+    scenarios = (cfg.scenario, *mixed)
+    if "" in mixed or len(set(scenarios)) < len(scenarios):
+        raise ValueError(
+            f"A3CConfig: parameter 'mix' must name scenarios other than '{cfg.scenario}', each "
+            f"once, comma separated; got '{cfg.mix}'"
+        )
+    return scenarios
 
 
 def kickstart_taught_branches(cfg: A3CConfig) -> tuple[int, ...] | None:

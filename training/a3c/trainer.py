@@ -17,6 +17,7 @@ from __future__ import annotations
 import contextlib
 import csv
 import dataclasses
+import itertools
 import json
 import logging
 import math
@@ -42,6 +43,7 @@ from hpsp.training.a3c.config import (
     kickstart_balanced_branches,
     kickstart_taught_branches,
     kickstart_weight,
+    run_scenarios,
 )
 from hpsp.training.a3c.optim import SharedAdam, SharedRMSprop, warmup_lr
 from hpsp.training.workers import enter_worker, worker_cores
@@ -56,11 +58,34 @@ EVAL_SEED = 2_000_000_000
 RECENT = 100  # episodes in the "recent" figures of the progress bar and the summary
 
 
-def make_env(cfg: A3CConfig):
+def make_env(cfg: A3CConfig, index: int = 0):
+    """A worker's environment ``index``: it plays the index-th of the run's scenarios, in turn
+    (the scenario, then its mix's)."""
     from hpsp.platform.env.gym_env import HpspEnv
 
-    return HpspEnv(cfg.scenario, render=cfg.render, audio=cfg.use_audio, policies=cfg.policies,
-                   rewards=cfg.rewards, **scenario_overrides(cfg))  # fmt: skip
+    scenarios = run_scenarios(cfg)
+    return HpspEnv(scenarios[index % len(scenarios)], render=cfg.render, audio=cfg.use_audio,
+                   policies=cfg.policies, rewards=cfg.rewards,
+                   **scenario_overrides(cfg))  # fmt: skip
+
+
+def check_mix(envs: list) -> None:
+    """Refuses, naming 'mix', a mixed scenario whose spaces or frame skip are not the
+    scenario's (``envs``: one environment of each of the run's scenarios, the scenario's
+    first): one network acts in all of them, and the frames are counted alike."""
+    first = envs[0].unwrapped
+    for env in envs[1:]:
+        env = env.unwrapped
+        for what, a, b in (
+            ("observation space", first.observation_space, env.observation_space),
+            ("action space", first.action_space, env.action_space),
+            ("frame skip", first.scenario.frame_skip, env.scenario.frame_skip),
+        ):
+            if a != b:
+                raise ValueError(
+                    f"A3CConfig: parameter 'mix': scenario '{env.scenario.name}' has another "
+                    f"{what} than '{first.scenario.name}': {b} against {a}"
+                )
 
 
 def scenario_overrides(cfg) -> dict:
@@ -71,11 +96,12 @@ def scenario_overrides(cfg) -> dict:
     return out
 
 
-def episode_fields(env) -> tuple[str, ...]:
-    """episodes.csv's columns: the fixed ones, then each reward term the scenario weighs."""
-    weights = env.scenario.rewards
-    terms = [f"reward_{k}" for k, w in dataclasses.asdict(weights).items() if w]
-    return EPISODE_FIELDS + tuple(terms)
+def episode_fields(envs: list) -> tuple[str, ...]:
+    """episodes.csv's columns: the fixed ones, the scenario where several are mixed, then each
+    reward term a scenario of the run weighs (``envs``: one environment of each)."""
+    weights = [dataclasses.asdict(env.unwrapped.scenario.rewards) for env in envs]
+    terms = [f"reward_{k}" for w in weights for k, v in w.items() if v]
+    return EPISODE_FIELDS + ("scenario",) * (len(envs) > 1) + tuple(dict.fromkeys(terms))
 
 
 def network_config(cfg: A3CConfig, env) -> NetworkConfig:
@@ -192,8 +218,9 @@ def make_worker(cfg: A3CConfig, net_cfg: NetworkConfig, seed: int, rng: dict | N
     random streams ``rng`` when given; the same for a local process and a Ray actor."""
     from hpsp.training.a3c.worker import Worker
 
+    indices = itertools.count()  # the Worker builds its environments one after another
     worker = Worker(
-        lambda: make_env(cfg),
+        lambda: make_env(cfg, next(indices)),
         lambda: local_network(cfg, net_cfg),
         seed=seed,
         n_steps=cfg.n_steps,
@@ -653,15 +680,20 @@ def train(
         torch.set_rng_state(payload["rng"]["main"])
     else:
         torch.manual_seed(cfg.seed)  # the fresh weights follow the run's seed
-    atomic_write_text(run / "config.json", json.dumps(cfg.as_dict(), indent=2) + "\n")
-    env = make_env(cfg)
-    net = (
-        initial_network(cfg, env)
-        if payload is None
-        else local_network(cfg, network_config(cfg, env))
-    )
-    fields = episode_fields(env)
-    env.close()
+    envs = [make_env(cfg, k) for k in range(len(run_scenarios(cfg)))]
+    try:
+        check_mix(envs)  # before anything is written
+        atomic_write_text(run / "config.json", json.dumps(cfg.as_dict(), indent=2) + "\n")
+        env = envs[0]
+        net = (
+            initial_network(cfg, env)
+            if payload is None
+            else local_network(cfg, network_config(cfg, env))
+        )
+        fields = episode_fields(envs)
+    finally:
+        for env in envs:
+            env.close()
     if payload is not None:
         net.load_state_dict(payload["model"])
     optimizer = make_optimizer(cfg, net)

@@ -245,7 +245,8 @@ class Worker:
         """The running record of environment ``k``'s new episode (its teacher starts it too)."""
         if self.teachers:
             self.teachers[k].reset(reset_info.get("seed"))
-        return {"seed": reset_info.get("seed"), "return": 0.0, "length": 0}
+        scenario = self.envs[k].unwrapped.scenario.name  # episodes.csv's where runs mix some
+        return {"seed": reset_info.get("seed"), "scenario": scenario, "return": 0.0, "length": 0}
 
     def gradients(self, rollout: Rollout) -> tuple[list[torch.Tensor | None], RolloutStats]:
         """The A3C loss's gradients (one tensor per parameter, in ``parameters()`` order) over

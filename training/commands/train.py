@@ -16,6 +16,12 @@ SETTINGS: tuple[tuple[str, type, str], ...] = (
     ("workers", int, "worker processes, 1-64"),
     ("envs_per_worker", int, "environments each worker steps side by side, inferred together"),
     ("frames", int, "ticks to train, frame skip counted"),
+    (
+        "mix",
+        str,
+        "scenarios whose episodes are mixed with --scenario's (comma separated): a worker's "
+        "environments play them in turn; best.pt's evaluations play --scenario, '' none",
+    ),
     ("seed", int, "the run's seed"),
     ("optimizer", str, "rmsprop or adam"),
     ("lr", float, "learning rate"),
@@ -124,6 +130,12 @@ def config_from_args(args: argparse.Namespace):
             f"--scenario '{args.scenario}' has {len(scenario.learned_slots)} learned slots; "
             "training drives exactly one"
         )
+    for mixed in filter(None, (m.strip() for m in (args.mix or "").split(","))):
+        with refused_as("--mix", ScenarioError):
+            slots = load_scenario(mixed, policies=policies).learned_slots
+        if len(slots) != 1:
+            raise UsageError(f"--mix: '{mixed}' has {len(slots)} learned slots; training drives "
+                             "exactly one")  # fmt: skip
     values = {field: getattr(args, field) for field, _, _ in SETTINGS}
     values = {k: v for k, v in values.items() if v is not None} | {
         "scenario": args.scenario,
@@ -166,7 +178,9 @@ def parse_rewards(pairs: list[str]) -> dict[str, float]:
 
 
 def run(args: argparse.Namespace) -> int:
+    from hpsp.training.a3c.config import run_scenarios
     from hpsp.training.a3c.trainer import (
+        check_mix,
         initial_network,
         load_training_checkpoint,
         make_env,
@@ -175,6 +189,14 @@ def run(args: argparse.Namespace) -> int:
     )
 
     cfg = config_from_args(args)
+    if cfg.mix and not args.resume:
+        envs = [make_env(cfg, k) for k in range(len(run_scenarios(cfg)))]
+        try:
+            with refused_as("--mix", ValueError):
+                check_mix(envs)
+        finally:
+            for env in envs:
+                env.close()
     if not args.resume and (cfg.init or cfg.encoders):
         env = make_env(cfg)
         try:  # each checked alone, so that the error names its option
