@@ -236,8 +236,9 @@ def test_a_mixed_run_plays_each_scenario_on_every_worker_and_logs_which(tmp_path
 
 def test_a_mix_whose_inputs_differ_is_refused_before_anything_is_written(tmp_path):
     cfg = make_config(scenario="basic", mix="building-one-defender", **SMALL)
-    with pytest.raises(ValueError, match="parameter 'mix': scenario 'building-one-defender' "
-                                         "has another observation space"):  # fmt: skip
+    refusal = ("parameter 'mix': scenario 'building-one-defender' has another observation space "
+               r"than 'basic' \(differing: \['objective'\]\)")  # fmt: skip
+    with pytest.raises(ValueError, match=refusal):
         train(cfg, tmp_path / "run", progress=False)
     assert list((tmp_path / "run").iterdir()) == []
 

@@ -82,9 +82,14 @@ def check_mix(envs: list) -> None:
             ("frame skip", first.scenario.frame_skip, env.scenario.frame_skip),
         ):
             if a != b:
+                differ = (
+                    sorted(k for k in a.keys() | b.keys() if a.get(k) != b.get(k))
+                    if hasattr(a, "keys") and hasattr(b, "keys")
+                    else f"{b} against {a}"
+                )
                 raise ValueError(
                     f"A3CConfig: parameter 'mix': scenario '{env.scenario.name}' has another "
-                    f"{what} than '{first.scenario.name}': {b} against {a}"
+                    f"{what} than '{first.scenario.name}' (differing: {differ})"
                 )
 
 
