@@ -26,7 +26,7 @@ import queue as queue_module
 import signal
 import time
 from collections import deque
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Protocol
@@ -69,10 +69,21 @@ def make_env(cfg: A3CConfig, index: int = 0):
                    **scenario_overrides(cfg))  # fmt: skip
 
 
-def check_mix(envs: list) -> None:
-    """Refuses, naming 'mix', a mixed scenario whose spaces or frame skip are not the
-    scenario's (``envs``: one environment of each of the run's scenarios, the scenario's
-    first): one network acts in all of them, and the frames are counted alike."""
+@contextlib.contextmanager
+def run_envs(cfg: A3CConfig) -> Iterator[list]:
+    """One environment of each of the run's scenarios, the scenario's first, closed on leaving;
+    ValueError, naming 'mix', where a mixed scenario's spaces or frame skip are not the
+    scenario's (one network acts in all of them, and the frames are counted alike)."""
+    envs = [make_env(cfg, k) for k in range(len(run_scenarios(cfg)))]
+    try:
+        _check_mix(envs)
+        yield envs
+    finally:
+        for env in envs:
+            env.close()
+
+
+def _check_mix(envs: list) -> None:
     first = envs[0].unwrapped
     for env in envs[1:]:
         env = env.unwrapped
@@ -106,7 +117,8 @@ def episode_fields(envs: list) -> tuple[str, ...]:
     reward term a scenario of the run weighs (``envs``: one environment of each)."""
     weights = [dataclasses.asdict(env.unwrapped.scenario.rewards) for env in envs]
     terms = [f"reward_{k}" for w in weights for k, v in w.items() if v]
-    return EPISODE_FIELDS + ("scenario",) * (len(envs) > 1) + tuple(dict.fromkeys(terms))
+    mixed = ("scenario",) if len(envs) > 1 else ()
+    return EPISODE_FIELDS + mixed + tuple(dict.fromkeys(terms))
 
 
 def network_config(cfg: A3CConfig, env) -> NetworkConfig:
@@ -685,9 +697,7 @@ def train(
         torch.set_rng_state(payload["rng"]["main"])
     else:
         torch.manual_seed(cfg.seed)  # the fresh weights follow the run's seed
-    envs = [make_env(cfg, k) for k in range(len(run_scenarios(cfg)))]
-    try:
-        check_mix(envs)  # before anything is written
+    with run_envs(cfg) as envs:  # a mix refused before anything is written
         atomic_write_text(run / "config.json", json.dumps(cfg.as_dict(), indent=2) + "\n")
         env = envs[0]
         net = (
@@ -696,9 +706,6 @@ def train(
             else local_network(cfg, network_config(cfg, env))
         )
         fields = episode_fields(envs)
-    finally:
-        for env in envs:
-            env.close()
     if payload is not None:
         net.load_state_dict(payload["model"])
     optimizer = make_optimizer(cfg, net)

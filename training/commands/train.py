@@ -118,7 +118,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 def config_from_args(args: argparse.Namespace):
     """The run's config, refused with the option's name before any process starts."""
     from hpsp.platform.env.scenario import ScenarioError, load_scenario
-    from hpsp.training.a3c.config import make_config
+    from hpsp.training.a3c.config import make_config, run_scenarios
 
     with refused_as("--scenario", ScenarioError):
         load_scenario(args.scenario)
@@ -130,12 +130,6 @@ def config_from_args(args: argparse.Namespace):
             f"--scenario '{args.scenario}' has {len(scenario.learned_slots)} learned slots; "
             "training drives exactly one"
         )
-    for mixed in filter(None, (m.strip() for m in (args.mix or "").split(","))):
-        with refused_as("--mix", ScenarioError):
-            slots = load_scenario(mixed, policies=policies).learned_slots
-        if len(slots) != 1:
-            raise UsageError(f"--mix: '{mixed}' has {len(slots)} learned slots; training drives "
-                             "exactly one")  # fmt: skip
     values = {field: getattr(args, field) for field, _, _ in SETTINGS}
     values = {k: v for k, v in values.items() if v is not None} | {
         "scenario": args.scenario,
@@ -154,11 +148,18 @@ def config_from_args(args: argparse.Namespace):
         raise UsageError("--freeze-encoders: give the pretrained encoders with --encoders DIR")
     values["freeze_encoders"] = args.freeze_encoders
     try:
-        return make_config(args.preset, **values)
+        cfg = make_config(args.preset, **values)
     except ValueError as e:
         option = next((OPTIONS.get(k, f"--{k.replace('_', '-')}")
                        for k in values if f"'{k}'" in str(e)), None)  # fmt: skip
         raise UsageError(f"{option}: {e}" if option else str(e)) from e
+    for mixed in run_scenarios(cfg)[1:]:
+        with refused_as("--mix", ScenarioError):
+            slots = load_scenario(mixed, policies=policies).learned_slots
+        if len(slots) != 1:
+            raise UsageError(f"--mix: '{mixed}' has {len(slots)} learned slots; training drives "
+                             "exactly one")  # fmt: skip
+    return cfg
 
 
 def parse_rewards(pairs: list[str]) -> dict[str, float]:
@@ -178,25 +179,19 @@ def parse_rewards(pairs: list[str]) -> dict[str, float]:
 
 
 def run(args: argparse.Namespace) -> int:
-    from hpsp.training.a3c.config import run_scenarios
     from hpsp.training.a3c.trainer import (
-        check_mix,
         initial_network,
         load_training_checkpoint,
         make_env,
         resumed_config,
+        run_envs,
         train,
     )
 
     cfg = config_from_args(args)
     if cfg.mix and not args.resume:
-        envs = [make_env(cfg, k) for k in range(len(run_scenarios(cfg)))]
-        try:
-            with refused_as("--mix", ValueError):
-                check_mix(envs)
-        finally:
-            for env in envs:
-                env.close()
+        with refused_as("--mix", ValueError), run_envs(cfg):
+            pass
     if not args.resume and (cfg.init or cfg.encoders):
         env = make_env(cfg)
         try:  # each checked alone, so that the error names its option
