@@ -19,7 +19,9 @@ from hpsp.training.a3c.trainer import (
     initial_network,
     load_training_checkpoint,
     make_env,
+    make_worker,
     network_config,
+    run_envs,
     train,
 )
 
@@ -225,10 +227,15 @@ def test_a_runs_reward_weights_override_the_scenarios_and_leave_the_rest():
 
 def test_a_mixed_run_plays_each_scenario_on_every_worker_and_logs_which(tmp_path):
     cfg = make_config(frames=3600, scenario="basic", mix="shooting-range", **SMALL)
+    with run_envs(cfg) as envs:
+        worker = make_worker(cfg, network_config(cfg, envs[0]), seed=1)
+    assert [e.unwrapped.scenario.name for e in worker.envs] == ["basic", "shooting-range"]
+    worker.close()
     train(cfg, tmp_path, progress=False)
+    # Workers go at their own pace, so a loaded machine may leave one without a finished
+    # shooting-range episode (700 frames of its own): the run's log holds both.
     episodes = rows(tmp_path / "episodes.csv")
-    played = {(e["worker"], e["scenario"]) for e in episodes}
-    assert played == {(w, s) for w in "01" for s in ("basic", "shooting-range")}
+    assert {e["scenario"] for e in episodes} == {"basic", "shooting-range"}
     # Each scenario's own reward terms have their columns, filled where it was played.
     assert {"reward_hit", "reward_time"} <= set(episodes[0])
     assert json.loads((tmp_path / "config.json").read_text())["mix"] == "shooting-range"
