@@ -9,9 +9,10 @@ averages away can come back from the code. A raw target would only add that lost
 under the loss (measured on random play in ``basic``: 59% of the signal's energy) and hide how
 well the code keeps what the encoder does see.
 
-The paper's audio encoder has no bottleneck: its code (2 x 32 x 32 = 2,048 numbers at the
-defaults) is wider than the 144 decimated samples it reads, so its loss falls to near zero in a
-few hundred steps; what it gains is features that keep the signal, not a compression of it.
+The paper's audio front end has no bottleneck (2 x 32 x 32 = 2,048 numbers at the defaults,
+wider than the 144 decimated samples it reads); the network's audio encoder ends in one of
+``audio_code`` numbers (64 at the defaults), so the autoencoder learns a compression of what
+the front end hears. The decoders start from the normalised codes the network reads.
 
 The losses are mean squared errors (Algorithm 1 sums the squares; the mean differs by a constant
 factor and reads the same whatever the batch and image size). The two encoders share no weight,
@@ -41,7 +42,7 @@ from hpsp.agents.mdsl.network import (
 )
 from hpsp.agents.mdsl.policy import atomic_torch_save, read_torch_file
 
-ENCODERS_FORMAT = 1
+ENCODERS_FORMAT = 2  # 2: the normalised codes and the audio bottleneck
 # Told apart from a network checkpoint (policy.CHECKPOINT_FORMAT is a number too).
 ENCODERS_KIND = "hpsp-encoders"
 # The NetworkConfig fields that shape the encoders; a file fits a network when they agree.
@@ -52,6 +53,9 @@ ENCODER_FIELDS = (
     "audio_channels",
     "audio_kernels",
     "audio_strides",
+    "image_code",
+    "audio_code",
+    "norm",
 )
 
 
@@ -63,12 +67,12 @@ def _output_padding(size_in: int, size_out: int, kernel: int, stride: int) -> in
 class ImageDecoder(nn.Module):
     """Table 1 backwards: 512 -> FC -> deconv 64 3x3/1 -> 32 4x4/2 -> 3 8x8/4, a sigmoid last."""
 
-    def __init__(self, image_size: int = 84):
+    def __init__(self, image_size: int = 84, code_size: int = 512):
         super().__init__()
         s1 = conv_out(image_size, 8, 4)
         s2 = conv_out(s1, 4, 2)
         s3 = conv_out(s2, 3, 1)
-        self.fc = nn.Sequential(nn.Linear(ImageEncoder.code_size, 64 * s3 * s3), nn.ReLU())
+        self.fc = nn.Sequential(nn.Linear(code_size, 64 * s3 * s3), nn.ReLU())
         self.deconv = nn.Sequential(
             nn.Unflatten(1, (64, s3, s3)),
             nn.ConvTranspose2d(64, 64, 3, 1),
@@ -85,8 +89,8 @@ class ImageDecoder(nn.Module):
 
 
 class AudioDecoder(nn.Module):
-    """The two 1-D convolutions backwards, one decoder for both ears as one encoder hears both;
-    a tanh last, for the signal's [-1, 1]."""
+    """The bottleneck and the two 1-D convolutions backwards, one decoder for both ears as one
+    encoder hears both; a tanh last, for the signal's [-1, 1]."""
 
     def __init__(self, cfg: NetworkConfig):
         super().__init__()
@@ -95,6 +99,7 @@ class AudioDecoder(nn.Module):
         n1 = conv_out(n, k1, s1)
         n2 = conv_out(n1, k2, s2)
         self.code_shape = (c2, n2)
+        self.fc = nn.Sequential(nn.Linear(cfg.audio_code // 2, c2 * n2), nn.ReLU())
         self.deconv = nn.Sequential(
             nn.ConvTranspose1d(c2, c1, k2, s2, output_padding=_output_padding(n2, n1, k2, s2)),
             nn.ReLU(),
@@ -105,7 +110,8 @@ class AudioDecoder(nn.Module):
     def forward(self, code: torch.Tensor) -> torch.Tensor:
         """(B, code_size) -> (B, 2, N / decimation)."""
         b = code.shape[0]
-        return self.deconv(code.reshape(b * 2, *self.code_shape)).reshape(b, 2, -1)
+        ears = self.fc(code.reshape(b * 2, -1))
+        return self.deconv(ears.reshape(b * 2, *self.code_shape)).reshape(b, 2, -1)
 
 
 def image_target(rgb: torch.Tensor) -> torch.Tensor:
@@ -143,9 +149,9 @@ class Autoencoder(nn.Module):
     def __init__(self, cfg: NetworkConfig | None = None):
         super().__init__()
         self.cfg = cfg = cfg or NetworkConfig()
-        self.image = ImageEncoder(cfg.image_size)
+        self.image = ImageEncoder.of(cfg)
         self.audio = AudioEncoder(cfg)
-        self.image_decoder = ImageDecoder(cfg.image_size)
+        self.image_decoder = ImageDecoder(cfg.image_size, cfg.image_code)
         self.audio_decoder = AudioDecoder(cfg)
 
     def forward(self, rgb: torch.Tensor, audio: torch.Tensor) -> Reconstruction:

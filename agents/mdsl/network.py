@@ -1,15 +1,35 @@
 """The MDSL-A memory-decision network (paper Tables 1-3, section 3): tensors in, tensors out.
 
-Observations -> encoders (image, per-channel audio) -> a memory of the last K steps' codes ->
-a decision network over memory, the current codes, the normalised game features (and, switched
-on, the normalised objective: the route to the next room not yet cleared) -> one
-policy head per action branch (or one over a categorical action set) and a value head.
-It sees tensors only: nothing here imports the simulator (DESIGN.md section 1).
+Observations -> one encoder per observation key (``ENCODERS``: the image, the stereo audio, the
+game features, the objective) -> a memory of the last K steps' image and audio codes -> a
+decision network over the memory, the current codes and the features -> one policy head per
+action branch (or one over a categorical action set) and a value head. It sees tensors only:
+nothing here imports the simulator (DESIGN.md section 1).
+
+**Balanced inputs.** Every encoder ends in a code of its own width (``image_code``,
+``audio_code``, ``features_code``, ``objective_code``) through a normalisation (LayerNorm, then
+ReLU): whatever the input's scale, each element of every code is of order one, so an input's
+say at the decision layer is set by its code's width, not by its loudness. The paper's audio
+front end (two 1-D convolutions, 2,048 numbers at the defaults) ends in a bottleneck of
+``audio_code`` numbers; the image keeps Table 1's 512. Weights are initialised orthogonally, as
+cleanrl's and Sample Factory's actor-critics are: gain sqrt(2) in the trunk, 0.01 on the policy
+heads (a near-uniform first policy), 1 on the value head; biases zero.
+
+**Key sets.** A network reads exactly the keys of ``cfg.keys`` (``rgb``, then ``audio``,
+``features`` and ``objective`` as switched on). The decision layer is a sum of one linear block
+per input (``decision.<part>``: the same as one linear layer over their concatenation), so one
+rule joins a network and observations or weights of another key set: **an input the
+observation lacks has a zero code** (it adds nothing at the decision layer), and **a checkpoint's
+weights load into a network of another key set key by key** (``load_matching``): the encoders and
+blocks both have are taken, an extra one of the new network starts fresh, one it lacks is left
+out. Nothing is widened by hand.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+
+import math
 
 import torch
 from torch import nn
@@ -20,6 +40,9 @@ DEFAULT_ACTION_SIZES = (3, 3, 3, 3, 4, 2, 3)
 DEFAULT_ACTION_NAMES = ("move", "strafe", "turn", "look", "stance", "zoom", "weapon")
 DEFAULT_FEATURES = 20
 DEFAULT_OBJECTIVE = 5  # hpsp.platform.env.spaces.OBJECTIVE's elements
+NORMS = ("layer", "none")
+INITS = ("orthogonal", "torch")
+REMEMBERED = ("rgb", "audio")  # the keys whose codes the memory keeps (paper section 3.1.3)
 
 
 @dataclass(frozen=True)
@@ -36,6 +59,14 @@ class NetworkConfig:
         memory_steps: K, past steps kept (Table 3: 5; the ablations use 0 and 3).
         memory_stride: keep every ``memory_stride``-th past step (1: the last K steps, as
             Algorithm 2; 9: about a second apart at frame skip 4, the prose's "five seconds").
+        image_code: the image encoder's code (Table 1: 512).
+        audio_code: the audio encoder's bottleneck, both ears (half each, left first); the paper
+            gives no width: 64, the size of its audio memory layer.
+        features_code, objective_code: the codes of the game features and the objective.
+        norm: "layer" (each code through a LayerNorm before its ReLU) or "none" (the codes as
+            the layers give them).
+        init: "orthogonal" (trunk gain sqrt(2), policy heads 0.01, value 1, biases 0) or
+            "torch" (PyTorch's default initialisation).
         image_memory_units, audio_memory_units: the two memory networks' outputs.
         decision_units: the decision layer (FC 128).
         use_audio, use_features: ablation switches (off: that input is left out).
@@ -56,6 +87,12 @@ class NetworkConfig:
     audio_strides: tuple[int, int] = (2, 1)
     memory_steps: int = 5
     memory_stride: int = 1
+    image_code: int = 512
+    audio_code: int = 64
+    features_code: int = 64
+    objective_code: int = 32
+    norm: str = "layer"
+    init: str = "orthogonal"
     image_memory_units: int = 256
     audio_memory_units: int = 64
     decision_units: int = 128
@@ -87,6 +124,15 @@ class NetworkConfig:
             bad("feature_scales", f"{self.n_features} positive numbers")
         if self.feature_scales is not None and min(self.feature_scales) <= 0:
             bad("feature_scales", "positive numbers")
+        for name in ("image_code", "audio_code", "features_code", "objective_code"):
+            if not isinstance(getattr(self, name), int) or not 2 <= getattr(self, name) <= 4096:
+                bad(name, "an integer in [2, 4096]")
+        if self.audio_code % 2:
+            bad("audio_code", "even (half for each ear)")
+        if self.norm not in NORMS:
+            bad("norm", f"one of {NORMS}")
+        if self.init not in INITS:
+            bad("init", f"one of {INITS}")
         if not isinstance(self.n_objective, int) or not 1 <= self.n_objective <= 64:
             bad("n_objective", "an integer in [1, 64]")
         if self.objective_scales is not None and (
@@ -99,6 +145,13 @@ class NetworkConfig:
             bad("action_sizes", "branch sizes of at least 2 (or categorical_actions > 0)")
 
     @property
+    def keys(self) -> tuple[str, ...]:
+        """The observation keys the network reads, in the order their codes join."""
+        switched = (("audio", self.use_audio), ("features", self.use_features),
+                    ("objective", self.use_objective))  # fmt: skip
+        return ("rgb",) + tuple(key for key, on in switched if on)
+
+    @property
     def memory_span(self) -> int:
         """Past steps the memory must hold to offer K of them ``memory_stride`` apart."""
         return self.memory_steps * self.memory_stride
@@ -109,14 +162,22 @@ def conv_out(size: int, kernel: int, stride: int) -> int:
     return (size - kernel) // stride + 1
 
 
+def code_layer(n_in: int, n_out: int, norm: str) -> nn.Sequential:
+    """A linear layer to a code of ``n_out``, through a LayerNorm (``norm`` "layer"), then ReLU."""
+    layers = [nn.Linear(n_in, n_out)]
+    if norm == "layer":
+        layers.append(nn.LayerNorm(n_out))
+    return nn.Sequential(*layers, nn.ReLU())
+
+
 class ImageEncoder(nn.Module):
-    """Table 1: 84x84x3 -> conv 32 8x8/4 -> 64 4x4/2 -> 64 3x3/1 -> FC 512, ReLU after each."""
+    """Table 1: 84x84x3 -> conv 32 8x8/4 -> 64 4x4/2 -> 64 3x3/1 -> FC 512 (normalised), ReLU
+    after each."""
 
-    code_size = 512
-
-    def __init__(self, image_size: int = 84):
+    def __init__(self, image_size: int = 84, code_size: int = 512, norm: str = "layer"):
         super().__init__()
         s = conv_out(conv_out(conv_out(image_size, 8, 4), 4, 2), 3, 1)
+        self.code_size = code_size
         self.conv = nn.Sequential(
             nn.Conv2d(3, 32, 8, 4),
             nn.ReLU(),
@@ -125,17 +186,22 @@ class ImageEncoder(nn.Module):
             nn.Conv2d(64, 64, 3, 1),
             nn.ReLU(),
         )
-        self.fc = nn.Sequential(nn.Flatten(), nn.Linear(64 * s * s, self.code_size), nn.ReLU())
+        self.fc = nn.Sequential(nn.Flatten(), *code_layer(64 * s * s, code_size, norm))
+
+    @classmethod
+    def of(cls, cfg: NetworkConfig) -> ImageEncoder:
+        return cls(cfg.image_size, cfg.image_code, cfg.norm)
 
     def forward(self, rgb: torch.Tensor) -> torch.Tensor:
-        """(B, H, W, 3) uint8 -> (B, 512)."""
+        """(B, H, W, 3) uint8 -> (B, code_size)."""
         x = rgb.permute(0, 3, 1, 2).float() / 255.0
         return self.fc(self.conv(x))
 
 
 class AudioEncoder(nn.Module):
-    """Section 3.1.2: each channel averaged down, then two 1-D convolutions; the left and right
-    codes (one encoder, the same weights for both ears) concatenated, left first."""
+    """Section 3.1.2: each channel averaged down, then two 1-D convolutions (the paper's front
+    end), then a bottleneck to ``audio_code / 2`` numbers an ear (normalised); one encoder, the
+    same weights for both ears, the left and right codes concatenated, left first."""
 
     def __init__(self, cfg: NetworkConfig):
         super().__init__()
@@ -153,14 +219,51 @@ class AudioEncoder(nn.Module):
         self.conv = nn.Sequential(
             nn.Conv1d(1, c1, k1, s1), nn.ReLU(), nn.Conv1d(c1, c2, k2, s2), nn.ReLU()
         )
-        self.code_size = 2 * c2 * n2
+        self.front_size = c2 * n2  # an ear's code before the bottleneck
+        self.fc = nn.Sequential(nn.Flatten(), *code_layer(self.front_size, cfg.audio_code // 2,
+                                                          cfg.norm))  # fmt: skip
+        self.code_size = cfg.audio_code
 
-    def forward(self, audio: torch.Tensor) -> torch.Tensor:
-        """(B, 2, N) float in [-1, 1] -> (B, code_size)."""
+    def front(self, audio: torch.Tensor) -> torch.Tensor:
+        """(B, 2, N) -> (B * 2, c2, n2): the paper's front end, each ear a row, left first."""
         b = audio.shape[0]
         x = audio[:, :, : self.samples].float()
         x = x.reshape(b * 2, 1, -1, self.decimation).mean(dim=3)  # the paper's averaging
-        return self.conv(x).reshape(b, -1)
+        return self.conv(x)
+
+    def forward(self, audio: torch.Tensor) -> torch.Tensor:
+        """(B, 2, N) float in [-1, 1] -> (B, code_size)."""
+        return self.fc(self.front(audio)).reshape(audio.shape[0], -1)
+
+
+class VectorEncoder(nn.Module):
+    """A vector observation (the game features, the objective) divided by its typical scales,
+    then one layer to a normalised code."""
+
+    def __init__(self, n: int, code_size: int, scales: tuple[float, ...] | None, norm: str):
+        super().__init__()
+        self.register_buffer("scales", torch.tensor(scales or (1.0,) * n, dtype=torch.float32))
+        self.fc = code_layer(n, code_size, norm)
+        self.code_size = code_size
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return self.fc(x.float() / self.scales)
+
+
+def make_encoder(key: str, cfg: NetworkConfig) -> nn.Module:
+    """The encoder of observation ``key`` (``ENCODERS``' table) for a network of ``cfg``."""
+    return ENCODERS[key](cfg)
+
+
+# One encoder per observation key: a new input is a new row here (and a key in NetworkConfig.keys).
+ENCODERS = {
+    "rgb": ImageEncoder.of,
+    "audio": AudioEncoder,
+    "features": lambda c: VectorEncoder(c.n_features, c.features_code, c.feature_scales, c.norm),
+    "objective": lambda c: VectorEncoder(
+        c.n_objective, c.objective_code, c.objective_scales, c.norm
+    ),
+}
 
 
 @dataclass
@@ -175,103 +278,131 @@ class Output:
 class MemoryDecisionNetwork(nn.Module):
     """The whole MDSL-A network. ``initial_memory(batch)`` is an episode's empty memory (zeros,
     "padded until it fills"); ``forward(obs, memory)`` acts and returns the memory with this
-    step's codes pushed in. The codes of past frames are kept, never recomputed."""
+    step's image and audio codes pushed in. The codes of past frames are kept, never
+    recomputed."""
 
     def __init__(self, cfg: NetworkConfig | None = None):
         super().__init__()
         self.cfg = cfg = cfg or NetworkConfig()
-        self.image = ImageEncoder(cfg.image_size)
-        self.audio = AudioEncoder(cfg) if cfg.use_audio else None
-        self.image_code = self.image.code_size
-        self.audio_code = self.audio.code_size if self.audio is not None else 0
-        self.code_size = self.image_code + self.audio_code
+        self.encoders = nn.ModuleDict({key: make_encoder(key, cfg) for key in cfg.keys})
+        widths = {key: enc.code_size for key, enc in self.encoders.items()}
+        self.remembered = tuple(key for key in REMEMBERED if key in widths)
+        self.code_widths = tuple(widths[key] for key in self.remembered)
+        self.code_size = sum(self.code_widths)  # one remembered step
         k = cfg.memory_steps
-        self.image_memory = (
-            nn.Sequential(nn.Linear(k * self.image_code, cfg.image_memory_units), nn.ReLU())
+        units = {"rgb": cfg.image_memory_units, "audio": cfg.audio_memory_units}
+        self.memories = nn.ModuleDict(
+            {key: code_layer(k * widths[key], units[key], cfg.norm) for key in self.remembered}
             if k
-            else None
+            else {}
         )
-        self.audio_memory = (
-            nn.Sequential(nn.Linear(k * self.audio_code, cfg.audio_memory_units), nn.ReLU())
-            if k and self.audio is not None
-            else None
+        parts = {f"memory_{key}": units[key] for key in self.memories} | widths
+        # One block per part, summed: one linear layer over their concatenation, split by input.
+        self.decision = nn.ModuleDict(
+            {part: nn.Linear(n, cfg.decision_units, bias=False) for part, n in parts.items()}
         )
-        memory_units = (cfg.image_memory_units if k else 0) + (
-            cfg.audio_memory_units if self.audio_memory is not None else 0
-        )
-        features = cfg.n_features if cfg.use_features else 0
-        scales = cfg.feature_scales or (1.0,) * cfg.n_features
-        self.register_buffer("feature_scales", torch.tensor(scales, dtype=torch.float32))
-        objective = cfg.n_objective if cfg.use_objective else 0
-        if cfg.use_objective:  # only then: checkpoints without the objective load unchanged
-            scales = cfg.objective_scales or (1.0,) * cfg.n_objective
-            self.register_buffer("objective_scales", torch.tensor(scales, dtype=torch.float32))
-        self.decision = nn.Sequential(
-            nn.Linear(memory_units + self.code_size + features + objective, cfg.decision_units),
-            nn.ReLU(),
-        )
+        self.decision_bias = nn.Parameter(torch.zeros(cfg.decision_units))
         sizes = (cfg.categorical_actions,) if cfg.categorical_actions else cfg.action_sizes
         self.policy = nn.ModuleList(nn.Linear(cfg.decision_units, n) for n in sizes)
         self.value = nn.Linear(cfg.decision_units, 1)
+        if cfg.init == "orthogonal":
+            self.apply(_orthogonal(math.sqrt(2.0)))
+            for head in self.policy:
+                _orthogonal(0.01)(head)
+            _orthogonal(1.0)(self.value)
+
+    @property
+    def image(self) -> ImageEncoder:
+        return self.encoders["rgb"]
+
+    @property
+    def audio(self) -> AudioEncoder | None:
+        return self.encoders["audio"] if "audio" in self.encoders else None
 
     def initial_memory(self, batch: int = 1) -> torch.Tensor:
         return torch.zeros(batch, self.cfg.memory_span, self.code_size)
 
-    def encode(self, obs: dict[str, torch.Tensor]) -> torch.Tensor:
-        """This step's codes, (B, code_size): image, then audio."""
-        codes = [self.image(obs["rgb"])]
-        if self.audio is not None:
-            codes.append(self.audio(obs["audio"]))
-        return torch.cat(codes, dim=1)
+    def encode(self, obs: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+        """This step's codes, one (B, width) per key the network reads and ``obs`` has."""
+        return {key: enc(obs[key]) for key, enc in self.encoders.items() if key in obs}
 
     def forward(self, obs: dict[str, torch.Tensor], memory: torch.Tensor) -> Output:
         cfg = self.cfg
-        code = self.encode(obs)
-        parts = []
-        if cfg.memory_steps:
-            # The K kept steps, ``memory_stride`` apart, the newest first in time order.
+        codes = self.encode(obs)
+        batch = memory.shape[0]
+        h = self.decision_bias.expand(batch, -1)
+        if self.memories:
+            # The K kept steps, ``memory_stride`` apart, in time order.
             kept = memory[:, cfg.memory_stride - 1 :: cfg.memory_stride]
-            image_past = kept[:, :, : self.image_code].flatten(1)
-            parts.append(self.image_memory(image_past))
-            if self.audio_memory is not None:
-                parts.append(self.audio_memory(kept[:, :, self.image_code :].flatten(1)))
-        parts.append(code)
-        if cfg.use_features:
-            parts.append(obs["features"].float() / self.feature_scales)
-        if cfg.use_objective:
-            if "objective" not in obs:
-                raise ValueError(
-                    "this network reads the objective (use_objective) but the observation has "
-                    "no 'objective': the scenario needs [observation] objective = true"
-                )
-            parts.append(obs["objective"].float() / self.objective_scales)
-        h = self.decision(torch.cat(parts, dim=1))
-        new_memory = (
-            torch.cat([memory[:, 1:], code.unsqueeze(1).detach()], dim=1)
-            if cfg.memory_span
-            else memory
-        )
+            for key, past in zip(self.remembered, kept.split(self.code_widths, dim=2), strict=True):
+                h = h + self.decision[f"memory_{key}"](self.memories[key](past.flatten(1)))
+        for key, code in codes.items():  # an input the observation lacks adds nothing
+            h = h + self.decision[key](code)
+        h = torch.relu(h)
+        if cfg.memory_span:
+            now = [
+                codes[key].detach() if key in codes else memory.new_zeros(batch, width)
+                for key, width in zip(self.remembered, self.code_widths, strict=True)
+            ]
+            new_memory = torch.cat([memory[:, 1:], torch.cat(now, dim=1).unsqueeze(1)], dim=1)
+        else:
+            new_memory = memory
         return Output([head(h) for head in self.policy], self.value(h).squeeze(1), new_memory)
+
+
+def _orthogonal(gain: float):
+    """A module initialiser: orthogonal weights of ``gain`` and zero biases on linear and
+    convolution layers (cleanrl's ``layer_init``)."""
+
+    def init(module: nn.Module) -> None:
+        if isinstance(module, nn.Linear | nn.Conv1d | nn.Conv2d):
+            nn.init.orthogonal_(module.weight, gain)
+            if module.bias is not None:
+                nn.init.zeros_(module.bias)
+
+    return init
+
+
+def load_matching(net: MemoryDecisionNetwork, state: dict[str, torch.Tensor]) -> list[str]:
+    """Loads the weights of ``state`` (another network's, maybe of another key set) that
+    ``net`` has, key by key: the parameters of an encoder or decision block both have are
+    taken, those only ``net`` has keep their fresh values (returned, by module), those only
+    ``state`` has are left out. ValueError when a shared weight has another shape."""
+    ours = net.state_dict()
+    for name, value in state.items():
+        if name in ours and ours[name].shape != value.shape:
+            raise ValueError(
+                f"weight '{name}' has shape {tuple(value.shape)}, this network's "
+                f"{tuple(ours[name].shape)}"
+            )
+    fresh = sorted({".".join(name.split(".")[:2]) for name in ours if name not in state})
+    net.load_state_dict({k: v for k, v in state.items() if k in ours} | {
+        k: v for k, v in ours.items() if k not in state}, strict=True)  # fmt: skip
+    return fresh
 
 
 def parameter_count(module: nn.Module) -> int:
     return sum(p.numel() for p in module.parameters())
 
 
-def expected_image_parameters(image_size: int = 84) -> int:
-    """Table 1's layers counted by hand: weights and biases of each."""
+def expected_image_parameters(image_size: int = 84, norm: bool = True) -> int:
+    """Table 1's layers counted by hand: weights and biases of each (and the LayerNorm's gain
+    and bias on the 512 code)."""
     s = conv_out(conv_out(conv_out(image_size, 8, 4), 4, 2), 3, 1)
     convs = (3 * 32 * 64 + 32) + (32 * 64 * 16 + 64) + (64 * 64 * 9 + 64)
-    return convs + 64 * s * s * 512 + 512
+    return convs + 64 * s * s * 512 + 512 + (2 * 512 if norm else 0)
 
 
 __all__ = [
     "AudioEncoder",
+    "ENCODERS",
     "ImageEncoder",
     "MemoryDecisionNetwork",
     "NetworkConfig",
     "Output",
+    "VectorEncoder",
     "conv_out",
     "expected_image_parameters",
+    "load_matching",
     "parameter_count",
 ]

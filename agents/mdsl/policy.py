@@ -32,7 +32,14 @@ import torch
 
 from hpsp.agents.mdsl.network import DEFAULT_ACTION_NAMES, MemoryDecisionNetwork, NetworkConfig
 
-CHECKPOINT_FORMAT = 1
+# 2: the balanced inputs (an encoder per key, normalised codes, the audio bottleneck). Format 1
+# files (a 2,048-wide audio code beside the image's 512) are refused, not converted.
+CHECKPOINT_FORMAT = 2
+FORMAT_CHANGES = {
+    1: "format 1, the network before balanced inputs (its 2,048-wide audio code drowned the "
+    "image's 512): this hpsp reads format 2 (an encoder per observation key, normalised codes, "
+    "a 64-wide audio bottleneck); train it again with hpsp train",
+}
 MODES = ("greedy", "sample")  # and "sample=T"; either sampling mode with "&hold=K[&branches=...]"
 MAX_HOLD = 10_000
 
@@ -152,11 +159,17 @@ def read_torch_file(path: str | os.PathLike, what: str) -> Any:
 
 
 def load_network(path: str | os.PathLike) -> MemoryDecisionNetwork:
-    """The network a checkpoint holds, in evaluation mode; ValueError when it cannot be read."""
+    """The network a checkpoint holds, in evaluation mode; ValueError naming the file when it
+    cannot be read or holds another format (format 1, the network before balanced inputs, says
+    what changed)."""
     path = Path(path)
     payload = read_torch_file(path, "checkpoint")
-    if not isinstance(payload, dict) or payload.get("format") != CHECKPOINT_FORMAT:
-        raise ValueError(f"checkpoint '{path}' is not an hpsp checkpoint (format 1)")
+    fmt = payload.get("format") if isinstance(payload, dict) else None
+    if fmt in FORMAT_CHANGES:
+        raise ValueError(f"checkpoint '{path}' is of {FORMAT_CHANGES[fmt]}")
+    if fmt != CHECKPOINT_FORMAT:
+        raise ValueError(f"checkpoint '{path}' is not an hpsp checkpoint (format "
+                         f"{CHECKPOINT_FORMAT})")  # fmt: skip
     fields = {f.name for f in dataclasses.fields(NetworkConfig)}
     config = {k: tuple(v) if isinstance(v, list) else v for k, v in payload["network"].items()}
     net = MemoryDecisionNetwork(NetworkConfig(**{k: v for k, v in config.items() if k in fields}))
@@ -174,10 +187,10 @@ class NetworkActor:
     @torch.no_grad()
     def act_batch(self, requests: Sequence[tuple[Any, Any]]) -> list[np.ndarray]:
         policies = [p for p, _ in requests]
-        obs = {
+        obs = {  # the keys the network reads that the scenario gives (a missing one: zero code)
             key: torch.as_tensor(np.stack([o[key] for _, o in requests]))
-            for key in ("rgb", "audio", "features", "objective")
-            if key in requests[0][1]  # the objective where the scenario gives it
+            for key in self.net.cfg.keys
+            if key in requests[0][1]
         }
         memory = torch.cat([p.memory for p in policies])
         out = self.net(obs, memory)

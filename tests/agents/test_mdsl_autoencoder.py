@@ -55,7 +55,7 @@ def test_the_audio_target_is_what_the_encoders_convolutions_see():
     _, audio = inputs(cfg)
     target = decimated(ae.audio, audio)
     assert target.shape == (3, 2, 72)
-    through_convs = ae.audio.conv(target.reshape(6, 1, -1)).reshape(3, -1)
+    through_convs = ae.audio.fc(ae.audio.conv(target.reshape(6, 1, -1))).reshape(3, -1)
     assert torch.equal(through_convs, ae.audio(audio))
     # A collection keeps the decimated signal; expanded back, the encoder hears the same.
     expanded = undecimated(ae.audio, target)
@@ -129,7 +129,7 @@ def test_frozen_encoders_stay_as_pretrained_through_an_optimiser_step_while_the_
     loss = out.value.square().mean() + sum(logits.square().mean() for logits in out.logits)
     loss.backward()
     optimizer.step()
-    encoders = [k for k in before if k.startswith(("image.", "audio."))]
+    encoders = [k for k in before if k.startswith(("encoders.rgb.", "encoders.audio."))]
     rest = [k for k in before if k not in encoders]
     assert encoders and rest
     params = dict(net.named_parameters())

@@ -33,7 +33,7 @@ def test_the_image_encoder_follows_table_1():
             shapes.append(tuple(x.shape[1:]))
     assert shapes == [(32, 20, 20), (64, 9, 9), (64, 7, 7)]
     assert enc(batch()["rgb"]).shape == (2, 512)
-    assert parameter_count(enc) == expected_image_parameters() == 1_682_080
+    assert parameter_count(enc) == expected_image_parameters() == 1_682_080 + 2 * 512  # + LayerNorm
 
 
 def test_the_audio_encoder_averages_each_channel_down_and_keeps_left_before_right():
@@ -69,12 +69,14 @@ def test_memory_keeps_the_last_k_steps_or_every_strideth_and_starts_empty():
     codes = []
     for t in range(7):
         obs = batch(1, seed=t)
-        codes.append(net.encode(obs))
+        code = net.encode(obs)
+        codes.append(torch.cat([code["rgb"], code["audio"]], dim=1))  # the remembered keys
         memory = net(obs, memory).memory
     assert torch.equal(memory[0, -1], codes[-1][0]), "the newest code is the last step's"
     assert torch.equal(memory[0, 1::2], torch.cat(codes[2::2]))  # steps 2, 4, 6 are kept
+    assert net.code_size == 512 + 64, "a remembered step keeps the small codes"
     none = MemoryDecisionNetwork(NetworkConfig(memory_steps=0))
-    assert none.image_memory is None and none(batch(), none.initial_memory(2)).value.shape == (2,)
+    assert not none.memories and none(batch(), none.initial_memory(2)).value.shape == (2,)
 
 
 def test_ablations_leave_their_input_out():

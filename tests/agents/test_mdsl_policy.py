@@ -18,9 +18,11 @@ QUIET = {"audio": False, "render": False}
 
 @pytest.fixture
 def checkpoint(tmp_path):
+    """PyTorch's initialisation: decided logits, and a dark, silent frame has a code too."""
     torch.manual_seed(0)
     path = tmp_path / "net.pt"
-    save_weights(path, MemoryDecisionNetwork(NetworkConfig(memory_steps=3)), frames=123)
+    net = MemoryDecisionNetwork(NetworkConfig(memory_steps=3, init="torch"))
+    save_weights(path, net, frames=123)
     return path
 
 
@@ -86,6 +88,9 @@ def test_a_temperature_sharpens_or_flattens_the_sampled_policy(checkpoint):
 
     assert [temperature_of(m) for m in ("greedy", "sample", "sample=0.5")] == [0.0, 1.0, 0.5]
     net = load_network(checkpoint)
+    with torch.no_grad():  # logits decided enough that T = 0.01 is as greedy
+        for head in net.policy:
+            head.weight *= 100.0
     m = Match(load_scenario("arena-deathmatch", **QUIET))
     m.reset(seed=0)
     obs = m.observation("red_0")

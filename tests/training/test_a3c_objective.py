@@ -61,7 +61,9 @@ def test_a_run_with_the_objective_trains_a_network_that_takes_it(trained):
     assert len(network["objective_scales"]) == 5
 
 
-def test_its_checkpoint_starts_a_run_with_the_objective_and_no_other(trained):
+def test_its_checkpoint_starts_a_run_of_either_key_set_key_by_key(trained):
+    """With the objective every weight carries over; without it, every weight but the
+    objective's encoder and decision block (the documented rule, ``load_matching``)."""
     tmp_path, checkpoint = trained
     saved = torch.load(checkpoint, weights_only=True)["model"]
     cfg = make_config(scenario=scenario(tmp_path), init=str(checkpoint), **SMALL)
@@ -71,41 +73,42 @@ def test_its_checkpoint_starts_a_run_with_the_objective_and_no_other(trained):
     env.close()
     plain = make_config(scenario=scenario(tmp_path, objective=False), init=str(checkpoint), **SMALL)
     env = make_env(plain)
-    with pytest.raises(ValueError, match=r"use_objective True \(this run False\)"):
-        initial_network(plain, env)
+    net = initial_network(plain, env)
     env.close()
+    left_out = {k for k in saved if k not in net.state_dict()}
+    assert left_out and all(
+        k.startswith(("encoders.objective.", "decision.objective.")) for k in left_out
+    )
+    assert all(torch.equal(v, saved[k]) for k, v in net.state_dict().items())
 
 
-def test_a_checkpoint_without_the_objective_starts_a_run_with_it_acting_as_before(tmp_path):
-    """The arena agent into the building: the objective's inputs start at zero weight."""
+def test_a_checkpoint_without_the_objective_starts_a_run_with_it_its_encoder_fresh(tmp_path):
+    """The arena agent into the building: every weight it has carries over; the objective's
+    encoder and decision block start as a fresh network's."""
     plain = make_config(scenario=scenario(tmp_path, objective=False), **SMALL)
     env = make_env(plain)
     source = initial_network(plain, env)
     env.close()
-    with torch.no_grad():  # weights away from zero, so that a lost column would show
+    with torch.no_grad():  # weights away from a fresh network's, so that a lost one would show
         for p in source.parameters():
             p.add_(0.05 * torch.randn_like(p))
     save_weights(tmp_path / "plain.pt", source)
     cfg = make_config(scenario=scenario(tmp_path), init=str(tmp_path / "plain.pt"), **SMALL)
     env = make_env(cfg)
     net = initial_network(cfg, env)
-    obs, _ = env.reset(seed=3)
     env.close()
     assert net.cfg.use_objective and not source.cfg.use_objective
-    batch = {k: torch.as_tensor(v).unsqueeze(0) for k, v in obs.items()}
-    plain_batch = {k: v for k, v in batch.items() if k != "objective"}
-    assert batch["objective"].abs().sum() > 0
-    ours = net(batch, net.initial_memory())
-    theirs = source(plain_batch, source.initial_memory())
-    for a, b in zip(ours.logits, theirs.logits, strict=True):
-        torch.testing.assert_close(a, b)
-    torch.testing.assert_close(ours.value, theirs.value)
-    assert net.state_dict()["decision.0.weight"][:, -5:].abs().sum() == 0
+    theirs = source.state_dict()
+    for name, value in net.state_dict().items():
+        if name in theirs:
+            assert torch.equal(value, theirs[name]), name
+        else:
+            assert name.startswith(("encoders.objective.", "decision.objective.")), name
 
 
 def test_its_checkpoint_plays_as_a_ckpt_policy(trained):
     tmp_path, checkpoint = trained
-    s = load_scenario(scenario(tmp_path), render=False, policies={"blue_0": f"ckpt:{checkpoint}"})
+    s = load_scenario(scenario(tmp_path), policies={"blue_0": f"ckpt:{checkpoint}"})  # it sees
     m = Match(s)
     m.reset(seed=0)
     for _ in range(20):

@@ -165,19 +165,21 @@ def test_pretrained_encoders_start_the_run_and_frozen_stay_as_they_were(tmp_path
     saved = torch.load(tmp_path / "run" / "latest.pt", weights_only=True)
     assert saved["updates"] >= 3
     for k, v in pretrained.image.state_dict().items():
-        assert torch.equal(saved["model"][f"image.{k}"], v), k
+        assert torch.equal(saved["model"][f"encoders.rgb.{k}"], v), k
     for k, v in pretrained.audio.state_dict().items():
-        assert torch.equal(saved["model"][f"audio.{k}"], v), k
+        assert torch.equal(saved["model"][f"encoders.audio.{k}"], v), k
     torch.manual_seed(3)
     start = initial_network(frozen, make_env(frozen))
-    assert not torch.equal(saved["model"]["decision.0.weight"],
-                           start.state_dict()["decision.0.weight"]), "the rest learns"  # fmt: skip
-    assert torch.equal(start.state_dict()["image.fc.1.weight"],
+    assert not torch.equal(saved["model"]["decision.rgb.weight"],
+                           start.state_dict()["decision.rgb.weight"]), "the rest learns"  # fmt: skip
+    assert torch.equal(start.state_dict()["encoders.rgb.fc.1.weight"],
                        pretrained.image.state_dict()["fc.1.weight"])  # fmt: skip
     tuned = make_config(frames=300, encoders=str(tmp_path / "enc"), **SMALL)
     train(tuned, tmp_path / "tuned", progress=False)
     again = torch.load(tmp_path / "tuned" / "latest.pt", weights_only=True)["model"]
-    assert not torch.equal(again["image.fc.1.weight"], pretrained.image.state_dict()["fc.1.weight"])
+    assert not torch.equal(
+        again["encoders.rgb.fc.1.weight"], pretrained.image.state_dict()["fc.1.weight"]
+    )
 
 
 def test_a_log_resumed_by_a_newer_hpsp_keeps_the_columns_it_started_with(tmp_path):

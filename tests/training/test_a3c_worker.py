@@ -15,7 +15,7 @@ def make_worker(time_limit_s=10.0, n_steps=12, num_envs=1):
     torch.manual_seed(0)
     return Worker(
         lambda: gym.make("hpsp/Basic-v0", time_limit_s=time_limit_s, render=False),
-        lambda: MemoryDecisionNetwork(NetworkConfig(memory_steps=3)),
+        lambda: MemoryDecisionNetwork(NetworkConfig(memory_steps=3, init="torch")),  # see black
         seed=5,
         n_steps=n_steps,
         num_envs=num_envs,

@@ -35,7 +35,7 @@ import numpy as np
 import torch
 import torch.multiprocessing as tmp
 
-from hpsp.agents.mdsl.network import MemoryDecisionNetwork, NetworkConfig
+from hpsp.agents.mdsl.network import MemoryDecisionNetwork, NetworkConfig, load_matching
 from hpsp.agents.mdsl.policy import CHECKPOINT_FORMAT, load_network, save_weights
 from hpsp.platform.fileio import atomic_write_text
 from hpsp.training.a3c.config import (
@@ -154,46 +154,30 @@ def encoders_file(cfg: A3CConfig) -> Path:
     return path / "encoders.pt" if path.is_dir() else path
 
 
-OBJECTIVE_FIELDS = ("use_objective", "n_objective", "objective_scales")
-# Network fields a run may change from its init checkpoint's: every weight keeps its shape (the
-# memory layer then reads steps further apart, and learns to).
-FREE_FIELDS = ("memory_stride",)
-
-
-def with_objective_inputs(state: dict, net: MemoryDecisionNetwork) -> dict:
-    """A state dict of a network without the objective, made to fit ``net``, which has it: the
-    decision layer gets zero weights for the objective's inputs (the last ones it reads), so the
-    policy acts as before until training finds a use for them (an arena agent in the building)."""
-    state = dict(state)
-    weight = state["decision.0.weight"]
-    wide = torch.zeros_like(net.state_dict()["decision.0.weight"])
-    wide[:, : weight.shape[1]] = weight
-    state["decision.0.weight"] = wide
-    state["objective_scales"] = net.objective_scales.clone()
-    return state
+# Network fields a run may change from its init checkpoint's: the key set (the weights load key by
+# key, ``load_matching``: an extra encoder starts fresh) and the memory's stride (every weight
+# keeps its shape; the memory layer then reads steps further apart, and learns to).
+KEY_FIELDS = ("use_audio", "use_features", "use_objective", "n_objective", "objective_scales")
+FREE_FIELDS = KEY_FIELDS + ("memory_stride",)
 
 
 def initial_network(cfg: A3CConfig, env) -> MemoryDecisionNetwork:
     """A fresh network of the run's shape, with the weights of ``cfg.init`` when it names a
-    checkpoint (one without the objective fits a run with it: ``with_objective_inputs``; one of
-    another ``memory_stride`` too, ``FREE_FIELDS``), then the pretrained encoders of
-    ``cfg.encoders`` (ValueError when either was made for another shape)."""
+    checkpoint (one of another key set or ``memory_stride`` fits: ``FREE_FIELDS``), then the
+    pretrained encoders of ``cfg.encoders`` (ValueError when either was made for another
+    shape)."""
     from hpsp.agents.mdsl.autoencoder import freeze_encoders, load_encoders
 
     net = MemoryDecisionNetwork(network_config(cfg, env))
     if cfg.init:
         source = load_network(cfg.init)
         theirs, ours = dataclasses.asdict(source.cfg), dataclasses.asdict(net.cfg)
-        state = source.state_dict()
         theirs |= {k: ours[k] for k in FREE_FIELDS}
-        if ours["use_objective"] and not theirs["use_objective"]:
-            theirs |= {k: ours[k] for k in OBJECTIVE_FIELDS}
-            state = with_objective_inputs(state, net)
         if theirs != ours:
             diff = ", ".join(f"{k} {theirs[k]} (this run {ours[k]})"
                              for k in ours if theirs[k] != ours[k])  # fmt: skip
             raise ValueError(f"init checkpoint '{cfg.init}' has another network: {diff}")
-        net.load_state_dict(state)
+        load_matching(net, source.state_dict())
     if cfg.encoders:
         load_encoders(net, encoders_file(cfg))
     return freeze_encoders(net) if cfg.freeze_encoders else net

@@ -1,15 +1,13 @@
-"""The network's objective input: where it joins, its normalisation, and checkpoints before it."""
-
-from pathlib import Path
+"""The network's key sets: the objective as one input among others, its normalisation, the rule
+that joins networks, observations and weights of other key sets, and old checkpoints refused."""
 
 import pytest
 import torch
 
-from hpsp.agents.mdsl.network import MemoryDecisionNetwork, NetworkConfig
+from hpsp.agents.mdsl.network import MemoryDecisionNetwork, NetworkConfig, load_matching
 from hpsp.agents.mdsl.policy import load_network, save_weights
 from hpsp.platform.env.spaces import OBJECTIVE_NAMES, OBJECTIVE_SCALES
 
-MODELS = Path(__file__).resolve().parents[2] / "models"
 SCALES = tuple(float(s) for s in OBJECTIVE_SCALES)
 SMALL = {"memory_steps": 0, "use_audio": False}
 
@@ -23,11 +21,14 @@ def batch(objective: list[float], b: int = 1) -> dict[str, torch.Tensor]:
     }
 
 
-def test_the_objective_joins_the_game_features_at_the_decision_input():
+def test_the_objective_joins_the_decision_layer_as_a_block_of_its_own():
     plain = MemoryDecisionNetwork(NetworkConfig(**SMALL))
     net = MemoryDecisionNetwork(NetworkConfig(**SMALL, use_objective=True, objective_scales=SCALES))
-    n = len(OBJECTIVE_NAMES)
-    assert net.decision[0].in_features == plain.decision[0].in_features + n
+    assert set(net.decision) == set(plain.decision) | {"objective"}
+    assert net.cfg.keys == ("rgb", "features", "objective") and plain.cfg.keys == (
+        "rgb",
+        "features",
+    )
     ahead, behind = [0.0, 1.0, 5.0, 0.0, 0.0], [0.0, -1.0, 5.0, 0.0, 0.0]
     a, b = net(batch(ahead), net.initial_memory(1)), net(batch(behind), net.initial_memory(1))
     assert not torch.equal(a.value, b.value), "the route changes what the network makes of it"
@@ -44,19 +45,41 @@ def test_the_objective_is_divided_by_its_scales():
         NetworkConfig(**SMALL, use_objective=True, objective_scales=SCALES)
     )
     unit = MemoryDecisionNetwork(NetworkConfig(**SMALL, use_objective=True))
-    unit.load_state_dict(scaled.state_dict() | {"objective_scales": torch.ones(len(SCALES))})
+    ones = {"encoders.objective.scales": torch.ones(len(SCALES))}
+    unit.load_state_dict(scaled.state_dict() | ones)
     route = [0.6, 0.8, 14.0, 1.0, 0.0]  # 14 m and a floor up
     normalised = [v / s for v, s in zip(route, SCALES, strict=True)]
     out = scaled(batch(route), scaled.initial_memory(1)).value
     assert torch.allclose(out, unit(batch(normalised), unit.initial_memory(1)).value)
 
 
-def test_off_the_network_and_its_weights_are_as_before(tmp_path):
-    net = MemoryDecisionNetwork(NetworkConfig(**SMALL))
-    assert "objective_scales" not in net.state_dict()
-    old = load_network(MODELS / "arena-hunt.pt")  # saved before the objective existed
-    assert "use_objective" not in torch.load(MODELS / "arena-hunt.pt", weights_only=True)["network"]
-    assert old.cfg.use_objective is False and "objective_scales" not in old.state_dict()
+def test_a_key_the_observation_lacks_has_a_zero_code():
+    """The rule for acting: the network with the objective, given no objective, acts as the
+    same weights without the objective's encoder and block."""
+    torch.manual_seed(1)
+    net = MemoryDecisionNetwork(NetworkConfig(**SMALL, use_objective=True, objective_scales=SCALES))
+    plain = MemoryDecisionNetwork(NetworkConfig(**SMALL))
+    assert load_matching(plain, net.state_dict()) == []
+    obs = batch([0.0, 1.0, 3.0, 0.0, 0.0])
+    del obs["objective"]
+    ours, theirs = net(obs, net.initial_memory(1)), plain(obs, plain.initial_memory(1))
+    assert torch.equal(ours.value, theirs.value)
+    assert all(torch.equal(a, b) for a, b in zip(ours.logits, theirs.logits, strict=True))
+
+
+def test_weights_of_another_key_set_load_key_by_key_and_an_extra_encoder_starts_fresh(tmp_path):
+    torch.manual_seed(2)
+    plain = MemoryDecisionNetwork(NetworkConfig(**SMALL))
+    net = MemoryDecisionNetwork(NetworkConfig(**SMALL, use_objective=True, objective_scales=SCALES))
+    fresh = {k: v.clone() for k, v in net.state_dict().items()}
+    assert load_matching(net, plain.state_dict()) == ["decision.objective", "encoders.objective"]
+    for name, value in net.state_dict().items():
+        source = plain.state_dict().get(name, fresh[name])
+        assert torch.equal(value, source), name
+    with pytest.raises(ValueError, match=r"weight 'encoders.features.fc.0.weight' has shape"):
+        load_matching(
+            net, MemoryDecisionNetwork(NetworkConfig(**SMALL, features_code=8)).state_dict()
+        )
     on = MemoryDecisionNetwork(NetworkConfig(**SMALL, use_objective=True, objective_scales=SCALES))
     back = load_network(save_weights(tmp_path / "on.pt", on))
     assert back.cfg == on.cfg
@@ -65,6 +88,19 @@ def test_off_the_network_and_its_weights_are_as_before(tmp_path):
         back(batch(route), back.initial_memory(1)).value,
         on.eval()(batch(route), on.initial_memory(1)).value,
     )
+
+
+def test_a_checkpoint_of_the_network_before_balanced_inputs_is_refused_saying_what_changed(
+    tmp_path,
+):
+    old = tmp_path / "old.pt"
+    torch.save({"format": 1, "network": {}, "model": {}}, old)
+    with pytest.raises(
+        ValueError,
+        match=r"checkpoint '.*old.pt' is of format 1, the network "
+        r"before balanced inputs .* 64-wide audio bottleneck",
+    ):
+        load_network(old)
 
 
 @pytest.mark.parametrize(
@@ -78,11 +114,3 @@ def test_off_the_network_and_its_weights_are_as_before(tmp_path):
 def test_a_bad_objective_shape_is_refused_naming_it(given, message):
     with pytest.raises(ValueError, match=message):
         NetworkConfig(use_objective=True, **given)
-
-
-def test_a_network_that_reads_the_objective_refuses_an_observation_without_it():
-    net = MemoryDecisionNetwork(NetworkConfig(**SMALL, use_objective=True))
-    obs = batch([0.0, 1.0, 3.0, 0.0, 0.0])
-    del obs["objective"]
-    with pytest.raises(ValueError, match=r"needs \[observation\] objective = true"):
-        net(obs, net.initial_memory(1))
