@@ -30,6 +30,7 @@ from typing import Any
 
 import numpy as np
 
+from hpsp.platform.env.policies import Policy
 from hpsp.platform.env.scenario import Scenario, with_policies
 from hpsp.platform.fileio import atomic_write_text
 from hpsp.training.evaluation import (
@@ -43,8 +44,10 @@ from hpsp.training.evaluation import (
 )
 
 SIDES = ("A", "B")
-# The figures compared, as (name, kind): a rate is a share of trials (Wilson interval); a
-# figure whose value is NaN in some trials (success_time_s: a trial not won) counts the others.
+# The figures compared, as (name, kind): a rate is a share of trials (Wilson interval); a mean
+# is of a count or a time (clipped at 0); a signed mean may be negative (the return: its
+# interval unclipped and no relative difference). A figure whose value is NaN in some trials
+# (success_time_s: a trial not won) counts the others.
 FIGURES = (
     ("success", "rate"),
     ("kills", "mean"),
@@ -54,6 +57,7 @@ FIGURES = (
     ("survival_rate", "rate"),
     ("survival_s", "mean"),
     ("ammo_used", "mean"),
+    ("return", "signed"),
 )
 # The compared slot's own metrics copied into each trial's row.
 ROW_METRICS = (
@@ -67,6 +71,7 @@ ROW_METRICS = (
     "damage_dealt",
     "damage_taken",
     "rooms_cleared",
+    "return",
 )
 ROW_COLUMNS = (
     "trial",
@@ -83,8 +88,9 @@ BOOTSTRAP_SEED = 0
 _BOOTSTRAP_CHUNK = 1_000  # resamples drawn at once: 1,000 x 500 trials of indices is 4 MB
 
 
-def check_policy(policy: str, slot: str, scenario: Scenario) -> None:
-    """Builds ``policy`` for ``slot`` once, so that a bad name is refused before any episode.
+def check_policy(policy: str, slot: str, scenario: Scenario) -> Policy:
+    """Builds ``policy`` for ``slot`` once, so that a bad name is refused before any episode;
+    returns it.
 
     Raises:
         ValueError: an unknown policy or profile; the message lists the names that exist.
@@ -93,7 +99,9 @@ def check_policy(policy: str, slot: str, scenario: Scenario) -> None:
     from hpsp.platform.timebase import TICK_S
 
     team = dict(scenario.slot_specs())[slot].team
-    make_policy(policy, PolicyContext(slot, team, scenario.name, TICK_S, scenario.frame_skip))
+    return make_policy(
+        policy, PolicyContext(slot, team, scenario.name, TICK_S, scenario.frame_skip)
+    )
 
 
 def trial_row(trial: int, side: str, e: Episode, slot: str) -> dict:
@@ -123,6 +131,7 @@ def figure_values(rows: list[dict]) -> dict[str, np.ndarray]:
         "survival_rate": [bool(r["survived"]) for r in rows],
         "survival_s": [r["survival_s"] for r in rows],
         "ammo_used": [r["ammo_used"] for r in rows],
+        "return": [r["return"] for r in rows],
     }
     return {name: np.asarray(columns[name], dtype=float) for name, _ in FIGURES}
 
@@ -133,6 +142,8 @@ def figure_interval(kind: str, values: np.ndarray, high: float = math.inf) -> di
     a share; no task time passes the limit). NaN throughout when no trial defines it."""
     if kind == "rate":
         return rate_interval(int(values.sum()), len(values))
+    if kind == "signed":
+        return mean_interval(values)
     f = mean_interval(values[~np.isnan(values)])
     if f["n"] == 0:
         return f | {"ci_low": math.nan, "ci_high": math.nan}
@@ -141,15 +152,21 @@ def figure_interval(kind: str, values: np.ndarray, high: float = math.inf) -> di
     return f
 
 
-def paired_differences(a: np.ndarray, b: np.ndarray) -> dict[str, dict[str, float]]:
+def paired_differences(
+    a: np.ndarray, b: np.ndarray, signed: bool = False
+) -> dict[str, dict[str, float]]:
     """``absolute`` B - A and ``relative`` (B - A) / A of one figure over the trials where both
-    sides define it: every trial, but for ``success_time_s`` those both won (none: NaN)."""
+    sides define it: every trial, but for ``success_time_s`` those both won (none: NaN). A
+    ``signed`` figure (the return) has no relative difference: NaN, saying so."""
     both = ~(np.isnan(a) | np.isnan(b))
     if not both.any():
         nan = {"mean": math.nan, "ci_low": math.nan, "ci_high": math.nan, "n": 0}
         undefined = {"undefined": "no trial won by both"}
         return {"absolute": nan | {"sd": math.nan}, "relative": nan | undefined}
     a, b = a[both], b[both]
+    if signed:
+        nan = {"mean": math.nan, "ci_low": math.nan, "ci_high": math.nan, "n": len(a)}
+        return {"absolute": mean_interval(b - a), "relative": nan | {"undefined": "signed"}}
     return {"absolute": mean_interval(b - a), "relative": relative_difference(a, b)}
 
 
@@ -275,7 +292,8 @@ def compare(
         }
         summaries[side] = {"policy": policies[side], "outcomes": outcomes, "figures": figures}
     differences = {
-        name: paired_differences(values["A"][name], values["B"][name]) for name, _ in FIGURES
+        name: paired_differences(values["A"][name], values["B"][name], kind == "signed")
+        for name, kind in FIGURES
     }
     others = {n: spec.policy for n, spec in scenario.slot_specs() if n != slot}
     return {

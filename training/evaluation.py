@@ -36,6 +36,7 @@ SLOT_METRICS = (
     "damage_taken",
     "ammo_used",
     "rooms_cleared",
+    "return",  # the slot's rewards summed (slots that read observations; 0 for the others)
 )
 # Per-team figures of an episode that the summary reports, as (name, kind).
 TEAM_FIGURES = (

@@ -27,9 +27,8 @@ out. Nothing is widened by hand.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import math
+from dataclasses import dataclass
 
 import torch
 from torch import nn
@@ -149,7 +148,7 @@ class NetworkConfig:
         """The observation keys the network reads, in the order their codes join."""
         switched = (("audio", self.use_audio), ("features", self.use_features),
                     ("objective", self.use_objective))  # fmt: skip
-        return ("rgb",) + tuple(key for key, on in switched if on)
+        return ("rgb", *tuple(key for key, on in switched if on))
 
     @property
     def memory_span(self) -> int:
@@ -317,7 +316,7 @@ class MemoryDecisionNetwork(nn.Module):
 
     @property
     def audio(self) -> AudioEncoder | None:
-        return self.encoders["audio"] if "audio" in self.encoders else None
+        return self.encoders.get("audio", None)
 
     def initial_memory(self, batch: int = 1) -> torch.Tensor:
         return torch.zeros(batch, self.cfg.memory_span, self.code_size)
@@ -394,8 +393,8 @@ def expected_image_parameters(image_size: int = 84, norm: bool = True) -> int:
 
 
 __all__ = [
-    "AudioEncoder",
     "ENCODERS",
+    "AudioEncoder",
     "ImageEncoder",
     "MemoryDecisionNetwork",
     "NetworkConfig",

@@ -253,8 +253,8 @@ class Match:
         if self.done:
             raise RuntimeError("the episode is over: call reset() first")
         commands = self._commands(self._checked(actions))
-        learned = [self.index[n] for n in self.learned]
-        self.rewards.before_step(self.combat, learned)
+        scored = [self.index[n] for n in self.observed]  # learned slots and observing policies
+        self.rewards.before_step(self.combat, scored)
         events, respawned = [], []
         sim = self.sim
         for _ in range(self.scenario.frame_skip):
@@ -280,6 +280,15 @@ class Match:
         blowup = self._blowup()
         outcome = self._outcome(blowup)
         obs, rewards, terminated, truncated, infos = {}, {}, {}, {}, {}
+        for name in self.observed:
+            if name in self.learned:
+                continue
+            i = self.index[name]  # a policy that reads observations: its return is kept too
+            cleared = newly_cleared if self.teams[i] == self.rooms.clearing_team else 0
+            terms = self.rewards.terms(
+                i, events, self.combat, alive[i], self.positive_advantage(i), cleared, outcome
+            )
+            self.records[i].episode_return += self.rewards.weigh(terms)[0]
         for name in self.learned:
             i = self.index[name]
             cleared = newly_cleared if self.teams[i] == self.rooms.clearing_team else 0
@@ -287,6 +296,7 @@ class Match:
                 i, events, self.combat, alive[i], self.positive_advantage(i), cleared, outcome
             )
             rewards[name], info = self.rewards.weigh(terms)
+            self.records[i].episode_return += rewards[name]
             info["events"] = [e for e in events if i in (e.source, e.target)]
             info["died"] = i in died
             info["respawned"] = i in respawned

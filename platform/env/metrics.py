@@ -12,6 +12,9 @@ class SlotRecord:
 
     survived_s: float = 0.0
     left_world: int = 0  # times the body walked off the world's edge and was removed
+    # The scenario's rewards summed over the episode, for every slot that reads observations
+    # (learned slots and learned policies in them: the return a probe or a comparison reports).
+    episode_return: float = 0.0
 
 
 def counted_task_time_s(outcome: str, time_s: float, time_limit_s: float) -> float:
@@ -50,4 +53,5 @@ def slot_metrics(
         "rooms_total": rooms_total,
         "enemies_left": enemies_left,
         "left_world": record.left_world,
+        "return": record.episode_return,
     }

@@ -1,8 +1,10 @@
 """The Policy protocol, the built-in policies, and finding policies by name.
 
 A policy name is ``kind`` or ``kind:argument`` (``fsm:hard``, ``ckpt:runs/a3c/latest.pt``).
-Built-ins are ``idle``, ``random``, ``scripted`` and ``strafe``; any installed package adds
-more through the ``hpsp.policies`` entry-point group, whose entries are factories
+Built-ins are ``idle``, ``random``, ``scripted`` and ``strafe``, and ``held:KEY@FILE:POLICY``,
+which plays POLICY with observation KEY held at every step at the value stored under KEY in
+FILE (an ``.npz``; ``hpsp probe`` writes one); any installed package adds more through the
+``hpsp.policies`` entry-point group, whose entries are factories
 ``factory(argument: str | None, context: PolicyContext) -> Policy``.
 """
 
@@ -202,7 +204,72 @@ class ScriptedPolicy:
         return action_from_names(move=move, turn=turn, look=look)
 
 
+class HeldInputPolicy:
+    """Plays ``inner`` (a policy that reads observations) with observation ``key`` replaced at
+    every step by ``value``: what the policy makes of the world without that input (a probe).
+    Every lifecycle call goes on to ``inner``; a shared ``batch`` stays shared."""
+
+    reads = "observation"
+
+    def __init__(self, inner: Policy, key: str, value: np.ndarray):
+        self.inner, self.key, self.value = inner, key, value
+        inner_batch = getattr(inner, "batch", None)
+        if inner_batch is not None:
+            self.batch = _HeldBatch(inner_batch)
+        for hook in ("on_death", "on_respawn", "on_episode_end"):
+            if hasattr(inner, hook):
+                setattr(self, hook, getattr(inner, hook))
+
+    def held(self, observation: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+        return dict(observation, **{self.key: self.value})
+
+    def reset(self, seed: int | None = None) -> None:
+        self.inner.reset(seed)
+
+    def act(self, observation: dict[str, np.ndarray]) -> np.ndarray:
+        return self.inner.act(self.held(observation))
+
+
+class _HeldBatch:
+    """The inner policies' ``batch``, asked with their held observations."""
+
+    def __init__(self, inner: BatchActor):
+        self.inner = inner
+
+    def act_batch(self, requests):
+        return self.inner.act_batch([(p.inner, p.held(o)) for p, o in requests])
+
+
+def _held(arg: str | None, ctx: PolicyContext) -> HeldInputPolicy:
+    """``held:KEY@FILE:POLICY``: POLICY with observation KEY held at FILE's array KEY."""
+    spec, _, inner = (arg or "").partition(":")
+    key, _, path = spec.partition("@")
+    if not (key and path and inner):
+        raise ValueError(
+            f"policy 'held' is held:KEY@FILE:POLICY (held:rgb@probe/held.npz:ckpt:m.pt), got "
+            f"'held:{arg or ''}'"
+        )
+    space = ctx.observation_space
+    if space is not None and key not in space.spaces:
+        raise ValueError(f"policy 'held': the observation has no key '{key}'; keys: "
+                         f"{list(space.spaces)}")  # fmt: skip
+    try:
+        with np.load(path) as stored:
+            value = stored[key]
+    except (OSError, KeyError, ValueError) as e:
+        raise ValueError(f"policy 'held': no array '{key}' can be read from '{path}': {e}") from e
+    if space is not None and value.shape != space[key].shape:
+        raise ValueError(f"policy 'held': '{path}' holds {key} of shape {value.shape}, the "
+                         f"observation's is {space[key].shape}")  # fmt: skip
+    policy = make_policy(inner, ctx)
+    if policy.reads != "observation":
+        raise ValueError(f"policy 'held': '{inner}' reads no observation, so there is none to hold")
+    return HeldInputPolicy(policy, key, value.astype(space[key].dtype if space else value.dtype))
+
+
 def _builtin(kind: str, arg: str | None, ctx: PolicyContext) -> Policy | None:
+    if kind == "held":
+        return _held(arg, ctx)
     if kind == "idle":
         return IdlePolicy()
     if kind == "random":
@@ -214,7 +281,7 @@ def _builtin(kind: str, arg: str | None, ctx: PolicyContext) -> Policy | None:
     return None
 
 
-BUILTIN_POLICIES = ("idle", "random", "scripted", "strafe")
+BUILTIN_POLICIES = ("held", "idle", "random", "scripted", "strafe")
 
 
 def available_policies() -> list[str]:

@@ -81,7 +81,7 @@ class Slots:
                 except KeyError as e:
                     raise ValueError(f"slot '{name}': {e.args[0]}") from None
             taken.add(choice.name)
-            out.append((choice.pos, choice.yaw))
+            out.append((drawn_position(choice, rng), choice.yaw))
         return out
 
     def _auto_rule(self, plan: Plan, name: str, spec: SlotSpec) -> str:
@@ -113,6 +113,15 @@ class Slots:
                 self.spawn(combat, sim, i, spawn.pos, spawn.yaw)
                 back.append(i)
         return back
+
+
+def drawn_position(spawn: Spawn, rng: np.random.Generator) -> tuple[float, float, float]:
+    """Where an agent starts at ``spawn``: its point, or a uniform draw over its extent."""
+    ex, ey = spawn.extent
+    if not (ex or ey):
+        return spawn.pos
+    x, y, z = spawn.pos
+    return (x + float(rng.uniform(-ex, ex)), y + float(rng.uniform(-ey, ey)), z)
 
 
 def in_pool(spawn: Spawn, rule: str) -> bool:

@@ -369,6 +369,7 @@ class VizdoomBackend:
             "timeout": float(outcome == "timeout"),
         }
         reward, info = self.rewards.weigh(terms)
+        self.records[0].episode_return += reward
         info["events"] = []  # hpsp's events (shots, hits, sounds) have no ViZDoom source
         info["died"] = died
         info["respawned"] = respawned

@@ -135,13 +135,16 @@ class Stairwell:
 
 @dataclass(frozen=True)
 class Spawn:
-    """A named place an agent may start, facing ``yaw`` (radians about +z)."""
+    """A named place an agent may start, facing ``yaw`` (radians about +z); with an ``extent``
+    (half-sizes in m along x and y), anywhere in that rectangle about ``pos``, drawn uniformly
+    at each episode's start."""
 
     name: str
     pos: Vec3
     yaw: float
     floor: int
     room: str
+    extent: tuple[float, float] = (0.0, 0.0)
 
 
 @dataclass(frozen=True)

@@ -23,9 +23,10 @@ class RangeParams:
     width: Annotated[float, Check(6.0, 40.0)] = 10.0
     wall_height: Annotated[float, Check(2.4, 6.0)] = 3.0
     targets: Annotated[int, Check(1, 8)] = 3  # spawn points for targets along the far end
-    # 0: targets spread evenly along the far end. Else a fan seen from the shooter's spawn,
-    # neighbours this many degrees of bearing apart (the basic scenario: one turn step).
-    target_fan_deg: Annotated[float, Check(0.0, 40.0)] = 0.0
+    # 0: targets spread evenly along the far end, each at its post. Else one line of this
+    # length (m) across the far end, centred: each target stands anywhere on it, drawn
+    # uniformly each episode (the basic scenario).
+    target_line_m: Annotated[float, Check(0.0, 38.0)] = 0.0
 
 
 def generate_range(seed: int, **params) -> Plan:
@@ -49,18 +50,20 @@ def generate_range(seed: int, **params) -> Plan:
     shooter = (1.5, W / 2, 0.0)
     plan.spawns.append(Spawn("shooter", shooter, 0.0, 0, "range"))
     x = L - 2.0
-    for i in range(p.targets):
-        if p.target_fan_deg:
-            bearing = math.radians(p.target_fan_deg) * (i - (p.targets - 1) / 2)
-            y = shooter[1] + (x - shooter[0]) * math.tan(bearing)
-            if not WALL_T + 0.5 <= y <= W - WALL_T - 0.5:
-                raise ValueError(
-                    f"target_fan_deg {p.target_fan_deg} puts target{i} at y = {y:.2f} m, outside "
-                    f"a {W} m wide range: give a smaller fan, fewer targets or a wider range"
-                )
-        else:
+    if p.target_line_m:
+        half = p.target_line_m / 2
+        if half > W / 2 - WALL_T - 0.5:
+            raise ValueError(
+                f"target_line_m {p.target_line_m} does not fit a {W} m wide range: at most "
+                f"{W - 2 * WALL_T - 1.0:.2f} m (0.5 m clear of each side wall)"
+            )
+        for i in range(p.targets):
+            spawn = Spawn(f"target{i}", (x, W / 2, 0.0), math.pi, 0, "range", (0.0, half))
+            plan.spawns.append(spawn)
+    else:
+        for i in range(p.targets):
             y = WALL_T + 1.0 + (W - 2 * WALL_T - 2.0) * (i + 0.5) / p.targets
-        plan.spawns.append(Spawn(f"target{i}", (x, round(y, 3), 0.0), math.pi, 0, "range"))
+            plan.spawns.append(Spawn(f"target{i}", (x, round(y, 3), 0.0), math.pi, 0, "range"))
     plan.entrance = "shooter"
     plan.validate()
     return plan

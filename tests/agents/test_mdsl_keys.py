@@ -6,7 +6,7 @@ import torch
 
 from hpsp.agents.mdsl.network import MemoryDecisionNetwork, NetworkConfig, load_matching
 from hpsp.agents.mdsl.policy import load_network, save_weights
-from hpsp.platform.env.spaces import OBJECTIVE_NAMES, OBJECTIVE_SCALES
+from hpsp.platform.env.spaces import OBJECTIVE_SCALES
 
 SCALES = tuple(float(s) for s in OBJECTIVE_SCALES)
 SMALL = {"memory_steps": 0, "use_audio": False}

@@ -170,8 +170,8 @@ def test_pretrained_encoders_start_the_run_and_frozen_stay_as_they_were(tmp_path
         assert torch.equal(saved["model"][f"encoders.audio.{k}"], v), k
     torch.manual_seed(3)
     start = initial_network(frozen, make_env(frozen))
-    assert not torch.equal(saved["model"]["decision.rgb.weight"],
-                           start.state_dict()["decision.rgb.weight"]), "the rest learns"  # fmt: skip
+    learnt = start.state_dict()["decision.rgb.weight"]
+    assert not torch.equal(saved["model"]["decision.rgb.weight"], learnt), "the rest learns"
     assert torch.equal(start.state_dict()["encoders.rgb.fc.1.weight"],
                        pretrained.image.state_dict()["fc.1.weight"])  # fmt: skip
     tuned = make_config(frames=300, encoders=str(tmp_path / "enc"), **SMALL)

@@ -4,6 +4,7 @@ memory cleared at episode ends, a non-finite loss kept away from the global mode
 import math
 
 import gymnasium as gym
+import pytest
 import torch
 
 import hpsp.platform.env  # noqa: F401  (registers the ids)
@@ -11,11 +12,11 @@ from hpsp.agents.mdsl.network import MemoryDecisionNetwork, NetworkConfig
 from hpsp.training.a3c.worker import Worker
 
 
-def make_worker(time_limit_s=10.0, n_steps=12, num_envs=1):
+def make_worker(time_limit_s=10.0, n_steps=12, num_envs=1, **net):
     torch.manual_seed(0)
     return Worker(
         lambda: gym.make("hpsp/Basic-v0", time_limit_s=time_limit_s, render=False),
-        lambda: MemoryDecisionNetwork(NetworkConfig(memory_steps=3, init="torch")),  # see black
+        lambda: MemoryDecisionNetwork(NetworkConfig(memory_steps=3, init="torch", **net)),
         seed=5,
         n_steps=n_steps,
         num_envs=num_envs,
@@ -46,12 +47,28 @@ def test_an_episode_that_ends_is_handed_on_and_the_memory_starts_again():
 
 def test_environments_side_by_side_give_one_gradient_over_all_their_steps():
     w = make_worker(time_limit_s=1.0, n_steps=10, num_envs=3)
-    posts = {tuple(env.unwrapped.match.position("target")) for env in w.envs}
-    assert len(posts) > 1, "seeded apart: the target stands on different posts"
+    places = {tuple(env.unwrapped.match.position("target")) for env in w.envs}
+    assert len(places) == 3, "seeded apart: the target stands at a different place in each"
     grads, stats = w.rollout()
     assert stats.steps == 30 and len(stats.finished) == 3
     assert all(g is not None and torch.isfinite(g).all() for g in grads)
     assert w.memory.shape[0] == 3 and not w.memory[:, :2].any()
+    w.close()
+
+
+@pytest.mark.parametrize("features", [True, False])
+def test_a_timeout_ends_the_return_where_the_time_left_is_observed_else_is_bootstrapped(features):
+    w = make_worker(time_limit_s=1.0, n_steps=10, use_features=features)
+    with torch.no_grad():
+        w.net.value.bias.fill_(100.0)  # every state is worth 100: a bootstrap shows
+    rollout = w.collect()
+    timeout_step = rollout.returns[8]  # 9 steps to the time limit
+    assert rollout.finished[0]["outcome"] == "timeout"
+    if features:  # the time left is an input: the timeout is part of the task, terminal
+        assert abs(timeout_step) < 5
+    else:  # nothing says time is running out: the episode is cut, bootstrapped
+        assert timeout_step > 90
+    assert rollout.returns[9] > 90, "the next episode's step is bootstrapped as ever"
     w.close()
 
 

@@ -158,7 +158,7 @@ def encoders_file(cfg: A3CConfig) -> Path:
 # key, ``load_matching``: an extra encoder starts fresh) and the memory's stride (every weight
 # keeps its shape; the memory layer then reads steps further apart, and learns to).
 KEY_FIELDS = ("use_audio", "use_features", "use_objective", "n_objective", "objective_scales")
-FREE_FIELDS = KEY_FIELDS + ("memory_stride",)
+FREE_FIELDS = (*KEY_FIELDS, "memory_stride")
 
 
 def initial_network(cfg: A3CConfig, env) -> MemoryDecisionNetwork:

@@ -60,7 +60,10 @@ class Worker:
 
     An environment whose episode ends inside a rollout is reset and goes on (its memory starts
     again); the return of its last step is cut there: bootstrapped from the final state's value
-    when the episode was truncated, zero when it terminated.
+    when the episode was truncated, zero when it terminated. A time limit is terminal for the
+    return when the network reads the game features, which hold the time left
+    (``time_left_s``): the timeout is then part of the task the learner sees coming (Pardo et
+    al., 2018, "Time limits in reinforcement learning"); without them, bootstrapped.
 
     Args:
         make_env: builds one Gymnasium environment (single learned slot).
@@ -98,6 +101,7 @@ class Worker:
         self.kickstart_weight = 0.0
         self.balanced, self.taught = balanced, taught
         self.net = make_net()
+        self.timeout_terminal = self.net.cfg.use_features  # the time left is observed
         self.n_steps, self.gamma = n_steps, gamma
         self.value_coef, self.entropy_coef, self.max_grad_norm = (
             value_coef,
@@ -181,6 +185,8 @@ class Worker:
             final: dict[int, dict] = {}
             for k, env in enumerate(self.envs):
                 obs, reward, t, u, info = env.step(action[k].numpy().astype(np.int64))
+                if u and self.timeout_terminal:  # a timeout it saw coming ends its return
+                    t, u = True, False
                 step_rewards[k], term[k], trunc[k] = float(reward), bool(t), bool(u)
                 record = self.episodes[k]
                 record["return"] += float(reward)

@@ -15,6 +15,7 @@ COMMAND_MODULES = (
     "run",
     "render",
     "compare",
+    "probe",
     "pretrain",
     "imitate",
     "train",

@@ -1,67 +1,74 @@
-"""The first scenario to learn on: random play hits by chance, and hitting pays for the shots."""
+"""The first scenario to learn on: the target stands anywhere along the far end, so that no
+routine played blind scores more than chance and one that aims by the target's place does."""
 
 import numpy as np
+import pytest
 
 from hpsp.platform.env.match import Match
 from hpsp.platform.env.scenario import load_scenario
 from hpsp.platform.env.spaces import action_from_names
+from hpsp.platform.world.shooting_range import generate_range
 
 FIRE = action_from_names(weapon="attack")
+EPISODES = 40
 
 
-def play(m, policy, episodes):
+@pytest.fixture(scope="module")
+def match():
+    return Match(load_scenario("basic", audio=False, render=False))
+
+
+def play(m, policy, episodes=EPISODES):
+    """(metrics, return, target's y at the start) of each episode of seeds 0..episodes-1."""
     out = []
     for ep in range(episodes):
         m.reset(seed=ep)
-        post = m.position("target")[1]
+        start_y = m.position("target")[1]
         ret = 0.0
         while not m.done:
             _, r, _, _, info = m.step({"blue_0": policy(m)})
             ret += r["blue_0"]
-        out.append((info["blue_0"]["metrics"], ret, post))
+        out.append((info["blue_0"]["metrics"], ret, start_y))
     return out
 
 
-def test_random_play_hits_now_and_then_on_every_post_and_a_hit_pays_for_the_shots():
-    m = Match(load_scenario("basic", audio=False, render=False))
+def aimer(m):
+    """Reads the target's place (hidden state, which no learned agent gets): strafes until it
+    is straight ahead, then fires. What aiming by sight could score."""
+    dy = m.position("target")[1] - m.position("blue_0")[1]
+    if abs(dy) < 0.12:
+        return FIRE
+    return action_from_names(strafe="left" if dy > 0 else "right")  # facing +x: +y is left
+
+
+def kills(runs):
+    return float(np.mean([met["kills"] for met, _, _ in runs]))
+
+
+def test_the_target_stands_anywhere_along_the_line_drawn_afresh_each_episode(match):
+    ys = np.array([y for _, _, y in play(match, lambda _: FIRE, 30)])
+    assert len(set(np.round(ys, 3))) == len(ys), "a new place every episode"
+    assert ys.min() >= 1.0 - 1e-6 and ys.max() <= 5.0 + 1e-6, "on the 4 m line about y = 3"
+    assert ys.min() < 1.8 and ys.max() > 4.2, "spread over the whole line"
+    assert (ys < 3.0).sum() >= 8 and (ys > 3.0).sum() >= 8, "on both sides of straight ahead"
+
+
+def test_blind_routines_kill_by_chance_and_aiming_by_the_targets_place_kills_every_time(match):
     rng = np.random.default_rng(0)
-    runs = play(m, lambda _: rng.integers(0, m.action_space.nvec), 40)
-    posts = {round(y, 2) for _, _, y in runs}
-    assert len(posts) == 3, "the target stands on each of the three posts"
-    kills = sum(met["kills"] for met, _, _ in runs)
-    assert 2 <= kills <= 30, "chance hits: learnable from random play, not given away"
-    # Firing straight ahead kills the target on the middle post, and that episode pays.
-    fire = play(m, lambda _: FIRE, 12)
-    middle = [(met, ret) for met, ret, y in fire if abs(y - 3.0) < 0.1]
-    sides = [(met, ret) for met, ret, y in fire if abs(y - 3.0) >= 0.1]
-    assert middle and all(met["outcome"] == "success" for met, _ in middle)
-    assert all(met["kills"] == 0 for met, _ in sides)
-    assert min(ret for _, ret in middle) > 0 > max(ret for _, ret in sides)
+    random = play(match, lambda _: rng.integers(0, match.action_space.nvec))
+    straight = play(match, lambda _: FIRE)
+    aimed = play(match, aimer)
+    assert kills(random) <= 0.25, "random play kills now and then, learnable but not given"
+    assert 0.0 < kills(straight) <= 0.3, "firing straight ahead kills only a near-middle target"
+    assert kills(aimed) >= 0.9
+    mean_return = {n: np.mean([r for _, r, _ in runs]) for n, runs in
+                   {"random": random, "straight": straight, "aimed": aimed}.items()}  # fmt: skip
+    assert mean_return["aimed"] > 0 > max(mean_return["random"], mean_return["straight"])
+    # The straight shots that kill are those at a target standing near the middle.
+    hit_y = [abs(y - 3.0) for met, _, y in straight if met["kills"]]
+    assert max(hit_y) < 0.5
 
 
-def test_one_turn_step_then_a_shot_kills_the_target_on_either_side_post():
-    m = Match(load_scenario("basic", audio=False, render=False))
-    turns = {"left": action_from_names(turn="left"), "right": action_from_names(turn="right")}
-    seen = set()
-    for ep in range(20):
-        m.reset(seed=ep)
-        post = m.position("target")[1]
-        if abs(post - 3.0) < 0.1:
-            continue
-        side = "left" if post > 3.0 else "right"  # the shooter faces +x: +y is on its left
-        seen.add(side)
-        m.step({"blue_0": turns[side]})
-        while not m.done:
-            _, _, _, _, info = m.step({"blue_0": FIRE})
-        assert info["blue_0"]["metrics"]["outcome"] == "success", (ep, side)
-        assert info["blue_0"]["metrics"]["shots"] <= 3
-    assert seen == {"left", "right"}
-
-
-def test_a_fan_that_does_not_fit_the_range_is_refused_by_name():
-    import pytest
-
-    from hpsp.platform.world.shooting_range import generate_range
-
-    with pytest.raises(ValueError, match=r"target_fan_deg 40.0 puts target0 at y = -0.78 m"):
-        generate_range(0, length=8.0, width=6.0, targets=3, target_fan_deg=40.0)
+def test_a_line_that_does_not_fit_the_range_is_refused_naming_the_parameter():
+    with pytest.raises(ValueError, match=r"target_line_m 5\.5 does not fit a 6\.0 m wide range"):
+        generate_range(0, width=6.0, targets=1, target_line_m=5.5)
