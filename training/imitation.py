@@ -152,7 +152,8 @@ class Demonstrations:
 def _a3c_config(cfg: ImitationConfig):
     from hpsp.training.a3c.config import make_config
 
-    return make_config(scenario=cfg.scenario, memory_steps=cfg.memory_steps,
+    # A head per branch: the teacher's actions are MultiDiscrete, learnt branch by branch.
+    return make_config(scenario=cfg.scenario, actions="branches", memory_steps=cfg.memory_steps,
                        memory_stride=cfg.memory_stride, use_audio=cfg.use_audio,
                        use_features=cfg.use_features, use_objective=cfg.use_objective,
                        regenerate_every=cfg.regenerate_every, init=cfg.init,

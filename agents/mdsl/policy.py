@@ -177,12 +177,37 @@ def load_network(path: str | os.PathLike) -> MemoryDecisionNetwork:
     return net.eval()
 
 
+def action_table(cfg: NetworkConfig) -> np.ndarray | None:
+    """For a network with a categorical head, the MultiDiscrete action each of its outputs
+    stands for: the paper's combinations (MDSL-A Table 5, ``spaces.DEFAULT_COMBOS``), one row
+    each; None for a head per branch, whose picks are the action.
+
+    Raises:
+        ValueError: a categorical head of another size than the paper's combinations.
+    """
+    if not cfg.categorical_actions:
+        return None
+    from hpsp.platform.env.spaces import DEFAULT_COMBOS, combo_table
+
+    if cfg.categorical_actions != len(DEFAULT_COMBOS):
+        raise ValueError(f"a categorical head of {cfg.categorical_actions} actions: hpsp's is "
+                         f"over the paper's {len(DEFAULT_COMBOS)} combinations")  # fmt: skip
+    return combo_table()
+
+
+def env_actions(table: np.ndarray | None, picks: np.ndarray) -> np.ndarray:
+    """The MultiDiscrete actions (one row each) of the heads' ``picks`` (one row each)."""
+    return picks if table is None else table[picks[:, 0]]
+
+
 class NetworkActor:
-    """Acts for every ``MemoryPolicy`` that shares it, in one forward pass (a ``BatchActor``)."""
+    """Acts for every ``MemoryPolicy`` that shares it, in one forward pass (a ``BatchActor``);
+    a categorical head's picks are played as their combinations (``action_table``)."""
 
     def __init__(self, net: MemoryDecisionNetwork, mode: str = "greedy"):
         self.net, self.mode = net, mode
         self.temperature, self.hold, self.held = mode_of(mode)
+        self.table = action_table(net.cfg)
 
     @torch.no_grad()
     def act_batch(self, requests: Sequence[tuple[Any, Any]]) -> list[np.ndarray]:
@@ -210,7 +235,7 @@ class NetworkActor:
                     torch.cat([torch.multinomial(probs[k], 1, generator=p.generator)
                                for k, p in enumerate(policies)])
                 )  # fmt: skip
-        actions = torch.stack(picks, dim=1).numpy().astype(np.int64)
+        actions = env_actions(self.table, torch.stack(picks, dim=1).numpy().astype(np.int64))
         for k, p in enumerate(policies):
             p.memory = out.memory[k : k + 1]
         return list(actions)
@@ -283,11 +308,10 @@ def make_policy(argument: str | None, context: Any) -> MemoryPolicy:
     actor = _ACTORS.get(key)
     if actor is None:
         net = load_network(path)
-        if net.cfg.categorical_actions:
-            raise ValueError(
-                f"checkpoint '{path}' has a categorical head: ckpt policies act on the "
-                "MultiDiscrete branches"
-            )
+        try:
+            action_table(net.cfg)
+        except ValueError as e:
+            raise ValueError(f"checkpoint '{path}' has {e}") from None
         space = getattr(context, "action_space", None)
         if space is not None:
             sizes = tuple(int(n) for n in space.nvec)

@@ -156,13 +156,18 @@ DEFAULT_COMBOS: tuple[dict[str, str], ...] = (
 )
 
 
+def combo_table(combos: tuple[dict[str, str], ...] = DEFAULT_COMBOS) -> np.ndarray:
+    """The MultiDiscrete action of each combination, one row each (``int64``)."""
+    return np.stack([action_from_names(**c) for c in combos])
+
+
 class CategoricalActions(gym.ActionWrapper):
     """Offers the paper's single categorical action over a listed set of combinations."""
 
     def __init__(self, env: gym.Env, combos: tuple[dict[str, str], ...] = DEFAULT_COMBOS):
         super().__init__(env)
         self.combos = tuple(dict(c) for c in combos)
-        self._table = np.stack([action_from_names(**c) for c in self.combos])
+        self._table = combo_table(self.combos)
         self.action_space = gym.spaces.Discrete(len(self.combos))
 
     def action(self, action) -> np.ndarray:

@@ -217,3 +217,29 @@ def test_a_hold_is_refused_unless_it_follows_a_sampling_mode(checkpoint):
                       **QUIET)  # fmt: skip
     with pytest.raises(ValueError, match="'&hold=K' follows a sampling mode"):
         Match(s)
+
+
+def test_a_categorical_head_plays_the_papers_combinations_in_the_multidiscrete_space(tmp_path):
+    from hpsp.agents.mdsl.policy import NetworkActor, action_table
+    from hpsp.platform.env.spaces import DEFAULT_COMBOS
+
+    torch.manual_seed(0)
+    cfg = NetworkConfig(memory_steps=3, categorical_actions=len(DEFAULT_COMBOS), init="torch")
+    table = action_table(cfg)
+    assert table.shape == (len(DEFAULT_COMBOS), 7)
+    assert (table[DEFAULT_COMBOS.index({"turn": "left", "weapon": "attack"})]
+            == action_from_names(turn="left", weapon="attack")).all()  # fmt: skip
+    net = MemoryDecisionNetwork(cfg)
+    with torch.no_grad():  # every state picks combination 11 (turn left and fire)
+        net.policy[0].bias.fill_(-1e3)
+        net.policy[0].bias[11] = 1e3
+    path = tmp_path / "combos.pt"
+    save_weights(path, net)
+    m = Match(load_scenario("arena-deathmatch", policies={"red_0": f"ckpt:{path}?sample"},
+                            **QUIET))  # fmt: skip
+    m.reset(seed=0)
+    obs = m.observation("red_0")
+    assert (m.policies["red_0"].act(obs) == table[11]).all()
+    assert (NetworkActor(net).act_batch([(m.policies["red_0"], obs)])[0] == table[11]).all()
+    with pytest.raises(ValueError, match="categorical head of 5 actions"):
+        action_table(NetworkConfig(categorical_actions=5))

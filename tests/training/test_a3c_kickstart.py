@@ -18,6 +18,16 @@ from hpsp.training.a3c.losses import teacher_cross_entropy
 from hpsp.training.a3c.worker import Worker
 
 
+def taught(**values):
+    """A kickstarted run's config: a head per action branch, as a teacher's actions are."""
+    return make_config(actions="branches", **values)
+
+
+def test_a_teacher_needs_a_head_per_branch():
+    with pytest.raises(ValueError, match="'kickstart_teacher' needs actions 'branches'"):
+        make_config(kickstart_teacher="idle")
+
+
 def make_worker(teacher, num_envs=2):
     torch.manual_seed(0)
     return Worker(
@@ -43,19 +53,19 @@ def test_the_teachers_term_is_the_cross_entropy_summed_over_branches():
 
 
 def test_the_teachers_weight_fades_linearly_to_zero():
-    cfg = make_config(kickstart_teacher="idle", kickstart_coef=2.0, kickstart_frames=1000)
+    cfg = taught(kickstart_teacher="idle", kickstart_coef=2.0, kickstart_frames=1000)
     assert [kickstart_weight(cfg, f) for f in (0, 250, 1000, 5000)] == [2.0, 1.5, 0.0, 0.0]
     assert kickstart_weight(make_config(), 0) == 0.0, "no teacher, no weight"
     with pytest.raises(ValueError, match="'kickstart_teacher' must be a policy of"):
-        make_config(kickstart_teacher="nobody")
+        taught(kickstart_teacher="nobody")
 
 
 def test_the_teachers_weight_can_fade_to_a_floor_and_stay_there():
-    cfg = make_config(kickstart_teacher="idle", kickstart_coef=1.0, kickstart_frames=1000,
+    cfg = taught(kickstart_teacher="idle", kickstart_coef=1.0, kickstart_frames=1000,
                       kickstart_floor=0.5)  # fmt: skip
     assert [kickstart_weight(cfg, f) for f in (0, 500, 1000, 10**9)] == [1.0, 0.75, 0.5, 0.5]
     with pytest.raises(ValueError, match=r"'kickstart_floor' .* must not exceed kickstart_coef"):
-        make_config(kickstart_teacher="idle", kickstart_coef=0.5, kickstart_floor=1.0)
+        taught(kickstart_teacher="idle", kickstart_coef=0.5, kickstart_floor=1.0)
 
 
 def agreement(worker, rollout):
@@ -107,7 +117,8 @@ def test_hpsp_train_kickstarts_from_the_command_line(tmp_path):
     out = subprocess.run(
         [sys.executable, "-m", "hpsp.training.cli", "train", "--scenario", "basic",
          "--workers", "1", "--envs-per-worker", "2", "--frames", "400", "--no-render",
-         "--eval-episodes", "0", "--kickstart-teacher", "idle", "--kickstart-frames", "200",
+         "--eval-episodes", "0", "--actions", "branches", "--kickstart-teacher", "idle",
+         "--kickstart-frames", "200",
          "--out", str(run), "--no-progress"],
         capture_output=True, text=True,
     )  # fmt: skip
@@ -140,11 +151,11 @@ def test_the_teacher_teaches_only_the_branches_it_is_given():
     ]
     assert torch.allclose(teacher_cross_entropy(logits, labels, taught=(0, 2)), each[0] + each[2])
     assert torch.allclose(teacher_cross_entropy(logits, labels, taught=None), sum(each))
-    cfg = make_config(kickstart_teacher="idle", kickstart_branches="move, turn")
+    cfg = taught(kickstart_teacher="idle", kickstart_branches="move, turn")
     assert kickstart_taught_branches(cfg) == (0, 2)
-    assert kickstart_taught_branches(make_config(kickstart_teacher="idle")) is None, "all"
+    assert kickstart_taught_branches(taught(kickstart_teacher="idle")) is None, "all"
     with pytest.raises(ValueError, match=r"'kickstart_branches' names no action branch"):
-        make_config(kickstart_teacher="idle", kickstart_branches="move,fire")
+        taught(kickstart_teacher="idle", kickstart_branches="move,fire")
 
 
 def test_a_worker_kickstarts_only_the_branches_it_is_given():
@@ -160,7 +171,7 @@ def test_a_worker_kickstarts_only_the_branches_it_is_given():
 
 
 def test_kickstart_balance_names_action_branches():
-    cfg = make_config(kickstart_teacher="idle", kickstart_balance="weapon, move")
+    cfg = taught(kickstart_teacher="idle", kickstart_balance="weapon, move")
     assert kickstart_balanced_branches(cfg) == (6, 0)
     with pytest.raises(ValueError, match=r"'kickstart_balance' names no action branch: \['fire'\]"):
-        make_config(kickstart_teacher="idle", kickstart_balance="weapon,fire")
+        taught(kickstart_teacher="idle", kickstart_balance="weapon,fire")

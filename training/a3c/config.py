@@ -41,6 +41,13 @@ class A3CConfig:
     value_coef: Annotated[float, Check(0.0, 100.0)] = 0.5
     entropy_coef: Annotated[float, Check(0.0, 10.0)] = 0.01
     max_grad_norm: Annotated[float, Check(0.0, 1e6, low_open=True)] = 0.5
+    # How the policy acts: "combos", one categorical head over the paper's action combinations
+    # (MDSL-A Table 5, spaces.DEFAULT_COMBOS), each played as its MultiDiscrete action; or
+    # "branches", a head per branch of the MultiDiscrete action (every combination). Uniform
+    # over the combinations, random play kills 0.25 targets an episode in basic, three times
+    # what uniform branches kill (0.08: they look away, turn around and reload as often as
+    # they fire), and the learner starts from there.
+    actions: Annotated[str, Check(choices=("combos", "branches"))] = "combos"
     memory_steps: Annotated[int, Check(0, 32)] = 5
     memory_stride: Annotated[int, Check(1, 64)] = 1
     use_audio: bool = True
@@ -89,6 +96,11 @@ class A3CConfig:
                 f"exceed kickstart_coef ({self.kickstart_coef:g})"
             )
         _check_rewards(self.rewards)
+        if self.kickstart_teacher and self.actions == "combos":
+            raise ValueError(
+                "A3CConfig: parameter 'kickstart_teacher' needs actions 'branches': a teacher's "
+                "actions are MultiDiscrete, not one of the paper's combinations"
+            )
         kickstart_balanced_branches(self)
         kickstart_taught_branches(self)
         scenarios = run_scenarios(self)

@@ -125,7 +125,7 @@ def network_config(cfg: A3CConfig, env) -> NetworkConfig:
     """The network's shape from the environment's spaces and the run's switches (the objective
     is on when the scenario's observation has it)."""
     from hpsp.platform.env.features import FEATURE_SCALES
-    from hpsp.platform.env.spaces import OBJECTIVE_SCALES
+    from hpsp.platform.env.spaces import DEFAULT_COMBOS, OBJECTIVE_SCALES
 
     space = env.observation_space
     # Off, the objective's fields keep their defaults: older checkpoints compare equal (--init).
@@ -145,6 +145,7 @@ def network_config(cfg: A3CConfig, env) -> NetworkConfig:
         n_features=space["features"].shape[0],
         feature_scales=tuple(float(s) for s in FEATURE_SCALES),
         action_sizes=tuple(int(n) for n in env.action_space.nvec),
+        categorical_actions=len(DEFAULT_COMBOS) if cfg.actions == "combos" else 0,
         **objective,
     )
 

@@ -13,6 +13,7 @@ import numpy as np
 import torch
 
 from hpsp.agents.mdsl.network import MemoryDecisionNetwork
+from hpsp.agents.mdsl.policy import action_table, env_actions
 from hpsp.platform.env.metrics import counted_task_time_s
 from hpsp.training.a3c.losses import (
     LossParts,
@@ -102,6 +103,7 @@ class Worker:
         self.balanced, self.taught = balanced, taught
         self.net = make_net()
         self.timeout_terminal = self.net.cfg.use_features  # the time left is observed
+        self.table = action_table(self.net.cfg)  # a categorical head's combinations
         self.n_steps, self.gamma = n_steps, gamma
         self.value_coef, self.entropy_coef, self.max_grad_norm = (
             value_coef,
@@ -183,8 +185,9 @@ class Worker:
             step_rewards = torch.zeros(B)
             term, trunc = torch.zeros(B, dtype=torch.bool), torch.zeros(B, dtype=torch.bool)
             final: dict[int, dict] = {}
+            played = env_actions(self.table, action.numpy().astype(np.int64))
             for k, env in enumerate(self.envs):
-                obs, reward, t, u, info = env.step(action[k].numpy().astype(np.int64))
+                obs, reward, t, u, info = env.step(played[k])
                 if u and self.timeout_terminal:  # a timeout it saw coming ends its return
                     t, u = True, False
                 step_rewards[k], term[k], trunc[k] = float(reward), bool(t), bool(u)

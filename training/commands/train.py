@@ -31,6 +31,12 @@ SETTINGS: tuple[tuple[str, type, str], ...] = (
     ("entropy_coef", float, "entropy bonus weight"),
     ("value_coef", float, "value loss weight"),
     ("max_grad_norm", float, "gradients clipped to this norm"),
+    (
+        "actions",
+        str,
+        "combos: one head over the paper's action combinations (Table 5); branches: a head "
+        "per action branch (kickstarting and --init of an imitation need it)",
+    ),
     ("memory_steps", int, "K, the steps remembered (0, 3, 5)"),
     ("memory_stride", int, "steps between remembered ones (9: about a second apart)"),
     ("regenerate_every", int, "a new layout every N episodes, 0 the scenario's one for all"),
@@ -60,6 +66,8 @@ SETTINGS: tuple[tuple[str, type, str], ...] = (
     ),
 )
 
+# config fields whose option takes one of a few values
+CHOICES = {"optimizer": ("rmsprop", "adam"), "actions": ("combos", "branches")}
 # config fields whose option is not named after them
 OPTIONS = {"policies": "--slot", "rewards": "--reward"}
 
@@ -96,7 +104,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         shown = ("the scenario's own" if default is None else f"{default:,}" if kind is int
                  else f"{default:g}" if kind is float else default or "none")  # fmt: skip
         p.add_argument(f"--{field.replace('_', '-')}", type=kind, default=None,
-                       choices=("rmsprop", "adam") if field == "optimizer" else None,
+                       choices=CHOICES.get(field),
                        help=f"{what} (default {shown})")  # fmt: skip
     p.add_argument("--slot", action="append", default=[], metavar="SLOT=POLICY",
                    help="drive another slot (red_0) or slot group (red) with a policy, "
