@@ -349,7 +349,8 @@ def compare_table(doc: dict[str, Any]) -> str:
     ]
     for side in SIDES:
         outcomes = ", ".join(f"{k} {v}" for k, v in sorted(summaries[side]["outcomes"].items()))
-        lines.append(f"  {side} = {summaries[side]['policy']} ({outcomes})")
+        policy = summaries[side]["policy"]
+        lines.append(f"  {side} = {policy}{acting(policy)} ({outcomes})")
     rows = []
     for name, _ in FIGURES:
         if name not in doc["differences"]:  # a compare.json written before the figure existed
@@ -365,6 +366,14 @@ def compare_table(doc: dict[str, Any]) -> str:
         )
     cols = ("figure", "A mean [95% CI]", "B mean [95% CI]", "B - A [95% CI]", "(B - A) / A")
     return "\n".join(lines) + "\n" + text_table(cols, rows)
+
+
+def acting(policy: str) -> str:
+    """How a learned policy acts, for a table: ", greedy" or ", sampled" (its ``ckpt:`` or
+    ``run:`` name's ``?MODE``); "" for any other policy."""
+    if not policy.startswith(("ckpt:", "run:")):
+        return ""
+    return ", sampled" if "?sample" in policy else ", greedy"
 
 
 def _interval_text(f: dict[str, float], none: str = "n/a (no success)") -> str:

@@ -20,7 +20,8 @@ def run(tmp_path):
     """A run directory of shooting-range with the scripted agent as its teacher, and a fresh
     network's checkpoint."""
     cfg = make_config(scenario="shooting-range", envs_per_worker=2, n_steps=5, render=True,
-                      kickstart_teacher="scripted", kickstart_balance="weapon")  # fmt: skip
+                      actions="branches", kickstart_teacher="scripted",
+                      kickstart_balance="weapon")  # fmt: skip
     (tmp_path / "config.json").write_text(json.dumps(cfg.as_dict()))
     env = make_env(cfg)
     net = initial_network(cfg, env)

@@ -47,6 +47,7 @@ def test_a_run_writes_its_config_logs_and_checkpoints(tmp_path):
     assert latest["best_eval_return"] > -1e9 and len(latest["rng"]["workers"]) == 2
     best = torch.load(tmp_path / "best.pt", weights_only=True)
     assert best["eval"]["return"] == latest["best_eval_return"]
+    assert best["eval"]["mode"] == "sample" and summary["eval_mode"] == "sample", "it says which"
     episodes = rows(tmp_path / "episodes.csv")
     assert episodes and {"seed", "length", "reward_hit", "reward_time"} <= set(episodes[0])
     assert all(int(e["length"]) == 88 or e["outcome"] != "timeout" for e in episodes)

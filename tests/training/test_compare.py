@@ -360,3 +360,25 @@ def test_compare_cli_draws_its_figure_and_films_both_sides(tmp_path):
                    "--out", str(tmp_path / "no"))  # fmt: skip
     assert refused.returncode == 2 and "--video-episodes" in refused.stderr
     assert not (tmp_path / "no").exists()
+
+
+def test_the_return_is_a_signed_figure_and_a_learned_policy_says_how_it_acts(tmp_path):
+    from hpsp.agents.mdsl.policy import save_weights
+    from hpsp.training.a3c.config import make_config
+    from hpsp.training.a3c.trainer import initial_network, make_env
+    from hpsp.training.compare import acting
+
+    cfg = make_config(scenario="basic")
+    env = make_env(cfg)
+    path = save_weights(tmp_path / "fresh.pt", initial_network(cfg, env))
+    env.close()
+    basic = load_scenario("basic", time_limit_s=2.0)
+    doc = compare(basic, "blue_0", f"ckpt:{path}?sample", f"ckpt:{path}", trials=3, seed=0)
+    sampled = doc["summaries"]["A"]["figures"]["return"]
+    assert sampled["ci_low"] < min(0.0, sampled["mean"]), "a negative return, not clipped at 0"
+    greedy = [r["return"] for r in doc["rows"] if r["side"] == "B"]
+    assert greedy[0] <= -0.6 + 1e-6, "2 s at -0.3 a second, and its rounds"
+    assert doc["differences"]["return"]["relative"]["undefined"] == "signed"
+    assert "return" in compare_table(doc) and "?sample, sampled" in compare_table(doc)
+    assert acting("ckpt:m.pt") == ", greedy" and acting("ckpt:m.pt?sample=0.5") == ", sampled"
+    assert acting("run:arena?sample") == ", sampled" and acting("fsm-clearer") == ""

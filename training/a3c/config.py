@@ -23,7 +23,7 @@ class A3CConfig:
     scenario: str = "basic"
     # Scenarios whose episodes are mixed with the scenario's ("" none; comma separated names or
     # .toml paths): a worker's environment k plays the k-th of [scenario, *mix], in turn, so
-    # every worker plays each. They share the scenario's spaces and frame skip; the greedy
+    # every worker plays each. They share the scenario's spaces and frame skip; the
     # evaluations for best.pt play the scenario alone.
     mix: str = ""
     workers: Annotated[int, Check(1, 64)] = 2
@@ -63,9 +63,13 @@ class A3CConfig:
     encoders: str = ""  # an hpsp pretrain folder (or its encoders.pt) the encoders start from
     freeze_encoders: bool = False  # pretrained encoders kept as they are (else fine-tuned)
     checkpoint_every_frames: Annotated[int, Check(1, 10**10)] = 100_000
-    # best.pt: greedy episodes on seeds of their own every so many frames and at the end.
+    # best.pt: episodes on seeds of their own every so many frames and at the end, the policy
+    # acting as eval_mode says: "sample" draws each action from the policy, as it was trained
+    # to act; "greedy" takes each head's likeliest, which for a policy not yet sure of itself
+    # can be one action over and over (standing still where "none" is likeliest).
     eval_every_frames: Annotated[int, Check(1, 10**10)] = 250_000
     eval_episodes: Annotated[int, Check(0, 1000)] = 3
+    eval_mode: Annotated[str, Check(choices=("sample", "greedy"))] = "sample"
     # Kickstarting (a warm start that fades out): a teacher policy (a policy name, such as the
     # FSM clearer, which reads its own Perception) is asked what it would do in every state the
     # learner visits, and the learner's loss gets the cross-entropy of that action, weighted

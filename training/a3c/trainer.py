@@ -4,7 +4,7 @@ Each worker (``worker.Worker``) pulls the global weights, runs n steps, and push
 into the global model, which a shared-statistics optimiser steps without a lock (Hogwild, as
 A3C does: a worker killed mid-update blocks nobody). The main process counts frames, writes the
 logs (``updates.csv``, ``episodes.csv``, TensorBoard under ``tb/``) and the checkpoints
-(``latest.pt``, ``previous.pt``, and ``best.pt`` by greedy evaluation return), and restarts a
+(``latest.pt``, ``previous.pt``, and ``best.pt`` by evaluation return, sampled or greedy), and restarts a
 worker that dies. ``resume`` continues from the newest readable checkpoint.
 
 The main process drives its workers through a ``WorkerPool``: ``LocalWorkers`` here, or
@@ -332,13 +332,14 @@ class CsvLog:
         self.file.close()
 
 
-def evaluate(net: MemoryDecisionNetwork, cfg: A3CConfig, episodes: int) -> dict[str, float]:
-    """Mean return and kills of ``episodes`` greedy episodes on the evaluation seeds."""
+def evaluate(net: MemoryDecisionNetwork, cfg: A3CConfig, episodes: int) -> dict[str, Any]:
+    """Mean return and kills of ``episodes`` episodes on the evaluation seeds, the policy acting
+    as ``cfg.eval_mode`` says (each sampled episode's draws seeded by its seed)."""
     from hpsp.agents.mdsl.policy import MemoryPolicy, NetworkActor
 
     local = MemoryDecisionNetwork(net.cfg)
     local.load_state_dict(net.state_dict())
-    policy = MemoryPolicy(NetworkActor(local.eval(), "greedy"))
+    policy = MemoryPolicy(NetworkActor(local.eval(), cfg.eval_mode))
     env = make_env(cfg)
     returns, kills = [], []
     try:
@@ -356,7 +357,8 @@ def evaluate(net: MemoryDecisionNetwork, cfg: A3CConfig, episodes: int) -> dict[
             kills.append(float(info.get("metrics", {}).get("kills", 0)))
     finally:
         env.close()
-    return {"return": float(np.mean(returns)), "kills": float(np.mean(kills))}
+    return {"return": float(np.mean(returns)), "kills": float(np.mean(kills)),
+            "mode": cfg.eval_mode}  # fmt: skip
 
 
 class RunState:
@@ -507,6 +509,7 @@ class RunState:
             "recent_kills": float(np.mean(self.kills)) if self.kills else math.nan,
             "eval_return": final.get("return", math.nan),
             "eval_kills": final.get("kills", math.nan),
+            "eval_mode": self.cfg.eval_mode,
             "best_eval_return": self.best,
             "restarts": self.restarts,
             "skipped_updates": self.skipped,

@@ -41,8 +41,9 @@ SETTINGS: tuple[tuple[str, type, str], ...] = (
     ("memory_stride", int, "steps between remembered ones (9: about a second apart)"),
     ("regenerate_every", int, "a new layout every N episodes, 0 the scenario's one for all"),
     ("checkpoint_every_frames", int, "frames between checkpoints"),
-    ("eval_every_frames", int, "frames between greedy evaluations for best.pt"),
-    ("eval_episodes", int, "episodes a greedy evaluation plays, 0 for none"),
+    ("eval_every_frames", int, "frames between evaluations for best.pt"),
+    ("eval_episodes", int, "episodes an evaluation plays, 0 for none"),
+    ("eval_mode", str, "how the policy acts in evaluations: sample (as it trained) or greedy"),
     (
         "kickstart_teacher",
         str,
@@ -67,7 +68,11 @@ SETTINGS: tuple[tuple[str, type, str], ...] = (
 )
 
 # config fields whose option takes one of a few values
-CHOICES = {"optimizer": ("rmsprop", "adam"), "actions": ("combos", "branches")}
+CHOICES = {
+    "optimizer": ("rmsprop", "adam"),
+    "actions": ("combos", "branches"),
+    "eval_mode": ("sample", "greedy"),
+}
 # config fields whose option is not named after them
 OPTIONS = {"policies": "--slot", "rewards": "--reward"}
 
@@ -82,7 +87,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         description="Trains the MDSL-A memory-decision network with A3C: WORKERS processes, "
         "each with its own environment, around one shared model. The run folder gets "
         "config.json, updates.csv, episodes.csv, TensorBoard logs in tb/, and the checkpoints "
-        "latest.pt, previous.pt and best.pt (the best greedy evaluation; use it as a policy: "
+        "latest.pt, previous.pt and best.pt (the best evaluation, --eval-mode; use it as a policy: "
         "--slot blue_0=ckpt:RUN/best.pt). Ctrl-C writes a checkpoint; --resume continues from "
         "it.",
     )
@@ -239,7 +244,10 @@ def summary_table(s: dict) -> str:
         ("wall time", f"{s['seconds'] / 60:.1f} min ({s['fps']:,.0f} frames/s)"),
         ("return, first -> last 100", f"{s['first_return']:.3f} -> {s['recent_return']:.3f}"),
         ("kills, first -> last 100", f"{s['first_kills']:.3f} -> {s['recent_kills']:.3f}"),
-        ("greedy evaluation: return, kills", f"{s['eval_return']:.3f}, {s['eval_kills']:.3f}"),
+        (
+            f"{s['eval_mode']} evaluation: return, kills",
+            f"{s['eval_return']:.3f}, {s['eval_kills']:.3f}",
+        ),  # fmt: skip
         ("best evaluation return", f"{s['best_eval_return']:.3f}"),
         ("worker restarts", str(s["restarts"])),
         ("skipped updates (non-finite loss)", str(s["skipped_updates"])),
