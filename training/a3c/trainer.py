@@ -4,8 +4,8 @@ Each worker (``worker.Worker``) pulls the global weights, runs n steps, and push
 into the global model, which a shared-statistics optimiser steps without a lock (Hogwild, as
 A3C does: a worker killed mid-update blocks nobody). The main process counts frames, writes the
 logs (``updates.csv``, ``episodes.csv``, TensorBoard under ``tb/``) and the checkpoints
-(``latest.pt``, ``previous.pt``, and ``best.pt`` by evaluation return, sampled or greedy), and restarts a
-worker that dies. ``resume`` continues from the newest readable checkpoint.
+(``latest.pt``, ``previous.pt``, and ``best.pt`` by evaluation return, sampled or greedy), and
+restarts a worker that dies. ``resume`` continues from the newest readable checkpoint.
 
 The main process drives its workers through a ``WorkerPool``: ``LocalWorkers`` here, or
 ``ray_backend.RayWorkers`` (worker actors around a parameter-server actor); the logs,

@@ -247,7 +247,7 @@ def summary_table(s: dict) -> str:
         (
             f"{s['eval_mode']} evaluation: return, kills",
             f"{s['eval_return']:.3f}, {s['eval_kills']:.3f}",
-        ),  # fmt: skip
+        ),
         ("best evaluation return", f"{s['best_eval_return']:.3f}"),
         ("worker restarts", str(s["restarts"])),
         ("skipped updates (non-finite loss)", str(s["skipped_updates"])),
