@@ -76,6 +76,9 @@ class NetworkConfig:
         objective_scales: its normalising scales (``spaces.OBJECTIVE_SCALES``); None: 1.
         action_sizes: one policy head per branch of the MultiDiscrete action.
         categorical_actions: > 0: one head over that many combinations instead.
+        action_mask: which of the heads' outputs (concatenated, head by head) may be picked,
+            the scenario's available actions; the others get a logit of -1e9 (probability 0).
+            Empty: every one.
     """
 
     image_size: int = 84
@@ -104,6 +107,11 @@ class NetworkConfig:
     objective_scales: tuple[float, ...] | None = None
     action_sizes: tuple[int, ...] = DEFAULT_ACTION_SIZES
     categorical_actions: int = 0
+    action_mask: tuple[bool, ...] = ()
+
+    @property
+    def head_sizes(self) -> tuple[int, ...]:
+        return (self.categorical_actions,) if self.categorical_actions else self.action_sizes
 
     def __post_init__(self):
         def bad(name: str, what: str) -> None:
@@ -142,6 +150,13 @@ class NetworkConfig:
             not self.categorical_actions and not all(n >= 2 for n in self.action_sizes)
         ):
             bad("action_sizes", "branch sizes of at least 2 (or categorical_actions > 0)")
+        if self.action_mask:
+            sizes = self.head_sizes
+            starts = [sum(sizes[:b]) for b in range(len(sizes))]
+            if len(self.action_mask) != sum(sizes) or not all(
+                any(self.action_mask[s : s + n]) for s, n in zip(starts, sizes, strict=True)
+            ):
+                bad("action_mask", f"{sum(sizes)} booleans, at least one true in each head")
 
     @property
     def keys(self) -> tuple[str, ...]:
@@ -301,7 +316,10 @@ class MemoryDecisionNetwork(nn.Module):
             {part: nn.Linear(n, cfg.decision_units, bias=False) for part, n in parts.items()}
         )
         self.decision_bias = nn.Parameter(torch.zeros(cfg.decision_units))
-        sizes = (cfg.categorical_actions,) if cfg.categorical_actions else cfg.action_sizes
+        sizes = cfg.head_sizes
+        # Not saved with the weights: the config rebuilds it.
+        mask = torch.tensor(cfg.action_mask or (True,) * sum(sizes))
+        self.register_buffer("masked_out", ~mask, persistent=False)
         self.policy = nn.ModuleList(nn.Linear(cfg.decision_units, n) for n in sizes)
         self.value = nn.Linear(cfg.decision_units, 1)
         if cfg.init == "orthogonal":
@@ -346,7 +364,11 @@ class MemoryDecisionNetwork(nn.Module):
             new_memory = torch.cat([memory[:, 1:], torch.cat(now, dim=1).unsqueeze(1)], dim=1)
         else:
             new_memory = memory
-        return Output([head(h) for head in self.policy], self.value(h).squeeze(1), new_memory)
+        logits = [head(h) for head in self.policy]
+        if cfg.action_mask:
+            out = self.masked_out.split(cfg.head_sizes)
+            logits = [x.masked_fill(m, -1e9) for x, m in zip(logits, out, strict=True)]
+        return Output(logits, self.value(h).squeeze(1), new_memory)
 
 
 def _orthogonal(gain: float):

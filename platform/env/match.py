@@ -79,6 +79,7 @@ class Match:
             obs.width, obs.height, self.audio_samples, obs.depth, obs.objective
         )
         self.action_space = spaces.action_space()
+        self.available = spaces.available_values(s.actions)  # the scenario's [actions]
         self.policies = self._make_policies(dict(policies or {}))
         for extra in extra_observed:
             if extra not in self.index:
@@ -353,7 +354,10 @@ class Match:
             actions[i] = spaces.check_action(
                 action, self.action_space, f"action of policy for slot '{self.slot_names[i]}'"
             )
-        return tuple(None if a is None else action_to_command(a) for a in actions)
+        return tuple(
+            None if a is None else action_to_command(spaces.restricted(a, self.available))
+            for a in actions
+        )
 
     def _remove_fallen(self, events: list) -> list[int]:
         """Kills the bodies that have walked off the world's edge (they would fall for ever),

@@ -9,6 +9,7 @@ from pathlib import Path
 from typing import Annotated, Any
 
 from hpsp.platform.sim.weapons import default_weapons
+from hpsp.platform.env.spaces import available_values
 from hpsp.platform.timebase import AUDIO_RATES_HZ, DEFAULT_AUDIO_RATE_HZ, DEFAULT_FRAME_SKIP
 from hpsp.platform.vizdoom.params import WORLD_KIND as VIZDOOM
 from hpsp.platform.vizdoom.params import VizdoomParams
@@ -105,6 +106,10 @@ class Scenario:
     weapons: Annotated[tuple[str, ...], Check(min_items=1)] = ("rifle",)
     observation: ObservationSpec = field(default_factory=ObservationSpec)
     rewards: RewardWeights = field(default_factory=RewardWeights)
+    # The action values the agents have, {branch: [value, ...]} (ViZDoom's available buttons):
+    # any other is played as "none", and a learner never picks it. Empty: every value. The
+    # action space stays the same in every scenario.
+    actions: dict[str, Any] = field(default_factory=dict)
 
     @property
     def slot_names(self) -> list[str]:
@@ -249,6 +254,11 @@ def _validate(s: Scenario, where: Where) -> None:
         where.bad("slots", "uniquely named", names)
     if len(names) > 32:
         where.bad("slots", "at most 32 agents", len(names))
+    try:
+        available_values(s.actions)
+    except ValueError as e:
+        where.bad("actions", f"{{branch: [value, ...]}} of the action space ({e})",
+                  s.actions)  # fmt: skip
     weapons = default_weapons()
     for weapon in s.weapons:
         if weapon not in weapons:

@@ -5,6 +5,7 @@ Plain spaces and names: nothing here depends on the simulator, so every backend 
 
 from __future__ import annotations
 
+from collections.abc import Mapping, Sequence
 from typing import NamedTuple
 
 import gymnasium as gym
@@ -154,6 +155,39 @@ DEFAULT_COMBOS: tuple[dict[str, str], ...] = (
     {"zoom": "on", "weapon": "attack"},
     {"weapon": "reload"},
 )
+
+
+def available_values(actions: Mapping[str, Sequence[str]]) -> tuple[np.ndarray, ...] | None:
+    """Per branch, which of its values act (a bool array, "none" always): a scenario's
+    ``[actions]`` table (``{branch: [value, ...]}``, ViZDoom's available buttons); every
+    other value is played as "none". None when the table is empty: every value acts.
+
+    Raises:
+        ValueError: an unknown branch or value, named.
+    """
+    if not actions:
+        return None
+    out = []
+    for key, values in ACTION_BRANCHES:
+        given = actions.get(key, ())
+        if isinstance(given, str) or not all(isinstance(v, str) for v in given):
+            raise ValueError(f"action branch '{key}' takes a list of value names, got {given!r}")
+        unknown = [v for v in given if v not in values]
+        if unknown:
+            raise ValueError(f"action branch '{key}' has no value {unknown}; values: {values}")
+        out.append(np.array([k == 0 or v in given for k, v in enumerate(values)]))
+    unknown = sorted(set(actions) - set(ACTION_NAMES))
+    if unknown:
+        raise ValueError(f"no action branch {unknown}; branches: {list(ACTION_NAMES)}")
+    return tuple(out)
+
+
+def restricted(action: np.ndarray, available: tuple[np.ndarray, ...] | None) -> np.ndarray:
+    """``action`` with every value that does not act (``available_values``) played as "none"."""
+    if available is None:
+        return action
+    return np.array([a if ok[a] else 0 for a, ok in zip(action.tolist(), available, strict=True)],
+                    dtype=np.int64)  # fmt: skip
 
 
 def combo_table(combos: tuple[dict[str, str], ...] = DEFAULT_COMBOS) -> np.ndarray:

@@ -146,8 +146,23 @@ def network_config(cfg: A3CConfig, env) -> NetworkConfig:
         feature_scales=tuple(float(s) for s in FEATURE_SCALES),
         action_sizes=tuple(int(n) for n in env.action_space.nvec),
         categorical_actions=len(DEFAULT_COMBOS) if cfg.actions == "combos" else 0,
+        action_mask=action_mask(cfg.actions, env.unwrapped.scenario.actions),
         **objective,
     )
+
+
+def action_mask(actions: str, available: dict) -> tuple[bool, ...]:
+    """Which of the policy's outputs may be picked in a scenario whose ``[actions]`` table is
+    ``available`` (empty: every one): a combination whose every value acts; a branch's value
+    that acts. ``actions`` is the config's, "combos" or "branches"."""
+    from hpsp.platform.env.spaces import available_values, combo_table
+
+    acting = available_values(available)
+    if acting is None:
+        return ()
+    if actions == "branches":
+        return tuple(bool(ok) for branch in acting for ok in branch)
+    return tuple(all(acting[b][v] for b, v in enumerate(row)) for row in combo_table().tolist())
 
 
 def encoders_file(cfg: A3CConfig) -> Path:
@@ -156,10 +171,11 @@ def encoders_file(cfg: A3CConfig) -> Path:
 
 
 # Network fields a run may change from its init checkpoint's: the key set (the weights load key by
-# key, ``load_matching``: an extra encoder starts fresh) and the memory's stride (every weight
-# keeps its shape; the memory layer then reads steps further apart, and learns to).
+# key, ``load_matching``: an extra encoder starts fresh), the memory's stride (every weight
+# keeps its shape; the memory layer then reads steps further apart, and learns to) and the
+# actions the scenario has (``action_mask``: the run's own scenario's).
 KEY_FIELDS = ("use_audio", "use_features", "use_objective", "n_objective", "objective_scales")
-FREE_FIELDS = (*KEY_FIELDS, "memory_stride")
+FREE_FIELDS = (*KEY_FIELDS, "memory_stride", "action_mask")
 
 
 def initial_network(cfg: A3CConfig, env) -> MemoryDecisionNetwork:
