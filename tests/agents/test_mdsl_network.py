@@ -62,6 +62,17 @@ def test_the_whole_network_gives_a_head_per_branch_and_a_value():
     assert [tuple(t.shape) for t in cat(batch(), cat.initial_memory(2)).logits] == [(2, 23)]
 
 
+def test_a_masked_output_is_never_picked_and_adds_no_entropy():
+    mask = (True, False) * 11 + (True,)
+    net = MemoryDecisionNetwork(NetworkConfig(categorical_actions=23, action_mask=mask))
+    probs = net(batch(), net.initial_memory(2)).logits[0].softmax(-1)
+    assert (probs[:, 1::2] == 0).all() and torch.allclose(probs.sum(-1), torch.ones(2))
+    logp = net(batch(), net.initial_memory(2)).logits[0].log_softmax(-1)
+    entropy = -(logp.exp() * logp).sum(-1)
+    assert torch.isfinite(entropy).all() and (entropy <= torch.log(torch.tensor(12.0)) + 1e-5).all()
+    assert "masked_out" not in net.state_dict(), "the config rebuilds it"
+
+
 def test_memory_keeps_the_last_k_steps_or_every_strideth_and_starts_empty():
     net = MemoryDecisionNetwork(NetworkConfig(memory_steps=3, memory_stride=2))
     memory = net.initial_memory(1)
@@ -125,6 +136,8 @@ def test_the_same_observations_in_the_same_order_give_the_same_distributions():
         ({"audio_decimation": 5000}, "audio_decimation must be at most"),
         ({"feature_scales": (1.0,)}, "feature_scales must be 20 positive numbers"),
         ({"image_size": 20}, "image_size must be an integer in"),
+        ({"categorical_actions": 3, "action_mask": (True,)}, "action_mask must be 3 booleans"),
+        ({"categorical_actions": 2, "action_mask": (False, False)}, "at least one true"),
     ],
 )
 def test_a_bad_config_is_refused_naming_the_field(kwargs, message):
