@@ -8,8 +8,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Annotated, Any
 
-from hpsp.platform.sim.weapons import default_weapons
 from hpsp.platform.env.spaces import available_values
+from hpsp.platform.sim.weapons import default_weapons
 from hpsp.platform.timebase import AUDIO_RATES_HZ, DEFAULT_AUDIO_RATE_HZ, DEFAULT_FRAME_SKIP
 from hpsp.platform.vizdoom.params import WORLD_KIND as VIZDOOM
 from hpsp.platform.vizdoom.params import VizdoomParams
