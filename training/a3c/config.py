@@ -14,10 +14,11 @@ class A3CConfig:
     """Everything a training run is made of; saved with the run and printed at its start.
 
     ``frames`` count simulation ticks (frame skip included), as the paper's figures do. The
-    defaults are what learned fastest here (docs/learning/README.md): Adam 3e-4, 8 environments
-    per worker inferred together, 5-step rollouts, gradients clipped to 0.5 (RMSProp's first
-    steps, with its statistics starting at zero, are ten times its learning rate, and wrecked
-    arena runs within 30 updates).
+    defaults are what learned fastest here (docs/learning/README.md): Adam 3e-4 warmed up over
+    200 updates (RMSProp's first steps, with its statistics starting at zero, are ten times its
+    learning rate, and wrecked arena runs within 30 updates), 8 environments per worker
+    inferred together, 5-step rollouts, gradients clipped at 40, one head over the paper's
+    action combinations.
     """
 
     scenario: str = "basic"
@@ -40,7 +41,10 @@ class A3CConfig:
     lr_warmup_updates: Annotated[int, Check(0, 10**6)] = 200
     value_coef: Annotated[float, Check(0.0, 100.0)] = 0.5
     entropy_coef: Annotated[float, Check(0.0, 10.0)] = 0.01
-    max_grad_norm: Annotated[float, Check(0.0, 1e6, low_open=True)] = 0.5
+    # 40, the paper's: at 0.5 the updates whose batch held a kill (its value error dominating
+    # the norm) were scaled down 14 to 57 times, and basic was not learnt in 400k frames; at 40
+    # it was by 250k (the learning rate's warm-up keeps the first steps small).
+    max_grad_norm: Annotated[float, Check(0.0, 1e6, low_open=True)] = 40.0
     # How the policy acts: "combos", one categorical head over the paper's action combinations
     # (MDSL-A Table 5, spaces.DEFAULT_COMBOS), each played as its MultiDiscrete action; or
     # "branches", a head per branch of the MultiDiscrete action (every combination). Uniform
