@@ -119,6 +119,7 @@ class VizdoomBackend:
             obs.width, obs.height, self.audio_samples, obs.depth
         )
         self.action_space = spaces.action_space()
+        self.available = spaces.available_values(s.actions)  # the scenario's [actions]
         self.policy = None if self.learned else self._make_policy(player_spec, policies or {})
         self.policies = {} if self.policy is None else {self.player: self.policy}
         self.rewards = Rewards(s.rewards, self.teams, self.step_s, s.respawn)
@@ -312,7 +313,8 @@ class VizdoomBackend:
             raise RuntimeError("step() before reset(): call reset() first")
         if self.done:
             raise RuntimeError("the episode is over: call reset() first")
-        action = self.last_action = self._action(actions)
+        action = spaces.restricted(self._action(actions), self.available)  # [actions]
+        self.last_action = action
         game, before = self.game, self._vars.copy()
         c = self.counters[0]
         kills0, deaths0, shots0, hits0 = c.kills, c.deaths, c.shots_fired, c.hits

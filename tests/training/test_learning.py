@@ -1,9 +1,24 @@
-"""A3C learns to look: after a short run on basic (the target anywhere along the far end, so no
-routine played blind scores more than chance) the trained policy kills the target on unseen
-seeds, greedy and sampled, and with its image held at one fixed frame its kills fall to at most
-a third: it aims by what it sees (the probe, ``hpsp probe``).
+"""A3C learns to look: after a short run on basic (the target anywhere along the far end, where
+a routine played blind kills about half the time) the trained policy kills the target on
+unseen seeds, greedy and sampled, and with its image held at one fixed frame its kills fall to
+at most a third: it aims by what it sees (the probe, ``hpsp probe``).
 
-MEASURED
+Measured over three training seeds (``bash docs/learning/basic.sh 0 1 2``, this test's run:
+600k frames, 2 workers, 4.6-5.1 min of training beside other work; docs/learning/README.md), on these 200 seeds, random play
+killing 0.52 an episode:
+
+| training seed | kills, greedy / sampled | image held: greedy / sampled |
+|---|---|---|
+| 0 | 1.000 / 1.000 | 0.000 / 0.005 |
+| 1 | 1.000 / 1.000 | 0.330 / 0.330 |
+| 2 | 1.000 / 1.000 | 0.000 / 0.005 |
+
+Every seed learnt to kill by 200-250k frames. Held at the reference frame (its target on the
+left), seeds 0 and 2 strafe left and never fire: they fire only once aligned. Seed 1 still
+fires on the way, so with its image held it sweeps left firing and kills the targets it
+crosses: 0.330, what a blind sweep to the left kills on these seeds, and the most a policy that
+looks can kill with that frame held; the test's bound (a third of 1.000, 0.333) holds it with
+two thirds of a kill to spare in 200 episodes.
 """
 
 import pytest
