@@ -32,7 +32,7 @@ def test_a_short_run_trains_and_its_checkpoint_drives_a_slot(tmp_path):
     out = hpsp("train", "--scenario", "basic", "--workers", "2", "--frames", "300",
                "--no-render", "--no-progress", "--out", str(run))  # fmt: skip
     assert out.returncode == 0, out.stderr
-    assert "greedy evaluation" in out.stdout and (run / "latest.pt").is_file()
+    assert "sample evaluation" in out.stdout and (run / "latest.pt").is_file()
     assert torch.load(run / "latest.pt", weights_only=True)["frames"] >= 300
     again = hpsp("train", "--scenario", "basic", "--frames", "300", "--out", str(run))
     assert again.returncode == 2 and "already holds a run" in again.stderr
