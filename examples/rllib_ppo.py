@@ -74,7 +74,8 @@ def make_env(env_config: dict[str, Any]) -> ParallelPettingZooEnv:
 
 class MdslModule(TorchRLModule, ValueFunctionAPI):
     """The MDSL-A network with no memory (K = 0) as an RLlib module: image and audio encoders,
-    normalised features, FC 128, a policy head per action branch and a value head.
+    normalised features, FC 128, a policy head per action branch and a value head (RLlib's
+    MultiDiscrete distribution; the scenario's [actions] are not masked here).
 
     Stateless on purpose: RLlib's stateful modules train on sequences, which the paper's memory
     of past codes is not; hpsp's own A3C trains the network with its memory.
@@ -86,7 +87,7 @@ class MdslModule(TorchRLModule, ValueFunctionAPI):
         spaces = SimpleNamespace(
             observation_space=self.observation_space, action_space=self.action_space
         )
-        cfg = network_config(A3CConfig(memory_steps=0), spaces)
+        cfg = network_config(A3CConfig(memory_steps=0, actions="branches"), spaces)
         self.net = MemoryDecisionNetwork(cfg)
         self.action_dist_cls = TorchMultiCategorical.get_partial_dist_cls(
             input_lens=list(cfg.action_sizes)

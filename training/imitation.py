@@ -371,7 +371,8 @@ def window_memories(
     valid &= firsts[None, :, None] + held[:, None, :] >= 0
     rows = np.maximum(firsts[None, :] + encoded[:, None], 0).reshape(-1)
     with torch.no_grad():
-        codes = net.encode(_observations(data, rows)).view(len(encoded), n, -1)
+        codes = net.memory_step(net.encode(_observations(data, rows)), len(rows))
+        codes = codes.view(len(encoded), n, -1)
     index = torch.from_numpy(np.clip(held + burn, 0, len(encoded) - 1))
     past = codes[index].permute(0, 2, 1, 3)  # (length, windows, span, code)
     past = torch.where(torch.from_numpy(valid).unsqueeze(-1), past, 0.0)

@@ -76,6 +76,8 @@ class NetworkConfig:
         objective_scales: its normalising scales (``spaces.OBJECTIVE_SCALES``); None: 1.
         action_sizes: one policy head per branch of the MultiDiscrete action.
         categorical_actions: > 0: one head over that many combinations instead.
+        combos: for that head, the MultiDiscrete action each output stands for (one row of
+            branch values each): the checkpoint carries its own action table.
         action_mask: which of the heads' outputs (concatenated, head by head) may be picked,
             the scenario's available actions; the others get a logit of -1e9 (probability 0).
             Empty: every one.
@@ -107,6 +109,7 @@ class NetworkConfig:
     objective_scales: tuple[float, ...] | None = None
     action_sizes: tuple[int, ...] = DEFAULT_ACTION_SIZES
     categorical_actions: int = 0
+    combos: tuple[tuple[int, ...], ...] = ()
     action_mask: tuple[bool, ...] = ()
 
     @property
@@ -150,6 +153,13 @@ class NetworkConfig:
             not self.categorical_actions and not all(n >= 2 for n in self.action_sizes)
         ):
             bad("action_sizes", "branch sizes of at least 2 (or categorical_actions > 0)")
+        if self.combos and (
+            len(self.combos) != self.categorical_actions
+            or any(len(c) != len(self.action_sizes) or not all(0 <= v < n for v, n in
+                   zip(c, self.action_sizes, strict=True)) for c in self.combos)
+        ):  # fmt: skip
+            bad("combos", f"{self.categorical_actions} rows of values of branches "
+                f"{self.action_sizes}")  # fmt: skip
         if self.action_mask:
             sizes = self.head_sizes
             starts = [sum(sizes[:b]) for b in range(len(sizes))]
@@ -334,7 +344,7 @@ class MemoryDecisionNetwork(nn.Module):
 
     @property
     def audio(self) -> AudioEncoder | None:
-        return self.encoders.get("audio", None)
+        return self.encoders["audio"] if "audio" in self.encoders else None  # noqa: SIM401 (a ModuleDict has no get)
 
     def initial_memory(self, batch: int = 1) -> torch.Tensor:
         return torch.zeros(batch, self.cfg.memory_span, self.code_size)
@@ -342,6 +352,14 @@ class MemoryDecisionNetwork(nn.Module):
     def encode(self, obs: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
         """This step's codes, one (B, width) per key the network reads and ``obs`` has."""
         return {key: enc(obs[key]) for key, enc in self.encoders.items() if key in obs}
+
+    def memory_step(self, codes: dict[str, torch.Tensor], batch: int) -> torch.Tensor:
+        """One remembered step, (B, code_size): the remembered keys' codes of ``codes``
+        (``encode``'s), detached, in their order; zeros for a key the observation lacked."""
+        return torch.cat([
+            codes[key].detach() if key in codes else torch.zeros(batch, width)
+            for key, width in zip(self.remembered, self.code_widths, strict=True)
+        ], dim=1)  # fmt: skip
 
     def forward(self, obs: dict[str, torch.Tensor], memory: torch.Tensor) -> Output:
         cfg = self.cfg
@@ -357,11 +375,8 @@ class MemoryDecisionNetwork(nn.Module):
             h = h + self.decision[key](code)
         h = torch.relu(h)
         if cfg.memory_span:
-            now = [
-                codes[key].detach() if key in codes else memory.new_zeros(batch, width)
-                for key, width in zip(self.remembered, self.code_widths, strict=True)
-            ]
-            new_memory = torch.cat([memory[:, 1:], torch.cat(now, dim=1).unsqueeze(1)], dim=1)
+            now = self.memory_step(codes, batch).unsqueeze(1)
+            new_memory = torch.cat([memory[:, 1:], now], dim=1)
         else:
             new_memory = memory
         logits = [head(h) for head in self.policy]

@@ -171,7 +171,7 @@ def load_network(path: str | os.PathLike) -> MemoryDecisionNetwork:
         raise ValueError(f"checkpoint '{path}' is not an hpsp checkpoint (format "
                          f"{CHECKPOINT_FORMAT})")  # fmt: skip
     fields = {f.name for f in dataclasses.fields(NetworkConfig)}
-    config = {k: tuple(v) if isinstance(v, list) else v for k, v in payload["network"].items()}
+    config = {k: _tuples(v) for k, v in payload["network"].items()}
     net = MemoryDecisionNetwork(NetworkConfig(**{k: v for k, v in config.items() if k in fields}))
     net.load_state_dict(payload["model"])
     return net.eval()
@@ -179,25 +179,28 @@ def load_network(path: str | os.PathLike) -> MemoryDecisionNetwork:
 
 def action_table(cfg: NetworkConfig) -> np.ndarray | None:
     """For a network with a categorical head, the MultiDiscrete action each of its outputs
-    stands for: the paper's combinations (MDSL-A Table 5, ``spaces.DEFAULT_COMBOS``), one row
-    each; None for a head per branch, whose picks are the action.
+    stands for (``cfg.combos``: the paper's combinations, MDSL-A Table 5, as training wrote
+    them), one row each; None for a head per branch, whose picks are the action.
 
     Raises:
-        ValueError: a categorical head of another size than the paper's combinations.
+        ValueError: a categorical head without its combinations.
     """
     if not cfg.categorical_actions:
         return None
-    from hpsp.platform.env.spaces import DEFAULT_COMBOS, combo_table
-
-    if cfg.categorical_actions != len(DEFAULT_COMBOS):
-        raise ValueError(f"a categorical head of {cfg.categorical_actions} actions: hpsp's is "
-                         f"over the paper's {len(DEFAULT_COMBOS)} combinations")  # fmt: skip
-    return combo_table()
+    if not cfg.combos:
+        raise ValueError(f"a categorical head of {cfg.categorical_actions} actions and no "
+                         "combinations to play them as")  # fmt: skip
+    return np.array(cfg.combos, dtype=np.int64)
 
 
 def env_actions(table: np.ndarray | None, picks: np.ndarray) -> np.ndarray:
     """The MultiDiscrete actions (one row each) of the heads' ``picks`` (one row each)."""
     return picks if table is None else table[picks[:, 0]]
+
+
+def _tuples(value: Any) -> Any:
+    """A config value as saved (JSON-like lists) back as the tuples NetworkConfig holds."""
+    return tuple(_tuples(v) for v in value) if isinstance(value, list | tuple) else value
 
 
 class NetworkActor:

@@ -221,10 +221,12 @@ def test_a_hold_is_refused_unless_it_follows_a_sampling_mode(checkpoint):
 
 def test_a_categorical_head_plays_the_papers_combinations_in_the_multidiscrete_space(tmp_path):
     from hpsp.agents.mdsl.policy import NetworkActor, action_table
-    from hpsp.platform.env.spaces import DEFAULT_COMBOS
+    from hpsp.platform.env.spaces import DEFAULT_COMBOS, combo_table
 
     torch.manual_seed(0)
-    cfg = NetworkConfig(memory_steps=3, categorical_actions=len(DEFAULT_COMBOS), init="torch")
+    combos = tuple(map(tuple, combo_table().tolist()))
+    cfg = NetworkConfig(memory_steps=3, categorical_actions=len(DEFAULT_COMBOS), combos=combos,
+                        init="torch")  # fmt: skip
     table = action_table(cfg)
     assert table.shape == (len(DEFAULT_COMBOS), 7)
     assert (table[DEFAULT_COMBOS.index({"turn": "left", "weapon": "attack"})]
@@ -241,5 +243,8 @@ def test_a_categorical_head_plays_the_papers_combinations_in_the_multidiscrete_s
     obs = m.observation("red_0")
     assert (m.policies["red_0"].act(obs) == table[11]).all()
     assert (NetworkActor(net).act_batch([(m.policies["red_0"], obs)])[0] == table[11]).all()
-    with pytest.raises(ValueError, match="categorical head of 5 actions"):
+    assert load_network(path).cfg.combos == combos, "the checkpoint carries its table"
+    with pytest.raises(ValueError, match="categorical head of 5 actions and no combinations"):
         action_table(NetworkConfig(categorical_actions=5))
+    with pytest.raises(ValueError, match="combos must be 2 rows"):
+        NetworkConfig(categorical_actions=2, combos=((0,) * 7,))

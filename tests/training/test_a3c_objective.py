@@ -106,6 +106,16 @@ def test_a_checkpoint_without_the_objective_starts_a_run_with_it_its_encoder_fre
             assert name.startswith(("encoders.objective.", "decision.objective.")), name
 
 
+def test_a_checkpoint_of_the_other_action_heads_is_refused_naming_them(tmp_path):
+    branches = make_config(scenario=scenario(tmp_path), actions="branches", **SMALL)
+    env = make_env(branches)
+    save_weights(tmp_path / "branches.pt", initial_network(branches, env))
+    combos = make_config(scenario=scenario(tmp_path), init=str(tmp_path / "branches.pt"), **SMALL)
+    with pytest.raises(ValueError, match="acts with actions 'branches', this run with 'combos'"):
+        initial_network(combos, env)
+    env.close()
+
+
 def test_its_checkpoint_plays_as_a_ckpt_policy(trained):
     tmp_path, checkpoint = trained
     s = load_scenario(scenario(tmp_path), policies={"blue_0": f"ckpt:{checkpoint}"})  # it sees

@@ -15,7 +15,13 @@ from hpsp.training.a3c.worker import Worker
 def make_worker(time_limit_s=10.0, n_steps=12, num_envs=1, **net):
     torch.manual_seed(0)
     return Worker(
-        lambda: gym.make("hpsp/Basic-v0", time_limit_s=time_limit_s, render=False),
+        # Strafing only: no shot ends an episode before its time limit.
+        lambda: gym.make(
+            "hpsp/Basic-v0",
+            time_limit_s=time_limit_s,
+            render=False,
+            actions={"strafe": ["left", "right"]},
+        ),
         lambda: MemoryDecisionNetwork(NetworkConfig(memory_steps=3, init="torch", **net)),
         seed=5,
         n_steps=n_steps,

@@ -140,7 +140,7 @@ def test_failures_count_at_the_time_limit_and_successes_at_their_time():
     assert died["outcome"] == "failure" and not died["survived"]
     assert died["episode_time_s"] < 30.0
     assert died["task_time_s"] == 40.0
-    basic = load_scenario("basic", render=False, audio=False)
+    basic = load_scenario("basic", render=False, audio=False, actions={})  # it turns to aim
     doc = compare(basic, "blue_0", "idle", "scripted", trials=1, seed=1)
     idle, shooter = doc["rows"]
     assert idle["outcome"] == "timeout" and idle["task_time_s"] == 10.0

@@ -413,7 +413,7 @@ name = "tuned"
 scenario = "shooting-range"
 frames = 200
 init = "run:bc"
-options = { workers = 1, eval_episodes = 0 }
+options = { workers = 1, eval_episodes = 0, actions = "branches" }  # the imitation's heads
 
 [[evaluations]]
 name = "bc-vs-random"

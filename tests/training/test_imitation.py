@@ -345,15 +345,17 @@ def test_hpsp_imitate_writes_a_policy_that_plays_and_a_start_for_training(tmp_pa
                 "--no-progress")  # fmt: skip
     assert made.returncode == 0, made.stderr
     assert "held-out episodes: cross-entropy" in made.stdout
-    short = hpsp("imitate", "--scenario", "basic", "--teacher", "scripted", "--episodes", "2",
-                 "--out", str(tmp_path / "short"), "--no-progress")  # fmt: skip
+    short = hpsp("imitate", "--scenario", "shooting-range", "--teacher", "scripted",
+                 "--episodes", "2", "--time-limit", "0.3", "--out", str(tmp_path / "short"),
+                 "--no-progress")  # fmt: skip
     assert short.returncode == 2 and "--window-steps: the teacher's episodes" in short.stderr
     played = hpsp("run", "shooting-range", "--episodes", "1", "--slot",
                   f"blue_0=ckpt:{out}/imitation.pt", "--out", str(tmp_path / "eval"),
                   "--no-progress", "--quiet")  # fmt: skip
     assert played.returncode == 0, played.stderr
     trained = hpsp("train", "--scenario", "shooting-range", "--workers", "1", "--frames", "200",
-                   "--no-progress", "--eval-episodes", "0", "--init", str(out / "imitation.pt"),
+                   "--no-progress", "--eval-episodes", "0", "--actions", "branches",
+                   "--init", str(out / "imitation.pt"),
                    "--out", str(tmp_path / "train"))  # fmt: skip
     assert trained.returncode == 0, trained.stderr
     for bad, option in ((("--episodes", "1"), "--episodes"), (("--balance", "fire"), "--balance"),

@@ -4,8 +4,8 @@ unseen seeds, greedy and sampled, and with its image held at one fixed frame its
 at most a third: it aims by what it sees (the probe, ``hpsp probe``).
 
 Measured over three training seeds (``bash docs/learning/basic.sh 0 1 2``, this test's run:
-600k frames, 2 workers, 4.6-5.1 min of training beside other work; docs/learning/README.md), on these 200 seeds, random play
-killing 0.52 an episode:
+600k frames, 2 workers, 4.6-5.1 min of training beside other work; docs/learning/README.md),
+on these 200 seeds, random play killing 0.52 an episode:
 
 | training seed | kills, greedy / sampled | image held: greedy / sampled |
 |---|---|---|

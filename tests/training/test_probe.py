@@ -49,7 +49,7 @@ TRIALS = 12
 @pytest.fixture
 def scenario(install_policies):
     install_policies("probed", POLICIES, {"looks": "probed:looks", "clock": "probed:clock"})
-    return load_scenario("basic", time_limit_s=8.0)
+    return load_scenario("basic", time_limit_s=8.0, actions={})  # every action: turn180 too
 
 
 def differences(doc, key):

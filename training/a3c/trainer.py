@@ -125,7 +125,7 @@ def network_config(cfg: A3CConfig, env) -> NetworkConfig:
     """The network's shape from the environment's spaces and the run's switches (the objective
     is on when the scenario's observation has it)."""
     from hpsp.platform.env.features import FEATURE_SCALES
-    from hpsp.platform.env.spaces import DEFAULT_COMBOS, OBJECTIVE_SCALES
+    from hpsp.platform.env.spaces import DEFAULT_COMBOS, OBJECTIVE_SCALES, combo_table
 
     space = env.observation_space
     # Off, the objective's fields keep their defaults: older checkpoints compare equal (--init).
@@ -146,9 +146,17 @@ def network_config(cfg: A3CConfig, env) -> NetworkConfig:
         feature_scales=tuple(float(s) for s in FEATURE_SCALES),
         action_sizes=tuple(int(n) for n in env.action_space.nvec),
         categorical_actions=len(DEFAULT_COMBOS) if cfg.actions == "combos" else 0,
-        action_mask=action_mask(cfg.actions, env.unwrapped.scenario.actions),
+        combos=tuple(map(tuple, combo_table().tolist())) if cfg.actions == "combos" else (),
+        action_mask=action_mask(cfg.actions, _scenario_actions(env)),
         **objective,
     )
+
+
+def _scenario_actions(env) -> dict:
+    """The ``[actions]`` table of an hpsp environment's scenario; {} for anything that only
+    has the spaces (RLlib hands its module the spaces alone)."""
+    scenario = getattr(getattr(env, "unwrapped", None), "scenario", None)
+    return scenario.actions if scenario is not None else {}
 
 
 def action_mask(actions: str, available: dict) -> tuple[bool, ...]:
@@ -190,6 +198,10 @@ def initial_network(cfg: A3CConfig, env) -> MemoryDecisionNetwork:
         source = load_network(cfg.init)
         theirs, ours = dataclasses.asdict(source.cfg), dataclasses.asdict(net.cfg)
         theirs |= {k: ours[k] for k in FREE_FIELDS}
+        if bool(theirs["categorical_actions"]) != bool(ours["categorical_actions"]):
+            heads = "combos" if theirs["categorical_actions"] else "branches"
+            raise ValueError(f"init checkpoint '{cfg.init}' acts with actions '{heads}', this "
+                             f"run with '{cfg.actions}': give actions '{heads}'")  # fmt: skip
         if theirs != ours:
             diff = ", ".join(f"{k} {theirs[k]} (this run {ours[k]})"
                              for k in ours if theirs[k] != ours[k])  # fmt: skip

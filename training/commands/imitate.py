@@ -31,8 +31,8 @@ def register(sub: argparse._SubParsersAction) -> None:
         "as the teacher did (cross-entropy over the action branches; its value head on the "
         "teacher's returns). The last sixth of the episodes is held out (of each part with "
         "--rollout-from). The folder --out gets imitation.pt (a checkpoint: use it as --slot "
-        "blue_0=ckpt:OUT/imitation.pt or hpsp train --init OUT/imitation.pt), loss.csv, "
-        "loss.png and loss.svg, config.json.",
+        "blue_0=ckpt:OUT/imitation.pt or hpsp train --actions branches --init "
+        "OUT/imitation.pt), loss.csv, loss.png and loss.svg, config.json.",
     )
     p.add_argument("--scenario", default=d.scenario,
                    help=f"scenario with one learned slot (default {d.scenario})")  # fmt: skip
@@ -158,5 +158,5 @@ def run(args: argparse.Namespace) -> int:
         print(f"  the rollout's own of them: cross-entropy {ce:.3f}, greedy action the teacher's "
               f"on {agree:.0%}")  # fmt: skip
     print(f"weights: {s['weights']}  (use them: --slot blue_0=ckpt:{s['weights']} or "
-          f"hpsp train --init {s['weights']})")  # fmt: skip
+          f"hpsp train --actions branches --init {s['weights']})")  # fmt: skip
     return 0

@@ -37,8 +37,21 @@ def deathmatch():
 
 @pytest.fixture(scope="module")
 def basic():
-    env = HpspEnv("vizdoom-basic")
+    """ViZDoom's basic room with every action (its scenario's [actions] lifted)."""
+    env = HpspEnv("vizdoom-basic", actions={})
     yield env
+    env.close()
+
+
+def test_an_action_basic_lacks_is_played_as_none():
+    env = HpspEnv("vizdoom-basic")  # basic.cfg's buttons: strafe left and right, attack
+    f = env.reset(seed=1)[0]["features"]
+    for _ in range(3):  # ZDoom ignores turning in a map's first tics
+        f = env.step(action_from_names())[0]["features"]
+    turned = env.step(action_from_names(turn="left", move="forward"))[0]["features"]
+    assert turned[K["yaw"]] == pytest.approx(f[K["yaw"]]) and turned[K["pos_x"]] == f[K["pos_x"]]
+    moved = env.step(action_from_names(strafe="left"))[0]["features"]
+    assert abs(moved[K["pos_y"]] - f[K["pos_y"]]) > 0.1, "a strafe acts"
     env.close()
 
 
