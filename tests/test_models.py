@@ -1,0 +1,49 @@
+"""models/ publishes only what the code loads: every entry of models/index.toml names a file
+here that plays in its scenario as a ckpt policy, and says how it was trained and what it
+scores, its probe included."""
+
+import tomllib
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from hpsp.agents.mdsl.policy import load_network
+from hpsp.platform.env.match import Match
+from hpsp.platform.env.scenario import load_scenario
+
+MODELS = Path(__file__).resolve().parents[1] / "models"
+INDEX = tomllib.loads((MODELS / "index.toml").read_text())
+FIELDS = {"file", "scenario", "command", "frames", "probe", "seeds", "kills_greedy",
+          "kills_sampled", "kills_image_held_greedy", "kills_image_held_sampled"}  # fmt: skip
+
+
+def test_every_file_is_in_the_index_and_the_readme():
+    listed = {entry["file"] for entry in INDEX.values()}
+    assert listed == {p.name for p in MODELS.glob("*.pt")}
+    readme = (MODELS / "README.md").read_text()
+    assert all(f"`{name}`" in readme for name in listed)
+
+
+@pytest.mark.parametrize("name", sorted(INDEX))
+def test_a_published_model_loads_and_plays_in_its_scenario(name):
+    entry = INDEX[name]
+    assert FIELDS <= set(entry), FIELDS - set(entry)
+    path = MODELS / entry["file"]
+    load_network(path)  # a refused format would raise, naming the file
+    scenario = load_scenario(entry["scenario"])
+    if scenario.world == "vizdoom":
+        pytest.importorskip("vizdoom")
+    from hpsp.platform.env.backend import make_backend
+
+    backend = make_backend(load_scenario(entry["scenario"], policies={"blue_0": f"ckpt:{path}"}))
+    try:
+        backend.reset(900_000, episode=0)
+        for _ in range(3):
+            if backend.done:  # it may kill within three steps
+                break
+            backend.step({})
+    finally:
+        backend.close()
+    assert entry["kills_image_held_greedy"] <= entry["kills_greedy"] / 3, "it looks"
+    assert np.isfinite(entry["frames"])
