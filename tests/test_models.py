@@ -9,7 +9,6 @@ import numpy as np
 import pytest
 
 from hpsp.agents.mdsl.policy import load_network
-from hpsp.platform.env.match import Match
 from hpsp.platform.env.scenario import load_scenario
 
 MODELS = Path(__file__).resolve().parents[1] / "models"
@@ -28,7 +27,7 @@ def test_every_file_is_in_the_index_and_the_readme():
 @pytest.mark.parametrize("name", sorted(INDEX))
 def test_a_published_model_loads_and_plays_in_its_scenario(name):
     entry = INDEX[name]
-    assert FIELDS <= set(entry), FIELDS - set(entry)
+    assert set(entry) >= FIELDS, FIELDS - set(entry)
     path = MODELS / entry["file"]
     load_network(path)  # a refused format would raise, naming the file
     scenario = load_scenario(entry["scenario"])
