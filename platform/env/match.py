@@ -281,23 +281,23 @@ class Match:
         blowup = self._blowup()
         outcome = self._outcome(blowup)
         obs, rewards, terminated, truncated, infos = {}, {}, {}, {}, {}
-        for name in self.observed:
-            if name in self.learned:
-                continue
-            i = self.index[name]  # a policy that reads observations: its return is kept too
+
+        def weighed(i: int) -> tuple[float, dict]:
+            """Slot ``i``'s reward this step, kept in its episode's return, and the terms."""
             cleared = newly_cleared if self.teams[i] == self.rooms.clearing_team else 0
             terms = self.rewards.terms(
                 i, events, self.combat, alive[i], self.positive_advantage(i), cleared, outcome
             )
-            self.records[i].episode_return += self.rewards.weigh(terms)[0]
+            reward, info = self.rewards.weigh(terms)
+            self.records[i].episode_return += reward
+            return reward, info
+
+        for name in self.observed:  # a policy that reads observations: its return is kept too
+            if name not in self.learned:
+                weighed(self.index[name])
         for name in self.learned:
             i = self.index[name]
-            cleared = newly_cleared if self.teams[i] == self.rooms.clearing_team else 0
-            terms = self.rewards.terms(
-                i, events, self.combat, alive[i], self.positive_advantage(i), cleared, outcome
-            )
-            rewards[name], info = self.rewards.weigh(terms)
-            self.records[i].episode_return += rewards[name]
+            rewards[name], info = weighed(i)
             info["events"] = [e for e in events if i in (e.source, e.target)]
             info["died"] = i in died
             info["respawned"] = i in respawned

@@ -368,8 +368,11 @@ def test_the_return_is_a_signed_figure_and_a_learned_policy_says_how_it_acts(tmp
     from hpsp.training.a3c.trainer import initial_network, make_env
     from hpsp.training.compare import acting
 
+    import torch
+
     cfg = make_config(scenario="basic")
     env = make_env(cfg)
+    torch.manual_seed(0)  # one fresh network, whatever ran before in this process
     path = save_weights(tmp_path / "fresh.pt", initial_network(cfg, env))
     env.close()
     basic = load_scenario("basic", time_limit_s=2.0)
