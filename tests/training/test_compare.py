@@ -363,12 +363,12 @@ def test_compare_cli_draws_its_figure_and_films_both_sides(tmp_path):
 
 
 def test_the_return_is_a_signed_figure_and_a_learned_policy_says_how_it_acts(tmp_path):
+    import torch
+
     from hpsp.agents.mdsl.policy import save_weights
     from hpsp.training.a3c.config import make_config
     from hpsp.training.a3c.trainer import initial_network, make_env
     from hpsp.training.compare import acting
-
-    import torch
 
     cfg = make_config(scenario="basic")
     env = make_env(cfg)
