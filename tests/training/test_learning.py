@@ -13,14 +13,15 @@ on these 200 seeds, random play killing 0.52 an episode:
 | 1 | 1.000 / 1.000 | 0.330 / 0.330 |
 | 2 | 1.000 / 1.000 | 0.000 / 0.005 |
 
-Every seed learnt to kill by 200-250k frames. Held at the reference frame (its target on the
-left), seeds 0 and 2 strafe left and never fire: they fire only once aligned. Seed 1 still
-fires on the way, so with its image held it sweeps left firing and kills the targets it
-crosses: 0.330, what a blind sweep to the left kills on these seeds, and about the most a policy
-that looks can kill with that frame held (CI's run of seed 0 learnt seed 1's habit and killed
-0.335 held, sampled). The test's bound, half the kills (0.5), lies between that sweep and random
-play's 0.52: a policy that kills as well blind fails it, one that looks passes it by 33 kills
-in 200 episodes.
+Every seed learnt to kill by 200-250k frames. With its image held, a policy plays one routine
+whatever the frame (held at the first frames of seeds 900201-900203, the target right, left of
+the middle and straight ahead, seed 1 kills 0.330 and seed 0 0.000 each time, greedy): seeds 0
+and 2 strafe and never fire, since they fire only once aligned; seed 1 fires on its way, so held
+it sweeps left firing and kills the targets it crosses, 0.330, what a blind left sweep kills on
+these seeds. CI's run of seed 0, on another machine, learnt seed 1's habit (0.335 held,
+sampled). So the bound is half the kills, not a third: between that sweep and random play's
+0.52, a policy that kills as well blind fails it, and one that looks passes it by 33 kills in
+200 episodes.
 """
 
 import pytest
