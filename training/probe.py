@@ -9,7 +9,8 @@ built-in ``held`` policy:
   outside the trials);
 - ``audio``: silence;
 - ``features``: their values at the start of that reference episode;
-- ``objective``: "no room left" (every element 0 but ``no_room_left``, 1).
+- ``objective``: "no room left" (every element 0 but ``no_room_left``, 1); by default held only
+  where the scenario gives the route hint (elsewhere it holds that value already).
 
 A policy that scores as well with its image held has not learnt to look: it plays a routine.
 Per input the probe reports kills, hits and the return (the scenario's rewards summed) of both
@@ -70,7 +71,7 @@ class ProbeSpec:
 def held_values(scenario: Scenario, slot: str, reference_seed: int) -> dict[str, np.ndarray]:
     """What each input is held at, for ``slot``'s observation space (``HOLDS``)."""
     from hpsp.platform.env.backend import make_backend
-    from hpsp.platform.env.spaces import OBJECTIVE_NAMES
+    from hpsp.platform.env.spaces import NO_ROOM_LEFT
 
     backend = make_backend(scenario, extra_observed=[slot])
     try:
@@ -83,9 +84,7 @@ def held_values(scenario: Scenario, slot: str, reference_seed: int) -> dict[str,
         if key == "audio":
             out[key] = np.zeros_like(value)
         elif key == "objective":
-            nothing = np.zeros_like(value)
-            nothing[OBJECTIVE_NAMES.index("no_room_left")] = 1.0
-            out[key] = nothing
+            out[key] = NO_ROOM_LEFT.copy()
         elif key in HOLDS:
             out[key] = np.array(value)
     return out
@@ -109,8 +108,8 @@ def check_probe(spec: ProbeSpec, scenario: Scenario) -> CheckedProbe:
 
     Raises:
         ValueError: an unknown slot, a slot left learned, a policy that cannot be built or
-            reads no observation, a reference seed among the trials', an input the
-            observation lacks; each naming the parameter.
+            reads no observation, a reference seed among the trials'; each naming the
+            parameter.
     """
     from hpsp.training.compare import check_policy
 
@@ -135,11 +134,10 @@ def check_probe(spec: ProbeSpec, scenario: Scenario) -> CheckedProbe:
         raise ValueError(f"ProbeSpec: parameter 'reference_seed' ({reference}) must lie outside "
                          f"the trials' seeds [{spec.seed}, {spec.seed + spec.trials})")  # fmt: skip
     values = held_values(base, spec.slot, reference)
-    inputs = spec.inputs or tuple(k for k in HOLDS if k in values)
-    missing = [k for k in inputs if k not in values]
-    if missing:
-        raise ValueError(f"ProbeSpec: parameter 'inputs': the observation has no {missing}; "
-                         f"it has {sorted(values)}")  # fmt: skip
+    # By default every input that varies: without the route hint the objective is always
+    # "no room left" already, and holding it would replay the same episodes.
+    constant = () if base.observation.objective else ("objective",)
+    inputs = spec.inputs or tuple(k for k in HOLDS if k in values and k not in constant)
     return CheckedProbe(spec, base, inputs, values, reference)
 
 

@@ -21,8 +21,11 @@ per input (``decision.<part>``: the same as one linear layer over their concaten
 rule joins a network and observations or weights of another key set: **an input the
 observation lacks has a zero code** (it adds nothing at the decision layer), and **a checkpoint's
 weights load into a network of another key set key by key** (``load_matching``): the encoders and
-blocks both have are taken, an extra one of the new network starts fresh, one it lacks is left
-out. Nothing is widened by hand.
+blocks both have are taken, an extra encoder of the new network starts fresh with its decision
+block at zero (the loaded policy acts as it did until training gives the input a say), one it
+lacks is left out. Nothing is widened by hand. Every world's observation has the same keys (the
+objective included: "no room left" where there are no rooms), so a network built by the
+trainer reads them all but those a run switches off.
 """
 
 from __future__ import annotations
@@ -402,8 +405,10 @@ def _orthogonal(gain: float):
 def load_matching(net: MemoryDecisionNetwork, state: dict[str, torch.Tensor]) -> list[str]:
     """Loads the weights of ``state`` (another network's, maybe of another key set) that
     ``net`` has, key by key: the parameters of an encoder or decision block both have are
-    taken, those only ``net`` has keep their fresh values (returned, by module), those only
-    ``state`` has are left out. ValueError when a shared weight has another shape."""
+    taken; those only ``net`` has are fresh (returned, by module): an encoder keeps its fresh
+    values and a decision block is zeroed, so that an input ``state`` did not read has no say
+    (the loaded policy acts as it did) until training gives it one; those only ``state`` has
+    are left out. ValueError when a shared weight has another shape."""
     ours = net.state_dict()
     for name, value in state.items():
         if name in ours and ours[name].shape != value.shape:
@@ -413,7 +418,8 @@ def load_matching(net: MemoryDecisionNetwork, state: dict[str, torch.Tensor]) ->
             )
     fresh = sorted({".".join(name.split(".")[:2]) for name in ours if name not in state})
     net.load_state_dict({k: v for k, v in state.items() if k in ours} | {
-        k: v for k, v in ours.items() if k not in state}, strict=True)  # fmt: skip
+        k: torch.zeros_like(v) if k.startswith("decision.") else v
+        for k, v in ours.items() if k not in state}, strict=True)  # fmt: skip
     return fresh
 
 

@@ -76,7 +76,7 @@ class Match:
         self.step_s = step_s(s.frame_skip)
         self.audio_samples = audio_samples(obs.audio_rate, s.frame_skip)
         self.observation_space = spaces.observation_space(
-            obs.width, obs.height, self.audio_samples, obs.depth, obs.objective
+            obs.width, obs.height, self.audio_samples, obs.depth
         )
         self.action_space = spaces.action_space()
         self.available = spaces.available_values(s.actions)  # the scenario's [actions]

@@ -21,14 +21,13 @@ from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 
-from hpsp.platform.env.spaces import OBJECTIVE_NAMES
+from hpsp.platform.env.spaces import NO_ROOM_LEFT
 from hpsp.platform.world.plan import ROOM_LEVEL_TOLERANCE_M, Plan
 
 if TYPE_CHECKING:
     from hpsp.platform.env.rooms import RoomTracker
 
 
-NO_ROOM_LEFT = np.array([n == "no_room_left" for n in OBJECTIVE_NAMES], dtype=np.float32)
 
 # Standing this close to a node, its bearing is noise: the waypoint is the node after it.
 REACHED_M = 1.0

@@ -23,7 +23,7 @@ class Observer:
         snapshots: the shared per-state read of the bodies.
         spec: the scenario's observation table.
         audio_samples: N of the (2, N) audio buffer.
-        rooms: the match's room tracker, which the objective reads (needed when it is on).
+        rooms: the match's room tracker, which the route hint reads (needed when it is on).
     """
 
     def __init__(
@@ -84,7 +84,9 @@ class Observer:
             out["audio"] = self.acoustics.audio(i)
         else:
             out["audio"] = np.zeros((2, self.audio_samples), np.float32)
-        if self.objective is not None:
+        if self.objective is None:
+            out["objective"] = spaces.NO_ROOM_LEFT.copy()
+        else:
             f = self.snapshots.frame()
             out["objective"] = self.objective.vector(f.pos[i], f.pose[i][0], i)
         return dict(sorted(out.items()))

@@ -58,8 +58,9 @@ class ObservationSpec:
     depth: bool = False
     render: bool = True  # render the first-person rgb (zeros when off)
     reverb: bool = True  # rooms ring (Sabine tails) in the learners' audio
-    # The route hint "objective" (platform/env/objective.py): bearing and path distance to the
-    # nearest room not yet cleared, as a real squad is given its route.
+    # The route hint (platform/env/objective.py) in the observation's "objective": bearing and
+    # path distance to the nearest room not yet cleared, as a real squad is given its route.
+    # Off, the key is in the observation all the same, holding "no room left".
     objective: bool = False
     # Its target: "nearest", the nearest room left at every step; "kept", a room once chosen is
     # kept until it is cleared (the FSM clearer's rule), then the nearest left from there.

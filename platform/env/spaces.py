@@ -42,7 +42,7 @@ class ObjectiveElement(NamedTuple):
     meaning: str
 
 
-# The route hint of ``[observation] objective = true``, in this order (docs/objective.md).
+# The route hint, the observation's ``objective``, in this order (docs/objective.md).
 OBJECTIVE: tuple[ObjectiveElement, ...] = (
     ObjectiveElement("waypoint_sin", "", 1.0, -1.0, 1.0, "sin of the next waypoint's bearing "
                      "from the heading (+: to the left, counter-clockwise)"),
@@ -56,17 +56,19 @@ OBJECTIVE: tuple[ObjectiveElement, ...] = (
 )  # fmt: skip
 OBJECTIVE_NAMES: tuple[str, ...] = tuple(e.name for e in OBJECTIVE)
 OBJECTIVE_SCALES = np.array([e.scale for e in OBJECTIVE], dtype=np.float32)
+# The objective without the route hint (the arena, basic, ViZDoom), and with it once all is cleared.
+NO_ROOM_LEFT = np.array([n == "no_room_left" for n in OBJECTIVE_NAMES], dtype=np.float32)
 
 
 def action_space() -> gym.spaces.MultiDiscrete:
     return gym.spaces.MultiDiscrete(np.array(ACTION_SIZES, dtype=np.int64))
 
 
-def observation_space(
-    width: int, height: int, audio_samples: int, depth: bool, objective: bool = False
-) -> gym.spaces.Dict:
-    """The Dict observation space; its keys are in sorted order. ``objective`` adds the route
-    hint of ``OBJECTIVE``."""
+def observation_space(width: int, height: int, audio_samples: int, depth: bool) -> gym.spaces.Dict:
+    """The Dict observation space, the same in every world and backend; its keys are in sorted
+    order. ``objective`` (``OBJECTIVE``) is in every world: the route hint where the scenario
+    turns it on (``[observation] objective = true``, every building scenario), "no room left"
+    elsewhere. ``depth`` is an opt-in that no shipped scenario turns on."""
     spaces = {
         "audio": gym.spaces.Box(-1.0, 1.0, (2, audio_samples), np.float32),
         "features": gym.spaces.Box(
@@ -76,10 +78,9 @@ def observation_space(
     }
     if depth:
         spaces["depth"] = gym.spaces.Box(0.0, MAX_DEPTH_M, (height, width), np.float32)
-    if objective:
-        low = np.array([e.low for e in OBJECTIVE], np.float32)
-        high = np.array([e.high for e in OBJECTIVE], np.float32)
-        spaces["objective"] = gym.spaces.Box(low, high, dtype=np.float32)
+    low = np.array([e.low for e in OBJECTIVE], np.float32)
+    high = np.array([e.high for e in OBJECTIVE], np.float32)
+    spaces["objective"] = gym.spaces.Box(low, high, dtype=np.float32)
     return gym.spaces.Dict(dict(sorted(spaces.items())))
 
 

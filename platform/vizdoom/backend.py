@@ -489,7 +489,8 @@ class VizdoomBackend:
         else:
             rgb = np.zeros((o.height, o.width, 3), np.uint8)
         audio = self._audio if o.audio else np.zeros((2, self.audio_samples), np.float32)
-        return {"audio": audio.copy(), "features": self.features(0), "rgb": rgb}
+        return {"audio": audio.copy(), "features": self.features(0),
+                "objective": spaces.NO_ROOM_LEFT.copy(), "rgb": rgb}  # fmt: skip
 
     def position(self, slot: str | int) -> tuple[float, float, float]:
         """The player's feet, metres (ViZDoom says where only the player is)."""

@@ -67,15 +67,20 @@ def test_a_key_the_observation_lacks_has_a_zero_code():
     assert all(torch.equal(a, b) for a, b in zip(ours.logits, theirs.logits, strict=True))
 
 
-def test_weights_of_another_key_set_load_key_by_key_and_an_extra_encoder_starts_fresh(tmp_path):
+def test_weights_of_another_key_set_load_key_by_key_an_extra_input_fresh_without_a_say(tmp_path):
     torch.manual_seed(2)
     plain = MemoryDecisionNetwork(NetworkConfig(**SMALL))
     net = MemoryDecisionNetwork(NetworkConfig(**SMALL, use_objective=True, objective_scales=SCALES))
     fresh = {k: v.clone() for k, v in net.state_dict().items()}
     assert load_matching(net, plain.state_dict()) == ["decision.objective", "encoders.objective"]
     for name, value in net.state_dict().items():
-        source = plain.state_dict().get(name, fresh[name])
-        assert torch.equal(value, source), name
+        if name.startswith("decision.objective"):  # the new input's say starts at zero
+            assert not value.any(), name
+        else:
+            assert torch.equal(value, plain.state_dict().get(name, fresh[name])), name
+    route = [0.0, 1.0, 3.0, 0.0, 0.0]
+    assert torch.equal(net(batch(route), net.initial_memory(1)).value,
+                       plain(batch(route), plain.initial_memory(1)).value)  # fmt: skip
     with pytest.raises(ValueError, match=r"weight 'encoders.features.fc.0.weight' has shape"):
         load_matching(
             net, MemoryDecisionNetwork(NetworkConfig(**SMALL, features_code=8)).state_dict()
@@ -83,7 +88,6 @@ def test_weights_of_another_key_set_load_key_by_key_and_an_extra_encoder_starts_
     on = MemoryDecisionNetwork(NetworkConfig(**SMALL, use_objective=True, objective_scales=SCALES))
     back = load_network(save_weights(tmp_path / "on.pt", on))
     assert back.cfg == on.cfg
-    route = [0.0, 1.0, 3.0, 0.0, 0.0]
     assert torch.equal(
         back(batch(route), back.initial_memory(1)).value,
         on.eval()(batch(route), on.initial_memory(1)).value,

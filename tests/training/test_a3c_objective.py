@@ -1,5 +1,6 @@
-"""A3C with the objective feature on: the run's network takes it, its checkpoint records it, and
-the checkpoint starts another run and plays as a ``ckpt:`` policy."""
+"""A3C and the objective (the route hint, in every world's observation): the run's network takes
+it unless switched off, its checkpoint records it, the checkpoint starts a run of the other key
+set by the documented rule and plays as a ``ckpt:`` policy."""
 
 import dataclasses
 
@@ -27,7 +28,7 @@ rooms_per_floor = 4
 footprint = [16.0, 12.0]
 [observation]
 audio = false
-objective = {objective}
+objective = true
 [[slots]]
 name = "blue_0"
 team = "blue"
@@ -38,9 +39,9 @@ SMALL = {"workers": 1, "envs_per_worker": 1, "render": False, "use_audio": False
          "memory_steps": 2, "n_steps": 10, "eval_episodes": 0}  # fmt: skip
 
 
-def scenario(tmp_path, objective: bool = True) -> str:
-    path = tmp_path / f"objective-{objective}.toml"
-    path.write_text(SCENARIO.format(objective=str(objective).lower()))
+def scenario(tmp_path) -> str:
+    path = tmp_path / "objective.toml"
+    path.write_text(SCENARIO)
     return str(path)
 
 
@@ -71,7 +72,8 @@ def test_its_checkpoint_starts_a_run_of_either_key_set_key_by_key(trained):
     net = initial_network(cfg, env)
     assert all(torch.equal(net.state_dict()[k], v) for k, v in saved.items())
     env.close()
-    plain = make_config(scenario=scenario(tmp_path, objective=False), init=str(checkpoint), **SMALL)
+    plain = make_config(scenario=scenario(tmp_path), init=str(checkpoint), use_objective=False,
+                        **SMALL)  # fmt: skip
     env = make_env(plain)
     net = initial_network(plain, env)
     env.close()
@@ -82,10 +84,11 @@ def test_its_checkpoint_starts_a_run_of_either_key_set_key_by_key(trained):
     assert all(torch.equal(v, saved[k]) for k, v in net.state_dict().items())
 
 
-def test_a_checkpoint_without_the_objective_starts_a_run_with_it_its_encoder_fresh(tmp_path):
-    """The arena agent into the building: every weight it has carries over; the objective's
-    encoder and decision block start as a fresh network's."""
-    plain = make_config(scenario=scenario(tmp_path, objective=False), **SMALL)
+def test_a_checkpoint_without_the_objective_starts_a_run_with_it_acting_as_it_did(tmp_path):
+    """A network that did not read the objective into a run that does: every weight it has
+    carries over; the objective's encoder starts fresh and its decision block at zero, so the
+    policy acts exactly as the checkpoint's until training gives the new input a say."""
+    plain = make_config(scenario=scenario(tmp_path), use_objective=False, **SMALL)
     env = make_env(plain)
     source = initial_network(plain, env)
     env.close()
@@ -104,6 +107,16 @@ def test_a_checkpoint_without_the_objective_starts_a_run_with_it_its_encoder_fre
             assert torch.equal(value, theirs[name]), name
         else:
             assert name.startswith(("encoders.objective.", "decision.objective.")), name
+    assert not net.decision["objective"].weight.any()
+    assert net.encoders["objective"].state_dict()  # fresh, not zero: it learns once given a say
+    env = make_env(cfg)
+    obs, _ = env.reset(seed=3)
+    env.close()
+    batch = {k: torch.as_tensor(v)[None] for k, v in obs.items()}
+    with torch.no_grad():
+        ours, theirs = net(batch, net.initial_memory()), source(batch, source.initial_memory())
+    assert all(torch.equal(a, b) for a, b in zip(ours.logits, theirs.logits, strict=True))
+    assert torch.equal(ours.value, theirs.value)
 
 
 def test_a_checkpoint_of_the_other_action_heads_is_refused_naming_them(tmp_path):
@@ -129,13 +142,14 @@ def test_its_checkpoint_plays_as_a_ckpt_policy(trained):
 
 
 def test_the_objective_switched_off_leaves_the_route_hint_out_of_the_inputs(tmp_path):
-    """The objective lever's ablation: the scenario gives the route hint, the learner reads none."""
+    """The objective lever's ablation: the world gives the route hint, the learner reads none."""
     path = scenario(tmp_path)
     cfg = make_config(scenario=path, use_objective=False, **SMALL)
     env = make_env(cfg)
     try:
-        assert "objective" not in env.observation_space.spaces
-        assert not initial_network(cfg, env).cfg.use_objective
+        assert "objective" in env.observation_space.spaces
+        net = initial_network(cfg, env)
+        assert not net.cfg.use_objective and "objective" not in net.encoders
     finally:
         env.close()
     bc = ImitationConfig(scenario=path, use_objective=False, use_audio=False)

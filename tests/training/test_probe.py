@@ -60,7 +60,7 @@ def test_holding_an_input_the_policy_ignores_changes_nothing_and_its_own_input_s
     scenario, tmp_path
 ):
     doc = probe(ProbeSpec("looks", trials=TRIALS), scenario, tmp_path)
-    assert set(doc["held"]) == {"rgb", "audio", "features"}, "basic has no objective"
+    assert set(doc["held"]) == {"rgb", "audio", "features"}, "basic gives no route hint"
     for key in ("audio", "features"):  # not read: the very same episodes
         for name in ("kills", "hits", "return"):
             d = differences(doc, key)[name]
@@ -106,7 +106,6 @@ def test_the_held_values_are_the_reference_episodes_first_frame_silence_and_feat
     [
         (dict(policy="looks", slot="nobody"), "parameter 'slot' must be one of"),
         (dict(policy="fsm:hard"), "reads no observation"),
-        (dict(policy="looks", inputs=("objective",)), "the observation has no \\['objective'\\]"),
         (dict(policy="looks", trials=5, reference_seed=900_002), "'reference_seed' \\(900002\\)"),
         (dict(policy="nonesuch"), "parameter 'policy'"),
     ],

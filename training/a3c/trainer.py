@@ -66,7 +66,8 @@ def make_env(cfg: A3CConfig, index: int = 0):
     scenarios = run_scenarios(cfg)
     return HpspEnv(scenarios[index % len(scenarios)], render=cfg.render, audio=cfg.use_audio,
                    policies=cfg.policies, rewards=cfg.rewards,
-                   **scenario_overrides(cfg))  # fmt: skip
+                   **({} if cfg.regenerate_every is None
+                      else {"regenerate_every": cfg.regenerate_every}))  # fmt: skip
 
 
 @contextlib.contextmanager
@@ -104,14 +105,6 @@ def _check_mix(envs: list) -> None:
                 )
 
 
-def scenario_overrides(cfg) -> dict:
-    """The scenario keys a run's (or an imitation's) switches override; the scenario's own else."""
-    out = {} if cfg.use_objective else {"objective": False}
-    if cfg.regenerate_every is not None:
-        out["regenerate_every"] = cfg.regenerate_every
-    return out
-
-
 def episode_fields(envs: list) -> tuple[str, ...]:
     """episodes.csv's columns: the fixed ones, the scenario where several are mixed, then each
     reward term a scenario of the run weighs (``envs``: one environment of each)."""
@@ -122,8 +115,8 @@ def episode_fields(envs: list) -> tuple[str, ...]:
 
 
 def network_config(cfg: A3CConfig, env) -> NetworkConfig:
-    """The network's shape from the environment's spaces and the run's switches (the objective
-    is on when the scenario's observation has it)."""
+    """The network's shape from the environment's spaces and the run's switches: it reads
+    every key the observation has (every world gives the objective) but those switched off."""
     from hpsp.platform.env.features import FEATURE_SCALES
     from hpsp.platform.env.spaces import DEFAULT_COMBOS, OBJECTIVE_SCALES, combo_table
 
@@ -132,7 +125,7 @@ def network_config(cfg: A3CConfig, env) -> NetworkConfig:
     objective = (
         {"use_objective": True, "n_objective": space["objective"].shape[0],
          "objective_scales": tuple(float(s) for s in OBJECTIVE_SCALES)}
-        if "objective" in space.spaces
+        if cfg.use_objective and "objective" in space.spaces
         else {}
     )  # fmt: skip
     return NetworkConfig(

@@ -13,7 +13,13 @@ from pettingzoo.test import parallel_api_test
 
 import hpsp.platform.env as E
 from hpsp.platform.env.dm import HpspDmEnv
-from hpsp.platform.env.spaces import ACTION_NAMES, FEATURE_NAMES, CategoricalActions
+from hpsp.platform.env.spaces import (
+    ACTION_NAMES,
+    FEATURE_NAMES,
+    NO_ROOM_LEFT,
+    OBJECTIVE_NAMES,
+    CategoricalActions,
+)
 
 
 @pytest.mark.parametrize("env_id", sorted(E.ENV_IDS))
@@ -49,17 +55,19 @@ def test_parallel_api_test_passes():
     parallel_api_test(env, num_cycles=100)
 
 
-def test_arena_and_building_share_one_observation_and_action_space():
-    arena = gym.make("hpsp/ArenaDeathmatch-v0")
-    building = gym.make("hpsp/BuildingClearance-v0")
-    rng = gym.make("hpsp/ShootingRange-v0")
-    assert arena.observation_space == rng.observation_space
-    # The building adds the optional objective (its route hint); every other key is the same.
-    shared = {k: v for k, v in building.observation_space.spaces.items() if k != "objective"}
-    assert shared == dict(arena.observation_space.spaces)
-    assert "objective" in building.observation_space.spaces
-    assert arena.action_space == building.action_space
+def test_every_registered_id_has_one_observation_and_action_space():
+    """One observation API: every world and backend gives the same keys and spaces, the
+    objective included ("no room left" where there are no rooms to clear)."""
+    envs = {env_id: gym.make(env_id) for env_id in sorted(E.ENV_IDS)}
+    arena, building = envs["hpsp/ArenaDeathmatch-v0"], envs["hpsp/BuildingClearance-v0"]
+    for env_id, env in envs.items():
+        assert env.observation_space == arena.observation_space, env_id
+        assert env.action_space == arena.action_space, env_id
     assert list(arena.observation_space.spaces) == sorted(arena.observation_space.spaces)
+    assert "objective" in arena.observation_space.spaces
+    assert np.array_equal(arena.reset(seed=0)[0]["objective"], NO_ROOM_LEFT)
+    hint = building.reset(seed=0)[0]["objective"]
+    assert hint[OBJECTIVE_NAMES.index("no_room_left")] == 0.0 and hint[2] > 0  # a route
     assert arena.unwrapped.feature_names == building.unwrapped.feature_names == FEATURE_NAMES
     assert arena.unwrapped.action_names == ACTION_NAMES
     for name in (
@@ -79,7 +87,7 @@ def test_arena_and_building_share_one_observation_and_action_space():
         "vel_z",
     ):
         assert name in FEATURE_NAMES  # the paper's Table 4 plus ammunition
-    for env in (arena, building, rng):
+    for env in envs.values():
         env.close()
 
 
@@ -140,7 +148,7 @@ def test_rgb_array_render_is_a_third_person_view():
 def test_dm_env_adapter():
     env = HpspDmEnv("shooting-range", seed=3, time_limit_s=1.0)
     step = env.reset()
-    assert step.first() and set(step.observation) == {"audio", "features", "rgb"}
+    assert step.first() and set(step.observation) == {"audio", "features", "objective", "rgb"}
     assert env.action_spec().shape == (7,)
     spec = env.observation_spec()
     assert spec["rgb"].shape == (84, 84, 3)

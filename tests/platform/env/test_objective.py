@@ -195,14 +195,21 @@ def test_a_world_without_rooms_has_no_room_left():
     assert v.tolist() == [0.0, 0.0, 0.0, 0.0, 1.0]
 
 
-def test_off_by_default_no_key(scenario_file):
+def test_off_by_default_the_key_holds_no_room_left(scenario_file):
+    """The hint off, the observation keeps the key (one observation space in every world)."""
     path = scenario_file().with_name("plain.toml")
     path.write_text(scenario_file().read_text().replace("objective = true\n", ""))
     scenario = load_scenario(path)
     assert scenario.observation.objective is False
     m = Match(scenario)
-    assert "objective" not in m.observation_space.spaces and m.observer.objective is None
-    assert "objective" not in m.reset(seed=0)["blue_0"]
+    assert "objective" in m.observation_space.spaces and m.observer.objective is None
+    on = Match(load_scenario(scenario_file()))
+    assert m.observation_space == on.observation_space
+    on.close()
+    obs = m.reset(seed=0)["blue_0"]
+    assert obs["objective"].tolist() == [0.0, 0.0, 0.0, 0.0, 1.0]
+    m.step({"blue_0": np.zeros(7, np.int64)})
+    assert m.observation("blue_0")["objective"].tolist() == [0.0, 0.0, 0.0, 0.0, 1.0]
     m.close()
 
 
