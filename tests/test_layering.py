@@ -139,4 +139,6 @@ def test_learned_models_see_tensors_only():
             names = {a.name for n in ast.walk(tree) if isinstance(n, ast.Import) for a in n.names}
             names |= {n.module or "" for n in ast.walk(tree) if isinstance(n, ast.ImportFrom)}
             assert not any(n.split(".")[0] == "mujoco" for n in names), module
-            assert not any(n.startswith("hpsp.platform") for n in EDGES[module]), module
+            # Of the platform only its file writes (plain Python: the atomic write with fsync).
+            inside = [n for n in EDGES[module] if n.startswith("hpsp.platform")]
+            assert all(n == "hpsp.platform.fileio" for n in inside), (module, inside)

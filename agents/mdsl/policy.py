@@ -22,7 +22,6 @@ from __future__ import annotations
 import dataclasses
 import io
 import os
-import tempfile
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any, NamedTuple
@@ -31,6 +30,7 @@ import numpy as np
 import torch
 
 from hpsp.agents.mdsl.network import DEFAULT_ACTION_NAMES, MemoryDecisionNetwork, NetworkConfig
+from hpsp.platform.fileio import atomic_write_bytes
 
 # 2: the balanced inputs (an encoder per key, normalised codes, the audio bottleneck). Format 1
 # files (a 2,048-wide audio code beside the image's 512) are refused, not converted.
@@ -109,28 +109,11 @@ def gumbel(size: int, generator: torch.Generator) -> torch.Tensor:
 
 
 def atomic_torch_save(path: str | os.PathLike, payload: dict[str, Any]) -> Path:
-    """Writes ``payload`` with ``torch.save`` atomically: a temporary file beside ``path``,
-    flushed to disk, then renamed into place (an interrupted write leaves the old file), with
-    the mode a plain ``open`` would give it. (``platform.fileio`` does the same for other
-    files; this package does not import the platform.)"""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
+    """Writes ``payload`` with ``torch.save`` atomically (``platform.fileio``: an interrupted
+    write leaves the old file)."""
     buffer = io.BytesIO()
     torch.save(payload, buffer)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(buffer.getvalue())
-            f.flush()
-            os.fsync(f.fileno())
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes 0600; give the file the usual mode
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return path
+    return atomic_write_bytes(path, buffer.getvalue())
 
 
 def save_weights(

@@ -28,7 +28,6 @@ if TYPE_CHECKING:
     from hpsp.platform.env.rooms import RoomTracker
 
 
-
 # Standing this close to a node, its bearing is noise: the waypoint is the node after it.
 REACHED_M = 1.0
 # A node belongs to a room's candidates (where a body in it joins the graph) when it lies this

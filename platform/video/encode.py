@@ -4,13 +4,12 @@ from __future__ import annotations
 
 import contextlib
 import os
-import tempfile
 from fractions import Fraction
 from pathlib import Path
 
 import numpy as np
 
-from hpsp.platform.fileio import unwritable_reason
+from hpsp.platform.fileio import replace_with, temporary_beside, unwritable_reason
 
 # x264's speed preset: "veryfast" encodes a 960x540 frame in a few milliseconds on one core,
 # a small share of a frame's rendering, at a size a browser plays without trouble.
@@ -69,9 +68,7 @@ class Mp4Writer:
                 raise ValueError(f"{name} must be an even integer of at least 16, got {value!r}")
         self.path = Path(path)
         self.width, self.height = width, height
-        fd, tmp = tempfile.mkstemp(
-            dir=self.path.parent, prefix=f".{self.path.name}.", suffix=".tmp.mp4"
-        )
+        fd, tmp = temporary_beside(self.path, suffix=".tmp.mp4")
         os.close(fd)
         self.tmp_path = Path(tmp)
         self.frames = 0
@@ -128,10 +125,7 @@ class Mp4Writer:
             if self._audio is not None:
                 self._out.mux(self._audio.encode(None))
             self._out.close()
-            umask = os.umask(0)
-            os.umask(umask)
-            os.chmod(self.tmp_path, 0o666 & ~umask)  # mkstemp makes 0600; the usual mode
-            os.replace(self.tmp_path, self.path)
+            replace_with(self.tmp_path, self.path)
         except BaseException:
             self.abort()
             raise
