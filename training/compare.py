@@ -34,6 +34,7 @@ from hpsp.platform.env.policies import Policy
 from hpsp.platform.env.scenario import Scenario, with_policies
 from hpsp.platform.fileio import atomic_write_text
 from hpsp.training.evaluation import (
+    SLOT_METRICS,
     Episode,
     Journal,
     counted_task_time_s,
@@ -59,20 +60,7 @@ FIGURES = (
     ("ammo_used", "mean"),
     ("return", "signed"),
 )
-# The compared slot's own metrics copied into each trial's row.
-ROW_METRICS = (
-    "kills",
-    "deaths",
-    "survived",
-    "survival_s",
-    "shots",
-    "hits",
-    "ammo_used",
-    "damage_dealt",
-    "damage_taken",
-    "rooms_cleared",
-    "return",
-)
+# The compared slot's own metrics (``SLOT_METRICS``) are copied into each trial's row.
 ROW_COLUMNS = (
     "trial",
     "seed",
@@ -81,7 +69,7 @@ ROW_COLUMNS = (
     "outcome",
     "episode_time_s",
     "task_time_s",
-    *ROW_METRICS,
+    *SLOT_METRICS,
 )
 BOOTSTRAP_RESAMPLES = 10_000
 BOOTSTRAP_SEED = 0
@@ -115,7 +103,7 @@ def trial_row(trial: int, side: str, e: Episode, slot: str) -> dict:
         "outcome": e.outcome,
         "episode_time_s": e.task_time_s,
         "task_time_s": counted_task_time_s(e),
-    } | {k: s[k] for k in ROW_METRICS}
+    } | {k: s[k] for k in SLOT_METRICS}
 
 
 def figure_values(rows: list[dict]) -> dict[str, np.ndarray]:

@@ -373,14 +373,20 @@ def test_the_return_is_a_signed_figure_and_a_learned_policy_says_how_it_acts(tmp
     cfg = make_config(scenario="basic")
     env = make_env(cfg)
     torch.manual_seed(0)  # one fresh network, whatever ran before in this process
-    path = save_weights(tmp_path / "fresh.pt", initial_network(cfg, env))
+    net = initial_network(cfg, env)
+    with torch.no_grad():  # a flat policy head: greedy, it picks the first combination, none
+        for head in net.policy:
+            head.weight.zero_()
+            head.bias.zero_()
+    path = save_weights(tmp_path / "fresh.pt", net)
     env.close()
     basic = load_scenario("basic", time_limit_s=2.0)
     doc = compare(basic, "blue_0", f"ckpt:{path}?sample", f"ckpt:{path}", trials=3, seed=0)
     sampled = doc["summaries"]["A"]["figures"]["return"]
     assert sampled["ci_low"] < min(0.0, sampled["mean"]), "a negative return, not clipped at 0"
-    greedy = [r["return"] for r in doc["rows"] if r["side"] == "B"]
-    assert greedy[0] <= -0.6 + 1e-6, "2 s at -0.3 a second, and its rounds"
+    greedy = [(r["return"], r["episode_time_s"]) for r in doc["rows"] if r["side"] == "B"]
+    for got, seconds in greedy:  # the steps of 2 s (2.06 s) at -0.3 a second, no round fired
+        assert got == pytest.approx(-0.3 * seconds) and seconds >= 2.0
     assert doc["differences"]["return"]["relative"]["undefined"] == "signed"
     assert "return" in compare_table(doc) and "?sample, sampled" in compare_table(doc)
     assert acting("ckpt:m.pt") == ", greedy" and acting("ckpt:m.pt?sample=0.5") == ", sampled"
