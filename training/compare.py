@@ -238,7 +238,7 @@ def compare(
     Raises:
         ValueError: an unknown slot or policy, trials or workers below 1; nothing is played.
     """
-    from tqdm import tqdm
+    from hpsp.training.progress import progress_bar
 
     if slot not in scenario.slot_names:
         raise ValueError(f"slot must be one of {scenario.slot_names}, got '{slot}'")
@@ -258,7 +258,7 @@ def compare(
             raise ValueError(f"policy_{side.lower()}: {e}") from e
     limit_s = scenario.time_limit_s
     kept = Journal(journal) if journal is not None else None
-    bar = tqdm(total=2 * trials, unit="episode", disable=not progress, leave=False)
+    bar = progress_bar(total=2 * trials, unit="episode", progress=progress, leave=False)
     rows: dict[str, list[dict]] = {}
     for side, variant in variants.items():
         bar.set_description(f"{side} {policies[side]}")

@@ -513,7 +513,7 @@ def train_parallel(plan: Plan, jobs: int, path: str, progress: bool = True) -> N
     import os
     import signal
 
-    from tqdm import tqdm
+    from hpsp.training.progress import progress_bar
 
     context = multiprocessing.get_context("spawn")
     cores = sorted(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else []
@@ -524,8 +524,8 @@ def train_parallel(plan: Plan, jobs: int, path: str, progress: bool = True) -> N
     finished |= {m.name for m in plan.exp.imitations}  # done before the runs
     running: dict[str, tuple[Any, float, int | None]] = {}  # name: (process, start, core)
     failed: list[str] = []
-    bar = tqdm(total=sum(r.frames for r in todo), unit="frame", unit_scale=True,
-               initial=sum(done_before[r.name] for r in todo), disable=not progress,
+    bar = progress_bar(total=sum(r.frames for r in todo), unit="frame", unit_scale=True,
+               initial=sum(done_before[r.name] for r in todo), progress=progress,
                desc="runs")  # fmt: skip
 
     def interrupt(signum, frame):
@@ -567,7 +567,7 @@ def train_parallel(plan: Plan, jobs: int, path: str, progress: bool = True) -> N
                                                 core))  # fmt: skip
                 process.start()
                 running[r.name] = (process, time.perf_counter(), core)
-                tqdm.write(f"run {r.name}: {r.scenario}, {r.frames:,} frames, core {core} "
+                bar.write(f"run {r.name}: {r.scenario}, {r.frames:,} frames, core {core} "
                            f"(log {plan.run_dir(r.name) / 'experiment.log'})")  # fmt: skip
             if todo and not ready and not running:
                 raise RunFailedError(f"runs {[r.name for r in todo]} wait for a run that failed")

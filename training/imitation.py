@@ -254,7 +254,7 @@ def demonstrate(cfg: ImitationConfig, folder: str | Path, progress: bool = False
     returned memory-mapped. With ``cfg.rollout``, that policy plays ``cfg.rollout_share`` of
     the steps (drawn from the seed) of the episodes from ``cfg.rollout_from`` on, and the
     teacher is only asked there."""
-    from tqdm import tqdm
+    from hpsp.training.progress import progress_bar
 
     env, teacher = make_teacher_env(cfg)
     rollout = make_rollout(cfg, env)
@@ -263,7 +263,7 @@ def demonstrate(cfg: ImitationConfig, folder: str | Path, progress: bool = False
     columns = Columns(folder)
     kills = []
     share = np.random.default_rng(cfg.seed)
-    bar = tqdm(total=cfg.episodes, unit="episode", desc="demonstrate", disable=not progress)
+    bar = progress_bar(total=cfg.episodes, unit="episode", desc="demonstrate", progress=progress)
     for k in range(cfg.episodes):  # the teacher's own episodes first, then the rollout's
         obs, _ = env.reset(seed=cfg.seed + k)
         for player in players:
@@ -407,7 +407,8 @@ def losses(net, data: Demonstrations, firsts: np.ndarray, cfg: ImitationConfig):
 def fit(net, data: Demonstrations, cfg: ImitationConfig, progress: bool = False) -> list[dict]:
     """Trains ``net`` on the demonstrations; one row of losses per epoch."""
     import torch
-    from tqdm import tqdm
+
+    from hpsp.training.progress import progress_bar
 
     episodes = sorted(set(data.episode.tolist()))
     held = set(cfg.held_out()) & set(episodes)
@@ -434,7 +435,9 @@ def fit(net, data: Demonstrations, cfg: ImitationConfig, progress: bool = False)
     rng = np.random.default_rng(cfg.seed)
     optimizer = torch.optim.Adam(net.parameters(), lr=cfg.lr, eps=1e-5)
     per_epoch = max(1, len(train) // (cfg.batch_windows * cfg.window_steps))
-    bar = tqdm(total=cfg.epochs * per_epoch, unit="batch", desc="imitate", disable=not progress)
+    bar = progress_bar(
+        total=cfg.epochs * per_epoch, unit="batch", desc="imitate", progress=progress
+    )
     rows = []
     for epoch in range(cfg.epochs):
         net.train()

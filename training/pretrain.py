@@ -186,7 +186,7 @@ def collect(cfg: PretrainConfig, ae: Autoencoder, env=None, progress: bool = Fal
 
     ``env`` is the first layout's environment when the caller has it open (it is closed here).
     """
-    from tqdm import tqdm
+    from hpsp.training.progress import progress_bar
 
     env = env or make_env(cfg.scenario)
     first_layout = env.scenario.layout_seed
@@ -202,7 +202,7 @@ def collect(cfg: PretrainConfig, ae: Autoencoder, env=None, progress: bool = Fal
     )
     rng = np.random.default_rng(cfg.seed)
     walk = RandomWalk(rng)
-    bar = tqdm(total=n * frame_skip, unit="frame", desc="collect", disable=not progress)
+    bar = progress_bar(total=n * frame_skip, unit="frame", desc="collect", progress=progress)
     i = 0
     for k, steps in enumerate(per):
         layout = first_layout + k
@@ -257,7 +257,7 @@ def fit(
     ``on_epoch(rows, epoch)`` is called after each epoch. Returns the loss rows (``LOSS_FIELDS``)
     and whether Ctrl-C stopped it early (the rows and weights are then those reached).
     """
-    from tqdm import tqdm
+    from hpsp.training.progress import progress_bar
 
     train_index = np.flatnonzero(~data.heldout)
     heldout_index = np.flatnonzero(data.heldout)
@@ -271,7 +271,7 @@ def fit(
                 "audio_mse": audio_mse}  # fmt: skip
 
     rows = [heldout_row(0, 0)]
-    bar = tqdm(total=cfg.epochs * batches, unit="batch", desc="train", disable=not progress)
+    bar = progress_bar(total=cfg.epochs * batches, unit="batch", desc="train", progress=progress)
     step, interrupted = 0, False
     shown = np.array([rows[0]["image_mse"], rows[0]["audio_mse"]])
     try:

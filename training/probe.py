@@ -151,7 +151,7 @@ def probe(
     Raises:
         ValueError: as ``check_probe``, before any episode.
     """
-    from tqdm import tqdm
+    from hpsp.training.progress import progress_bar
 
     checked = spec if isinstance(spec, CheckedProbe) else check_probe(spec, scenario)
     spec, base, inputs, values = checked.spec, checked.scenario, checked.inputs, checked.values
@@ -162,7 +162,7 @@ def probe(
     policies = {"as is": spec.policy} | {
         key: f"held:{key}@{held_file.resolve()}:{spec.policy}" for key in inputs
     }
-    bar = tqdm(total=len(policies) * spec.trials, unit="episode", disable=not progress,
+    bar = progress_bar(total=len(policies) * spec.trials, unit="episode", progress=progress,
                leave=False)  # fmt: skip
     rows: dict[str, list[dict]] = {}
     for side, policy in policies.items():

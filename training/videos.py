@@ -71,10 +71,9 @@ def render_episodes(
 
     Returns, per video, its path and the episode's outcome and time.
     """
-    from tqdm import tqdm
-
     from hpsp.platform.env.backend import make_backend
     from hpsp.platform.video.recorder import Recorder, VideoSettings, render_episode
+    from hpsp.training.progress import progress_bar
 
     s = video_scenario(s)
     settings = VideoSettings(*size, agent_rate=agent_rate)
@@ -82,7 +81,7 @@ def render_episodes(
     recorder = Recorder(match, follow, settings)
     steps = math.ceil(s.time_limit_s / match.step_s - 1e-9)
     per_video = steps if agent_rate else steps * s.frame_skip
-    bar = tqdm(total=per_video * len(jobs), unit="frame", disable=not progress, leave=False)
+    bar = progress_bar(total=per_video * len(jobs), unit="frame", progress=progress, leave=False)
     recorder.on_frame = lambda: bar.update(1)
     done = []
     try:

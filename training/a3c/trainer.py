@@ -395,7 +395,8 @@ class RunState:
         progress: bool = False,
     ):
         from tensorboardX import SummaryWriter
-        from tqdm import tqdm
+
+        from hpsp.training.progress import progress_bar
 
         self.run, self.cfg = run, cfg
         payload = payload or {}
@@ -418,7 +419,9 @@ class RunState:
         self.episodes = 0
         self.skipped = 0
         self.started = time.perf_counter()
-        self.bar = tqdm(total=cfg.frames, initial=self.frames0, unit="frame", disable=not progress)
+        self.bar = progress_bar(
+            total=cfg.frames, initial=self.frames0, unit="frame", progress=progress
+        )
         self.next_checkpoint = self.frames0 + cfg.checkpoint_every_frames
         self.next_eval = self.frames0 + cfg.eval_every_frames
 

@@ -193,10 +193,9 @@ def run_scenario(
     Raises:
         UsageError: a bad input, named as its command-line option; nothing is written.
     """
-    from tqdm import tqdm
-
     from hpsp.training import evaluation as ev
     from hpsp.training.figures import run_summaries, summary_figure
+    from hpsp.training.progress import progress_bar
 
     check_number("--episodes", episodes, 1)
     check_number("--seed", seed, 0)
@@ -214,7 +213,7 @@ def run_scenario(
     start_backend(backend, address)
     policies = {name: spec.policy for name, spec in s.slot_specs()}
     print(f"{s.name}: {episodes} episodes from seed {seed}, time limit {s.time_limit_s:g} s")
-    bar = tqdm(total=episodes, unit="episode", disable=not progress, leave=False)
+    bar = progress_bar(total=episodes, unit="episode", progress=progress, leave=False)
 
     def finished(e: ev.Episode) -> None:
         bar.update(1)

@@ -8,8 +8,6 @@ import time
 from pathlib import Path
 from typing import Any
 
-from tqdm import tqdm
-
 from hpsp.platform.world import PARAMS as WORLD_PARAMS
 from hpsp.platform.world import generate_arena, generate_building
 from hpsp.platform.world.compile import agents_at_spawns, compile_plan
@@ -22,6 +20,7 @@ from hpsp.platform.world.export import (
 )
 from hpsp.platform.world.params import from_kwargs
 from hpsp.training.commands import UsageError, check_number, output_dir, refused_as
+from hpsp.training.progress import progress_bar
 
 PARAMS = {kind: WORLD_PARAMS[kind] for kind in ("building", "arena")}  # what world build makes
 MAX_AGENTS = 32
@@ -141,7 +140,7 @@ def build_world(
     output_dir(out)
     spawns = [s.name for s in plan.spawns][:agents]
     steps = ["compile", "MJCF", "plan JSON", "floor plans"] + (["GLB"] if glb else [])
-    bar = tqdm(steps, desc=f"{kind} seed {seed}", disable=not progress, leave=False)
+    bar = progress_bar(steps, desc=f"{kind} seed {seed}", progress=progress, leave=False)
     files: dict[str, list[Path]] = {}
     for step in bar:
         bar.set_postfix_str(step)
