@@ -12,6 +12,7 @@ $(BIN)/python:
 	$(BIN)/pip install --quiet --upgrade pip
 
 $(STAMP): pyproject.toml | $(BIN)/python
+	sh scripts/system-deps.sh
 	$(BIN)/pip install --quiet -e '.[test,vizdoom,ray,rllib]'
 	touch $(STAMP)
 

@@ -32,6 +32,7 @@ from hpsp.platform.vizdoom.params import BOT_POLICY, VizdoomParams
 from hpsp.platform.world.params import from_kwargs
 
 log = logging.getLogger(__name__)
+_SILENCE_SAID = False  # the warning that ViZDoom is silent without OpenAL, said once a process
 
 INSTALL_HINT = "pip install 'hpsp[vizdoom]'"
 # The smallest 4:3 screen above 84 pixels, resized bilinearly: at these ratios (1.90 across,
@@ -218,7 +219,9 @@ class VizdoomBackend:
         self._variables = [getattr(vzd.GameVariable, v) for v in variables]
         game.set_available_game_variables(self._variables)
         if obs.audio:
-            if ctypes.util.find_library("openal") is None:
+            global _SILENCE_SAID
+            if ctypes.util.find_library("openal") is None and not _SILENCE_SAID:
+                _SILENCE_SAID = True  # once a process
                 log.warning(
                     "ViZDoom's audio needs OpenAL (libopenal.so.1, e.g. apt-get install "
                     "libopenal1): without it the audio observation is silent"

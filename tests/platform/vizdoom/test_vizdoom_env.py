@@ -125,8 +125,9 @@ def test_one_shot_takes_one_round_and_is_heard(basic):
     weight = env.scenario.rewards.shots
     assert sum(info["reward_shots"] for *_, info in steps) == pytest.approx(weight * 1)
     loud = max(np.abs(o["audio"]).max() for o, *_ in steps[:3])
-    if not audible():
-        pytest.skip("OpenAL (libopenal.so.1) is missing: ViZDoom's audio is silent here")
+    # With the vizdoom extra installed, silence is a failure: `make` installs OpenAL
+    # (scripts/system-deps.sh), and without it ViZDoom's audio is silent.
+    assert audible(), "OpenAL (libopenal.so.1) is missing: apt-get install libopenal1"
     assert quiet < 1e-3  # nothing has fired yet: silence but for a bit of noise
     assert loud > 0.05
 
