@@ -46,3 +46,21 @@ def test_a_published_model_loads_and_plays_in_its_scenario(name):
         backend.close()
     assert entry["kills_image_held_greedy"] <= entry["kills_greedy"] / 3, "it looks"
     assert np.isfinite(entry["frames"])
+
+
+def test_a_published_model_plays_by_name_and_an_unknown_name_is_refused_listing_them():
+    from hpsp.agents.mdsl.models import model_path
+    from hpsp.platform.env.backend import make_backend
+    from hpsp.training.evaluation import play_episode
+
+    assert model_path("basic") == MODELS / INDEX["basic"]["file"]
+    s = load_scenario("basic", policies={"blue_0": "model:basic?sample"})
+    backend = make_backend(s)
+    try:
+        episode = play_episode(backend, 0, 900_000)
+    finally:
+        backend.close()
+    assert episode.slots["blue_0"]["policy"] == "model:basic?sample"
+    assert episode.slots["blue_0"]["kills"] == 1  # it aims (1.000 on the index's seeds)
+    with pytest.raises(ValueError, match=r"no published model 'nobody' in .*published: \[.*'basic'"):
+        make_backend(load_scenario("basic", policies={"blue_0": "model:nobody"}))

@@ -358,8 +358,8 @@ def compare_table(doc: dict[str, Any]) -> str:
 
 def acting(policy: str) -> str:
     """How a learned policy acts, for a table: ", greedy" or ", sampled" (its ``ckpt:`` or
-    ``run:`` name's ``?MODE``); "" for any other policy."""
-    if not policy.startswith(("ckpt:", "run:")):
+    ``model:`` or ``run:`` name's ``?MODE``); "" for any other policy."""
+    if not policy.startswith(("ckpt:", "model:", "run:")):
         return ""
     return ", sampled" if "?sample" in policy else ", greedy"
 

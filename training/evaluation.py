@@ -136,10 +136,16 @@ def episode_key(scenario: Scenario) -> str:
     import hpsp.training
 
     digest = hashlib.sha256(json.dumps(asdict(scenario), sort_keys=True, default=str).encode())
+    from hpsp.agents.mdsl.models import model_path
+
     for _, spec in scenario.slot_specs():
         kind, _, argument = spec.policy.partition(":")
-        if kind == "ckpt":
-            path = Path(argument.partition("?")[0])
+        if kind in ("ckpt", "model"):
+            name = argument.partition("?")[0]
+            try:
+                path = Path(name) if kind == "ckpt" else model_path(name)
+            except ValueError:
+                path = Path("")
             digest.update(path.read_bytes() if path.is_file() else b"no file")
     for package in (hpsp.platform, hpsp.agents, hpsp.training):
         digest.update(source_digest(Path(next(iter(package.__path__)))).encode())
