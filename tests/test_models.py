@@ -62,5 +62,7 @@ def test_a_published_model_plays_by_name_and_an_unknown_name_is_refused_listing_
         backend.close()
     assert episode.slots["blue_0"]["policy"] == "model:basic?sample"
     assert episode.slots["blue_0"]["kills"] == 1  # it aims (1.000 on the index's seeds)
-    with pytest.raises(ValueError, match=r"no published model 'nobody' in .*published: \[.*'basic'"):
+    with pytest.raises(
+        ValueError, match=r"no published model 'nobody' in .*published: \[.*'basic'"
+    ):
         make_backend(load_scenario("basic", policies={"blue_0": "model:nobody"}))

@@ -83,13 +83,9 @@ def check_policy(policy: str, slot: str, scenario: Scenario) -> Policy:
     Raises:
         ValueError: an unknown policy or profile; the message lists the names that exist.
     """
-    from hpsp.platform.env.policies import PolicyContext, make_policy
-    from hpsp.platform.timebase import TICK_S
+    from hpsp.platform.env.policies import make_policy, policy_context
 
-    team = dict(scenario.slot_specs())[slot].team
-    return make_policy(
-        policy, PolicyContext(slot, team, scenario.name, TICK_S, scenario.frame_skip)
-    )
+    return make_policy(policy, policy_context(scenario, slot))
 
 
 def trial_row(trial: int, side: str, e: Episode, slot: str) -> dict:

@@ -13,7 +13,8 @@ import tomllib
 from pathlib import Path
 from typing import Any
 
-from hpsp.agents.mdsl.policy import MemoryPolicy, make_policy as checkpoint_policy
+from hpsp.agents.mdsl.policy import MemoryPolicy
+from hpsp.agents.mdsl.policy import make_policy as checkpoint_policy
 
 
 def models_dir() -> Path:

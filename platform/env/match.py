@@ -21,7 +21,7 @@ from hpsp.platform.env.commands import action_to_command
 from hpsp.platform.env.metrics import SlotRecord, slot_metrics
 from hpsp.platform.env.observations import Observer
 from hpsp.platform.env.perception import Perception
-from hpsp.platform.env.policies import Policy, PolicyContext, act_all, make_policy
+from hpsp.platform.env.policies import Policy, act_all, make_policy, policy_context
 from hpsp.platform.env.rewards import Rewards
 from hpsp.platform.env.rooms import RoomTracker
 from hpsp.platform.env.scenario import Scenario
@@ -33,7 +33,7 @@ from hpsp.platform.sim.footsteps import Footsteps
 from hpsp.platform.sim.hearing import Hearing
 from hpsp.platform.sim.sight import Sight
 from hpsp.platform.sim.simulation import Simulation
-from hpsp.platform.timebase import TICK_S, audio_samples, step_s
+from hpsp.platform.timebase import audio_samples, step_s
 from hpsp.platform.world import GENERATORS
 from hpsp.platform.world.compile import World, compile_plan
 from hpsp.platform.world.plan import Plan
@@ -122,15 +122,8 @@ class Match:
         for name, spec in self.specs:
             if spec.policy == "learned":
                 continue
-            ctx = PolicyContext(
-                name,
-                spec.team,
-                self.scenario.name,
-                TICK_S,
-                self.scenario.frame_skip,
-                self.observation_space,
-                self.action_space,
-            )
+            ctx = policy_context(self.scenario, name, observation_space=self.observation_space,
+                                 action_space=self.action_space)  # fmt: skip
             out[name] = given[name] if name in given else make_policy(spec.policy, ctx)
         return out
 

@@ -13,7 +13,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass
 from importlib.metadata import entry_points
-from typing import Any, Protocol, runtime_checkable
+from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
 
 import gymnasium as gym
 import numpy as np
@@ -27,6 +27,10 @@ from hpsp.platform.sim.steering import (
     heading_error,
     step_towards,
 )
+from hpsp.platform.timebase import TICK_S
+
+if TYPE_CHECKING:
+    from hpsp.platform.env.scenario import Scenario
 
 ENTRY_POINT_GROUP = "hpsp.policies"
 
@@ -48,6 +52,21 @@ class PolicyContext:
     action_space: gym.spaces.MultiDiscrete | None = None
     feature_names: tuple[str, ...] = FEATURE_NAMES
     action_names: tuple[str, ...] = ACTION_NAMES
+
+
+def policy_context(
+    scenario: Scenario,
+    slot: str,
+    *,
+    observation_space: gym.spaces.Dict | None = None,
+    action_space: gym.spaces.MultiDiscrete | None = None,
+) -> PolicyContext:
+    """The context of ``slot`` in ``scenario``: its team, the scenario's name and timing, and
+    the backend's spaces where they are known (a backend's own slots)."""
+    team = dict(scenario.slot_specs())[slot].team
+    return PolicyContext(slot=slot, team=team, scenario=scenario.name, tick_s=TICK_S,
+                         frame_skip=scenario.frame_skip, observation_space=observation_space,
+                         action_space=action_space)  # fmt: skip
 
 
 @runtime_checkable

@@ -23,10 +23,10 @@ from hpsp.platform.env import spaces
 from hpsp.platform.env.backend import HOOK_EVENTS, StepResult
 from hpsp.platform.env.features import FEATURE_INDEX, FEATURE_NAMES
 from hpsp.platform.env.metrics import SlotRecord, slot_metrics
-from hpsp.platform.env.policies import Policy, PolicyContext, act_all, make_policy
+from hpsp.platform.env.policies import Policy, act_all, make_policy, policy_context
 from hpsp.platform.env.rewards import AMMO_THRESHOLD, TERMS, Rewards
 from hpsp.platform.env.scenario import Scenario
-from hpsp.platform.timebase import TICK_HZ, TICK_S, audio_samples, step_s, ticks
+from hpsp.platform.timebase import TICK_HZ, audio_samples, step_s, ticks
 from hpsp.platform.vizdoom import mapping
 from hpsp.platform.vizdoom.params import BOT_POLICY, VizdoomParams
 from hpsp.platform.world.params import from_kwargs
@@ -169,15 +169,8 @@ class VizdoomBackend:
                 raise ValueError(
                     f"only the player slot '{self.player}' takes a policy object, not '{slot}'"
                 )
-        ctx = PolicyContext(
-            self.player,
-            spec.team,
-            self.scenario.name,
-            TICK_S,
-            self.scenario.frame_skip,
-            self.observation_space,
-            self.action_space,
-        )
+        ctx = policy_context(self.scenario, self.player, observation_space=self.observation_space,
+                             action_space=self.action_space)  # fmt: skip
         policy = given.get(self.player) or make_policy(spec.policy, ctx)
         if policy.reads != "observation" and spec.policy not in ("idle", "random"):
             raise ValueError(

@@ -325,12 +325,9 @@ def _forget(memory: torch.Tensor, row: int) -> torch.Tensor:
 def learned_slot_policy(env, name: str):
     """The policy ``name`` made for ``env``'s learned slot (to ask, not to act: kickstarting's
     teacher); ValueError names an unknown policy."""
-    from hpsp.platform.env.policies import PolicyContext, make_policy
-    from hpsp.platform.timebase import TICK_S
+    from hpsp.platform.env.policies import make_policy, policy_context
 
     env = env.unwrapped
-    match, slot = env.match, env.slot
-    team = dict(match.scenario.slot_specs())[slot].team
-    ctx = PolicyContext(slot, team, match.scenario.name, TICK_S, match.scenario.frame_skip,
-                        env.observation_space, env.action_space)  # fmt: skip
-    return make_policy(name, ctx)
+    return make_policy(name, policy_context(env.scenario, env.slot,
+                                            observation_space=env.observation_space,
+                                            action_space=env.action_space))  # fmt: skip

@@ -110,9 +110,8 @@ def prepare(scenario: str, slots: dict[str, str], time_limit_s: float | None = N
     Raises:
         UsageError: an unknown scenario, slot, policy or profile, or a bad time limit.
     """
-    from hpsp.platform.env.policies import PolicyContext, make_policy
+    from hpsp.platform.env.policies import make_policy, policy_context
     from hpsp.platform.env.scenario import ScenarioError, load_scenario
-    from hpsp.platform.timebase import TICK_S
 
     with refused_as(None, ScenarioError):
         load_scenario(scenario)
@@ -128,7 +127,7 @@ def prepare(scenario: str, slots: dict[str, str], time_limit_s: float | None = N
     for name, spec in s.slot_specs():
         if spec.policy == "learned":
             continue
-        ctx = PolicyContext(name, spec.team, s.name, TICK_S, s.frame_skip)
+        ctx = policy_context(s, name)
         with refused_as("--slot", ValueError):  # make_policy's error for an unknown name
             reads.add(make_policy(spec.policy, ctx).reads)
     learned = s.learned_slots
