@@ -13,7 +13,7 @@ $(BIN)/python:
 
 $(STAMP): pyproject.toml | $(BIN)/python
 	sh scripts/system-deps.sh
-	$(BIN)/pip install --quiet -e '.[test,vizdoom,ray,rllib]'
+	$(BIN)/pip install --quiet -e '.[test,vizdoom,ray,rllib,sb3]'
 	touch $(STAMP)
 
 demo: $(STAMP)
