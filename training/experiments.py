@@ -684,6 +684,17 @@ def reach_table(plan: Plan, p: PlotSpec) -> list[str]:
     return rows
 
 
+NOTES = "## Notes"  # a results page's hand-written section, from this heading to the end
+
+
+def kept_notes(page: Path) -> str:
+    """The hand-written ``## Notes`` section of an experiment's page (kept when the page is
+    written again), or ""."""
+    text = page.read_text(encoding="utf-8") if page.is_file() else ""
+    at = text.find(f"\n{NOTES}\n")
+    return "\n" + text[at + 1 :] if at >= 0 else ""
+
+
 def results_markdown(plan: Plan, docs: dict[str, dict], command: str) -> str:
     """``results.md``: the runs with their frames and time, each evaluation's table, the plots."""
     from hpsp.training.compare import compare_table
@@ -790,6 +801,8 @@ def run_experiment(
     for p in exp.plots:
         print("plot:", ", ".join(str(path) for path in draw_plot(plan, p)))
     command = f"hpsp experiment {name_or_path}"
-    atomic_write_text(plan.out / "results.md", results_markdown(plan, docs, command))
+    page = plan.out / "results.md"
+    written = results_markdown(plan, docs, command) + kept_notes(page)
+    atomic_write_text(page, written)
     print(f"results: {plan.out / 'results.md'}")
     return plan

@@ -96,10 +96,14 @@ def test_an_experiment_runs_whole_then_keeps_what_is_done(tmp_path):
         p: p.stat().st_mtime_ns
         for p in (runs / "first" / "latest.pt", out / "second-vs-random" / "compare.json", model)
     }
+    notes = "## Notes\n\nWritten by hand: kept when the page is written again.\n"
+    (out / "results.md").write_text(results + "\n" + notes)
     again = hpsp(*args)
     assert again.returncode == 0, again.stderr
     assert again.stdout.count("done") == 3, again.stdout  # two runs and the evaluation
     assert {p: p.stat().st_mtime_ns for p in stamps} == stamps, "nothing done twice"
+    rewritten = (out / "results.md").read_text()
+    assert rewritten.endswith(notes) and rewritten.count("## Notes") == 1
     more = hpsp(*args[:2], "--runs", str(runs), "--out", str(out), "--dry-run")
     assert more.returncode == 0 and "done" in more.stdout
 
