@@ -34,7 +34,10 @@ from hpsp.training.a3c.trainer import (
     make_optimizer,
     make_worker,
 )
+from hpsp.training.a3c.worker import EpisodeReport, UpdateReport
 from hpsp.training.workers import enter_worker, worker_cores
+
+RESTARTED = ()  # an actor's reply after Ray restarted it: nothing to report
 
 
 class ParameterServer:
@@ -107,7 +110,7 @@ class WorkerActor:
 
         if self.restarted:
             self.restarted = False
-            return [("restarted", self.rank)]
+            return RESTARTED
         if start is not None:
             self._start(*start)
         started = time.perf_counter()
@@ -122,9 +125,9 @@ class WorkerActor:
         frames, updates = ray.get(pushed)
         self.frames = frames
         fps = stats.steps * worker.frame_skip / max(time.perf_counter() - started, 1e-9)
-        update = ("update", self.rank, frames, fps, trainer.update_summary(stats), skipped,
-                  worker.rng_state(), updates)  # fmt: skip
-        return [update] + [("episode", self.rank, frames, e) for e in stats.finished]
+        update = UpdateReport(self.rank, frames, fps, trainer.update_summary(stats), skipped,
+                              worker.rng_state(), updates)  # fmt: skip
+        return [update] + [EpisodeReport(self.rank, frames, e) for e in stats.finished]
 
 
 def train(
@@ -172,7 +175,7 @@ class RayWorkers:
     def _submit(self, rank: int, start: tuple[int, dict | None] | None = None) -> None:
         self.pending[self.actors[rank].step.remote(start)] = rank
 
-    def receive(self, timeout_s: float) -> list[tuple]:
+    def receive(self, timeout_s: float) -> list[UpdateReport | EpisodeReport]:
         ray = self.ray
         if not self.pending:
             time.sleep(min(timeout_s, 0.05))
@@ -184,13 +187,13 @@ class RayWorkers:
         for ref in ready:
             rank = self.pending.pop(ref)
             replies = ray.get(ref)
-            if replies[0][0] == "restarted":  # killed, out of memory: Ray restarted it
+            if replies == RESTARTED:  # killed, out of memory: Ray restarted it
                 self.restarted.append(rank)
                 continue
             update = replies[0]  # its random streams' array came read-only: a copy to keep
-            update[6]["actions"] = np.array(update[6]["actions"])
+            update.rng["actions"] = np.array(update.rng["actions"])
             messages += replies
-            self.frames, self.updates = replies[0][2], replies[0][7]
+            self.frames, self.updates = update.frames, update.updates
             if not self.stopping and self.frames < self.cfg.frames:
                 self._submit(rank)
         return messages

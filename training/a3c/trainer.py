@@ -46,6 +46,7 @@ from hpsp.training.a3c.config import (
     run_scenarios,
 )
 from hpsp.training.a3c.optim import SharedAdam, SharedRMSprop, warmup_lr
+from hpsp.training.a3c.worker import EpisodeReport, UpdateReport
 from hpsp.training.workers import enter_worker, worker_cores
 
 log = logging.getLogger(__name__)
@@ -296,10 +297,10 @@ def _work(rank: int, seed: int, rng: dict | None, core, cfg: A3CConfig, shared: 
             frames = shared.frames.value
         elapsed = time.perf_counter() - started
         fps = stats.steps * frame_skip / max(elapsed, 1e-9)
-        out.put(("update", rank, frames, fps, update_summary(stats), skipped, worker.rng_state()))
+        out.put(UpdateReport(rank, frames, fps, update_summary(stats), skipped, worker.rng_state()))
         started = time.perf_counter()
         for episode in stats.finished:
-            out.put(("episode", rank, frames, episode))
+            out.put(EpisodeReport(rank, frames, episode))
     worker.close()
 
 
@@ -435,13 +436,13 @@ class RunState:
         self.incarnations[rank] += 1
         log.warning("worker %d died (%s); restarted", rank, why)
 
-    def receive(self, message: tuple) -> None:
-        """Logs a worker's message: ``("update", rank, frames, fps, stats, skipped, rng,
-        updates)`` or ``("episode", rank, frames, episode)``."""
-        if message[0] == "update":
-            _, rank, frames, fps, stats, skipped, rng, updates = message
-            self.rng[rank] = rng
-            self.update(rank, frames, fps, stats, skipped, updates)
+    def receive(self, message: UpdateReport | EpisodeReport) -> None:
+        """Logs a worker's report."""
+        if isinstance(message, UpdateReport):
+            m = message
+            self.rng[m.rank] = m.rng
+            self.update(m.rank, m.frames, m.fps, m.stats, m.skipped, m.updates)
+            frames = m.frames
             self.bar.update(max(0, min(frames, self.cfg.frames) - self.bar.n))
             rate = (frames - self.frames0) / max(time.perf_counter() - self.started, 1e-9)
             postfix = {"fps": f"{rate:,.0f}"}
@@ -450,8 +451,7 @@ class RunState:
                             "kills": f"{np.mean(self.kills):.2f}"}  # fmt: skip
             self.bar.set_postfix(postfix)
         else:
-            _, rank, frames, episode = message
-            self.episode(rank, frames, episode)
+            self.episode(message.rank, message.frames, message.episode)
 
     def update(self, rank: int, frames: int, fps: float, stats: dict, skipped: bool, updates: int):
         self.skipped += skipped
@@ -616,13 +616,13 @@ class LocalWorkers:
         p.start()
         return p
 
-    def receive(self, timeout_s: float) -> list[tuple]:
+    def receive(self, timeout_s: float) -> list[UpdateReport | EpisodeReport]:
         try:
             message = self.out.get(timeout=timeout_s)
         except queue_module.Empty:
             return []
-        if message[0] == "update":
-            message = (*message, self.shared.updates.value)
+        if isinstance(message, UpdateReport):
+            message = dataclasses.replace(message, updates=self.shared.updates.value)
         return [message]
 
     def counters(self) -> tuple[int, int]:

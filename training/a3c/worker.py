@@ -55,6 +55,31 @@ def to_tensors(observations: list[dict[str, np.ndarray]]) -> dict[str, torch.Ten
     }
 
 
+@dataclass(frozen=True)
+class UpdateReport:
+    """A worker's report of one update: the run's frames after it, the worker's rate, the
+    rollout's losses (``update_summary``), whether a non-finite loss skipped it, the worker's
+    random streams (for an exact resume) and the run's update count (-1 until the pool sets
+    it)."""
+
+    rank: int
+    frames: int
+    fps: float
+    stats: dict
+    skipped: bool
+    rng: dict
+    updates: int = -1
+
+
+@dataclass(frozen=True)
+class EpisodeReport:
+    """An episode a worker finished: the run's frames when it was reported, its record."""
+
+    rank: int
+    frames: int
+    episode: dict
+
+
 class Worker:
     """Steps ``num_envs`` environments side by side with one local network, inferring their
     actions in one batch, and turns n steps of all of them into one gradient.
