@@ -24,8 +24,8 @@ weights load into a network of another key set key by key** (``load_matching``):
 blocks both have are taken, an extra encoder of the new network starts fresh with its decision
 block at zero (the loaded policy acts as it did until training gives the input a say), one it
 lacks is left out. Nothing is widened by hand. Every world's observation has the same keys (the
-objective included: "no room left" where there are no rooms), so a network built by the
-trainer reads them all but those a run switches off.
+objective included: "no room left" without the route hint); the trainer builds a network that
+reads them all but those a run switches off, and the objective only where the route hint is on.
 """
 
 from __future__ import annotations

@@ -183,3 +183,15 @@ def test_one_layout_for_every_episode_where_the_scenario_draws_a_new_one_each():
     assert train_command.config_from_args(args).regenerate_every is None
     with pytest.raises(ValueError, match="parameter 'regenerate_every' must be"):
         ImitationConfig(regenerate_every=-1)
+
+
+def test_without_the_route_hint_the_network_reads_no_objective():
+    """The arena, basic, the range: the key is there ("no room left" at every step), and a run's
+    network leaves it out, as it carries nothing."""
+    cfg = make_config(scenario="shooting-range", **SMALL)
+    env = make_env(cfg)
+    try:
+        assert "objective" in env.observation_space.spaces
+        assert not initial_network(cfg, env).cfg.use_objective
+    finally:
+        env.close()

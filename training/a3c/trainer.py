@@ -117,7 +117,8 @@ def episode_fields(envs: list) -> tuple[str, ...]:
 
 def network_config(cfg: A3CConfig, env) -> NetworkConfig:
     """The network's shape from the environment's spaces and the run's switches: it reads
-    every key the observation has (every world gives the objective) but those switched off."""
+    every key the observation has but those switched off, and the objective only where the
+    scenario gives the route hint (elsewhere it is "no room left" at every step: no input)."""
     from hpsp.platform.env.features import FEATURE_SCALES
     from hpsp.platform.env.spaces import DEFAULT_COMBOS, OBJECTIVE_SCALES, combo_table
 
@@ -126,7 +127,7 @@ def network_config(cfg: A3CConfig, env) -> NetworkConfig:
     objective = (
         {"use_objective": True, "n_objective": space["objective"].shape[0],
          "objective_scales": tuple(float(s) for s in OBJECTIVE_SCALES)}
-        if cfg.use_objective and "objective" in space.spaces
+        if cfg.use_objective and "objective" in space.spaces and _route_hint(env)
         else {}
     )  # fmt: skip
     return NetworkConfig(
@@ -144,6 +145,13 @@ def network_config(cfg: A3CConfig, env) -> NetworkConfig:
         action_mask=action_mask(cfg.actions, _scenario_actions(env)),
         **objective,
     )
+
+
+def _route_hint(env) -> bool:
+    """Whether an hpsp environment's scenario gives the route hint; True for anything that
+    only has the spaces (RLlib hands its module the spaces alone)."""
+    scenario = getattr(getattr(env, "unwrapped", None), "scenario", None)
+    return scenario is None or scenario.observation.objective
 
 
 def _scenario_actions(env) -> dict:
