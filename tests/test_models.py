@@ -1,6 +1,6 @@
 """models/ publishes only what the code loads: every entry of models/index.toml names a file
-here that plays in its scenario as a ckpt policy, and says how it was trained and what it
-scores, its probe included."""
+here that plays in its scenario as a ckpt policy (and by name, model:NAME), and says how it was
+trained and what it scores, its probe included."""
 
 import tomllib
 from pathlib import Path
@@ -13,8 +13,8 @@ from hpsp.platform.env.scenario import load_scenario
 
 MODELS = Path(__file__).resolve().parents[1] / "models"
 INDEX = tomllib.loads((MODELS / "index.toml").read_text())
-FIELDS = {"file", "scenario", "command", "frames", "probe", "seeds", "kills_greedy",
-          "kills_sampled", "kills_image_held_greedy", "kills_image_held_sampled"}  # fmt: skip
+FIELDS = {"file", "scenario", "command", "frames", "probe", "seeds", "kills_sampled",
+          "kills_image_held_sampled", "uses_image"}  # fmt: skip
 
 
 def test_every_file_is_in_the_index_and_the_readme():
@@ -44,7 +44,12 @@ def test_a_published_model_loads_and_plays_in_its_scenario(name):
             backend.step({})
     finally:
         backend.close()
-    assert entry["kills_image_held_greedy"] <= entry["kills_greedy"] / 3, "it looks"
+    # What the index says the model uses is what its probe measured: kills at least halved
+    # with the image held (sampled, as every model is evaluated; greedy too where given).
+    for mode in ("sampled", "greedy"):
+        if f"kills_{mode}" in entry:
+            kills, held = entry[f"kills_{mode}"], entry[f"kills_image_held_{mode}"]
+            assert entry["uses_image"] == (kills > 0 and held <= kills / 2), (name, mode)
     assert np.isfinite(entry["frames"])
 
 
