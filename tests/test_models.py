@@ -14,7 +14,10 @@ from hpsp.platform.env.scenario import load_scenario
 MODELS = Path(__file__).resolve().parents[1] / "models"
 INDEX = tomllib.loads((MODELS / "index.toml").read_text())
 FIELDS = {"file", "scenario", "command", "frames", "probe", "seeds", "kills_sampled",
-          "kills_image_held_sampled", "uses_image"}  # fmt: skip
+          "uses_image"}  # fmt: skip
+PROBED = {
+    "kills_image_held_sampled"
+}  # an entry whose probe is still to be run says uses_image = "unknown"
 
 
 def test_every_file_is_in_the_index_and_the_readme():
@@ -46,8 +49,9 @@ def test_a_published_model_loads_and_plays_in_its_scenario(name):
         backend.close()
     # What the index says the model uses is what its probe measured: kills at least halved
     # with the image held (sampled, as every model is evaluated; greedy too where given).
+    assert (entry["uses_image"] == "unknown") == (not set(entry) >= PROBED), name
     for mode in ("sampled", "greedy"):
-        if f"kills_{mode}" in entry:
+        if f"kills_image_held_{mode}" in entry:
             kills, held = entry[f"kills_{mode}"], entry[f"kills_image_held_{mode}"]
             assert entry["uses_image"] == (kills > 0 and held <= kills / 2), (name, mode)
     assert np.isfinite(entry["frames"])
