@@ -24,6 +24,7 @@ from hpsp.training.a3c.trainer import (
     run_envs,
     train,
 )
+from hpsp.training.a3c.worker import UpdateReport
 
 SMALL = {"workers": 2, "envs_per_worker": 2, "render": False, "memory_steps": 2, "n_steps": 10,
          "eval_episodes": 1}  # fmt: skip
@@ -246,8 +247,8 @@ def test_a_mixed_run_plays_each_scenario_on_every_worker_and_logs_which(tmp_path
 
 def test_a_mix_whose_inputs_differ_is_refused_before_anything_is_written(tmp_path):
     cfg = make_config(scenario="basic", mix="building-one-defender", **SMALL)
-    refusal = ("parameter 'mix': scenario 'building-one-defender' has another observation space "
-               r"than 'basic' \(differing: \['objective'\]\)")  # fmt: skip
+    refusal = ("parameter 'mix': scenario 'building-one-defender' has another route hint "
+               r"\(objective\) than 'basic' \(differing: True against False\)")  # fmt: skip
     with pytest.raises(ValueError, match=refusal):
         train(cfg, tmp_path / "run", progress=False)
     assert list((tmp_path / "run").iterdir()) == []
@@ -257,9 +258,9 @@ class StoppedWhileReading(LocalWorkers):
     """Workers whose driver gets SIGTERM in the middle of reading their messages: after it has
     taken an update off the queue and before it has logged it."""
 
-    def receive(self, timeout_s: float) -> list[tuple]:
+    def receive(self, timeout_s: float) -> list:
         messages = super().receive(timeout_s)
-        if any(m[0] == "update" for m in messages) and not self.shared.stop.is_set():
+        if any(isinstance(m, UpdateReport) for m in messages) and not self.shared.stop.is_set():
             os.kill(os.getpid(), signal.SIGTERM)
         return messages
 

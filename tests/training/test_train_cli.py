@@ -75,7 +75,7 @@ def test_bad_options_are_refused_before_anything_starts(tmp_path):
         (
             ("--mix", "building-one-defender"),
             "--mix: A3CConfig: parameter 'mix': scenario "
-            "'building-one-defender' has another observation space than 'basic'",
+            "'building-one-defender' has another route hint (objective) than 'basic'",
         ),
     ]:
         out = hpsp("train", *args, "--out", str(tmp_path / "r"))

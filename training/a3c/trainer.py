@@ -93,6 +93,12 @@ def _check_mix(envs: list) -> None:
             ("observation space", first.observation_space, env.observation_space),
             ("action space", first.action_space, env.action_space),
             ("frame skip", first.scenario.frame_skip, env.scenario.frame_skip),
+            # The same keys everywhere, but the network reads the objective only with the hint.
+            (
+                "route hint (objective)",
+                first.scenario.observation.objective,
+                env.scenario.observation.objective,
+            ),
         ):
             if a != b:
                 differ = (
