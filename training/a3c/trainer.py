@@ -153,17 +153,21 @@ def network_config(cfg: A3CConfig, env) -> NetworkConfig:
     )
 
 
+def _scenario(env):
+    """An hpsp environment's scenario; None for anything that only has the spaces (RLlib hands
+    its module the spaces alone)."""
+    return getattr(getattr(env, "unwrapped", None), "scenario", None)
+
+
 def _route_hint(env) -> bool:
-    """Whether an hpsp environment's scenario gives the route hint; True for anything that
-    only has the spaces (RLlib hands its module the spaces alone)."""
-    scenario = getattr(getattr(env, "unwrapped", None), "scenario", None)
+    """Whether the environment's scenario gives the route hint (True without a scenario)."""
+    scenario = _scenario(env)
     return scenario is None or scenario.observation.objective
 
 
 def _scenario_actions(env) -> dict:
-    """The ``[actions]`` table of an hpsp environment's scenario; {} for anything that only
-    has the spaces (RLlib hands its module the spaces alone)."""
-    scenario = getattr(getattr(env, "unwrapped", None), "scenario", None)
+    """The ``[actions]`` table of the environment's scenario ({} without one)."""
+    scenario = _scenario(env)
     return scenario.actions if scenario is not None else {}
 
 
