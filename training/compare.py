@@ -25,14 +25,16 @@ import csv
 import io
 import json
 import math
+from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Annotated, Any
 
 import numpy as np
 
 from hpsp.platform.env.policies import Policy
 from hpsp.platform.env.scenario import Scenario, with_policies
 from hpsp.platform.fileio import atomic_write_text
+from hpsp.platform.world.validation import Check, Where, validate_fields
 from hpsp.training.evaluation import (
     SLOT_METRICS,
     Episode,
@@ -42,6 +44,16 @@ from hpsp.training.evaluation import (
     rate_interval,
     run_episodes,
     text_table,
+)
+from hpsp.training.play import SLOTS, TIME_LIMIT, VIDEO_SIZE, WORKERS
+from hpsp.training.specs import (
+    POSITIONAL,
+    SCENARIO_HELP,
+    Arg,
+    Backend,
+    SpecError,
+    output_folder,
+    refuse,
 )
 
 SIDES = ("A", "B")
@@ -370,3 +382,93 @@ def _relative_text(f: dict[str, float]) -> str:
     if math.isnan(f["mean"]):
         return f"n/a ({f['undefined']})"
     return f"{f['mean']:+.1%} [{f['ci_low']:+.1%}, {f['ci_high']:+.1%}]"
+
+
+JOURNAL = "trials.partial.jsonl"  # the episodes played so far, in the output folder, until done
+
+
+@dataclass(frozen=True)
+class CompareSpec:
+    """Paired trials of policies ``a`` (the baseline) and ``b`` in slot ``in_`` of a scenario,
+    trial ``k`` on seed ``seed + k``; every other slot as ``slots`` gives it."""
+
+    scenario: Annotated[str, POSITIONAL, SCENARIO_HELP]
+    in_: Annotated[str, Arg(metavar="SLOT"), "the slot compared"]
+    a: Annotated[str, Arg(metavar="POLICY"), "policy A, the baseline"]
+    b: Annotated[str, Arg(metavar="POLICY"), "policy B"]
+    slots: SLOTS = field(default_factory=dict)
+    trials: Annotated[int, Check(1, 1_000_000), "paired trials"] = 500
+    seed: Annotated[int, Check(0, 2**31 - 1), "seed of the first trial"] = 0
+    workers: WORKERS = 1
+    time_limit_s: TIME_LIMIT = None
+    out: Annotated[Path, Arg(metavar="DIR"),
+                   "output folder (none: runs/compare/SCENARIO)"] | None = None  # fmt: skip
+    video: Annotated[Path, Arg(metavar="DIR"),
+                     "film the first trials of both sides into DIR"] | None = None
+    video_episodes: Annotated[int, Check(1, 10_000), "trials to film per side"] = 1
+    video_size: VIDEO_SIZE = "640x360"
+
+    def __post_init__(self):
+        validate_fields(self, Where("CompareSpec"))
+        if self.in_ in self.slots:
+            raise SpecError("slots", f"{self.in_} is the slot compared: give it a and b")
+        if self.video is not None and self.video_episodes > self.trials:
+            raise SpecError("video_episodes", f"films at most the {self.trials} trials played")
+
+    def journal(self, out: Path) -> Path:
+        """The file finished episodes are kept in until the results are written."""
+        return Path(out) / JOURNAL
+
+
+def compare_policies(
+    spec: CompareSpec, backend: Backend = Backend(), progress: bool = True
+) -> dict[str, Any]:
+    """Checks ``spec``, plays its paired trials and writes ``compare.json``, ``compare.csv``
+    and ``compare.png`` to its folder (then the videos it asks for).
+
+    Every input is checked and the folders created before the first episode (SpecError naming
+    the field). Cut off, it goes on where it stopped when run again with the same folder: the
+    finished episodes are kept in ``JOURNAL`` there until the results are written (those
+    whose scenario, checkpoints or hpsp code changed are played again).
+
+    Returns:
+        ``comparison`` (``compare``'s document), the paths ``json``, ``csv``, ``figure`` and
+        ``videos`` ([(side, {path, outcome, time_s})]).
+    """
+    from hpsp.training.figures import summary_figure
+    from hpsp.training.play import prepare
+    from hpsp.training.videos import parse_size, render_episodes
+
+    size = parse_size(spec.video_size, "video_size")
+    s = prepare(spec.scenario, spec.slots, spec.time_limit_s)
+    if spec.in_ not in s.slot_names:
+        raise SpecError("in_", f"must be one of the slots {s.slot_names}, got '{spec.in_}'")
+    for name, policy in (("a", spec.a), ("b", spec.b)):
+        with refuse(name, ValueError):  # make_policy's error for an unknown name
+            check_policy(policy, spec.in_, s)
+    # Each side checked as hpsp run checks a run (other slots, learned slots, time limit);
+    # both then play with the same observation settings, the fuller if they differ.
+    sides = [prepare(spec.scenario, spec.slots | {spec.in_: p}, spec.time_limit_s)
+             for p in (spec.a, spec.b)]  # fmt: skip
+    base = max(sides, key=lambda v: (v.observation.render, v.observation.audio))
+    video = output_folder(spec.video, "video") if spec.video is not None else None
+    out = output_folder(spec.out if spec.out is not None else Path("runs/compare") / s.name)
+    journal = spec.journal(out)
+    backend.start()
+    doc = compare(base, spec.in_, spec.a, spec.b, spec.trials, spec.seed, spec.workers, progress,
+                  backend.backend, journal)  # fmt: skip
+    paths: dict[str, Any] = write_compare(doc, out)
+    labels = {f"{side}: {doc['summaries'][side]['policy']}": doc["summaries"][side]
+              for side in SIDES}  # fmt: skip
+    paths["figure"] = summary_figure(labels, out / "compare.png",
+                                     f"{s.name}, {spec.in_}: {spec.trials} trials")  # fmt: skip
+    journal.unlink(missing_ok=True)  # the results are written
+    paths["videos"] = []
+    if video is not None:
+        for side, policy in zip(SIDES, (spec.a, spec.b), strict=True):
+            variant = with_policies(base, {spec.in_: policy})
+            jobs = [(k, spec.seed + k, video / f"{side}_trial{k}_seed{spec.seed + k}.mp4")
+                    for k in range(spec.video_episodes)]  # fmt: skip
+            films = render_episodes(variant, spec.in_, jobs, size, progress=progress)
+            paths["videos"] += [(side, film) for film in films]
+    return {"comparison": doc} | paths

@@ -33,6 +33,8 @@ import numpy as np
 from hpsp.platform.env.spaces import ACTION_BRANCHES, ACTION_NAMES, ACTION_SIZES
 from hpsp.platform.fileio import atomic_write_text
 from hpsp.platform.world.validation import Check, Where, validate_fields
+from hpsp.training.a3c.config import BRANCHES
+from hpsp.training.specs import POSITIONAL, SCENARIO_HELP, SLOTS_HELP, Arg, SpecError, refuse
 
 if TYPE_CHECKING:
     import torch
@@ -48,69 +50,97 @@ class ShortEpisodesError(ValueError):
 class ImitationConfig:
     """Everything an imitation run is made of; saved beside its weights."""
 
-    scenario: str = "arena-deathmatch"
-    teacher: str = "fsm"  # a policy name for the learned slot (it reads Perception)
-    episodes: Annotated[int, Check(2, 100_000)] = 24  # the last sixth held out (held_out)
-    time_limit_s: Annotated[float, Check(0.0, 3600.0, low_open=True)] | None = None
-    seed: Annotated[int, Check(0, 2**31 - 1)] = 500_000  # episode k plays seed + k
-    epochs: Annotated[int, Check(1, 1000)] = 8
-    batch_windows: Annotated[int, Check(1, 4096)] = 16
-    window_steps: Annotated[int, Check(1, 1000)] = 8
-    lr: Annotated[float, Check(0.0, 1.0, low_open=True)] = 3e-4
-    value_coef: Annotated[float, Check(0.0, 100.0)] = 0.5
-    gamma: Annotated[float, Check(0.0, 1.0)] = 0.99
-    memory_steps: Annotated[int, Check(0, 32)] = 5
-    memory_stride: Annotated[int, Check(1, 64)] = 1
+    scenario: Annotated[str, POSITIONAL,
+                        SCENARIO_HELP + " with one learned slot"] = "arena-deathmatch"
+    teacher: Annotated[str, Arg(metavar="POLICY"),
+                       "the policy imitated in the learned slot (it reads Perception)"] = "fsm"
+    episodes: Annotated[int, Check(2, 100_000),
+                        "episodes the teacher plays, the last sixth held out"] = 24
+    time_limit_s: Annotated[float, Check(0.0, 3600.0, low_open=True),
+                            "episode length, seconds (none: the scenario's)"] | None = None
+    seed: Annotated[int, Check(0, 2**31 - 1),
+                    "episode k plays seed + k; also the minibatch order"] = 500_000
+    epochs: Annotated[int, Check(1, 1000), "passes over the demonstrations"] = 8
+    batch_windows: Annotated[int, Check(1, 4096),
+                             "windows of consecutive steps a minibatch"] = 16
+    window_steps: Annotated[int, Check(1, 1000),
+                            "steps a window, its memory built as acting builds it"] = 8
+    lr: Annotated[float, Check(0.0, 1.0, low_open=True), "Adam's learning rate"] = 3e-4
+    value_coef: Annotated[float, Check(0.0, 100.0), "value loss weight"] = 0.5
+    gamma: Annotated[float, Check(0.0, 1.0), "discount of the teacher's returns"] = 0.99
+    memory_steps: Annotated[int, Check(0, 32), "K, the steps remembered"] = 5
+    memory_stride: Annotated[int, Check(1, 64),
+                             "steps between remembered ones (4: K = 5 spans 20 steps)"] = 1
     # A window's memory first filled from the memory's span of steps before it in its episode
     # (their codes computed, no loss on them), as acting has it. Off, a window starts with an
     # empty memory: with K = 5 and 8-step windows, 5 of a window's 8 steps are learnt with a
     # memory partly empty, which acting sees only in an episode's first K steps.
-    warm_memory: bool = False
-    use_audio: bool = True
-    use_features: bool = True
-    use_objective: bool = True  # off: the student reads no route hint (the teacher plays as ever)
+    warm_memory: Annotated[bool, "each window's memory first filled from the steps before it "
+                           "in its episode, as acting has it"] = False  # fmt: skip
+    use_audio: Annotated[bool, "ablation: the student reads no audio"] = True
+    use_features: Annotated[bool, "ablation: the student reads no game features"] = True
+    use_objective: Annotated[bool, "ablation: the student reads no route hint where the "
+                             "scenario gives one (the teacher plays as ever)"] = True  # fmt: skip
     # A new layout every so many episodes, 0 one layout for all; None: the scenario's own.
-    regenerate_every: Annotated[int, Check(0, 100_000)] | None = None
-    # Action branches ("weapon", comma separated) whose teacher's labels are class-balanced in
-    # each minibatch, as kickstart_balance does: the FSM clearer attacks on 2% of its steps.
-    balance: str = ""
-    init: str = ""  # a checkpoint the student starts from (else fresh weights)
+    regenerate_every: Annotated[int, Check(0, 100_000),
+                                "the demonstrations' layouts: a new one every N episodes, 0 the "
+                                "scenario's one for all (none: the scenario's own)"] | None = None
+    # Action branches (weapon) whose teacher's labels are class-balanced in each minibatch, as
+    # kickstart_balance does: the FSM clearer attacks on 2% of its steps.
+    balance: Annotated[tuple[str, ...], BRANCHES, Arg(metavar="BRANCH[,BRANCH]"),
+                       "action branches whose teacher's labels are class-balanced in each "
+                       "minibatch (weapon: the teacher's rare attacks weigh as much as its other "
+                       "steps)"] = ()  # fmt: skip
+    init: Annotated[str, Arg(metavar="CKPT"),
+                    "a checkpoint the student starts from (none: fresh weights)"] = ""
     # The other slots' policies, as `hpsp run --slot` gives them ({"red": "fsm-defender:normal"}).
-    policies: dict = field(default_factory=dict)
+    slots: Annotated[dict[str, str], Arg(metavar="SLOT=POLICY"), SLOTS_HELP] = field(
+        default_factory=dict)
     # DAgger: a policy (the student so far, "ckpt:PATH?sample") that plays rollout_share of the
     # demonstrations' steps while the teacher labels every state, so that the student learns
     # the teacher's action in the states it reaches itself (an empty magazine, say), which the
     # teacher's own episodes seldom visit. "" is off: the teacher plays every step.
-    rollout: str = ""
-    rollout_share: Annotated[float, Check(0.0, 1.0)] = 1.0
+    rollout: Annotated[str, Arg(metavar="POLICY"),
+                       "DAgger: a policy (the student so far, ckpt:PATH?sample) that plays the "
+                       "demonstrations while the teacher labels every state it reaches"] = ""
+    rollout_share: Annotated[float, Check(0.0, 1.0),
+                             "with rollout: the share of steps it plays, the rest the "
+                             "teacher's"] = 1.0  # fmt: skip
     # The first episode the rollout plays: the ones before are the teacher's own (DAgger's
     # aggregate, the teacher's demonstrations beside the student's labelled states).
-    rollout_from: Annotated[int, Check(0, 100_000)] = 0
+    rollout_from: Annotated[int, Check(0, 100_000),
+                            "with rollout: the first episode it plays, the ones before the "
+                            "teacher's own"] = 0  # fmt: skip
     # The share of each minibatch's windows drawn from those where the teacher had an enemy in
     # view on some step (its Perception, kept beside the labels to weigh them, never an input):
     # the FSM clearer has an enemy in view on about 2% of its steps in the headline's building,
     # so fighting is 2% of what it shows. 0 draws every window alike.
-    engaged_share: Annotated[float, Check(0.0, 1.0)] = 0.0
+    engaged_share: Annotated[float, Check(0.0, 1.0),
+                             "the share of each minibatch's windows drawn from those where the "
+                             "teacher had an enemy in view"] = 0.0  # fmt: skip
     # Logit adjustment after training: each balanced branch's logits are moved by
     # prior_correction * log(the share of each of its labels in the training episodes), so that
     # the attacks the balance taught as often as "none" come back to the teacher's rate (1: all
     # the way; 0: the balanced student as it learnt).
-    prior_correction: Annotated[float, Check(0.0, 2.0)] = 0.0
+    prior_correction: Annotated[float, Check(0.0, 2.0),
+                                "with balance: after training, move the balanced branches' "
+                                "logits by T * log(each label's share)"] = 0.0  # fmt: skip
     # The held-out figures after each epoch read the window starting every so many steps of
     # each held-out episode (spaced_windows): 1 every window, window_steps each step once, at
     # a window_steps-th of the cost (with the memory warmed, the evaluation can take longer
     # than the training). Spaced, the figures move by about 0.02 nats.
-    held_out_every: Annotated[int, Check(1, 1000)] = 1
+    held_out_every: Annotated[int, Check(1, 1000),
+                              "the held-out figures from the window starting every N steps of "
+                              "each held-out episode"] = 1  # fmt: skip
 
     def __post_init__(self):
-        from hpsp.training.a3c.config import branch_indices, check_policy_names
+        from hpsp.training.a3c.config import check_policy_names
 
         validate_fields(self, Where("ImitationConfig"))
-        branch_indices(self.balance, "ImitationConfig: parameter 'balance'")
         if self.prior_correction and not self.balance:
             raise ValueError("ImitationConfig: parameter 'prior_correction' corrects the balanced "
                              "branches, and there are none (give balance)")  # fmt: skip
-        named = [("policies", p) for p in self.policies.values()]
+        named = [("slots", p) for p in self.slots.values()]
         named += [("rollout", self.rollout)] if self.rollout else []
         check_policy_names("ImitationConfig", named)
 
@@ -157,7 +187,7 @@ def _a3c_config(cfg: ImitationConfig):
                        memory_stride=cfg.memory_stride, use_audio=cfg.use_audio,
                        use_features=cfg.use_features, use_objective=cfg.use_objective,
                        regenerate_every=cfg.regenerate_every, init=cfg.init,
-                       policies=cfg.policies)  # fmt: skip
+                       slots=cfg.slots)  # fmt: skip
 
 
 def student(cfg: ImitationConfig):
@@ -184,7 +214,7 @@ def make_teacher_env(cfg: ImitationConfig):
     overrides = {} if cfg.time_limit_s is None else {"time_limit_s": cfg.time_limit_s}
     if cfg.regenerate_every is not None:  # the demonstrations' layouts
         overrides["regenerate_every"] = cfg.regenerate_every
-    env = HpspEnv(cfg.scenario, policies=cfg.policies, **overrides)
+    env = HpspEnv(cfg.scenario, policies=cfg.slots, **overrides)
     return env, learned_slot_policy(env, cfg.teacher)
 
 
@@ -203,6 +233,24 @@ def check_teacher(cfg: ImitationConfig) -> None:
         make_rollout(cfg, env)
     finally:
         env.close()
+
+
+def check_config(cfg: ImitationConfig) -> None:
+    """Refuses, naming the field, what only the scenario can tell: an unknown scenario, a slot
+    it lacks, a teacher or rollout that cannot play, an init checkpoint of another shape."""
+    from hpsp.platform.env.scenario import ScenarioError, load_scenario
+
+    with refuse("scenario", ScenarioError):
+        load_scenario(cfg.scenario)
+    with refuse("slots", ScenarioError):
+        load_scenario(cfg.scenario, policies=cfg.slots)
+    with refuse("teacher", ValueError):  # make_policy's error lists the policies
+        check_teacher(cfg)
+    if cfg.init:
+        if not Path(cfg.init).is_file():
+            raise SpecError("init", f"no checkpoint at '{cfg.init}'")
+        with refuse("init", ValueError):  # another network's shape
+            student(cfg)
 
 
 def discounted(rewards: np.ndarray, gamma: float) -> np.ndarray:
@@ -394,7 +442,7 @@ def losses(net, data: Demonstrations, firsts: np.ndarray, cfg: ImitationConfig):
     rows = (firsts[None, :] + np.arange(length)[:, None]).reshape(-1)  # time-major
     out = net(_observations(data, rows), memory)
     actions = torch.from_numpy(data.actions[rows])
-    ce = teacher_cross_entropy(out.logits, actions, branch_indices(cfg.balance, "balance"))
+    ce = teacher_cross_entropy(out.logits, actions, branch_indices(cfg.balance))
     value = torch.nn.functional.mse_loss(out.value, torch.from_numpy(data.returns[rows]))
     greedy = torch.stack([logits.argmax(-1) for logits in out.logits], dim=1)
     agree = float((greedy == actions).all(dim=1).float().mean())
@@ -543,7 +591,7 @@ def imitate(cfg: ImitationConfig, out: str | Path, progress: bool = True) -> dic
             from hpsp.training.a3c.config import branch_indices
 
             trained = set(data.episode.tolist()) - set(cfg.held_out())
-            shares = label_shares(data, trained, branch_indices(cfg.balance, "balance"))
+            shares = label_shares(data, trained, branch_indices(cfg.balance))
             correct_priors(net, shares, cfg.prior_correction)
         del data  # the memory maps, before their files go
     atomic_write_text(out / "config.json", json.dumps(dataclasses.asdict(cfg), indent=2) + "\n")

@@ -35,6 +35,7 @@ from hpsp.platform.env.features import FEATURE_INDEX
 from hpsp.platform.env.spaces import ACTION_NAMES
 from hpsp.platform.fileio import atomic_write_text
 from hpsp.platform.world.validation import Check, Where, validate_fields
+from hpsp.training.specs import POSITIONAL, SCENARIO_HELP
 from hpsp.training.figures import save_figure
 
 # A collection lives in memory, about 22 kB an observation at 84x84: a million ticks at frame
@@ -57,14 +58,19 @@ class PretrainConfig:
     ``seed`` seeds the walk, the initial weights and the minibatch order.
     """
 
-    scenario: str = "basic"
-    frames: Annotated[int, Check(1, MAX_FRAMES)] = 40_000
-    seeds: Annotated[int, Check(1, 1000)] = 4
-    epochs: Annotated[int, Check(1, 10_000)] = 10
-    batch_size: Annotated[int, Check(1, 4096)] = 64
-    lr: Annotated[float, Check(0.0, 1.0, low_open=True)] = 1e-3
-    seed: Annotated[int, Check(0, 2**31 - 1)] = 0
-    heldout_fraction: Annotated[float, Check(0.0, 0.5, low_open=True)] = 0.1
+    scenario: Annotated[str, POSITIONAL, SCENARIO_HELP + " with one learned slot"] = "basic"
+    frames: Annotated[int, Check(1, MAX_FRAMES),
+                      "ticks of random walk to collect, frame skip counted as hpsp train counts "
+                      "them, shared out over the layouts"] = 40_000  # fmt: skip
+    seeds: Annotated[int, Check(1, 1000), "layouts walked: the scenario's layout_seed and the "
+                     "ones after it"] = 4  # fmt: skip
+    epochs: Annotated[int, Check(1, 10_000), "passes over the observations"] = 10
+    batch_size: Annotated[int, Check(1, 4096), "observations a minibatch"] = 64
+    lr: Annotated[float, Check(0.0, 1.0, low_open=True), "Adam's learning rate"] = 1e-3
+    seed: Annotated[int, Check(0, 2**31 - 1),
+                    "seeds the walk, the initial weights and the minibatch order"] = 0
+    heldout_fraction: Annotated[float, Check(0.0, 0.5, low_open=True),
+                                "the end of each layout's walk held out"] = 0.1
 
     def __post_init__(self):
         validate_fields(self, Where("PretrainConfig"))
@@ -165,6 +171,20 @@ def make_env(scenario: str, layout_seed: int | None = None):
     if layout_seed is None:
         return HpspEnv(scenario)
     return HpspEnv(scenario, layout_seed=layout_seed)
+
+
+def check_config(cfg: PretrainConfig) -> None:
+    """Refuses, naming the field, a scenario that cannot be loaded or walked, or too few
+    frames for its layouts."""
+    from hpsp.platform.env.scenario import ScenarioError, load_scenario
+    from hpsp.training.specs import refuse
+
+    with refuse("scenario", ScenarioError):
+        scenario = load_scenario(cfg.scenario)
+    with refuse("scenario", ValueError):
+        check_scenario(scenario)
+    with refuse("frames", ValueError):
+        layout_steps(cfg, scenario.frame_skip)
 
 
 def check_scenario(scenario) -> None:

@@ -21,7 +21,7 @@ sides with 95% intervals, and the paired difference held - as is with its paired
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Annotated, Any
 
@@ -32,6 +32,8 @@ from hpsp.platform.fileio import atomic_write_bytes, atomic_write_text
 from hpsp.platform.world.validation import Check, Where, validate_fields
 from hpsp.training.compare import figure_interval, figure_values, paired_differences, trial_row
 from hpsp.training.evaluation import run_episodes, text_table
+from hpsp.training.play import SLOTS, WORKERS
+from hpsp.training.specs import POSITIONAL, SCENARIO_HELP, Arg, SpecError, output_folder, refuse
 
 # The inputs a probe can hold, and what each is held at (the module docstring says why).
 HOLDS = {
@@ -47,25 +49,35 @@ HELD_FILE = "held.npz"
 
 @dataclass(frozen=True)
 class ProbeSpec:
-    """One probe: the policy in ``slot`` of ``scenario``, ``trials`` unseen seeds from
-    ``seed``, each input of ``inputs`` (empty: every input of ``HOLDS`` the observation has)
-    held in turn; the reference episode's seed is ``reference_seed`` (None: the seed after
-    the last trial)."""
+    """One probe: ``policy`` in slot ``in_`` of ``scenario`` (the other slots as ``slots``
+    gives them), ``trials`` unseen seeds from ``seed``, each input of ``inputs`` (none named:
+    every input of ``HOLDS`` the observation has) held in turn; the reference episode's seed is
+    ``reference_seed`` (None: the seed after the last trial)."""
 
-    policy: str
-    slot: str = "blue_0"
-    inputs: tuple[str, ...] = ()
-    trials: Annotated[int, Check(1, 100_000)] = 100
-    seed: Annotated[int, Check(0, 2**31 - 1)] = 900_000
-    reference_seed: Annotated[int, Check(0, 2**31 - 1)] | None = None
-    workers: Annotated[int, Check(1, 256)] = 1
+    policy: Annotated[str, POSITIONAL, "the policy probed: ckpt:PATH[?MODE], model:NAME, or any "
+                      "policy that reads observations"]  # fmt: skip
+    scenario: Annotated[str, POSITIONAL, SCENARIO_HELP]
+    in_: Annotated[str, Arg(metavar="SLOT"), "the slot the policy plays"] = "blue_0"
+    inputs: Annotated[tuple[str, ...], Check(choices=tuple(HOLDS)), Arg(metavar="KEY[,KEY]"),
+                      f"the inputs to hold, of {', '.join(HOLDS)} (none named: every one the "
+                      "observation has)"] = ()  # fmt: skip
+    trials: Annotated[int, Check(1, 100_000), "seeds"] = 100
+    seed: Annotated[int, Check(0, 2**31 - 1),
+                    "seed of the first trial; keep it off the training seeds"] = 900_000
+    reference_seed: Annotated[int, Check(0, 2**31 - 1),
+                              "the episode whose first frame and features are held (none: the "
+                              "seed after the last trial)"] | None = None  # fmt: skip
+    slots: SLOTS = field(default_factory=dict)
+    workers: WORKERS = 1
+    out: Annotated[Path, Arg(metavar="DIR"),
+                   "output folder (none: runs/probe/SCENARIO)"] | None = None  # fmt: skip
 
     def __post_init__(self):
         validate_fields(self, Where("ProbeSpec"))
-        unknown = [k for k in self.inputs if k not in HOLDS]
-        if unknown or len(set(self.inputs)) < len(self.inputs):
-            raise ValueError(f"ProbeSpec: parameter 'inputs' names each of {list(HOLDS)} at "
-                             f"most once, got {list(self.inputs)}")  # fmt: skip
+        if len(set(self.inputs)) < len(self.inputs):
+            raise SpecError("inputs", f"names each input at most once, got {list(self.inputs)}")
+        if self.in_ in self.slots:
+            raise SpecError("slots", f"{self.in_} is the probed slot (in_)")
 
 
 def held_values(scenario: Scenario, slot: str, reference_seed: int) -> dict[str, np.ndarray]:
@@ -113,27 +125,24 @@ def check_probe(spec: ProbeSpec, scenario: Scenario) -> CheckedProbe:
     """
     from hpsp.training.compare import check_policy
 
-    if spec.slot not in scenario.slot_names:
-        raise ValueError(f"ProbeSpec: parameter 'slot' must be one of {scenario.slot_names}, "
-                         f"got '{spec.slot}'")  # fmt: skip
-    base = with_policies(scenario, {spec.slot: spec.policy})
+    if spec.in_ not in scenario.slot_names:
+        raise SpecError("in_", f"must be one of {scenario.slot_names}, got '{spec.in_}'")
+    base = with_policies(scenario, {spec.in_: spec.policy})
     learned = [n for n, s in base.slot_specs() if s.policy == "learned"]
     if learned:
-        raise ValueError(f"ProbeSpec: slot '{learned[0]}' is learned: give it a policy")
-    try:
-        built = check_policy(spec.policy, spec.slot, base)
-    except ValueError as e:
-        raise ValueError(f"ProbeSpec: parameter 'policy': {e}") from e
+        raise SpecError("slots", f"slot '{learned[0]}' is learned: give it a policy")
+    with refuse("policy", ValueError):
+        built = check_policy(spec.policy, spec.in_, base)
     if built.reads != "observation":
-        raise ValueError(f"ProbeSpec: parameter 'policy': '{spec.policy}' reads no observation "
-                         "(it plays from its own perception): no input to hold")  # fmt: skip
+        raise SpecError("policy", f"'{spec.policy}' reads no observation (it plays from its own "
+                        "perception): no input to hold")  # fmt: skip
     reference = spec.reference_seed
     if reference is None:
         reference = spec.seed + spec.trials
     elif spec.seed <= reference < spec.seed + spec.trials:
-        raise ValueError(f"ProbeSpec: parameter 'reference_seed' ({reference}) must lie outside "
-                         f"the trials' seeds [{spec.seed}, {spec.seed + spec.trials})")  # fmt: skip
-    values = held_values(base, spec.slot, reference)
+        raise SpecError("reference_seed", f"({reference}) must lie outside the trials' seeds "
+                        f"[{spec.seed}, {spec.seed + spec.trials})")  # fmt: skip
+    values = held_values(base, spec.in_, reference)
     # By default every input that varies: without the route hint the objective is always
     # "no room left" already, and holding it would replay the same episodes.
     constant = () if base.observation.objective else ("objective",)
@@ -144,7 +153,7 @@ def check_probe(spec: ProbeSpec, scenario: Scenario) -> CheckedProbe:
 def probe(
     spec: ProbeSpec | CheckedProbe, scenario: Scenario | None, out: Path, progress: bool = False
 ) -> dict[str, Any]:
-    """Plays the probe of ``spec`` in ``scenario`` (every slot but ``spec.slot`` with the
+    """Plays the probe of ``spec`` in ``scenario`` (every slot but ``spec.in_`` with the
     policy it keeps; a ``CheckedProbe`` carries its own) and returns its document; the held
     values go to ``out/held.npz``.
 
@@ -167,10 +176,10 @@ def probe(
     rows: dict[str, list[dict]] = {}
     for side, policy in policies.items():
         bar.set_description(f"{spec.policy} {side if side == 'as is' else side + ' held'}")
-        variant = with_policies(base, {spec.slot: policy})
+        variant = with_policies(base, {spec.in_: policy})
         played = run_episodes(variant, spec.trials, spec.seed, spec.workers,
                               on_episode=lambda _: bar.update(1))  # fmt: skip
-        rows[side] = [trial_row(k, side, e, spec.slot) for k, e in enumerate(played)]
+        rows[side] = [trial_row(k, side, e, spec.in_) for k, e in enumerate(played)]
     bar.close()
     values_of = {side: figure_values(r) for side, r in rows.items()}
     figures = {
@@ -192,7 +201,7 @@ def probe(
     }
     return {
         "scenario": base.name,
-        "slot": spec.slot,
+        "slot": spec.in_,
         "policy": spec.policy,
         "trials": spec.trials,
         "seeds": [spec.seed, spec.seed + spec.trials - 1],
@@ -203,6 +212,20 @@ def probe(
         "held": held,
         "rows": [r for side in rows for r in rows[side]],
     }
+
+
+def probe_policy(spec: ProbeSpec, progress: bool = True) -> dict[str, Any]:
+    """The probe as ``hpsp probe`` plays it: ``spec.scenario`` loaded with its slots, checked
+    (SpecError naming the field) before any episode, played, and written to its folder.
+
+    Returns the document and the paths written (``json``, ``csv``, ``figure``).
+    """
+    from hpsp.training.play import prepare
+
+    scenario = prepare(spec.scenario, spec.slots | {spec.in_: spec.policy})
+    out = output_folder(spec.out if spec.out is not None else Path("runs/probe") / scenario.name)
+    doc = probe(check_probe(spec, scenario), None, out, progress)
+    return {"probe": doc} | write_probe(doc, out)
 
 
 def _npz_bytes(values: dict[str, np.ndarray]) -> bytes:

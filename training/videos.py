@@ -1,17 +1,19 @@
-"""Videos of evaluation episodes: the checks of their options and filming a list of episodes.
-
-Shared by ``hpsp render``, ``hpsp run --video`` and the demo (and ``hpsp compare`` later).
+"""Videos of episodes: ``hpsp render``'s job (``render(RenderSpec(...))``), the checks of a
+video's settings and filming a list of episodes, which ``hpsp run --video``, ``hpsp compare
+--video`` and the demo share.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import math
+from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Annotated, Any
 
 from hpsp.platform.video import FRAME_SIZE
-from hpsp.training.commands import UsageError, refused_as
+from hpsp.platform.world.validation import Check, Where, validate_fields
+from hpsp.training.specs import POSITIONAL, SCENARIO_HELP, Arg, SpecError, refuse
 
 if TYPE_CHECKING:
     from hpsp.platform.env.scenario import Scenario
@@ -19,15 +21,55 @@ if TYPE_CHECKING:
 DEFAULT_SIZE = "{}x{}".format(*FRAME_SIZE)
 
 
-def parse_size(text: str, option: str = "--size") -> tuple[int, int]:
+@dataclass(frozen=True)
+class RenderSpec:
+    """One episode of a scenario filmed following one slot."""
+
+    scenario: Annotated[str, POSITIONAL, SCENARIO_HELP]
+    slots: Annotated[dict[str, str], Arg(metavar="SLOT=POLICY"),
+                     "the slots' policies, as hpsp run takes them"] = field(
+                         default_factory=dict)  # fmt: skip
+    seed: Annotated[int, Check(0, 2**31 - 1), "seed of the episode"] = 0
+    follow: Annotated[str, Arg(metavar="SLOT"), "the slot to film (none: the first)"] | None = None
+    out: Annotated[Path, Arg(metavar="FILE.mp4"),
+                   "the .mp4 to write (none: runs/render/SCENARIO_SEED.mp4)"] | None = None
+    time_limit_s: Annotated[float, Check(0.0, 36_000.0, low_open=True),
+                            "the episode's time limit, seconds (none: the "
+                            "scenario's)"] | None = None  # fmt: skip
+    agent_rate: Annotated[bool, "one frame per agent step (35 / frame_skip fps) instead of one "
+                          "per tick (35 fps)"] = False  # fmt: skip
+    size: Annotated[str, Arg(metavar="WIDTHxHEIGHT"), "frame size, even"] = DEFAULT_SIZE
+
+    def __post_init__(self):
+        validate_fields(self, Where("RenderSpec"))
+
+
+def render(spec: RenderSpec, progress: bool = True) -> dict[str, Any]:
+    """Films episode 0 of ``spec.scenario`` with ``spec.seed``; every input is checked before
+    the world is built, so a bad one costs nothing (SpecError naming the field).
+
+    Returns the video's path, the episode's outcome and time, and the slot followed.
+    """
+    from hpsp.training.play import prepare
+
+    size = parse_size(spec.size, "size")
+    s = prepare(spec.scenario, spec.slots, spec.time_limit_s)
+    follow = check_follow(s, spec.follow)
+    out = check_out(spec.out if spec.out is not None else Path("runs/render")
+                    / f"{s.name}_{spec.seed}.mp4")  # fmt: skip
+    (video,) = render_episodes(s, follow, [(0, spec.seed, out)], size, spec.agent_rate, progress)
+    return video | {"follow": follow}
+
+
+def parse_size(text: str, field: str = "size") -> tuple[int, int]:
     """``"640x360"`` as (640, 360), checked as ``VideoSettings`` checks it."""
     from hpsp.platform.video.recorder import VideoSettings
 
     width, sep, height = text.lower().partition("x")
     if not sep or not width.strip().isdigit() or not height.strip().isdigit():
-        raise UsageError(f"{option} must be WIDTHxHEIGHT (e.g. {DEFAULT_SIZE}), got '{text}'")
+        raise SpecError(field, f"must be WIDTHxHEIGHT (e.g. {DEFAULT_SIZE}), got '{text}'")
     size = int(width), int(height)
-    with refused_as(option, ValueError):
+    with refuse(field, ValueError):
         VideoSettings(*size)
     return size
 
@@ -40,23 +82,22 @@ def video_scenario(s: Scenario) -> Scenario:
     return dataclasses.replace(s, observation=dataclasses.replace(s.observation, audio=True))
 
 
-def check_follow(s: Scenario, follow: str | None, option: str = "--follow") -> str:
+def check_follow(s: Scenario, follow: str | None, field: str = "follow") -> str:
     """The slot to film (the first slot by default), refused by name when unknown."""
     if follow is None:
         return s.slot_names[0]
     if follow not in s.slot_names:
-        raise UsageError(
-            f"{option}: unknown slot '{follow}' of scenario '{s.name}'; slots: {s.slot_names}"
-        )
+        raise SpecError(field, f"unknown slot '{follow}' of scenario '{s.name}'; slots: "
+                        f"{s.slot_names}")  # fmt: skip
     return follow
 
 
-def check_out(path: Path, option: str = "--out") -> Path:
+def check_out(path: Path, field: str = "out") -> Path:
     """An .mp4 path that can be written (its folder created), refused by name before any work."""
     from hpsp.platform.video.encode import check_output_path
 
-    with refused_as(None, ValueError):
-        return check_output_path(Path(path), option)
+    with refuse(field, ValueError):
+        return check_output_path(Path(path))
 
 
 def render_episodes(

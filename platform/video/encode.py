@@ -18,24 +18,24 @@ X264_CRF = "23"  # x264's default quality
 AAC_BIT_RATE = 128_000  # stereo, bits per second
 
 
-def check_output_path(path: Path, option: str = "out") -> Path:
+def check_output_path(path: Path) -> Path:
     """Checks that an MP4 can be written at ``path``, creating its folder if it is missing.
 
     Called before any rendering, so that a bad path costs nothing.
 
     Raises:
-        ValueError: naming ``option``: the path does not end in .mp4, is a folder, or its folder
-            cannot be made or written (nothing is created for a bad name).
+        ValueError: the path does not end in .mp4, is a folder, or its folder cannot be made or
+            written (nothing is created for a bad name).
     """
     path = Path(path)
     if path.suffix.lower() != ".mp4":
-        raise ValueError(f"{option} must be the path of an .mp4 file, got '{path}'")
+        raise ValueError(f"must be the path of an .mp4 file, got '{path}'")
     if path.is_dir():
-        raise ValueError(f"{option} '{path}' is a folder, not an .mp4 file")
+        raise ValueError(f"'{path}' is a folder, not an .mp4 file")
     folder = path.parent
     reason = unwritable_reason(folder)
     if reason is not None:
-        raise ValueError(f"{option} '{path}': its folder '{folder}' cannot be written: {reason}")
+        raise ValueError(f"'{path}': its folder '{folder}' cannot be written: {reason}")
     return path
 
 

@@ -7,6 +7,10 @@ from dataclasses import dataclass
 from typing import Annotated, Any
 
 from hpsp.platform.world.validation import Check, Where, build, validate_fields
+from hpsp.platform.env.spaces import ACTION_NAMES
+from hpsp.training.specs import POSITIONAL, SCENARIO_HELP, SLOTS_HELP, Arg, SpecError
+
+BRANCHES = Check(choices=ACTION_NAMES)  # a list of action branch names
 
 
 @dataclass(frozen=True)
@@ -21,83 +25,120 @@ class A3CConfig:
     action combinations.
     """
 
-    scenario: str = "basic"
-    # Scenarios whose episodes are mixed with the scenario's ("" none; comma separated names or
-    # .toml paths): a worker's environment k plays the k-th of [scenario, *mix], in turn, so
-    # every worker plays each. They share the scenario's spaces and frame skip; the
-    # evaluations for best.pt play the scenario alone.
-    mix: str = ""
-    workers: Annotated[int, Check(1, 64)] = 2
-    envs_per_worker: Annotated[int, Check(1, 64)] = 8  # stepped side by side, inferred together
-    frames: Annotated[int, Check(1, 10**10)] = 1_000_000
-    seed: Annotated[int, Check(0, 2**31 - 1)] = 0
-    n_steps: Annotated[int, Check(1, 1000)] = 5
-    gamma: Annotated[float, Check(0.0, 1.0)] = 0.99
-    optimizer: Annotated[str, Check(choices=("rmsprop", "adam"))] = "adam"
-    lr: Annotated[float, Check(0.0, 1.0, low_open=True)] = 3e-4
+    scenario: Annotated[str, POSITIONAL, SCENARIO_HELP + " with one learned slot"] = "basic"
+    # Scenarios whose episodes are mixed with the scenario's (names or .toml paths): a worker's
+    # environment k plays the k-th of [scenario, *mix], in turn, so every worker plays each.
+    # They share the scenario's spaces and frame skip; the evaluations for best.pt play the
+    # scenario alone.
+    mix: Annotated[tuple[str, ...], Arg(metavar="SCENARIO[,SCENARIO]"),
+                   "scenarios whose episodes a worker's environments play in turn with the "
+                   "scenario's; best.pt's evaluations play the scenario"] = ()  # fmt: skip
+    workers: Annotated[int, Check(1, 64), "worker processes"] = 2
+    envs_per_worker: Annotated[int, Check(1, 64),
+                               "environments each worker steps side by side, inferred "
+                               "together"] = 8  # fmt: skip
+    frames: Annotated[int, Check(1, 10**10), "ticks to train, frame skip counted"] = 1_000_000
+    seed: Annotated[int, Check(0, 2**31 - 1), "the run's seed"] = 0
+    n_steps: Annotated[int, Check(1, 1000), "steps per rollout and environment"] = 5
+    gamma: Annotated[float, Check(0.0, 1.0), "discount"] = 0.99
+    optimizer: Annotated[str, Check(choices=("rmsprop", "adam")), "the optimiser"] = "adam"
+    lr: Annotated[float, Check(0.0, 1.0, low_open=True), "learning rate"] = 3e-4
     # The learning rate rises linearly over the first updates: Adam's and RMSProp's first
     # steps, before their statistics settle, are about the learning rate on every weight
     # whatever its gradient (ten times it for RMSProp), and collapsed the policy within 6.
-    lr_warmup_updates: Annotated[int, Check(0, 10**6)] = 200
-    value_coef: Annotated[float, Check(0.0, 100.0)] = 0.5
-    entropy_coef: Annotated[float, Check(0.0, 10.0)] = 0.01
+    lr_warmup_updates: Annotated[int, Check(0, 10**6),
+                                 "updates over which the learning rate rises to lr"] = 200
+    value_coef: Annotated[float, Check(0.0, 100.0), "value loss weight"] = 0.5
+    entropy_coef: Annotated[float, Check(0.0, 10.0), "entropy bonus weight"] = 0.01
     # 40, the paper's: at 0.5 the updates whose batch held a kill (its value error dominating
     # the norm) were scaled down 14 to 57 times, and basic was not learnt in 400k frames; at 40
     # it was by 250k (the learning rate's warm-up keeps the first steps small).
-    max_grad_norm: Annotated[float, Check(0.0, 1e6, low_open=True)] = 40.0
+    max_grad_norm: Annotated[float, Check(0.0, 1e6, low_open=True),
+                             "gradients clipped to this norm"] = 40.0
     # How the policy acts: "combos", one categorical head over the paper's action combinations
     # (MDSL-A Table 5, spaces.DEFAULT_COMBOS), each played as its MultiDiscrete action; or
     # "branches", a head per branch of the MultiDiscrete action (every combination). Uniform
     # over the combinations, random play kills 0.25 targets an episode in basic, three times
     # what uniform branches kill (0.08: they look away, turn around and reload as often as
     # they fire), and the learner starts from there.
-    actions: Annotated[str, Check(choices=("combos", "branches"))] = "combos"
-    memory_steps: Annotated[int, Check(0, 32)] = 5
-    memory_stride: Annotated[int, Check(1, 64)] = 1
-    use_audio: bool = True
-    use_features: bool = True
+    actions: Annotated[str, Check(choices=("combos", "branches")),
+                       "combos: one head over the paper's action combinations (Table 5); "
+                       "branches: a head per action branch (kickstarting and init from an "
+                       "imitation need it)"] = "combos"  # fmt: skip
+    memory_steps: Annotated[int, Check(0, 32), "K, the steps remembered"] = 5
+    memory_stride: Annotated[int, Check(1, 64),
+                             "steps between remembered ones (9: about a second apart)"] = 1
+    use_audio: Annotated[bool, "ablation: no audio input"] = True
+    use_features: Annotated[bool, "ablation: no game features"] = True
     # Off: the scenario's route hint (its [observation] objective) left out of the inputs, the
     # objective lever's ablation. On, the inputs have it where the scenario gives it.
-    use_objective: bool = True
+    use_objective: Annotated[bool, "ablation: no route hint where the scenario gives one"] = True
     # A new layout every so many episodes, 0 the scenario's layout_seed for all (the varied
     # layouts lever's ablation); None: the scenario's own regenerate_every.
-    regenerate_every: Annotated[int, Check(0, 100_000)] | None = None
-    render: bool = True  # off: zero images (fast smoke runs)
-    init: str = ""  # a checkpoint whose weights the run starts from (arena -> building)
-    encoders: str = ""  # an hpsp pretrain folder (or its encoders.pt) the encoders start from
-    freeze_encoders: bool = False  # pretrained encoders kept as they are (else fine-tuned)
-    checkpoint_every_frames: Annotated[int, Check(1, 10**10)] = 100_000
+    regenerate_every: Annotated[int, Check(0, 100_000),
+                                "a new layout every N episodes, 0 the scenario's one for all "
+                                "(none: the scenario's own)"] | None = None  # fmt: skip
+    render: Annotated[bool, "zero images (smoke runs)"] = True
+    init: Annotated[str, Arg(metavar="CKPT"),
+                    "a checkpoint whose weights the run starts from (arena -> building; one "
+                    "without the objective fits a run with it)"] = ""  # fmt: skip
+    encoders: Annotated[str, Arg(metavar="DIR"),
+                        "encoders from an hpsp pretrain folder (Algorithm 1)"] = ""
+    freeze_encoders: Annotated[bool, "keep the pretrained encoders as they are (else "
+                               "fine-tuned)"] = False  # fmt: skip
+    checkpoint_every_frames: Annotated[int, Check(1, 10**10),
+                                       "frames between checkpoints"] = 100_000
     # best.pt: episodes on seeds of their own every so many frames and at the end, the policy
     # acting as eval_mode says: "sample" draws each action from the policy, as it was trained
     # to act; "greedy" takes each head's likeliest, which for a policy not yet sure of itself
     # can be one action over and over (standing still where "none" is likeliest).
-    eval_every_frames: Annotated[int, Check(1, 10**10)] = 250_000
-    eval_episodes: Annotated[int, Check(0, 1000)] = 3
-    eval_mode: Annotated[str, Check(choices=("sample", "greedy"))] = "sample"
+    eval_every_frames: Annotated[int, Check(1, 10**10),
+                                 "frames between evaluations for best.pt"] = 250_000
+    eval_episodes: Annotated[int, Check(0, 1000), "episodes an evaluation plays, 0 none"] = 3
+    eval_mode: Annotated[str, Check(choices=("sample", "greedy")),
+                         "how the policy acts in evaluations"] = "sample"
     # Kickstarting (a warm start that fades out): a teacher policy (a policy name, such as the
     # FSM clearer, which reads its own Perception) is asked what it would do in every state the
     # learner visits, and the learner's loss gets the cross-entropy of that action, weighted
     # kickstart_coef at the start and fading linearly to kickstart_floor over kickstart_frames,
-    # where it stays. "" is off. kickstart_balance names action branches ("weapon", comma
-    # separated) whose teacher's labels are class-balanced in the term: each value the teacher
-    # took in a batch counts as much as any other, so a rare one (attack) is not outvoted.
-    # kickstart_branches names the branches the teacher teaches ("" all of them): the others
-    # are left to the return alone.
-    kickstart_teacher: str = ""
-    kickstart_coef: Annotated[float, Check(0.0, 100.0)] = 1.0
-    kickstart_frames: Annotated[int, Check(1, 10**10)] = 2_000_000
-    kickstart_floor: Annotated[float, Check(0.0, 100.0)] = 0.0
-    kickstart_balance: str = ""
-    kickstart_branches: str = ""
+    # where it stays. "" is off. kickstart_balance names action branches (weapon) whose
+    # teacher's labels are class-balanced in the term: each value the teacher took in a batch
+    # counts as much as any other, so a rare one (attack) is not outvoted. kickstart_branches
+    # names the branches the teacher teaches (none named: all of them): the others are left to
+    # the return alone.
+    kickstart_teacher: Annotated[str, Arg(metavar="POLICY"),
+                                 "kickstarting: a policy (fsm-clearer) whose action in each "
+                                 "state the learner visits is learnt alongside the return"] = ""
+    kickstart_coef: Annotated[float, Check(0.0, 100.0),
+                              "kickstarting: the teacher's weight in the loss at the start"] = 1.0
+    kickstart_frames: Annotated[int, Check(1, 10**10),
+                                "kickstarting: frames over which that weight fades to the "
+                                "floor"] = 2_000_000  # fmt: skip
+    kickstart_floor: Annotated[float, Check(0.0, 100.0),
+                               "kickstarting: the weight it fades to and keeps"] = 0.0
+    kickstart_balance: Annotated[tuple[str, ...], BRANCHES, Arg(metavar="BRANCH[,BRANCH]"),
+                                 "kickstarting: action branches (weapon) whose teacher's values "
+                                 "count alike however rare"] = ()  # fmt: skip
+    kickstart_branches: Annotated[tuple[str, ...], BRANCHES, Arg(metavar="BRANCH[,BRANCH]"),
+                                  "kickstarting: the action branches the teacher teaches "
+                                  "(move,turn; the others are left to the return; none named: "
+                                  "all)"] = ()  # fmt: skip
     # The other slots' policies, as `hpsp run --slot` gives them ({"red": "fsm-defender:normal"}):
     # the opponents the learner trains against where the scenario's own are not the ones wanted.
-    policies: dict = dataclasses.field(default_factory=dict)
+    slots: Annotated[dict[str, str], Arg(metavar="SLOT=POLICY"),
+                     SLOTS_HELP + ": the opponents to train against"] = dataclasses.field(
+                         default_factory=dict)  # fmt: skip
     # Reward weights over the scenario's [rewards] table ({"timeout": -2.0}): reward shaping
     # without a scenario file of its own.
-    rewards: dict = dataclasses.field(default_factory=dict)
+    rewards: Annotated[dict[str, float], Arg(metavar="TERM=WEIGHT"),
+                       "weigh a reward term other than the scenario's [rewards] table does "
+                       "(timeout=-2: running out of time charged as a failed mission; "
+                       "repeatable)"] = dataclasses.field(default_factory=dict)  # fmt: skip
 
     def __post_init__(self):
         validate_fields(self, Where("A3CConfig"))
+        if self.freeze_encoders and not self.encoders:
+            raise SpecError("freeze_encoders", "give the pretrained encoders (encoders DIR)")
         if self.kickstart_floor > self.kickstart_coef:
             raise ValueError(
                 f"A3CConfig: parameter 'kickstart_floor' ({self.kickstart_floor:g}) must not "
@@ -109,8 +150,6 @@ class A3CConfig:
                 "A3CConfig: parameter 'kickstart_teacher' needs actions 'branches': a teacher's "
                 "actions are MultiDiscrete, not one of the paper's combinations"
             )
-        kickstart_balanced_branches(self)
-        kickstart_taught_branches(self)
         scenarios = run_scenarios(self)
         if len(scenarios) > self.envs_per_worker:
             raise ValueError(
@@ -119,10 +158,26 @@ class A3CConfig:
                 "of its own"
             )
         named = [("kickstart_teacher", self.kickstart_teacher)] if self.kickstart_teacher else []
-        check_policy_names("A3CConfig", named + [("policies", p) for p in self.policies.values()])
+        check_policy_names("A3CConfig", named + [("slots", p) for p in self.slots.values()])
 
     def as_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
+
+
+def check_scenarios(cfg: A3CConfig) -> None:
+    """Refuses, naming the field, a scenario (or a mixed one) that cannot be loaded with the
+    run's slots or that has other than one learned slot: the checks that need the scenario."""
+    from hpsp.platform.env.scenario import ScenarioError, load_scenario
+    from hpsp.training.specs import SpecError, refuse
+
+    with refuse("scenario", ScenarioError):
+        load_scenario(cfg.scenario)
+    for field, name in [("scenario", cfg.scenario)] + [("mix", m) for m in cfg.mix]:
+        with refuse("slots" if field == "scenario" else field, ScenarioError):
+            learned = load_scenario(name, policies=cfg.slots).learned_slots
+        if len(learned) != 1:
+            raise SpecError(field, f"'{name}' has {len(learned)} learned slots; training drives "
+                            "exactly one")  # fmt: skip
 
 
 def check_policy_names(owner: str, named: list[tuple[str, Any]]) -> None:
@@ -163,45 +218,31 @@ PRESETS: dict[str, dict[str, Any]] = {
 
 
 def kickstart_balanced_branches(cfg: A3CConfig) -> tuple[int, ...]:
-    """The indices of the action branches kickstart_balance names; ValueError names an unknown
-    one."""
-    return branch_indices(cfg.kickstart_balance, "A3CConfig: parameter 'kickstart_balance'")
+    """The indices of the action branches kickstart_balance names."""
+    return branch_indices(cfg.kickstart_balance)
 
 
 def run_scenarios(cfg: A3CConfig) -> tuple[str, ...]:
     """The scenarios a run's environments play, in turn: its scenario, then its mix's;
     ValueError, naming 'mix', for an empty or repeated entry."""
-    if not cfg.mix.strip():
-        return (cfg.scenario,)
-    mixed = [m.strip() for m in cfg.mix.split(",")]
-    scenarios = (cfg.scenario, *mixed)
-    if "" in mixed or len(set(scenarios)) < len(scenarios):
+    scenarios = (cfg.scenario, *cfg.mix)
+    if "" in cfg.mix or len(set(scenarios)) < len(scenarios):
         raise ValueError(
             f"A3CConfig: parameter 'mix' must name scenarios other than '{cfg.scenario}', each "
-            f"once, comma separated; got '{cfg.mix}'"
+            f"once; got {list(cfg.mix)}"
         )
     return scenarios
 
 
 def kickstart_taught_branches(cfg: A3CConfig) -> tuple[int, ...] | None:
-    """The indices of the action branches the teacher teaches (None: every branch);
-    ValueError names an unknown one."""
-    taught = branch_indices(cfg.kickstart_branches, "A3CConfig: parameter 'kickstart_branches'")
-    return taught or None
+    """The indices of the action branches the teacher teaches (None: every branch)."""
+    return branch_indices(cfg.kickstart_branches) or None
 
 
-def branch_indices(names: str, parameter: str) -> tuple[int, ...]:
-    """The indices of comma-separated action branch names ("weapon,move"); ValueError, naming
-    ``parameter``, for an unknown one."""
-    from hpsp.platform.env.spaces import ACTION_NAMES
-
-    listed = [n.strip() for n in names.split(",") if n.strip()]
-    unknown = [n for n in listed if n not in ACTION_NAMES]
-    if unknown:
-        raise ValueError(
-            f"{parameter} names no action branch: {unknown}; branches: {list(ACTION_NAMES)}"
-        )
-    return tuple(ACTION_NAMES.index(n) for n in listed)
+def branch_indices(names: tuple[str, ...]) -> tuple[int, ...]:
+    """The indices of action branch names (("weapon", "move")), which a spec's Check has
+    checked."""
+    return tuple(ACTION_NAMES.index(n) for n in names)
 
 
 def kickstart_weight(cfg: A3CConfig, frames: int) -> float:
@@ -211,6 +252,20 @@ def kickstart_weight(cfg: A3CConfig, frames: int) -> float:
         return 0.0
     faded = min(1.0, frames / cfg.kickstart_frames)
     return cfg.kickstart_coef + (cfg.kickstart_floor - cfg.kickstart_coef) * faded
+
+
+# Fields renamed since runs began: a run saved before is resumed under the new names.
+FORMER_FIELDS = {"policies": "slots"}
+LISTS = ("mix", "kickstart_balance", "kickstart_branches")  # once comma separated strings
+
+
+def saved_config(values: dict[str, Any]) -> A3CConfig:
+    """The config a run saved (its config.json, its checkpoints'), in today's fields."""
+    values = {FORMER_FIELDS.get(k, k): v for k, v in values.items()}
+    for key in LISTS:
+        if isinstance(values.get(key), str):
+            values[key] = tuple(n.strip() for n in values[key].split(",") if n.strip())
+    return A3CConfig(**values)
 
 
 def make_config(preset: str | None = None, **values: Any) -> A3CConfig:

@@ -44,6 +44,7 @@ from hpsp.training.a3c.config import (
     kickstart_taught_branches,
     kickstart_weight,
     run_scenarios,
+    saved_config,
 )
 from hpsp.training.a3c.optim import SharedAdam, SharedRMSprop, warmup_lr
 from hpsp.training.a3c.worker import EpisodeReport, UpdateReport
@@ -66,7 +67,7 @@ def make_env(cfg: A3CConfig, index: int = 0):
 
     scenarios = run_scenarios(cfg)
     return HpspEnv(scenarios[index % len(scenarios)], render=cfg.render, audio=cfg.use_audio,
-                   policies=cfg.policies, rewards=cfg.rewards,
+                   policies=cfg.slots, rewards=cfg.rewards,
                    **({} if cfg.regenerate_every is None
                       else {"regenerate_every": cfg.regenerate_every}))  # fmt: skip
 
@@ -343,7 +344,7 @@ def load_training_checkpoint(run: Path) -> tuple[dict, Path]:
 
 def resumed_config(payload: dict, frames: int) -> A3CConfig:
     """A resumed run's config: the checkpoint's, but for the frames to train to."""
-    return A3CConfig(**(payload["config"] | {"frames": frames}))
+    return saved_config(payload["config"] | {"frames": frames})
 
 
 class CsvLog:

@@ -10,8 +10,8 @@ import numpy as np
 
 from hpsp.platform.fileio import atomic_write_bytes
 from hpsp.training.commands import check_number, output_dir
-from hpsp.training.commands.render import render_video
-from hpsp.training.commands.run import run_scenario
+from hpsp.training.commands.options import as_options
+from hpsp.training.commands.run import print_played
 from hpsp.training.commands.world import build_world, print_summary
 
 CLEARANCE_POLICIES = {"blue_0": "fsm-clearer", "red": "fsm-defender"}
@@ -43,21 +43,23 @@ def run_demo(out: Path, episodes: int = 3, seed: int = 0) -> Path:
         UsageError: a bad input, named as its command-line option; nothing is written.
     """
     from hpsp.platform.sim.rendering import Camera
+    from hpsp.training.evaluation import episode_table
+    from hpsp.training.play import PlaySpec, play
+    from hpsp.training.videos import RenderSpec, render
 
     check_number("--episodes", episodes, 1)
     check_number("--seed", seed, 0)
     out = output_dir(out)
-    run_scenario(
-        "building-clearance", CLEARANCE_POLICIES, episodes, seed, out=out / "building-clearance"
-    )
-    print()
-    video = render_video(
-        "building-clearance",
-        CLEARANCE_POLICIES,
-        out / "building-clearance" / f"clearance_seed{seed}.mp4",
-        seed,
-        time_limit_s=VIDEO_S,
-    )["path"]
+    clearance = out / "building-clearance"
+    with as_options(PlaySpec, RenderSpec):
+        print_played(play(PlaySpec("building-clearance", CLEARANCE_POLICIES, episodes, seed,
+                                   out=clearance),
+                          on_episode=lambda e: print(episode_table(e) + "\n")))  # fmt: skip
+        print()
+        video = render(RenderSpec("building-clearance", CLEARANCE_POLICIES, seed,
+                                  out=clearance / f"clearance_seed{seed}.mp4",
+                                  time_limit_s=VIDEO_S))["path"]  # fmt: skip
+    print(f"video: {video}")
     still = atomic_write_bytes(video.with_suffix(".png"), _png(_middle_frame(video)))
     print(f"a frame of it: {still}\n")
     for kind in ("building", "arena"):

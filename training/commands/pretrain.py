@@ -6,16 +6,13 @@ import argparse
 import json
 from pathlib import Path
 
-from hpsp.training.commands import UsageError, new_output_dir, refused_as
-
-# PretrainConfig's parameters that options set; parameter batch_size is option --batch-size.
-PARAMETERS = ("scenario", "frames", "seeds", "epochs", "batch_size", "lr", "seed")
+from hpsp.training.commands import new_output_dir
+from hpsp.training.commands.options import add_options, as_options, make_spec
 
 
 def register(sub: argparse._SubParsersAction) -> None:
     from hpsp.training.pretrain import PretrainConfig
 
-    d = PretrainConfig()
     p = sub.add_parser(
         "pretrain",
         help="pretrain the image and audio encoders as autoencoders",
@@ -26,45 +23,19 @@ def register(sub: argparse._SubParsersAction) -> None:
         "layout's walk is held out. The folder --out gets encoders.pt, loss.csv, loss.png and "
         "loss.svg, reconstructions.png and config.json.",
     )
-    p.add_argument("--scenario", default=d.scenario,
-                   help=f"scenario to walk, one learned slot (default {d.scenario})")  # fmt: skip
-    p.add_argument("--frames", type=int, default=d.frames,
-                   help="ticks of random walk to collect, frame skip counted as hpsp train "
-                   "counts them: one observation every frame_skip ticks, shared out over the "
-                   f"layouts (default {d.frames:,})")  # fmt: skip
+    add_options(p, PretrainConfig)
     p.add_argument("--out", type=Path, required=True, help="the run folder (new or empty)")
-    p.add_argument("--seeds", type=int, default=d.seeds,
-                   help="layouts walked: the scenario's layout_seed and the ones after it "
-                   f"(default {d.seeds})")  # fmt: skip
-    p.add_argument("--epochs", type=int, default=d.epochs, help=f"default {d.epochs}")
-    p.add_argument("--batch-size", type=int, default=d.batch_size,
-                   help=f"observations a minibatch (default {d.batch_size})")  # fmt: skip
-    p.add_argument(
-        "--lr", type=float, default=d.lr, help=f"Adam's learning rate (default {d.lr:g})"
-    )
-    p.add_argument("--seed", type=int, default=d.seed,
-                   help="seeds the walk, the initial weights and the minibatch order")  # fmt: skip
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
     p.set_defaults(func=run, prog=p.prog)
 
 
 def config_from_args(args: argparse.Namespace):
     """The run's config, every value checked (the scenario loaded) before anything runs."""
-    from hpsp.platform.env.scenario import ScenarioError, load_scenario
-    from hpsp.training.pretrain import PretrainConfig, check_scenario, layout_steps
+    from hpsp.training.pretrain import PretrainConfig, check_config
 
-    values = {key: getattr(args, key) for key in PARAMETERS}
-    try:
-        cfg = PretrainConfig(**values)
-    except ValueError as e:
-        option = next((f"--{k.replace('_', '-')}" for k in values if f"'{k}'" in str(e)), None)
-        raise UsageError(f"{option}: {e}" if option else str(e)) from e
-    with refused_as("--scenario", ScenarioError):
-        scenario = load_scenario(cfg.scenario)
-    with refused_as("--scenario", ValueError):
-        check_scenario(scenario)
-    with refused_as("--frames", ValueError):
-        layout_steps(cfg, scenario.frame_skip)
+    cfg = make_spec(PretrainConfig, args)
+    with as_options(PretrainConfig):
+        check_config(cfg)
     return cfg
 
 

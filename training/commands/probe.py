@@ -5,12 +5,12 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from hpsp.training.commands import UsageError, output_dir, refused_as
-from hpsp.training.commands.run import SLOT_HELP, parse_slots, prepare
+from hpsp.training.commands import UsageError
+from hpsp.training.commands.options import add_options, as_options, make_spec
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    from hpsp.training.probe import HOLDS
+    from hpsp.training.probe import HOLDS, ProbeSpec
 
     held = "; ".join(f"{k}: {v}" for k, v in HOLDS.items())
     p = sub.add_parser(
@@ -23,28 +23,10 @@ def register(sub: argparse._SubParsersAction) -> None:
         "probe.png. A policy whose kills do not fall with its image held has not learnt to "
         "look.",
     )
-    p.add_argument("checkpoint", help="a checkpoint file (played as ckpt:CHECKPOINT?MODE), "
-                   "or a policy name with a colon (ckpt:PATH?sample)")  # fmt: skip
-    p.add_argument("scenario", help="a shipped scenario name or the path of a .toml file")
-    p.add_argument("--in", dest="probed_slot", default="blue_0", metavar="SLOT",
-                   help="the slot the policy plays (default blue_0)")  # fmt: skip
+    add_options(p, ProbeSpec)
     p.add_argument("--mode", default="greedy",
-                   help="how a checkpoint acts: greedy, sample or sample=T "
+                   help="how a checkpoint file given as POLICY acts: greedy, sample or sample=T "
                    "(default greedy)")  # fmt: skip
-    p.add_argument("--inputs", default="", metavar="KEY[,KEY]",
-                   help=f"the inputs to hold, of {', '.join(HOLDS)} (default: every one the "
-                   "observation has)")  # fmt: skip
-    p.add_argument("--trials", type=int, default=100, help="seeds, >= 1 (default 100)")
-    p.add_argument("--seed", type=int, default=900_000,
-                   help="seed of the first trial; keep it off the training seeds "
-                   "(default 900000)")  # fmt: skip
-    p.add_argument("--reference-seed", type=int, default=None,
-                   help="the episode whose first frame and features are held (default: the seed "
-                   "after the last trial)")  # fmt: skip
-    p.add_argument("--slot", action="append", default=[], metavar="SLOT=POLICY",
-                   help=f"the other slots, as in hpsp run: {SLOT_HELP}")  # fmt: skip
-    p.add_argument("--workers", type=int, default=1, help="processes to run episodes in, >= 1")
-    p.add_argument("--out", type=Path, default=None, help="output folder (runs/probe/SCENARIO)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=run, prog=p.prog)
 
@@ -53,35 +35,19 @@ def policy_name(checkpoint: str, mode: str) -> str:
     """A checkpoint path as its ``ckpt:`` policy in ``mode``; a policy name as it is."""
     if ":" in checkpoint:
         return checkpoint
+    if not Path(checkpoint).is_file():
+        raise UsageError(f"policy: checkpoint '{checkpoint}' does not exist")
     return f"ckpt:{checkpoint}" + ("" if mode == "greedy" else f"?{mode}")
 
 
 def run(args: argparse.Namespace) -> int:
-    from hpsp.training.probe import ProbeSpec, check_probe, probe, probe_table, write_probe
+    from hpsp.training.probe import ProbeSpec, probe_policy, probe_table
 
-    policy = policy_name(args.checkpoint, args.mode)
-    if ":" not in args.checkpoint and not Path(args.checkpoint).is_file():
-        raise UsageError(f"checkpoint '{args.checkpoint}' does not exist")
-    others = parse_slots(args.slot)
-    if args.probed_slot in others:
-        raise UsageError(f"--slot {args.probed_slot}: that is the probed slot (--in)")
-    inputs = tuple(k for k in args.inputs.split(",") if k)
-    fields = {"--in": "slot", "--inputs": "inputs", "--trials": "trials", "--seed": "seed",
-              "--reference-seed": "reference_seed", "--workers": "workers"}  # fmt: skip
-    try:
-        spec = ProbeSpec(policy, args.probed_slot, inputs, args.trials, args.seed,
-                         args.reference_seed, args.workers)  # fmt: skip
-    except ValueError as e:
-        option = next((o for o, f in fields.items() if f"'{f}'" in str(e)), None)
-        raise UsageError(f"{option}: {e}" if option else str(e)) from e
-    scenario = prepare(args.scenario, others | {args.probed_slot: policy})
-    out = output_dir(args.out if args.out is not None else Path("runs/probe") / scenario.name)
-    print(f"probing {policy} in {args.probed_slot} of {scenario.name}: {spec.trials} seeds "
-          f"from {spec.seed}, as it is and with each input held")  # fmt: skip
-    with refused_as(None, ValueError):
-        checked = check_probe(spec, scenario)
-    doc = probe(checked, None, out, progress=not args.no_progress)
-    print(probe_table(doc))
-    paths = write_probe(doc, out)
-    print(f"\nprobe: {paths['json']}\ntrials: {paths['csv']}\nfigure: {paths['figure']}")
+    spec = make_spec(ProbeSpec, args, policy=policy_name(args.policy, args.mode))
+    print(f"probing {spec.policy} in {spec.in_} of {spec.scenario}: {spec.trials} seeds from "
+          f"{spec.seed}, as it is and with each input held")  # fmt: skip
+    with as_options(ProbeSpec):
+        result = probe_policy(spec, progress=not args.no_progress)
+    print(probe_table(result["probe"]))
+    print(f"\nprobe: {result['json']}\ntrials: {result['csv']}\nfigure: {result['figure']}")
     return 0
