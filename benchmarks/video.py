@@ -24,7 +24,7 @@ from common import emit  # benchmarks/common.py, beside this script
 
 from hpsp.platform.env.backend import make_backend
 from hpsp.platform.video.recorder import Recorder, VideoSettings, render_episode
-from hpsp.training.commands.run import prepare
+from hpsp.training.evaluation import prepare
 from hpsp.training.videos import DEFAULT_SIZE, video_scenario
 from hpsp.training.workers import pin_to_core
 

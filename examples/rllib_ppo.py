@@ -42,9 +42,10 @@ from hpsp.agents.mdsl.network import MemoryDecisionNetwork
 from hpsp.platform.env.parallel import parallel_env
 from hpsp.platform.env.remote import init_ray
 from hpsp.platform.env.scenario import ScenarioError, load_scenario
+from hpsp.platform.world.validation import check_number
 from hpsp.training.a3c.config import A3CConfig
 from hpsp.training.a3c.trainer import network_config
-from hpsp.training.commands import UsageError, check_number, new_output_dir
+from hpsp.training.specs import new_output_folder
 
 ENV_NAME = "hpsp_parallel"
 POLICY = "learner"  # the one RLlib policy every learned slot maps to
@@ -241,34 +242,34 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
 
 
 def checked(args: argparse.Namespace) -> dict[str, Any]:
-    """The scenario overrides the options ask for, or UsageError naming the option; nothing
+    """The scenario overrides the options ask for, or ValueError naming the option; nothing
     is started or written before this passes (the output folder is created empty)."""
-    check_number("--iterations", args.iterations, 1, 10_000)
-    check_number("--seed", args.seed, 0, 2**31 - 1)
-    check_number("--train-batch", args.train_batch, 32, 1_000_000)
-    check_number("--minibatch", args.minibatch, 1, args.train_batch)
-    check_number("--epochs", args.epochs, 1, 100)
+    check_number("--iterations", args.iterations, 1, 10_000, integer=True)
+    check_number("--seed", args.seed, 0, 2**31 - 1, integer=True)
+    check_number("--train-batch", args.train_batch, 32, 1_000_000, integer=True)
+    check_number("--minibatch", args.minibatch, 1, args.train_batch, integer=True)
+    check_number("--epochs", args.epochs, 1, 100, integer=True)
     if not 0.0 < args.lr <= 1.0:  # also refuses NaN
-        raise UsageError(f"--lr must be in (0, 1], got {args.lr:g}")
+        raise ValueError(f"--lr must be in (0, 1], got {args.lr:g}")
     overrides: dict[str, Any] = {}
     if args.time_limit_s is not None:
         check_number("--time-limit-s", args.time_limit_s, 1.0, 3600.0)
         overrides["time_limit_s"] = args.time_limit_s
     if args.size is not None:
-        check_number("--size", args.size, 36, 512)
+        check_number("--size", args.size, 36, 512, integer=True)
         overrides |= {"width": args.size, "height": args.size}
     try:
         scenario = load_scenario(args.scenario, **overrides)
     except ScenarioError as e:
-        raise UsageError(f"--scenario: {e}") from e
+        raise ValueError(f"--scenario: {e}") from e
     if not scenario.learned_slots:
-        raise UsageError(f"--scenario '{scenario.name}' has no learned slot for PPO to train")
+        raise ValueError(f"--scenario '{scenario.name}' has no learned slot for PPO to train")
     obs = scenario.observation
     if obs.width != obs.height:
-        raise UsageError(
+        raise ValueError(
             f"--scenario: the network needs square images, not {obs.width}x{obs.height}"
         )
-    new_output_dir(args.out)
+    new_output_folder(args.out, "--out")
     return overrides
 
 
@@ -276,7 +277,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
     try:
         overrides = checked(args)
-    except UsageError as e:
+    except ValueError as e:
         print(f"rllib_ppo.py: error: {e}", file=sys.stderr)
         return 2
     config = ppo_config(

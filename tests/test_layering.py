@@ -24,7 +24,12 @@ FLOORS = {
     "hpsp.platform.vizdoom": 3,
     "hpsp.agents": 4,
     "hpsp.training": 5,
+    # The command line: it builds specs from arguments, calls the jobs and prints; nothing
+    # imports it.
+    "hpsp.training.commands": 6,
+    "hpsp.training.cli": 6,
 }
+COMMAND_LINE = ("hpsp.training.commands", "hpsp.training.cli")
 # The contract every backend shares: plain data, nothing from the simulator or the world.
 CONTRACT = ("hpsp.platform.env.spaces", "hpsp.platform.env.features")
 
@@ -142,3 +147,11 @@ def test_learned_models_see_tensors_only():
             # Of the platform only its file writes (plain Python: the atomic write with fsync).
             inside = [n for n in EDGES[module] if n.startswith("hpsp.platform")]
             assert all(n == "hpsp.platform.fileio" for n in inside), (module, inside)
+
+
+@pytest.mark.parametrize("folder", ["examples", "benchmarks"])
+def test_examples_and_benchmarks_call_jobs_not_the_command_line(folder):
+    for path in sorted((ROOT / folder).rglob("*.py")):
+        used = imports_of(path, "examples.script")
+        bad = sorted(t for t in used if t.startswith(COMMAND_LINE))
+        assert not bad, f"{path.relative_to(ROOT)} imports {bad}"

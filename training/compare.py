@@ -47,6 +47,7 @@ from hpsp.training.evaluation import (
 )
 from hpsp.training.play import SLOTS, TIME_LIMIT, VIDEO_SIZE, WORKERS
 from hpsp.training.specs import (
+    LOCAL,
     POSITIONAL,
     SCENARIO_HELP,
     Arg,
@@ -403,10 +404,14 @@ class CompareSpec:
     time_limit_s: TIME_LIMIT = None
     out: Annotated[Path, Arg(metavar="DIR"),
                    "output folder (none: runs/compare/SCENARIO)"] | None = None  # fmt: skip
-    video: Annotated[Path, Arg(metavar="DIR"),
-                     "film the first trials of both sides into DIR"] | None = None
+    video: (
+        Annotated[Path, Arg(metavar="DIR"), "film the first trials of both sides into DIR"] | None
+    ) = None
     video_episodes: Annotated[int, Check(1, 10_000), "trials to film per side"] = 1
     video_size: VIDEO_SIZE = "640x360"
+    journal: Annotated[Path, Arg(metavar="FILE"),
+                       "the file finished episodes are kept in until the results are written "
+                       f"(none: OUT/{JOURNAL})"] | None = None  # fmt: skip
 
     def __post_init__(self):
         validate_fields(self, Where("CompareSpec"))
@@ -415,28 +420,24 @@ class CompareSpec:
         if self.video is not None and self.video_episodes > self.trials:
             raise SpecError("video_episodes", f"films at most the {self.trials} trials played")
 
-    def journal(self, out: Path) -> Path:
-        """The file finished episodes are kept in until the results are written."""
-        return Path(out) / JOURNAL
-
 
 def compare_policies(
-    spec: CompareSpec, backend: Backend = Backend(), progress: bool = True
+    spec: CompareSpec, backend: Backend = LOCAL, progress: bool = True
 ) -> dict[str, Any]:
     """Checks ``spec``, plays its paired trials and writes ``compare.json``, ``compare.csv``
     and ``compare.png`` to its folder (then the videos it asks for).
 
     Every input is checked and the folders created before the first episode (SpecError naming
     the field). Cut off, it goes on where it stopped when run again with the same folder: the
-    finished episodes are kept in ``JOURNAL`` there until the results are written (those
-    whose scenario, checkpoints or hpsp code changed are played again).
+    finished episodes are kept in ``journal`` (``JOURNAL`` there) until the results are
+    written (those whose scenario, checkpoints or hpsp code changed are played again).
 
     Returns:
         ``comparison`` (``compare``'s document), the paths ``json``, ``csv``, ``figure`` and
         ``videos`` ([(side, {path, outcome, time_s})]).
     """
+    from hpsp.training.evaluation import prepare
     from hpsp.training.figures import summary_figure
-    from hpsp.training.play import prepare
     from hpsp.training.videos import parse_size, render_episodes
 
     size = parse_size(spec.video_size, "video_size")
@@ -453,7 +454,7 @@ def compare_policies(
     base = max(sides, key=lambda v: (v.observation.render, v.observation.audio))
     video = output_folder(spec.video, "video") if spec.video is not None else None
     out = output_folder(spec.out if spec.out is not None else Path("runs/compare") / s.name)
-    journal = spec.journal(out)
+    journal = spec.journal if spec.journal is not None else out / JOURNAL
     backend.start()
     doc = compare(base, spec.in_, spec.a, spec.b, spec.trials, spec.seed, spec.workers, progress,
                   backend.backend, journal)  # fmt: skip

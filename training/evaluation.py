@@ -73,6 +73,47 @@ class Episode:
     time_limit_s: float = math.inf  # the scenario's
 
 
+def prepare(scenario: str, slots: dict[str, str], time_limit_s: float | None = None) -> Scenario:
+    """The scenario with its policies, checked before anything runs.
+
+    Every slot's policy is built once, so that an unknown slot, policy or profile is refused
+    here with the names that exist. Rendering and audio mixing are turned off when no policy
+    reads observations.
+
+    Raises:
+        SpecError: an unknown scenario (field ``scenario``), slot, policy or profile
+            (``slots``), a learned slot left without a policy, or a bad time limit.
+    """
+    from hpsp.platform.env.policies import make_policy, policy_context
+    from hpsp.platform.env.scenario import ScenarioError, load_scenario
+    from hpsp.training.specs import SpecError, refuse
+
+    with refuse("scenario", ScenarioError):
+        load_scenario(scenario)
+    overrides: dict[str, Any] = {}
+    if time_limit_s is not None:
+        overrides["time_limit_s"] = time_limit_s
+        with refuse("time_limit_s", ScenarioError):
+            load_scenario(scenario, **overrides)
+    overrides["policies"] = slots
+    with refuse("slots", ScenarioError):
+        s = load_scenario(scenario, **overrides)
+    reads = set()
+    for name, spec in s.slot_specs():
+        if spec.policy == "learned":
+            continue
+        ctx = policy_context(s, name)
+        with refuse("slots", ValueError):  # make_policy's error for an unknown name
+            reads.add(make_policy(spec.policy, ctx).reads)
+    learned = s.learned_slots
+    if learned:
+        raise SpecError("slots", f"slot '{learned[0]}' of scenario '{s.name}' is learned: give "
+                        f"it a policy, e.g. {learned[0]}=fsm (slots: {s.slot_names})")  # fmt: skip
+    if reads == {"perception"}:
+        s = load_scenario(scenario, render=False, audio=False, **overrides)
+    return s
+
+
 def counted_task_time_s(e: Episode) -> float:
     """The episode's task time as the figures count it (a failure at the time limit)."""
     return counted_time(e.outcome, e.task_time_s, e.time_limit_s)

@@ -610,17 +610,27 @@ def evaluate(
 ) -> dict:
     """Plays one evaluation (``hpsp compare``) into ``out/<name>/``, unless its inputs are as
     they were when it last ran (``replay``: whatever they are)."""
-    from hpsp.training.commands.compare import JOURNAL, compare_scenario
+    from hpsp.training.compare import JOURNAL, CompareSpec, compare_policies, compare_table
 
     if _fresh(plan, e) and not replay:
         return json.loads((plan.out / e.name / JSON).read_text())
     inputs, simulator = _inputs(plan, e), simulator_digest()
     started = time.perf_counter()
-    result = compare_scenario(
-        e.scenario, e.slot, plan.policy(e.a), plan.policy(e.b), dict(e.policies), e.trials,
-        e.seed, workers, e.time_limit_s, plan.out / e.name, progress=progress,
-        journal=plan.runs / f"{e.name}.{JOURNAL}",  # beside the runs, not among the docs
-    )  # fmt: skip
+    spec = CompareSpec(
+        e.scenario,
+        in_=e.slot,
+        a=plan.policy(e.a),
+        b=plan.policy(e.b),
+        slots=dict(e.policies),
+        trials=e.trials,
+        seed=e.seed,
+        workers=workers,
+        time_limit_s=e.time_limit_s,
+        out=plan.out / e.name,
+        journal=plan.runs / f"{e.name}.{JOURNAL}",
+    )  # beside the runs, not the docs
+    result = compare_policies(spec, progress=progress)
+    print(compare_table(result["comparison"]))
     seconds = time.perf_counter() - started
     record = {"inputs": inputs, "simulator": simulator, "seconds": seconds}
     plan.put("evaluations", e.name, lambda _: record)

@@ -1,8 +1,7 @@
 """Playing episodes (``hpsp run``): a scenario with a policy in every slot, its summary with
 95% intervals, JSON, CSV and a figure, and optionally videos and trails of its first episodes.
 
-``play(PlaySpec(...))`` is the job; ``prepare`` checks a scenario and its slots' policies for
-every job that plays one (run, compare, probe, render).
+``play(PlaySpec(...))`` is the job.
 """
 
 from __future__ import annotations
@@ -13,6 +12,7 @@ from typing import TYPE_CHECKING, Annotated, Any
 
 from hpsp.platform.world.validation import Check, Where, validate_fields
 from hpsp.training.specs import (
+    LOCAL,
     POSITIONAL,
     SCENARIO_HELP,
     SLOTS_HELP,
@@ -20,7 +20,6 @@ from hpsp.training.specs import (
     Backend,
     SpecError,
     output_folder,
-    refuse,
 )
 
 if TYPE_CHECKING:
@@ -32,8 +31,14 @@ if TYPE_CHECKING:
 SEED = Annotated[int, Check(0, 2**31 - 1), "seed of the first episode"]
 WORKERS = Annotated[int, Check(1, 256), "processes to play episodes in; the results do not "
                     "depend on it"]  # fmt: skip
-TIME_LIMIT = Annotated[float, Check(0.0, 36_000.0, low_open=True),
-                       "the episodes' time limit, seconds (none: the scenario's)"] | None
+TIME_LIMIT = (
+    Annotated[
+        float,
+        Check(0.0, 36_000.0, low_open=True),
+        "the episodes' time limit, seconds (none: the scenario's)",
+    ]
+    | None
+)
 SLOTS = Annotated[dict[str, str], Arg(metavar="SLOT=POLICY"), SLOTS_HELP]
 VIDEO_SIZE = Annotated[str, Arg(metavar="WIDTHxHEIGHT"), "frame size, even"]
 
@@ -52,8 +57,9 @@ class PlaySpec:
                    "output folder (none: runs/run/SCENARIO)"] | None = None  # fmt: skip
     video: Annotated[Path, Arg(metavar="DIR"), "film the first episodes into DIR"] | None = None
     video_episodes: Annotated[int, Check(1, 10_000), "episodes to film"] = 1
-    video_follow: Annotated[str, Arg(metavar="SLOT"),
-                            "the slot to film (none: the first)"] | None = None
+    video_follow: (
+        Annotated[str, Arg(metavar="SLOT"), "the slot to film (none: the first)"] | None
+    ) = None
     video_size: VIDEO_SIZE = "640x360"
     trails: Annotated[Path, Arg(metavar="DIR"),
                       "draw every agent's path and each kill on the floor plans, per episode, "
@@ -65,49 +71,9 @@ class PlaySpec:
             raise SpecError("video_episodes", f"films at most the {self.episodes} episodes played")
 
 
-def prepare(scenario: str, slots: dict[str, str], time_limit_s: float | None = None) -> Scenario:
-    """The scenario with its policies, checked before anything runs.
-
-    Every slot's policy is built once, so that an unknown slot, policy or profile is refused
-    here with the names that exist. Rendering and audio mixing are turned off when no policy
-    reads observations.
-
-    Raises:
-        SpecError: an unknown scenario (field ``scenario``), slot, policy or profile
-            (``slots``), a learned slot left without a policy, or a bad time limit.
-    """
-    from hpsp.platform.env.policies import make_policy, policy_context
-    from hpsp.platform.env.scenario import ScenarioError, load_scenario
-
-    with refuse("scenario", ScenarioError):
-        load_scenario(scenario)
-    overrides: dict[str, Any] = {}
-    if time_limit_s is not None:
-        overrides["time_limit_s"] = time_limit_s
-        with refuse("time_limit_s", ScenarioError):
-            load_scenario(scenario, **overrides)
-    overrides["policies"] = slots
-    with refuse("slots", ScenarioError):
-        s = load_scenario(scenario, **overrides)
-    reads = set()
-    for name, spec in s.slot_specs():
-        if spec.policy == "learned":
-            continue
-        ctx = policy_context(s, name)
-        with refuse("slots", ValueError):  # make_policy's error for an unknown name
-            reads.add(make_policy(spec.policy, ctx).reads)
-    learned = s.learned_slots
-    if learned:
-        raise SpecError("slots", f"slot '{learned[0]}' of scenario '{s.name}' is learned: give "
-                        f"it a policy, e.g. {learned[0]}=fsm (slots: {s.slot_names})")  # fmt: skip
-    if reads == {"perception"}:
-        s = load_scenario(scenario, render=False, audio=False, **overrides)
-    return s
-
-
 def play(
     spec: PlaySpec,
-    backend: Backend = Backend(),
+    backend: Backend = LOCAL,
     progress: bool = True,
     on_episode: Callable[[Episode], None] | None = None,
 ) -> dict[str, Any]:
@@ -131,7 +97,7 @@ def play(
     from hpsp.training.progress import progress_bar
     from hpsp.training.videos import check_follow, parse_size, render_episodes
 
-    s = prepare(spec.scenario, spec.slots, spec.time_limit_s)
+    s = ev.prepare(spec.scenario, spec.slots, spec.time_limit_s)
     size = parse_size(spec.video_size, "video_size")
     video = follow = trails = None
     if spec.video is not None:
@@ -161,13 +127,13 @@ def play(
         "time_limit_s": s.time_limit_s,
         "policies": {name: slot.policy for name, slot in s.slot_specs()},
     }
+    title = f"{s.name}: {spec.episodes} episodes"
     result: dict[str, Any] = {
         "scenario": s,
         "summary": summary,
         "results": ev.write_json(out / "results.json", header, played, summary),
         "episodes": ev.write_csv(out / "episodes.csv", played),
-        "figure": summary_figure(run_summaries(summary), out / "summary.png",
-                                 f"{s.name}: {spec.episodes} episodes"),  # fmt: skip
+        "figure": summary_figure(run_summaries(summary), out / "summary.png", title),
         "videos": [],
         "trails": [],
         "replayed_differently": [],

@@ -35,8 +35,8 @@ from hpsp.platform.env.features import FEATURE_INDEX
 from hpsp.platform.env.spaces import ACTION_NAMES
 from hpsp.platform.fileio import atomic_write_text
 from hpsp.platform.world.validation import Check, Where, validate_fields
-from hpsp.training.specs import POSITIONAL, SCENARIO_HELP
 from hpsp.training.figures import save_figure
+from hpsp.training.specs import POSITIONAL, SCENARIO_HELP
 
 # A collection lives in memory, about 22 kB an observation at 84x84: a million ticks at frame
 # skip 4 is 250,000 observations, 5.4 GB.
@@ -67,10 +67,12 @@ class PretrainConfig:
     epochs: Annotated[int, Check(1, 10_000), "passes over the observations"] = 10
     batch_size: Annotated[int, Check(1, 4096), "observations a minibatch"] = 64
     lr: Annotated[float, Check(0.0, 1.0, low_open=True), "Adam's learning rate"] = 1e-3
-    seed: Annotated[int, Check(0, 2**31 - 1),
-                    "seeds the walk, the initial weights and the minibatch order"] = 0
-    heldout_fraction: Annotated[float, Check(0.0, 0.5, low_open=True),
-                                "the end of each layout's walk held out"] = 0.1
+    seed: Annotated[
+        int, Check(0, 2**31 - 1), "seeds the walk, the initial weights and the minibatch order"
+    ] = 0
+    heldout_fraction: Annotated[
+        float, Check(0.0, 0.5, low_open=True), "the end of each layout's walk held out"
+    ] = 0.1
 
     def __post_init__(self):
         validate_fields(self, Where("PretrainConfig"))

@@ -62,8 +62,9 @@ class ProbeSpec:
                       f"the inputs to hold, of {', '.join(HOLDS)} (none named: every one the "
                       "observation has)"] = ()  # fmt: skip
     trials: Annotated[int, Check(1, 100_000), "seeds"] = 100
-    seed: Annotated[int, Check(0, 2**31 - 1),
-                    "seed of the first trial; keep it off the training seeds"] = 900_000
+    seed: Annotated[
+        int, Check(0, 2**31 - 1), "seed of the first trial; keep it off the training seeds"
+    ] = 900_000
     reference_seed: Annotated[int, Check(0, 2**31 - 1),
                               "the episode whose first frame and features are held (none: the "
                               "seed after the last trial)"] | None = None  # fmt: skip
@@ -220,7 +221,7 @@ def probe_policy(spec: ProbeSpec, progress: bool = True) -> dict[str, Any]:
 
     Returns the document and the paths written (``json``, ``csv``, ``figure``).
     """
-    from hpsp.training.play import prepare
+    from hpsp.training.evaluation import prepare
 
     scenario = prepare(spec.scenario, spec.slots | {spec.in_: spec.policy})
     out = output_folder(spec.out if spec.out is not None else Path("runs/probe") / scenario.name)

@@ -54,8 +54,11 @@ SLOTS_HELP = (
 class Backend:
     """Where a job's processes run."""
 
-    backend: Annotated[str, Check(choices=("local", "ray")),
-                       "local processes or Ray actors (pip install 'hpsp[ray]')"] = "local"
+    backend: Annotated[
+        str,
+        Check(choices=("local", "ray")),
+        "local processes or Ray actors (pip install 'hpsp[ray]')",
+    ] = "local"
     address: Annotated[str, Arg(metavar="auto|HOST:PORT"),
                        "with backend ray: the cluster to join (none: start one on this "
                        "machine, listening on loopback only)"] | None = None  # fmt: skip
@@ -96,6 +99,9 @@ def new_output_folder(path: Path, field: str = "out") -> Path:
     if any(path.iterdir()):
         raise SpecError(field, f"'{path}' is not empty: give a new or empty folder")
     return path
+
+
+LOCAL = Backend()  # local processes
 
 
 @contextlib.contextmanager

@@ -31,8 +31,12 @@ class RenderSpec:
                          default_factory=dict)  # fmt: skip
     seed: Annotated[int, Check(0, 2**31 - 1), "seed of the episode"] = 0
     follow: Annotated[str, Arg(metavar="SLOT"), "the slot to film (none: the first)"] | None = None
-    out: Annotated[Path, Arg(metavar="FILE.mp4"),
-                   "the .mp4 to write (none: runs/render/SCENARIO_SEED.mp4)"] | None = None
+    out: (
+        Annotated[
+            Path, Arg(metavar="FILE.mp4"), "the .mp4 to write (none: runs/render/SCENARIO_SEED.mp4)"
+        ]
+        | None
+    ) = None
     time_limit_s: Annotated[float, Check(0.0, 36_000.0, low_open=True),
                             "the episode's time limit, seconds (none: the "
                             "scenario's)"] | None = None  # fmt: skip
@@ -50,7 +54,7 @@ def render(spec: RenderSpec, progress: bool = True) -> dict[str, Any]:
 
     Returns the video's path, the episode's outcome and time, and the slot followed.
     """
-    from hpsp.training.play import prepare
+    from hpsp.training.evaluation import prepare
 
     size = parse_size(spec.size, "size")
     s = prepare(spec.scenario, spec.slots, spec.time_limit_s)

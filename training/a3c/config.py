@@ -6,8 +6,8 @@ import dataclasses
 from dataclasses import dataclass
 from typing import Annotated, Any
 
-from hpsp.platform.world.validation import Check, Where, build, validate_fields
 from hpsp.platform.env.spaces import ACTION_NAMES
+from hpsp.platform.world.validation import Check, Where, build, validate_fields
 from hpsp.training.specs import POSITIONAL, SCENARIO_HELP, SLOTS_HELP, Arg, SpecError
 
 BRANCHES = Check(choices=ACTION_NAMES)  # a list of action branch names
@@ -46,15 +46,17 @@ class A3CConfig:
     # The learning rate rises linearly over the first updates: Adam's and RMSProp's first
     # steps, before their statistics settle, are about the learning rate on every weight
     # whatever its gradient (ten times it for RMSProp), and collapsed the policy within 6.
-    lr_warmup_updates: Annotated[int, Check(0, 10**6),
-                                 "updates over which the learning rate rises to lr"] = 200
+    lr_warmup_updates: Annotated[
+        int, Check(0, 10**6), "updates over which the learning rate rises to lr"
+    ] = 200
     value_coef: Annotated[float, Check(0.0, 100.0), "value loss weight"] = 0.5
     entropy_coef: Annotated[float, Check(0.0, 10.0), "entropy bonus weight"] = 0.01
     # 40, the paper's: at 0.5 the updates whose batch held a kill (its value error dominating
     # the norm) were scaled down 14 to 57 times, and basic was not learnt in 400k frames; at 40
     # it was by 250k (the learning rate's warm-up keeps the first steps small).
-    max_grad_norm: Annotated[float, Check(0.0, 1e6, low_open=True),
-                             "gradients clipped to this norm"] = 40.0
+    max_grad_norm: Annotated[
+        float, Check(0.0, 1e6, low_open=True), "gradients clipped to this norm"
+    ] = 40.0
     # How the policy acts: "combos", one categorical head over the paper's action combinations
     # (MDSL-A Table 5, spaces.DEFAULT_COMBOS), each played as its MultiDiscrete action; or
     # "branches", a head per branch of the MultiDiscrete action (every combination). Uniform
@@ -66,8 +68,9 @@ class A3CConfig:
                        "branches: a head per action branch (kickstarting and init from an "
                        "imitation need it)"] = "combos"  # fmt: skip
     memory_steps: Annotated[int, Check(0, 32), "K, the steps remembered"] = 5
-    memory_stride: Annotated[int, Check(1, 64),
-                             "steps between remembered ones (9: about a second apart)"] = 1
+    memory_stride: Annotated[
+        int, Check(1, 64), "steps between remembered ones (9: about a second apart)"
+    ] = 1
     use_audio: Annotated[bool, "ablation: no audio input"] = True
     use_features: Annotated[bool, "ablation: no game features"] = True
     # Off: the scenario's route hint (its [observation] objective) left out of the inputs, the
@@ -82,21 +85,25 @@ class A3CConfig:
     init: Annotated[str, Arg(metavar="CKPT"),
                     "a checkpoint whose weights the run starts from (arena -> building; one "
                     "without the objective fits a run with it)"] = ""  # fmt: skip
-    encoders: Annotated[str, Arg(metavar="DIR"),
-                        "encoders from an hpsp pretrain folder (Algorithm 1)"] = ""
+    encoders: Annotated[
+        str, Arg(metavar="DIR"), "encoders from an hpsp pretrain folder (Algorithm 1)"
+    ] = ""
     freeze_encoders: Annotated[bool, "keep the pretrained encoders as they are (else "
                                "fine-tuned)"] = False  # fmt: skip
-    checkpoint_every_frames: Annotated[int, Check(1, 10**10),
-                                       "frames between checkpoints"] = 100_000
+    checkpoint_every_frames: Annotated[int, Check(1, 10**10), "frames between checkpoints"] = (
+        100_000
+    )
     # best.pt: episodes on seeds of their own every so many frames and at the end, the policy
     # acting as eval_mode says: "sample" draws each action from the policy, as it was trained
     # to act; "greedy" takes each head's likeliest, which for a policy not yet sure of itself
     # can be one action over and over (standing still where "none" is likeliest).
-    eval_every_frames: Annotated[int, Check(1, 10**10),
-                                 "frames between evaluations for best.pt"] = 250_000
+    eval_every_frames: Annotated[
+        int, Check(1, 10**10), "frames between evaluations for best.pt"
+    ] = 250_000
     eval_episodes: Annotated[int, Check(0, 1000), "episodes an evaluation plays, 0 none"] = 3
-    eval_mode: Annotated[str, Check(choices=("sample", "greedy")),
-                         "how the policy acts in evaluations"] = "sample"
+    eval_mode: Annotated[
+        str, Check(choices=("sample", "greedy")), "how the policy acts in evaluations"
+    ] = "sample"
     # Kickstarting (a warm start that fades out): a teacher policy (a policy name, such as the
     # FSM clearer, which reads its own Perception) is asked what it would do in every state the
     # learner visits, and the learner's loss gets the cross-entropy of that action, weighted
@@ -106,16 +113,21 @@ class A3CConfig:
     # counts as much as any other, so a rare one (attack) is not outvoted. kickstart_branches
     # names the branches the teacher teaches (none named: all of them): the others are left to
     # the return alone.
-    kickstart_teacher: Annotated[str, Arg(metavar="POLICY"),
-                                 "kickstarting: a policy (fsm-clearer) whose action in each "
-                                 "state the learner visits is learnt alongside the return"] = ""
-    kickstart_coef: Annotated[float, Check(0.0, 100.0),
-                              "kickstarting: the teacher's weight in the loss at the start"] = 1.0
+    kickstart_teacher: Annotated[
+        str,
+        Arg(metavar="POLICY"),
+        "kickstarting: a policy (fsm-clearer) whose action in each "
+        "state the learner visits is learnt alongside the return",
+    ] = ""
+    kickstart_coef: Annotated[
+        float, Check(0.0, 100.0), "kickstarting: the teacher's weight in the loss at the start"
+    ] = 1.0
     kickstart_frames: Annotated[int, Check(1, 10**10),
                                 "kickstarting: frames over which that weight fades to the "
                                 "floor"] = 2_000_000  # fmt: skip
-    kickstart_floor: Annotated[float, Check(0.0, 100.0),
-                               "kickstarting: the weight it fades to and keeps"] = 0.0
+    kickstart_floor: Annotated[
+        float, Check(0.0, 100.0), "kickstarting: the weight it fades to and keeps"
+    ] = 0.0
     kickstart_balance: Annotated[tuple[str, ...], BRANCHES, Arg(metavar="BRANCH[,BRANCH]"),
                                  "kickstarting: action branches (weapon) whose teacher's values "
                                  "count alike however rare"] = ()  # fmt: skip
