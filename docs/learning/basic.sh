@@ -9,7 +9,7 @@ HPSP=${HPSP:-.venv/bin/hpsp}
 FRAMES=${FRAMES:-600000}
 for s in ${@:-0 1 2}; do
   run=runs/learning/basic-s$s
-  [ -f "$run/latest.pt" ] || "$HPSP" train --scenario basic --workers 2 --frames "$FRAMES" \
+  [ -f "$run/latest.pt" ] || "$HPSP" train basic --workers 2 --frames "$FRAMES" \
     --eval-episodes 0 --seed "$s" --out "$run" --no-progress
   for mode in greedy sample; do
     "$HPSP" probe "$run/latest.pt" basic --mode "$mode" --inputs rgb --trials 200 \

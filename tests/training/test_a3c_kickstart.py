@@ -115,7 +115,7 @@ def test_hpsp_train_kickstarts_from_the_command_line(tmp_path):
 
     run = tmp_path / "run"
     out = subprocess.run(
-        [sys.executable, "-m", "hpsp.training.cli", "train", "--scenario", "basic",
+        [sys.executable, "-m", "hpsp.training.cli", "train", "basic",
          "--workers", "1", "--envs-per-worker", "2", "--frames", "400", "--no-render",
          "--eval-episodes", "0", "--actions", "branches", "--kickstart-teacher", "idle",
          "--kickstart-frames", "200",

@@ -157,9 +157,9 @@ def test_the_objective_switched_off_leaves_the_route_hint_out_of_the_inputs(tmp_
     assert student(dataclasses.replace(bc, use_objective=True)).cfg.use_objective
     parser = build_parser()
     for command, module in (("train", train_command), ("imitate", imitate)):
-        args = parser.parse_args([command, "--scenario", path, "--out", str(tmp_path / "o")])
+        args = parser.parse_args([command, path, "--out", str(tmp_path / "o")])
         assert module.config_from_args(args).use_objective
-        args = parser.parse_args([command, "--scenario", path, "--out", str(tmp_path / "o"),
+        args = parser.parse_args([command, path, "--out", str(tmp_path / "o"),
                                   "--no-objective"])  # fmt: skip
         assert not module.config_from_args(args).use_objective
 
@@ -179,7 +179,7 @@ def test_one_layout_for_every_episode_where_the_scenario_draws_a_new_one_each():
         env.close()
     args = build_parser().parse_args(["imitate", "--regenerate-every", "0", "--out", "o"])
     assert imitate.config_from_args(args).regenerate_every == 0
-    args = build_parser().parse_args(["train", "--scenario", "building-one-floor"])
+    args = build_parser().parse_args(["train", "building-one-floor"])
     assert train_command.config_from_args(args).regenerate_every is None
     with pytest.raises(ValueError, match="parameter 'regenerate_every' must be"):
         ImitationConfig(regenerate_every=-1)

@@ -38,7 +38,7 @@ WORLD = ("world", "build", "--kind", "arena", "--no-glb")
         (RUN, "--seed", "-1"),
         (RUN, "--episodes", "0"),
         (RUN, "--workers", "0"),
-        (RUN, "--time-limit", "-5"),
+        (RUN, "--time-limit-s", "-5"),
         (WORLD, "--seed", "-1"),
         (WORLD, "--agents", "99"),
         (WORLD, "--size", "5"),

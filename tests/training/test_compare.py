@@ -277,7 +277,7 @@ def test_compare_cli_plays_paired_trials_prints_tables_and_writes_json_and_csv(t
     out = hpsp(
         "compare", "building-clearance", "--in", "blue_0", "--a", "fsm-clearer",
         "--b", "fsm-clearer:easy", "--slot", "red=fsm:hard", "--trials", "3", "--seed", "2",
-        "--time-limit", "30", "--out", str(tmp_path), "--no-progress",
+        "--time-limit-s", "30", "--out", str(tmp_path), "--no-progress",
     )  # fmt: skip
     assert out.returncode == 0, out.stderr
     assert "A = fsm-clearer (" in out.stdout and "B = fsm-clearer:easy (" in out.stdout
@@ -348,7 +348,7 @@ def test_compare_cli_draws_its_figure_and_films_both_sides(tmp_path):
     films = tmp_path / "films"
     out = hpsp(
         "compare", "basic", "--in", "blue_0", "--a", "random", "--b", "idle", "--trials", "2",
-        "--time-limit", "1", "--out", str(tmp_path / "cmp"), "--video", str(films),
+        "--time-limit-s", "1", "--out", str(tmp_path / "cmp"), "--video", str(films),
         "--video-size", "320x180", "--no-progress",
     )  # fmt: skip
     assert out.returncode == 0, out.stderr

@@ -267,7 +267,7 @@ def test_the_other_slots_play_the_policies_given_and_unknown_ones_are_refused(tm
     refusals = (("target=nobody", "--slot: ImitationConfig: parameter 'policies'"),
                 ("red_9=idle", "--slot:"), ("target", "--slot must be SLOT=POLICY"))  # fmt: skip
     for slot, message in refusals:
-        refused = hpsp("imitate", "--scenario", "shooting-range", "--slot", slot,
+        refused = hpsp("imitate", "shooting-range", "--slot", slot,
                        "--out", str(tmp_path / "no"))  # fmt: skip
         assert refused.returncode == 2 and message in refused.stderr, refused.stderr
         assert not (tmp_path / "no").exists()
@@ -340,20 +340,20 @@ def test_prior_correction_gives_the_balanced_branch_back_the_teachers_base_rates
 
 def test_hpsp_imitate_writes_a_policy_that_plays_and_a_start_for_training(tmp_path):
     out = tmp_path / "bc"
-    made = hpsp("imitate", "--scenario", "shooting-range", "--teacher", "scripted",
-                "--episodes", "2", "--time-limit", "2", "--epochs", "1", "--out", str(out),
+    made = hpsp("imitate", "shooting-range", "--teacher", "scripted",
+                "--episodes", "2", "--time-limit-s", "2", "--epochs", "1", "--out", str(out),
                 "--no-progress")  # fmt: skip
     assert made.returncode == 0, made.stderr
     assert "held-out episodes: cross-entropy" in made.stdout
-    short = hpsp("imitate", "--scenario", "shooting-range", "--teacher", "scripted",
-                 "--episodes", "2", "--time-limit", "0.3", "--out", str(tmp_path / "short"),
+    short = hpsp("imitate", "shooting-range", "--teacher", "scripted",
+                 "--episodes", "2", "--time-limit-s", "0.3", "--out", str(tmp_path / "short"),
                  "--no-progress")  # fmt: skip
     assert short.returncode == 2 and "--window-steps: the teacher's episodes" in short.stderr
     played = hpsp("run", "shooting-range", "--episodes", "1", "--slot",
                   f"blue_0=ckpt:{out}/imitation.pt", "--out", str(tmp_path / "eval"),
                   "--no-progress", "--quiet")  # fmt: skip
     assert played.returncode == 0, played.stderr
-    trained = hpsp("train", "--scenario", "shooting-range", "--workers", "1", "--frames", "200",
+    trained = hpsp("train", "shooting-range", "--workers", "1", "--frames", "200",
                    "--no-progress", "--eval-episodes", "0", "--actions", "branches",
                    "--init", str(out / "imitation.pt"),
                    "--out", str(tmp_path / "train"))  # fmt: skip

@@ -102,7 +102,7 @@ def test_a_run_folder_holds_its_files_and_its_encoders_fit_the_network_hpsp_trai
 def test_hpsp_pretrain_writes_its_folder(tmp_path):
     out = tmp_path / "enc"
     done = subprocess.run(
-        [sys.executable, "-m", "hpsp.training.cli", "pretrain", "--scenario", "basic",
+        [sys.executable, "-m", "hpsp.training.cli", "pretrain", "basic",
          "--frames", "80", "--seeds", "1", "--epochs", "1", "--batch-size", "16",
          "--no-progress", "--out", str(out)],
         capture_output=True, text=True,
@@ -135,8 +135,8 @@ def test_bad_options_and_an_occupied_folder_are_refused_before_anything_runs(tmp
         (("--batch-size", "0"), "--batch-size: PretrainConfig: parameter 'batch_size' must"),
         (("--lr", "-1"), "--lr: PretrainConfig: parameter 'lr' must be in (0.0, 1.0]"),
         (("--seed", "-1"), "--seed: PretrainConfig: parameter 'seed' must be in"),
-        (("--scenario", "nowhere"), "--scenario: unknown scenario 'nowhere'"),
-        (("--scenario", str(two)), "--scenario: scenario 'two' has 2 learned slots"),
+        (("nowhere"), "--scenario: unknown scenario 'nowhere'"),
+        ((str(two)), "--scenario: scenario 'two' has 2 learned slots"),
     ]:
         assert main(["pretrain", *args, "--out", str(out)]) == 2, args
         said = capsys.readouterr()

@@ -52,7 +52,7 @@ def hpsp(*args):
 def test_hpsp_run_on_ray_writes_the_episodes_the_local_backend_plays(tmp_path):
     from hpsp.training.evaluation import prepare
 
-    out = hpsp("run", "shooting-range", "--episodes", "2", "--seed", "3", "--time-limit", "3",
+    out = hpsp("run", "shooting-range", "--episodes", "2", "--seed", "3", "--time-limit-s", "3",
                "--slot", "blue_0=scripted", "--quiet", "--no-progress", "--out", str(tmp_path),
                "--backend", "ray", "--workers", "2")  # fmt: skip
     assert out.returncode == 0, out.stderr

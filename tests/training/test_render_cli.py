@@ -26,7 +26,7 @@ ARENA = ("render", "arena-deathmatch", "--slot", "blue_0=scripted", "--size", "3
 
 def test_render_writes_a_video_of_the_episode_with_its_sound(tmp_path):
     out = tmp_path / "videos" / "ep.mp4"  # the folder is made
-    done = hpsp(*ARENA, "--seed", "3", "--time-limit", "1", "--out", str(out), "--no-progress")
+    done = hpsp(*ARENA, "--seed", "3", "--time-limit-s", "1", "--out", str(out), "--no-progress")
     assert done.returncode == 0, done.stderr
     assert f"video: {out}" in done.stdout
     with av.open(str(out)) as c:
@@ -42,7 +42,7 @@ def test_render_writes_a_video_of_the_episode_with_its_sound(tmp_path):
 
 def test_agent_rate_renders_a_frame_per_step(tmp_path):
     out = tmp_path / "steps.mp4"
-    done = hpsp(*ARENA, "--time-limit", "1", "--agent-rate", "--out", str(out), "--no-progress")
+    done = hpsp(*ARENA, "--time-limit-s", "1", "--agent-rate", "--out", str(out), "--no-progress")
     assert done.returncode == 0, done.stderr
     with av.open(str(out)) as c:
         assert sum(1 for _ in c.decode(video=0)) == 9
@@ -54,7 +54,7 @@ def test_agent_rate_renders_a_frame_per_step(tmp_path):
     [
         (("--follow", "red_9"), ("--follow", "unknown slot 'red_9'", "slots: ['blue_0'")),
         (("--slot", "green=fsm"), ("--slot", "green")),
-        (("--time-limit", "-1"), ("--time-limit",)),
+        (("--time-limit-s", "-1"), ("--time-limit-s",)),
         (("--seed", "-2"), ("--seed must be at least 0",)),
         (("--size", "320x181"), ("--size", "height must be an even integer in [136, 3840]")),
         (("--size", "big"), ("--size must be WIDTHxHEIGHT",)),
@@ -95,7 +95,7 @@ def test_an_unwritable_output_folder_is_refused(tmp_path):
 def test_a_render_killed_mid_way_leaves_nothing_at_the_output_path(tmp_path):
     out = tmp_path / "killed.mp4"
     proc = subprocess.Popen(
-        [sys.executable, "-m", "hpsp.training.cli", *ARENA, "--time-limit", "60", "--out",
+        [sys.executable, "-m", "hpsp.training.cli", *ARENA, "--time-limit-s", "60", "--out",
          str(out), "--no-progress"],
         stdout=subprocess.DEVNULL,
         stderr=subprocess.DEVNULL,

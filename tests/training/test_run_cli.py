@@ -21,7 +21,7 @@ def hpsp(*args):
 
 def test_run_plays_episodes_prints_tables_and_writes_json_and_csv(tmp_path):
     out = hpsp(
-        "run", "building-clearance", "--episodes", "2", "--seed", "5", "--time-limit", "30",
+        "run", "building-clearance", "--episodes", "2", "--seed", "5", "--time-limit-s", "30",
         "--slot", "blue_0=fsm", "--slot", "red=fsm:hard", "--slot", "red_2=idle",
         "--out", str(tmp_path), "--workers", "2",
     )  # fmt: skip
@@ -66,7 +66,7 @@ def test_the_same_seeds_give_the_same_results_with_one_or_two_workers(tmp_path):
     docs = []
     for workers in ("1", "2"):
         out = hpsp(
-            "run", "building-clearance", "--episodes", "2", "--time-limit", "20", "--quiet",
+            "run", "building-clearance", "--episodes", "2", "--time-limit-s", "20", "--quiet",
             "--slot", "blue_0=fsm", "--out", str(tmp_path / workers), "--workers", workers,
             "--no-progress",
         )  # fmt: skip

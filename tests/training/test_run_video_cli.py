@@ -22,7 +22,7 @@ RUN = ("run", "arena-deathmatch", "--slot", "blue_0=scripted", "--seed", "4", "-
 def test_run_films_its_first_episode_draws_trails_and_the_summary(tmp_path):
     out, videos, trails = tmp_path / "run", tmp_path / "videos", tmp_path / "trails"
     done = hpsp(
-        *RUN, "--episodes", "2", "--time-limit", "3", "--out", str(out), "--video", str(videos),
+        *RUN, "--episodes", "2", "--time-limit-s", "3", "--out", str(out), "--video", str(videos),
         "--video-size", "320x180", "--trails", str(trails), "--no-progress",
     )  # fmt: skip
     assert done.returncode == 0, done.stderr

@@ -29,18 +29,18 @@ def rows(path):
 
 def test_a_short_run_trains_and_its_checkpoint_drives_a_slot(tmp_path):
     run = tmp_path / "run"
-    out = hpsp("train", "--scenario", "basic", "--workers", "2", "--frames", "300",
+    out = hpsp("train", "basic", "--workers", "2", "--frames", "300",
                "--no-render", "--no-progress", "--out", str(run))  # fmt: skip
     assert out.returncode == 0, out.stderr
     assert "sample evaluation" in out.stdout and (run / "latest.pt").is_file()
     assert torch.load(run / "latest.pt", weights_only=True)["frames"] >= 300
-    again = hpsp("train", "--scenario", "basic", "--frames", "300", "--out", str(run))
+    again = hpsp("train", "basic", "--frames", "300", "--out", str(run))
     assert again.returncode == 2 and "already holds a run" in again.stderr
     played = hpsp("run", "basic", "--episodes", "1", "--slot", f"blue_0=ckpt:{run}/latest.pt",
                   "--out", str(tmp_path / "eval"), "--no-progress", "--quiet")  # fmt: skip
     assert played.returncode == 0, played.stderr
     assert (tmp_path / "eval" / "episodes.csv").is_file()
-    mismatched = hpsp("train", "--scenario", "basic", "--memory-steps", "3", "--no-render",
+    mismatched = hpsp("train", "basic", "--memory-steps", "3", "--no-render",
                       "--init", str(run / "latest.pt"), "--out", str(tmp_path / "b"))  # fmt: skip
     assert mismatched.returncode == 2 and "--init: init checkpoint" in mismatched.stderr
     assert "memory_steps 5 (this run 3)" in mismatched.stderr
@@ -50,7 +50,7 @@ def test_bad_options_are_refused_before_anything_starts(tmp_path):
     for args, message in [
         (("--workers", "0"), "--workers: A3CConfig: parameter 'workers' must be in [1, 64]"),
         (("--lr", "-1"), "--lr: A3CConfig: parameter 'lr' must be in"),
-        (("--scenario", "nowhere"), "--scenario: unknown scenario 'nowhere'"),
+        (("nowhere"), "--scenario: unknown scenario 'nowhere'"),
         (("--resume",), "--resume: run"),
         (("--envs-per-worker", "0"), "--envs-per-worker: A3CConfig: parameter 'envs_per_worker'"),
         (("--init", str(tmp_path / "none.pt")), "--init: checkpoint"),
@@ -88,7 +88,7 @@ def test_bad_options_are_refused_before_anything_starts(tmp_path):
 def test_ctrl_c_or_sigterm_writes_a_checkpoint_and_exits_cleanly(tmp_path, stop):
     run = tmp_path / "run"
     proc = subprocess.Popen(
-        [sys.executable, "-m", "hpsp.training.cli", "train", "--scenario", "basic", "--workers",
+        [sys.executable, "-m", "hpsp.training.cli", "train", "basic", "--workers",
          "2", "--frames", "100000000", "--no-render", "--no-progress", "--out", str(run)],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True,
         # As from a terminal: pytest started in the background (nohup, &) hands its children
@@ -123,7 +123,7 @@ def test_ctrl_c_or_sigterm_writes_a_checkpoint_and_exits_cleanly(tmp_path, stop)
 def test_workers_stop_when_the_main_process_is_killed(tmp_path):
     run = tmp_path / "run"
     proc = subprocess.Popen(
-        [sys.executable, "-m", "hpsp.training.cli", "train", "--scenario", "basic", "--workers",
+        [sys.executable, "-m", "hpsp.training.cli", "train", "basic", "--workers",
          "2", "--frames", "100000000", "--no-render", "--no-progress", "--out", str(run)],
         stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
     )  # fmt: skip

@@ -19,19 +19,19 @@ def hpsp(*args: str) -> subprocess.CompletedProcess:
 @pytest.mark.slow
 def test_hpsp_train_on_vizdoom_writes_a_checkpoint_that_hpsp_run_and_compare_play(tmp_path):
     run = tmp_path / "run"
-    hpsp("train", "--scenario", "vizdoom-basic", "--out", str(run), "--workers", "1",
+    hpsp("train", "vizdoom-basic", "--out", str(run), "--workers", "1",
          "--envs-per-worker", "2", "--frames", "400", "--eval-episodes", "1",
          "--no-progress")  # fmt: skip
     ckpt = f"ckpt:{run / 'latest.pt'}"
     out = tmp_path / "played"
     hpsp("run", "vizdoom-basic", "--slot", f"blue_0={ckpt}", "--episodes", "2",
-         "--time-limit", "2", "--out", str(out), "--no-progress", "--quiet")  # fmt: skip
+         "--time-limit-s", "2", "--out", str(out), "--no-progress", "--quiet")  # fmt: skip
     results = json.loads((out / "results.json").read_text())
     assert results["policies"] == {"blue_0": ckpt, "target": "doom-bot"}
     assert len(results["episodes"]) == 2
     cmp = tmp_path / "cmp"
     hpsp("compare", "vizdoom-basic", "--in", "blue_0", "--a", "random", "--b", ckpt,
-         "--trials", "2", "--time-limit", "2", "--out", str(cmp), "--no-progress")  # fmt: skip
+         "--trials", "2", "--time-limit-s", "2", "--out", str(cmp), "--no-progress")  # fmt: skip
     assert (cmp / "compare.json").is_file()
 
 

@@ -18,7 +18,7 @@ SIZE = (480, 270)
 def test_hpsp_render_films_vizdoom_without_a_map_panel(tmp_path):
     out = tmp_path / "doom.mp4"
     cmd = [sys.executable, "-m", "hpsp.training.cli", "render", "vizdoom-basic"]
-    cmd += ["--slot", "blue_0=random", "--time-limit", "1", "--size", "480x270"]
+    cmd += ["--slot", "blue_0=random", "--time-limit-s", "1", "--size", "480x270"]
     cmd += ["--out", str(out), "--no-progress"]
     done = subprocess.run(cmd, capture_output=True, text=True)
     assert done.returncode == 0, done.stderr
