@@ -25,6 +25,7 @@ import csv
 import io
 import json
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Annotated, Any
@@ -422,15 +423,19 @@ class CompareSpec:
 
 
 def compare_policies(
-    spec: CompareSpec, backend: Backend = LOCAL, progress: bool = True
+    spec: CompareSpec,
+    backend: Backend = LOCAL,
+    progress: bool = True,
+    say: Callable[[str], None] = lambda _: None,
 ) -> dict[str, Any]:
     """Checks ``spec``, plays its paired trials and writes ``compare.json``, ``compare.csv``
     and ``compare.png`` to its folder (then the videos it asks for).
 
     Every input is checked and the folders created before the first episode (SpecError naming
-    the field). Cut off, it goes on where it stopped when run again with the same folder: the
-    finished episodes are kept in ``journal`` (``JOURNAL`` there) until the results are
-    written (those whose scenario, checkpoints or hpsp code changed are played again).
+    the field); then ``say`` is told what is played. Cut off, it goes on where it stopped when
+    run again with the same folder: the finished episodes are kept in ``journal``
+    (``JOURNAL`` there) until the results are written (those whose scenario, checkpoints or
+    hpsp code changed are played again).
 
     Returns:
         ``comparison`` (``compare``'s document), the paths ``json``, ``csv``, ``figure`` and
@@ -456,6 +461,9 @@ def compare_policies(
     out = output_folder(spec.out if spec.out is not None else Path("runs/compare") / s.name)
     journal = spec.journal if spec.journal is not None else out / JOURNAL
     backend.start()
+    say(f"playing {spec.trials} trials with {spec.a} (A), then with {spec.b} (B), in {spec.in_}")
+    if journal.is_file():
+        say(f"going on from {journal}: the episodes played there before are kept")
     doc = compare(base, spec.in_, spec.a, spec.b, spec.trials, spec.seed, spec.workers, progress,
                   backend.backend, journal)  # fmt: skip
     paths: dict[str, Any] = write_compare(doc, out)

@@ -50,27 +50,38 @@ class ShortEpisodesError(ValueError):
 class ImitationConfig:
     """Everything an imitation run is made of; saved beside its weights."""
 
-    scenario: Annotated[str, POSITIONAL,
-                        SCENARIO_HELP + " with one learned slot"] = "arena-deathmatch"
-    teacher: Annotated[str, Arg(metavar="POLICY"),
-                       "the policy imitated in the learned slot (it reads Perception)"] = "fsm"
-    episodes: Annotated[int, Check(2, 100_000),
-                        "episodes the teacher plays, the last sixth held out"] = 24
-    time_limit_s: Annotated[float, Check(0.0, 3600.0, low_open=True),
-                            "episode length, seconds (none: the scenario's)"] | None = None
-    seed: Annotated[int, Check(0, 2**31 - 1),
-                    "episode k plays seed + k; also the minibatch order"] = 500_000
+    scenario: Annotated[str, POSITIONAL, SCENARIO_HELP + " with one learned slot"] = (
+        "arena-deathmatch"
+    )
+    teacher: Annotated[
+        str, Arg(metavar="POLICY"), "the policy imitated in the learned slot (it reads Perception)"
+    ] = "fsm"
+    episodes: Annotated[
+        int, Check(2, 100_000), "episodes the teacher plays, the last sixth held out"
+    ] = 24
+    time_limit_s: (
+        Annotated[
+            float,
+            Check(0.0, 3600.0, low_open=True),
+            "episode length, seconds (none: the scenario's)",
+        ]
+        | None
+    ) = None
+    seed: Annotated[
+        int, Check(0, 2**31 - 1), "episode k plays seed + k; also the minibatch order"
+    ] = 500_000
     epochs: Annotated[int, Check(1, 1000), "passes over the demonstrations"] = 8
-    batch_windows: Annotated[int, Check(1, 4096),
-                             "windows of consecutive steps a minibatch"] = 16
-    window_steps: Annotated[int, Check(1, 1000),
-                            "steps a window, its memory built as acting builds it"] = 8
+    batch_windows: Annotated[int, Check(1, 4096), "windows of consecutive steps a minibatch"] = 16
+    window_steps: Annotated[
+        int, Check(1, 1000), "steps a window, its memory built as acting builds it"
+    ] = 8
     lr: Annotated[float, Check(0.0, 1.0, low_open=True), "Adam's learning rate"] = 3e-4
     value_coef: Annotated[float, Check(0.0, 100.0), "value loss weight"] = 0.5
     gamma: Annotated[float, Check(0.0, 1.0), "discount of the teacher's returns"] = 0.99
     memory_steps: Annotated[int, Check(0, 32), "K, the steps remembered"] = 5
-    memory_stride: Annotated[int, Check(1, 64),
-                             "steps between remembered ones (4: K = 5 spans 20 steps)"] = 1
+    memory_stride: Annotated[
+        int, Check(1, 64), "steps between remembered ones (4: K = 5 spans 20 steps)"
+    ] = 1
     # A window's memory first filled from the memory's span of steps before it in its episode
     # (their codes computed, no loss on them), as acting has it. Off, a window starts with an
     # empty memory: with K = 5 and 8-step windows, 5 of a window's 8 steps are learnt with a
@@ -82,27 +93,38 @@ class ImitationConfig:
     use_objective: Annotated[bool, "ablation: the student reads no route hint where the "
                              "scenario gives one (the teacher plays as ever)"] = True  # fmt: skip
     # A new layout every so many episodes, 0 one layout for all; None: the scenario's own.
-    regenerate_every: Annotated[int, Check(0, 100_000),
-                                "the demonstrations' layouts: a new one every N episodes, 0 the "
-                                "scenario's one for all (none: the scenario's own)"] | None = None
+    regenerate_every: (
+        Annotated[
+            int,
+            Check(0, 100_000),
+            "the demonstrations' layouts: a new one every N episodes, 0 the "
+            "scenario's one for all (none: the scenario's own)",
+        ]
+        | None
+    ) = None
     # Action branches (weapon) whose teacher's labels are class-balanced in each minibatch, as
     # kickstart_balance does: the FSM clearer attacks on 2% of its steps.
     balance: Annotated[tuple[str, ...], BRANCHES, Arg(metavar="BRANCH[,BRANCH]"),
                        "action branches whose teacher's labels are class-balanced in each "
                        "minibatch (weapon: the teacher's rare attacks weigh as much as its other "
                        "steps)"] = ()  # fmt: skip
-    init: Annotated[str, Arg(metavar="CKPT"),
-                    "a checkpoint the student starts from (none: fresh weights)"] = ""
+    init: Annotated[
+        str, Arg(metavar="CKPT"), "a checkpoint the student starts from (none: fresh weights)"
+    ] = ""
     # The other slots' policies, as `hpsp run --slot` gives them ({"red": "fsm-defender:normal"}).
     slots: Annotated[dict[str, str], Arg(metavar="SLOT=POLICY"), SLOTS_HELP] = field(
-        default_factory=dict)
+        default_factory=dict
+    )
     # DAgger: a policy (the student so far, "ckpt:PATH?sample") that plays rollout_share of the
     # demonstrations' steps while the teacher labels every state, so that the student learns
     # the teacher's action in the states it reaches itself (an empty magazine, say), which the
     # teacher's own episodes seldom visit. "" is off: the teacher plays every step.
-    rollout: Annotated[str, Arg(metavar="POLICY"),
-                       "DAgger: a policy (the student so far, ckpt:PATH?sample) that plays the "
-                       "demonstrations while the teacher labels every state it reaches"] = ""
+    rollout: Annotated[
+        str,
+        Arg(metavar="POLICY"),
+        "DAgger: a policy (the student so far, ckpt:PATH?sample) that plays the "
+        "demonstrations while the teacher labels every state it reaches",
+    ] = ""
     rollout_share: Annotated[float, Check(0.0, 1.0),
                              "with rollout: the share of steps it plays, the rest the "
                              "teacher's"] = 1.0  # fmt: skip

@@ -76,13 +76,15 @@ def play(
     backend: Backend = LOCAL,
     progress: bool = True,
     on_episode: Callable[[Episode], None] | None = None,
+    say: Callable[[str], None] = lambda _: None,
 ) -> dict[str, Any]:
     """Plays ``spec``'s episodes, writes ``results.json``, ``episodes.csv`` and ``summary.png``
     to its folder, then films and draws what it asks for.
 
     Every input is checked and the folders created before the first episode, so a bad one
-    costs nothing. The videos and trails play their episodes again, with the same seeds and
-    layouts: an episode does not depend on who plays it.
+    costs nothing; then ``say`` is told what is played. The videos and trails play their
+    episodes again, with the same seeds and layouts: an episode does not depend on who plays
+    it.
 
     Returns:
         ``scenario``, ``summary``, the paths written (``results``, ``episodes``, ``figure``,
@@ -109,6 +111,9 @@ def play(
         trails = output_folder(spec.trails, "trails")
     out = output_folder(spec.out if spec.out is not None else Path("runs/run") / s.name)
     backend.start()
+    say(
+        f"{s.name}: {spec.episodes} episodes from seed {spec.seed}, time limit {s.time_limit_s:g} s"
+    )
     bar = progress_bar(total=spec.episodes, unit="episode", progress=progress, leave=False)
 
     def finished(e: ev.Episode) -> None:

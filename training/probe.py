@@ -21,6 +21,7 @@ sides with 95% intervals, and the paired difference held - as is with its paired
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Annotated, Any
@@ -215,9 +216,12 @@ def probe(
     }
 
 
-def probe_policy(spec: ProbeSpec, progress: bool = True) -> dict[str, Any]:
+def probe_policy(
+    spec: ProbeSpec, progress: bool = True, say: Callable[[str], None] = lambda _: None
+) -> dict[str, Any]:
     """The probe as ``hpsp probe`` plays it: ``spec.scenario`` loaded with its slots, checked
-    (SpecError naming the field) before any episode, played, and written to its folder.
+    (SpecError naming the field) before any episode (then ``say`` is told what is played),
+    played, and written to its folder.
 
     Returns the document and the paths written (``json``, ``csv``, ``figure``).
     """
@@ -225,7 +229,12 @@ def probe_policy(spec: ProbeSpec, progress: bool = True) -> dict[str, Any]:
 
     scenario = prepare(spec.scenario, spec.slots | {spec.in_: spec.policy})
     out = output_folder(spec.out if spec.out is not None else Path("runs/probe") / scenario.name)
-    doc = probe(check_probe(spec, scenario), None, out, progress)
+    checked = check_probe(spec, scenario)
+    say(
+        f"probing {spec.policy} in {spec.in_} of {scenario.name}: {spec.trials} seeds from "
+        f"{spec.seed}, as it is and with each input held"
+    )
+    doc = probe(checked, None, out, progress)
     return {"probe": doc} | write_probe(doc, out)
 
 

@@ -16,6 +16,8 @@ from hpsp.platform.world.validation import Check, Where, validate_fields
 from hpsp.training.specs import POSITIONAL, SCENARIO_HELP, Arg, SpecError, refuse
 
 if TYPE_CHECKING:
+    from collections.abc import Callable
+
     from hpsp.platform.env.scenario import Scenario
 
 DEFAULT_SIZE = "{}x{}".format(*FRAME_SIZE)
@@ -48,11 +50,14 @@ class RenderSpec:
         validate_fields(self, Where("RenderSpec"))
 
 
-def render(spec: RenderSpec, progress: bool = True) -> dict[str, Any]:
+def render(
+    spec: RenderSpec, progress: bool = True, say: Callable[[str], None] = lambda _: None
+) -> dict[str, Any]:
     """Films episode 0 of ``spec.scenario`` with ``spec.seed``; every input is checked before
-    the world is built, so a bad one costs nothing (SpecError naming the field).
+    the world is built, so a bad one costs nothing (SpecError naming the field), and then
+    ``say`` is told what is filmed.
 
-    Returns the video's path, the episode's outcome and time, and the slot followed.
+    Returns the video's path and the episode's outcome and time.
     """
     from hpsp.training.evaluation import prepare
 
@@ -61,8 +66,9 @@ def render(spec: RenderSpec, progress: bool = True) -> dict[str, Any]:
     follow = check_follow(s, spec.follow)
     out = check_out(spec.out if spec.out is not None else Path("runs/render")
                     / f"{s.name}_{spec.seed}.mp4")  # fmt: skip
+    say(f"{s.name}: rendering seed {spec.seed} following {follow} into {out}")
     (video,) = render_episodes(s, follow, [(0, spec.seed, out)], size, spec.agent_rate, progress)
-    return video | {"follow": follow}
+    return video
 
 
 def parse_size(text: str, field: str = "size") -> tuple[int, int]:

@@ -34,10 +34,9 @@ def run(args: argparse.Namespace) -> int:
     from hpsp.training.compare import CompareSpec, compare_policies, compare_table
 
     spec, backend = make_spec(CompareSpec, args), make_spec(Backend, args)
-    print(f"playing {spec.trials} trials with {spec.a} (A), then with {spec.b} (B), in {spec.in_}")
     try:
         with as_options(CompareSpec, Backend):
-            result = compare_policies(spec, backend, progress=not args.no_progress)
+            result = compare_policies(spec, backend, not args.no_progress, say=print)
     except KeyboardInterrupt:
         print("\ninterrupted: the episodes played so far are kept in the output folder; the "
               "same command goes on from there", file=sys.stderr)  # fmt: skip

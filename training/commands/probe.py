@@ -44,10 +44,8 @@ def run(args: argparse.Namespace) -> int:
     from hpsp.training.probe import ProbeSpec, probe_policy, probe_table
 
     spec = make_spec(ProbeSpec, args, policy=policy_name(args.policy, args.mode))
-    print(f"probing {spec.policy} in {spec.in_} of {spec.scenario}: {spec.trials} seeds from "
-          f"{spec.seed}, as it is and with each input held")  # fmt: skip
     with as_options(ProbeSpec):
-        result = probe_policy(spec, progress=not args.no_progress)
+        result = probe_policy(spec, not args.no_progress, say=print)
     print(probe_table(result["probe"]))
     print(f"\nprobe: {result['json']}\ntrials: {result['csv']}\nfigure: {result['figure']}")
     return 0

@@ -27,9 +27,7 @@ def run(args: argparse.Namespace) -> int:
     from hpsp.training.videos import RenderSpec, render
 
     spec = make_spec(RenderSpec, args)
-    print(f"{spec.scenario}: rendering seed {spec.seed}")
     with as_options(RenderSpec):
-        video = render(spec, progress=not args.no_progress)
-    print(f"{video['outcome']} after {video['time_s']:.1f} s following {video['follow']}\n"
-          f"video: {video['path']}")  # fmt: skip
+        video = render(spec, not args.no_progress, say=print)
+    print(f"{video['outcome']} after {video['time_s']:.1f} s\nvideo: {video['path']}")
     return 0

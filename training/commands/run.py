@@ -32,10 +32,9 @@ def run(args: argparse.Namespace) -> int:
     from hpsp.training.play import PlaySpec, play
 
     spec, backend = make_spec(PlaySpec, args), make_spec(Backend, args)
-    print(f"{spec.scenario}: {spec.episodes} episodes from seed {spec.seed}")
     shown = None if args.quiet else lambda e: print(ev.episode_table(e) + "\n")
     with as_options(PlaySpec, Backend):
-        result = play(spec, backend, progress=not args.no_progress, on_episode=shown)
+        result = play(spec, backend, not args.no_progress, on_episode=shown, say=print)
     print_played(result)
     return 0
 
