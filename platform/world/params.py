@@ -39,12 +39,14 @@ def from_kwargs(cls: type[T], where: Where | None = None, /, **params: Any) -> T
 class BuildingParams:
     """Parameters of ``generate_building``; the footprint's ranges are checked by ``validate``."""
 
-    floors: Annotated[int, Check(1, 8)] = 4
-    rooms_per_floor: Annotated[int, Check(2, 16)] = 8
-    floor_height: Annotated[float, Check(2.6, 4.0)] = 3.0
-    footprint: tuple[float, float] = (28.0, 16.0)  # x by y, metres, outer faces
-    door_density: Annotated[float, Check(0.0, 1.0)] = 0.6
-    window_density: Annotated[float, Check(0.0, 1.0)] = 0.5
+    # A string among a field's Annotated extras is its help on the command line.
+    floors: Annotated[int, Check(1, 8), "storeys"] = 4
+    rooms_per_floor: Annotated[int, Check(2, 16), "rooms on each floor"] = 8
+    floor_height: Annotated[float, Check(2.6, 4.0), "metres"] = 3.0
+    footprint: Annotated[tuple[float, float], "WIDTH,DEPTH in metres (outer faces), width "
+                         "16-60 by depth 12-30"] = (28.0, 16.0)  # fmt: skip
+    door_density: Annotated[float, Check(0.0, 1.0), "share of doorways with hinged doors"] = 0.6
+    window_density: Annotated[float, Check(0.0, 1.0), "share of window slots glazed"] = 0.5
 
     def validate(self) -> None:
         check_range("footprint width", self.footprint[0], 16.0, 60.0)
@@ -55,8 +57,8 @@ class BuildingParams:
 class ArenaParams:
     """Parameters of ``generate_arena``."""
 
-    size: Annotated[float, Check(14.0, 60.0)] = 24.0  # side of the square arena, metres
-    corner_rooms: Annotated[int, Check(0, 4)] = 4
-    pillars: Annotated[int, Check(0, 24)] = 6
-    cover: Annotated[int, Check(0, 24)] = 8
-    wall_height: Annotated[float, Check(2.4, 6.0)] = 3.0
+    size: Annotated[float, Check(14.0, 60.0), "side of the square arena, metres"] = 24.0
+    corner_rooms: Annotated[int, Check(0, 4), "rooms in the corners"] = 4
+    pillars: Annotated[int, Check(0, 24), "pillars"] = 6
+    cover: Annotated[int, Check(0, 24), "cover blocks"] = 8
+    wall_height: Annotated[float, Check(2.4, 6.0), "metres"] = 3.0

@@ -151,11 +151,11 @@ def test_the_teacher_teaches_only_the_branches_it_is_given():
     ]
     assert torch.allclose(teacher_cross_entropy(logits, labels, taught=(0, 2)), each[0] + each[2])
     assert torch.allclose(teacher_cross_entropy(logits, labels, taught=None), sum(each))
-    cfg = taught(kickstart_teacher="idle", kickstart_branches="move, turn")
+    cfg = taught(kickstart_teacher="idle", kickstart_branches=("move", "turn"))
     assert kickstart_taught_branches(cfg) == (0, 2)
     assert kickstart_taught_branches(taught(kickstart_teacher="idle")) is None, "all"
-    with pytest.raises(ValueError, match=r"'kickstart_branches' names no action branch"):
-        taught(kickstart_teacher="idle", kickstart_branches="move,fire")
+    with pytest.raises(ValueError, match=r"'kickstart_branches' must be names from \[.*'fire'"):
+        taught(kickstart_teacher="idle", kickstart_branches=("move", "fire"))
 
 
 def test_a_worker_kickstarts_only_the_branches_it_is_given():
@@ -171,7 +171,7 @@ def test_a_worker_kickstarts_only_the_branches_it_is_given():
 
 
 def test_kickstart_balance_names_action_branches():
-    cfg = taught(kickstart_teacher="idle", kickstart_balance="weapon, move")
+    cfg = taught(kickstart_teacher="idle", kickstart_balance=("weapon", "move"))
     assert kickstart_balanced_branches(cfg) == (6, 0)
-    with pytest.raises(ValueError, match=r"'kickstart_balance' names no action branch: \['fire'\]"):
-        taught(kickstart_teacher="idle", kickstart_balance="weapon,fire")
+    with pytest.raises(ValueError, match=r"'kickstart_balance' must be names from \[.*'fire'"):
+        taught(kickstart_teacher="idle", kickstart_balance=("weapon", "fire"))

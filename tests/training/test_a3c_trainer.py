@@ -207,16 +207,16 @@ def test_a_log_resumed_by_a_newer_hpsp_keeps_the_columns_it_started_with(tmp_pat
 
 
 def test_a_run_trains_against_the_policies_it_names_and_keeps_them_in_its_config(tmp_path):
-    cfg = make_config(scenario="basic", policies={"target": "random"}, **SMALL)
+    cfg = make_config(scenario="basic", slots={"target": "random"}, **SMALL)
     env = make_env(cfg)
     assert dict(env.scenario.slot_specs())["target"].policy == "random"
     env.close()
-    with pytest.raises(ValueError, match="parameter 'policies' must be a policy of"):
-        make_config(scenario="basic", policies={"target": "nonsense"})
+    with pytest.raises(ValueError, match="parameter 'slots' must be a policy of"):
+        make_config(scenario="basic", slots={"target": "nonsense"})
     train(make_config(**(cfg.as_dict() | {"frames": 100, "workers": 1})), tmp_path / "run",
           progress=False)  # fmt: skip
     saved = json.loads((tmp_path / "run" / "config.json").read_text())
-    assert saved["policies"] == {"target": "random"}
+    assert saved["slots"] == {"target": "random"}
 
 
 def test_a_runs_reward_weights_override_the_scenarios_and_leave_the_rest():
@@ -230,7 +230,7 @@ def test_a_runs_reward_weights_override_the_scenarios_and_leave_the_rest():
 
 
 def test_a_mixed_run_plays_each_scenario_on_every_worker_and_logs_which(tmp_path):
-    cfg = make_config(frames=3600, scenario="basic", mix="shooting-range", **SMALL)
+    cfg = make_config(frames=3600, scenario="basic", mix=("shooting-range",), **SMALL)
     with run_envs(cfg) as envs:
         worker = make_worker(cfg, network_config(cfg, envs[0]), seed=1)
     assert [e.unwrapped.scenario.name for e in worker.envs] == ["basic", "shooting-range"]
@@ -242,11 +242,11 @@ def test_a_mixed_run_plays_each_scenario_on_every_worker_and_logs_which(tmp_path
     assert {e["scenario"] for e in episodes} == {"basic", "shooting-range"}
     # Each scenario's own reward terms have their columns, filled where it was played.
     assert {"reward_hit", "reward_time"} <= set(episodes[0])
-    assert json.loads((tmp_path / "config.json").read_text())["mix"] == "shooting-range"
+    assert json.loads((tmp_path / "config.json").read_text())["mix"] == ["shooting-range"]
 
 
 def test_a_mix_whose_inputs_differ_is_refused_before_anything_is_written(tmp_path):
-    cfg = make_config(scenario="basic", mix="building-one-defender", **SMALL)
+    cfg = make_config(scenario="basic", mix=("building-one-defender",), **SMALL)
     refusal = ("parameter 'mix': scenario 'building-one-defender' has another route hint "
                r"\(objective\) than 'basic' \(differing: True against False\)")  # fmt: skip
     with pytest.raises(ValueError, match=refusal):

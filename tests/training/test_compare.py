@@ -15,9 +15,14 @@ import pytest
 from scipy import stats
 
 from hpsp.platform.env.scenario import load_scenario, with_policies
-from hpsp.training.commands import UsageError
-from hpsp.training.commands.compare import compare_scenario
-from hpsp.training.compare import compare, compare_table, relative_difference
+from hpsp.training.compare import (
+    CompareSpec,
+    compare,
+    compare_policies,
+    compare_table,
+    relative_difference,
+)
+from hpsp.training.specs import SpecError
 
 
 def hpsp(*args):
@@ -314,32 +319,46 @@ def test_compare_cli_plays_paired_trials_prints_tables_and_writes_json_and_csv(t
 @pytest.mark.parametrize(
     ("bad", "message"),
     [
-        ({"scenario": "nowhere"}, "unknown scenario 'nowhere'"),
-        ({"slot": "green_0"}, "--in must be one of the slots ['blue_0', 'target'], got 'green_0'"),
-        ({"policy_a": "wizard"}, "--a: unknown policy 'wizard'"),
-        ({"policy_b": "fsm:expert"}, "--b: unknown FSM profile 'expert'"),
-        ({"trials": 0}, "--trials must be at least 1, got 0"),
-        ({"workers": 0}, "--workers must be at least 1, got 0"),
-        ({"others": {"target": "wizard"}}, "--slot: unknown policy 'wizard'"),
-        ({"others": {"green": "idle"}}, "--slot: unknown slot 'green'"),
-        ({"others": {"blue_0": "fsm"}}, "--slot blue_0: that slot is the one compared"),
-        ({"time_limit_s": 0.0}, "--time-limit: "),
+        ({"scenario": "nowhere"}, "scenario: unknown scenario 'nowhere'"),
+        ({"in_": "green_0"}, "in_: must be one of the slots ['blue_0', 'target'], got 'green_0'"),
+        ({"a": "wizard"}, "a: unknown policy 'wizard'"),
+        ({"b": "fsm:expert"}, "b: unknown FSM profile 'expert'"),
+        ({"slots": {"target": "wizard"}}, "slots: unknown policy 'wizard'"),
+        ({"slots": {"green": "idle"}}, "slots: unknown slot 'green'"),
+        ({"time_limit_s": 1e6}, "time_limit_s"),
     ],
 )
-def test_bad_input_is_refused_by_option_before_anything_runs(tmp_path, bad, message):
-    call = {"scenario": "basic", "slot": "blue_0", "policy_a": "idle", "policy_b": "random"}
-    call |= {"trials": 1, "out": tmp_path / "r", "progress": False} | bad
-    with pytest.raises(UsageError) as refused:
-        compare_scenario(**call)
+def test_bad_input_is_refused_by_field_before_anything_runs(tmp_path, bad, message):
+    call = {"scenario": "basic", "in_": "blue_0", "a": "idle", "b": "random", "trials": 1}
+    call |= {"out": tmp_path / "r"} | bad
+    with pytest.raises(ValueError) as refused:
+        compare_policies(CompareSpec(**call), progress=False)
     assert message in str(refused.value)
     assert not (tmp_path / "r").exists()
 
 
+@pytest.mark.parametrize(
+    ("bad", "message"),
+    [
+        ({"trials": 0}, "parameter 'trials' must be an integer in [1, 1000000], got 0"),
+        ({"workers": 0}, "parameter 'workers' must be an integer in [1, 256], got 0"),
+        ({"slots": {"blue_0": "fsm"}}, "slots: blue_0 is the slot compared"),
+        ({"time_limit_s": 0.0}, "parameter 'time_limit_s'"),
+    ],
+)
+def test_a_spec_out_of_bounds_is_refused_when_made(bad, message):
+    call = {"scenario": "basic", "in_": "blue_0", "a": "idle", "b": "random"} | bad
+    with pytest.raises(ValueError) as refused:
+        CompareSpec(**call)
+    assert message in str(refused.value)
+
+
 def test_an_output_folder_that_cannot_be_written_is_refused(tmp_path, capsys):
     (tmp_path / "taken").write_text("a file")
-    with pytest.raises(UsageError) as refused:
-        compare_scenario("basic", "blue_0", "idle", "random", trials=1, out=tmp_path / "taken")
-    assert f"--out '{tmp_path / 'taken'}' is a file, not a folder" in str(refused.value)
+    spec = CompareSpec("basic", "blue_0", "idle", "random", trials=1, out=tmp_path / "taken")
+    with pytest.raises(SpecError) as refused:
+        compare_policies(spec, progress=False)
+    assert f"out: '{tmp_path / 'taken'}' is a file, not a folder" in str(refused.value)
     assert (tmp_path / "taken").read_text() == "a file"
     assert capsys.readouterr().out == ""  # not one trial begun
 

@@ -238,7 +238,7 @@ def test_the_students_cross_entropy_falls_from_uniform_to_the_teachers_labels(tm
 def test_the_building_is_imitated_with_its_route_hint_from_a_checkpoint_attacks_balanced(tmp_path):
     cfg = ImitationConfig(scenario="building-one-floor", teacher="fsm-clearer", episodes=2,
                           time_limit_s=3.0, epochs=1, window_steps=2, batch_windows=2,
-                          balance="weapon")  # fmt: skip
+                          balance=("weapon",))  # fmt: skip
     data = demonstrate(cfg, tmp_path / "demos")
     assert data.objective is not None and data.objective.shape == (len(data), 5)
     assert np.isfinite(data.objective).all() and data.objective.std() > 0, "the route hint"
@@ -249,22 +249,22 @@ def test_the_building_is_imitated_with_its_route_hint_from_a_checkpoint_attacks_
     started = student(ImitationConfig(**(vars(cfg) | {"init": str(weights)})))
     for k, v in load_network(str(weights)).state_dict().items():
         torch.testing.assert_close(started.state_dict()[k], v)
-    with pytest.raises(ValueError, match=r"'balance' names no action branch: \['fire'\]"):
-        ImitationConfig(balance="fire")
+    with pytest.raises(ValueError, match=r"'balance' must be names from \[.*'fire'"):
+        ImitationConfig(balance=("fire",))
 
 
 def test_the_other_slots_play_the_policies_given_and_unknown_ones_are_refused(tmp_path):
     cfg = ImitationConfig(scenario="shooting-range", teacher="scripted",
-                          policies={"target": "idle"})  # fmt: skip
+                          slots={"target": "idle"})  # fmt: skip
     env, _ = make_teacher_env(cfg)
     try:
         others = [s.policy for n, s in env.scenario.slot_specs() if n != "blue_0"]
     finally:
         env.close()
     assert others == ["idle"], "the scenario's own is 'strafe'"
-    with pytest.raises(ValueError, match=r"parameter 'policies' must be a policy of .*'nobody'"):
-        ImitationConfig(policies={"red": "nobody"})
-    refusals = (("target=nobody", "--slot: ImitationConfig: parameter 'policies'"),
+    with pytest.raises(ValueError, match=r"parameter 'slots' must be a policy of .*'nobody'"):
+        ImitationConfig(slots={"red": "nobody"})
+    refusals = (("target=nobody", "--slot: ImitationConfig: parameter 'slots'"),
                 ("red_9=idle", "--slot:"), ("target", "--slot must be SLOT=POLICY"))  # fmt: skip
     for slot, message in refusals:
         refused = hpsp("imitate", "shooting-range", "--slot", slot,
@@ -321,7 +321,7 @@ def test_prior_correction_gives_the_balanced_branch_back_the_teachers_base_rates
     by the log of the labels' shares; with sampled play the attack becomes as rare as the
     teacher's."""
     cfg = ImitationConfig(scenario="arena-easy", teacher="fsm", episodes=4, time_limit_s=6.0,
-                          epochs=1, window_steps=4, batch_windows=8, balance="weapon")  # fmt: skip
+                          epochs=1, window_steps=4, batch_windows=8, balance=("weapon",))  # fmt: skip
     plain = imitate(cfg, tmp_path / "plain", progress=False)
     corrected = imitate(dataclasses.replace(cfg, prior_correction=1.0), tmp_path / "corrected",
                         progress=False)  # fmt: skip

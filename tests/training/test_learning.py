@@ -26,10 +26,9 @@ sampled). So the bound is half the kills, not a third: between that sweep and ra
 
 import pytest
 
-from hpsp.platform.env.scenario import load_scenario
 from hpsp.training.a3c.config import make_config
 from hpsp.training.a3c.trainer import train
-from hpsp.training.probe import ProbeSpec, probe
+from hpsp.training.probe import ProbeSpec, probe_policy
 
 # The run this test makes, as docs/learning/basic.sh measures it.
 LEARNING_RUN = {"scenario": "basic", "workers": 2, "frames": 600_000, "eval_episodes": 0}
@@ -42,11 +41,11 @@ HELD_SHARE = 1 / 2  # the image held fixed: at most this share of those kills
 @pytest.mark.slow
 def test_a_short_a3c_run_kills_by_sight_on_unseen_seeds(tmp_path):
     train(make_config(**LEARNING_RUN, seed=0), tmp_path, progress=False)
-    basic = load_scenario("basic")
     for mode in ("", "?sample"):
-        spec = ProbeSpec(f"ckpt:{tmp_path}/latest.pt{mode}", inputs=("rgb",), trials=TRIALS,
-                         seed=EVALUATION_SEED, workers=2)  # fmt: skip
-        doc = probe(spec, basic, tmp_path / f"probe{mode[1:]}")
+        spec = ProbeSpec(f"ckpt:{tmp_path}/latest.pt{mode}", "basic", inputs=("rgb",),
+                         trials=TRIALS, seed=EVALUATION_SEED, workers=2,
+                         out=tmp_path / f"probe{mode[1:]}")  # fmt: skip
+        doc = probe_policy(spec, progress=False)["probe"]
         kills = doc["as_is"]["kills"]["mean"]
         held = doc["held"]["rgb"]["figures"]["kills"]["mean"]
         assert kills >= KILLS, (mode, kills, held)

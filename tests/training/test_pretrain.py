@@ -135,8 +135,8 @@ def test_bad_options_and_an_occupied_folder_are_refused_before_anything_runs(tmp
         (("--batch-size", "0"), "--batch-size: PretrainConfig: parameter 'batch_size' must"),
         (("--lr", "-1"), "--lr: PretrainConfig: parameter 'lr' must be in (0.0, 1.0]"),
         (("--seed", "-1"), "--seed: PretrainConfig: parameter 'seed' must be in"),
-        (("nowhere"), "--scenario: unknown scenario 'nowhere'"),
-        ((str(two)), "--scenario: scenario 'two' has 2 learned slots"),
+        (("nowhere",), "scenario: unknown scenario 'nowhere'"),
+        ((str(two),), "scenario: scenario 'two' has 2 learned slots"),
     ]:
         assert main(["pretrain", *args, "--out", str(out)]) == 2, args
         said = capsys.readouterr()

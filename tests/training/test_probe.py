@@ -59,7 +59,7 @@ def differences(doc, key):
 def test_holding_an_input_the_policy_ignores_changes_nothing_and_its_own_input_shows(
     scenario, tmp_path
 ):
-    doc = probe(ProbeSpec("looks", trials=TRIALS), scenario, tmp_path)
+    doc = probe(ProbeSpec("looks", "custom", trials=TRIALS), scenario, tmp_path)
     assert set(doc["held"]) == {"rgb", "audio", "features"}, "basic gives no route hint"
     for key in ("audio", "features"):  # not read: the very same episodes
         for name in ("kills", "hits", "return"):
@@ -72,7 +72,9 @@ def test_holding_an_input_the_policy_ignores_changes_nothing_and_its_own_input_s
 
 
 def test_a_policy_wired_to_the_time_left_shows_the_features_alone(scenario, tmp_path):
-    doc = probe(ProbeSpec("clock", trials=TRIALS, inputs=("rgb", "features")), scenario, tmp_path)
+    doc = probe(
+        ProbeSpec("clock", "custom", trials=TRIALS, inputs=("rgb", "features")), scenario, tmp_path
+    )
     assert set(doc["held"]) == {"rgb", "features"}
     rgb = differences(doc, "rgb")["return"]
     assert rgb["mean"] == 0.0 and rgb["ci_low"] <= 0.0 <= rgb["ci_high"]
@@ -92,7 +94,7 @@ def test_a_policy_wired_to_the_time_left_shows_the_features_alone(scenario, tmp_
 def test_the_held_values_are_the_reference_episodes_first_frame_silence_and_features(
     scenario, tmp_path
 ):
-    checked = check_probe(ProbeSpec("looks", trials=3, reference_seed=5), scenario)
+    checked = check_probe(ProbeSpec("looks", "custom", trials=3, reference_seed=5), scenario)
     v = checked.values
     assert v["rgb"].shape == (84, 84, 3) and v["rgb"].std() > 0, "a real frame, not black"
     assert not v["audio"].any()
@@ -104,21 +106,21 @@ def test_the_held_values_are_the_reference_episodes_first_frame_silence_and_feat
 @pytest.mark.parametrize(
     "spec, message",
     [
-        (dict(policy="looks", slot="nobody"), "parameter 'slot' must be one of"),
-        (dict(policy="fsm:hard"), "reads no observation"),
-        (dict(policy="looks", trials=5, reference_seed=900_002), "'reference_seed' \\(900002\\)"),
-        (dict(policy="nonesuch"), "parameter 'policy'"),
+        (dict(policy="looks", in_="nobody"), "in_: must be one of"),
+        (dict(policy="fsm:hard"), "policy: 'fsm:hard' reads no observation"),
+        (dict(policy="looks", trials=5, reference_seed=900_002), "reference_seed: \\(900002\\)"),
+        (dict(policy="nonesuch"), "policy: "),
     ],
 )
 def test_a_probe_that_cannot_be_played_is_refused_before_any_episode(scenario, spec, message):
     with pytest.raises(ValueError, match=message):
-        check_probe(ProbeSpec(**spec), scenario)
+        check_probe(ProbeSpec(**spec, scenario="custom"), scenario)
 
 
 def test_a_spec_naming_an_unknown_or_repeated_input_is_refused():
-    with pytest.raises(ValueError, match="parameter 'inputs'"):
-        ProbeSpec("looks", inputs=("rgb", "rgb"))
-    with pytest.raises(ValueError, match="parameter 'inputs'"):
-        ProbeSpec("looks", inputs=("depth",))
+    with pytest.raises(ValueError, match="inputs: names each input at most once"):
+        ProbeSpec("looks", "custom", inputs=("rgb", "rgb"))
+    with pytest.raises(ValueError, match="parameter 'inputs' must be names from"):
+        ProbeSpec("looks", "custom", inputs=("depth",))
     with pytest.raises(ValueError, match="parameter 'trials'"):
-        ProbeSpec("looks", trials=0)
+        ProbeSpec("looks", "custom", trials=0)

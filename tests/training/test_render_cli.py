@@ -55,9 +55,9 @@ def test_agent_rate_renders_a_frame_per_step(tmp_path):
         (("--follow", "red_9"), ("--follow", "unknown slot 'red_9'", "slots: ['blue_0'")),
         (("--slot", "green=fsm"), ("--slot", "green")),
         (("--time-limit-s", "-1"), ("--time-limit-s",)),
-        (("--seed", "-2"), ("--seed must be at least 0",)),
+        (("--seed", "-2"), ("--seed: RenderSpec: parameter 'seed' must be in [0, 2147483647]",)),
         (("--size", "320x181"), ("--size", "height must be an even integer in [136, 3840]")),
-        (("--size", "big"), ("--size must be WIDTHxHEIGHT",)),
+        (("--size", "big"), ("--size: must be WIDTHxHEIGHT",)),
     ],
 )
 def test_bad_input_is_refused_by_option_before_rendering(tmp_path, extra, phrases):
@@ -73,7 +73,7 @@ def test_bad_input_is_refused_by_option_before_rendering(tmp_path, extra, phrase
 
 @pytest.mark.parametrize(
     ("name", "phrase"),
-    [("ep.avi", "--out must be the path of an .mp4 file"), ("dir.mp4", "is a folder")],
+    [("ep.avi", "--out: must be the path of an .mp4 file"), ("dir.mp4", "is a folder")],
 )
 def test_a_bad_output_path_is_refused(tmp_path, name, phrase):
     (tmp_path / "dir.mp4").mkdir()

@@ -95,5 +95,5 @@ def test_unknown_names_are_refused_before_anything_runs(tmp_path, slot, message)
 
 def test_a_learned_slot_without_a_policy_is_refused(tmp_path):
     out = hpsp("run", "building-clearance", "--out", str(tmp_path / "r"))
-    assert out.returncode == 2 and "--slot blue_0=fsm" in out.stderr
+    assert out.returncode == 2 and "give it a policy, e.g. blue_0=fsm" in out.stderr
     assert not (tmp_path / "r").exists()

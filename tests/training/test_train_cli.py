@@ -50,7 +50,7 @@ def test_bad_options_are_refused_before_anything_starts(tmp_path):
     for args, message in [
         (("--workers", "0"), "--workers: A3CConfig: parameter 'workers' must be in [1, 64]"),
         (("--lr", "-1"), "--lr: A3CConfig: parameter 'lr' must be in"),
-        (("nowhere"), "--scenario: unknown scenario 'nowhere'"),
+        (("nowhere",), "scenario: unknown scenario 'nowhere'"),
         (("--resume",), "--resume: run"),
         (("--envs-per-worker", "0"), "--envs-per-worker: A3CConfig: parameter 'envs_per_worker'"),
         (("--init", str(tmp_path / "none.pt")), "--init: checkpoint"),
@@ -58,7 +58,7 @@ def test_bad_options_are_refused_before_anything_starts(tmp_path):
         (("--freeze-encoders",), "--freeze-encoders: give the pretrained encoders"),
         (("--slot", "target"), "--slot must be SLOT=POLICY"),
         (("--slot", "nobody=fsm"), "--slot: "),
-        (("--slot", "target=nonsense"), "--slot: A3CConfig: parameter 'policies' must be a"),
+        (("--slot", "target=nonsense"), "--slot: A3CConfig: parameter 'slots' must be a"),
         (("--slot", "blue_0=fsm"), "'basic' has 0 learned slots"),
         (("--reward", "timeout"), "--reward must be TERM=WEIGHT"),
         (("--reward", "timeout=lots"), "--reward must be TERM=WEIGHT"),
@@ -67,7 +67,6 @@ def test_bad_options_are_refused_before_anything_starts(tmp_path):
         (("--kickstart-floor", "2"), "--kickstart-floor: A3CConfig: parameter 'kickstart_floor'"),
         (("--mix", "nowhere"), "--mix: unknown scenario 'nowhere'"),
         (("--mix", "basic"), "--mix: A3CConfig: parameter 'mix' must name scenarios other than"),
-        (("--mix", "arena-easy,,arena-duel"), "--mix: A3CConfig: parameter 'mix' must name"),
         (
             ("--mix", "arena-easy", "--envs-per-worker", "1"),
             "--mix: A3CConfig: parameter 'mix' gives 2 scenarios for envs_per_worker 1",

@@ -12,7 +12,7 @@ from hpsp.platform.fileio import atomic_write_bytes
 from hpsp.training.commands import check_number, output_dir
 from hpsp.training.commands.options import as_options
 from hpsp.training.commands.run import print_played
-from hpsp.training.commands.world import build_world, print_summary
+from hpsp.training.commands.world import print_summary
 
 CLEARANCE_POLICIES = {"blue_0": "fsm-clearer", "red": "fsm-defender"}
 # The demo's video: the clearer's first seconds, from the entrance into the ground floor
@@ -46,6 +46,7 @@ def run_demo(out: Path, episodes: int = 3, seed: int = 0) -> Path:
     from hpsp.training.evaluation import episode_table
     from hpsp.training.play import PlaySpec, play
     from hpsp.training.videos import RenderSpec, render
+    from hpsp.training.worlds import WorldSpec, build_world
 
     check_number("--episodes", episodes, 1)
     check_number("--seed", seed, 0)
@@ -63,7 +64,7 @@ def run_demo(out: Path, episodes: int = 3, seed: int = 0) -> Path:
     still = atomic_write_bytes(video.with_suffix(".png"), _png(_middle_frame(video)))
     print(f"a frame of it: {still}\n")
     for kind in ("building", "arena"):
-        result = build_world(kind, seed, out / kind, agents=3)
+        result = build_world(WorldSpec(out / kind, kind, seed, agents=3))
         world = result["world"]
         cam = Camera(world, 320, 240)
         data = world.make_data()

@@ -117,7 +117,7 @@ def given(cls: type, args: argparse.Namespace, *, skip: tuple[str, ...] = ()) ->
         if a.kind is dict or typing.get_origin(a.kind) is dict:
             value = _table(a, value)
         elif typing.get_origin(a.kind) in (tuple, list):
-            value = tuple(item.strip() for item in value.split(",") if item.strip())
+            value = _items(a, value)
         out[a.field] = value
     return out
 
@@ -162,6 +162,18 @@ def _table(a: Argument, items: list[str]) -> dict[str, Any]:
         except ValueError:
             raise UsageError(f"{a.flag} must be {metavar}, got '{item}'") from None
     return out
+
+
+def _items(a: Argument, text: str) -> tuple:
+    """A comma separated list as a tuple, each item of the list's item type."""
+    kinds = [k for k in typing.get_args(a.kind) if k is not Ellipsis] or [str]
+    items = [item.strip() for item in text.split(",") if item.strip()]
+    try:
+        return tuple(
+            (kinds[i] if i < len(kinds) else kinds[-1])(item) for i, item in enumerate(items)
+        )
+    except ValueError:
+        raise UsageError(f"{a.flag} must be {a.arg.metavar or 'A[,B]'}, got '{text}'") from None
 
 
 def _help(a: Argument, default: Any) -> str:
