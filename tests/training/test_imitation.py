@@ -321,7 +321,8 @@ def test_prior_correction_gives_the_balanced_branch_back_the_teachers_base_rates
     by the log of the labels' shares; with sampled play the attack becomes as rare as the
     teacher's."""
     cfg = ImitationConfig(scenario="arena-easy", teacher="fsm", episodes=4, time_limit_s=6.0,
-                          epochs=1, window_steps=4, batch_windows=8, balance=("weapon",))  # fmt: skip
+                          epochs=1, window_steps=4, batch_windows=8,
+                          balance=("weapon",))  # fmt: skip
     plain = imitate(cfg, tmp_path / "plain", progress=False)
     corrected = imitate(dataclasses.replace(cfg, prior_correction=1.0), tmp_path / "corrected",
                         progress=False)  # fmt: skip
