@@ -64,7 +64,7 @@ def test_hpsp_run_on_ray_writes_the_episodes_the_local_backend_plays(tmp_path):
 @pytest.mark.parametrize(
     ("extra", "message"),
     [
-        (["--address", "auto"], "--address: give it with --backend ray"),
+        (["--address", "auto"], "--address: give it with backend ray"),
         (["--backend", "ray", "--address", "nowhere"], "--address: address must be 'auto' or"),
         (["--backend", "ray", "--address", "127.0.0.1:1999"], "no Ray cluster answers at"),
     ],

@@ -128,5 +128,5 @@ def test_hpsp_train_refuses_an_address_without_the_ray_backend_before_any_work(t
          "--out", str(tmp_path / "run"), "--address", "auto"],
         capture_output=True, text=True,
     )  # fmt: skip
-    assert out.returncode == 2 and "--address: give it with --backend ray" in out.stderr
+    assert out.returncode == 2 and "--address: give it with backend ray" in out.stderr
     assert not (tmp_path / "run" / "config.json").exists()

@@ -44,7 +44,7 @@ def test_run_films_its_first_episode_draws_trails_and_the_summary(tmp_path):
 
 def test_bad_video_options_are_refused_before_any_episode(tmp_path):
     for extra, phrase in (
-        (("--video-episodes", "3"), "--video-episodes must be in [1, 2], got 3"),
+        (("--video-episodes", "3"), "--video-episodes: films at most the 2 episodes played"),
         (("--video-follow", "nobody"), "--video-follow: unknown slot 'nobody'"),
         (("--video-size", "10x10"), "--video-size: width must be an even integer"),
     ):
