@@ -8,6 +8,7 @@ import sys
 from collections.abc import Sequence
 
 from hpsp.training.commands import COMMAND_MODULES, UsageError
+from hpsp.training.specs import SpecError
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -24,14 +25,14 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``hpsp`` console script. Bad input exits 2 with a one-line error.
 
-    Bad input is a ``UsageError`` (argparse's own errors exit 2 too); anything else is a bug
-    and keeps its traceback.
+    Bad input is a ``UsageError`` or a job's ``SpecError`` (argparse's own errors exit 2 too);
+    anything else is a bug and keeps its traceback.
     """
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
         return int(args.func(args) or 0)
-    except UsageError as e:
+    except (UsageError, SpecError) as e:
         print(f"{args.prog}: error: {e}", file=sys.stderr)
         return 2
 

@@ -97,8 +97,9 @@ def test_world_build_shows_no_progress_before_its_error(tmp_path):
 
 
 def test_a_bug_is_not_dressed_as_bad_input(tmp_path, monkeypatch, capsys):
-    """Only UsageError reads as bad input; a KeyError or ValueError of a bug propagates."""
-    from hpsp.training.commands import world
+    """Only UsageError and SpecError read as bad input; a KeyError or ValueError of a bug
+    propagates."""
+    from hpsp.platform.world import compile as world
 
     def broken(*args, **kwargs):
         raise KeyError("a bug")

@@ -78,7 +78,7 @@ def test_arena_build(tmp_path):
         (["--floors", "9"], "floors must be in [1, 8], got 9"),
         (["--door-density", "1.5"], "door_density must be in [0.0, 1.0], got 1.5"),
         (["--footprint", "200,16"], "footprint width must be in [16.0, 60.0]"),
-        (["--agents", "99"], "'agents' must be an integer in [0, 32]"),
+        (["--agents", "99"], "parameter 'agents' must be in [0, 32]"),
         (["--pillars", "3"], "--pillars is a parameter of the arena, not of the building"),
     ],
 )

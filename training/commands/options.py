@@ -137,8 +137,9 @@ def as_options(*classes: type) -> Iterator[None]:
     try:
         yield
     except SpecError as e:
-        flag = flags.get(e.field, e.field)
-        raise UsageError(f"{flag}: {e.message}") from e
+        if e.field not in flags:
+            raise  # another spec's field: an outer as_options names it
+        raise UsageError(f"{flags[e.field]}: {e.message}") from e
     except ValueError as e:
         if isinstance(e, UsageError):
             raise

@@ -70,8 +70,7 @@ def run_build(args: argparse.Namespace) -> int:
     kind = args.kind or "building"
     if kind not in PARAMS:
         raise UsageError(f"--kind must be one of {list(PARAMS)}, got '{kind}'")
-    params = world_params(kind, args)
-    spec = make_spec(WorldSpec, args, params=params)
     with as_options(WorldSpec, PARAMS[kind]):
+        spec = make_spec(WorldSpec, args, params=world_params(kind, args))
         print_summary(build_world(spec))
     return 0
