@@ -441,12 +441,14 @@ def compare_policies(
         ``comparison`` (``compare``'s document), the paths ``json``, ``csv``, ``figure`` and
         ``videos`` ([(side, {path, outcome, time_s})]).
     """
+    from hpsp.platform.env.scenario import ScenarioError, load_scenario
     from hpsp.training.evaluation import prepare
     from hpsp.training.figures import summary_figure
     from hpsp.training.videos import parse_size, render_episodes
 
     size = parse_size(spec.video_size, "video_size")
-    s = prepare(spec.scenario, spec.slots, spec.time_limit_s)
+    with refuse("scenario", ScenarioError):
+        s = load_scenario(spec.scenario)
     if spec.in_ not in s.slot_names:
         raise SpecError("in_", f"must be one of the slots {s.slot_names}, got '{spec.in_}'")
     for name, policy in (("a", spec.a), ("b", spec.b)):

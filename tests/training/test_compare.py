@@ -340,8 +340,8 @@ def test_bad_input_is_refused_by_field_before_anything_runs(tmp_path, bad, messa
 @pytest.mark.parametrize(
     ("bad", "message"),
     [
-        ({"trials": 0}, "parameter 'trials' must be an integer in [1, 1000000], got 0"),
-        ({"workers": 0}, "parameter 'workers' must be an integer in [1, 256], got 0"),
+        ({"trials": 0}, "parameter 'trials' must be in [1, 1000000], got 0"),
+        ({"workers": 0}, "parameter 'workers' must be in [1, 256], got 0"),
         ({"slots": {"blue_0": "fsm"}}, "slots: blue_0 is the slot compared"),
         ({"time_limit_s": 0.0}, "parameter 'time_limit_s'"),
     ],

@@ -116,7 +116,8 @@ def test_ctrl_c_or_sigterm_writes_a_checkpoint_and_exits_cleanly(tmp_path, stop)
     assert torch.load(run / "latest.pt", weights_only=True)["frames"] >= saved["frames"] + 200
     # It says what it runs: the run's own config (no render, 2 workers), not the defaults.
     printed = json.loads(again.stdout[: again.stdout.index("\n}\n") + 2])
-    assert printed == saved["config"] | {"frames": saved["frames"] + 200}
+    as_json = json.loads(json.dumps(saved["config"]))  # its lists are tuples in the checkpoint
+    assert printed == as_json | {"frames": saved["frames"] + 200}
 
 
 def test_workers_stop_when_the_main_process_is_killed(tmp_path):
