@@ -298,7 +298,7 @@ def demonstrate(cfg: ImitationConfig, folder: str | Path, progress: bool = False
                        many=True)  # fmt: skip
         kills.append(int(info.get("metrics", {}).get("kills", 0)))
         bar.update(1)
-        bar.set_postfix(steps=len(columns), kills=f"{np.mean(kills):.2f}")
+        bar.set_postfix(steps=len(columns), kills=f"{np.mean(kills):.2f}", refresh=False)
     bar.close()
     env.close()
     c = columns.map()
@@ -453,7 +453,7 @@ def fit(net, data: Demonstrations, cfg: ImitationConfig, progress: bool = False)
             optimizer.step()
             sums += (float(ce.detach()), float(value.detach()), agree)
             bar.update(1)
-            bar.set_postfix(ce=f"{float(ce.detach()):.3f}", agree=f"{agree:.2f}")
+            bar.set_postfix(ce=f"{float(ce.detach()):.3f}", agree=f"{agree:.2f}", refresh=False)
         net.eval()
         mean = sums / per_epoch
         row = {"epoch": epoch + 1, "train_cross_entropy": mean[0],

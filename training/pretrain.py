@@ -291,7 +291,7 @@ def fit(
                 bar.update()
                 # The bar shows a running mean: single batches are too noisy to see the fall.
                 shown = 0.9 * shown + 0.1 * np.array([image, audio])
-                bar.set_postfix(image=f"{shown[0]:.4f}", audio=f"{shown[1]:.5f}")
+                bar.set_postfix(image=f"{shown[0]:.4f}", audio=f"{shown[1]:.5f}", refresh=False)
             rows.append(heldout_row(step, epoch))
             if on_epoch is not None:
                 on_epoch(rows, epoch)

@@ -467,7 +467,7 @@ class RunState:
             if self.returns:
                 postfix |= {"ret": f"{np.mean(self.returns):.2f}",
                             "kills": f"{np.mean(self.kills):.2f}"}  # fmt: skip
-            self.bar.set_postfix(postfix)
+            self.bar.set_postfix(postfix, refresh=False)
         else:
             self.episode(message.rank, message.frames, message.episode)
 
