@@ -259,7 +259,6 @@ def demonstrate(cfg: ImitationConfig, folder: str | Path, progress: bool = False
     env, teacher = make_teacher_env(cfg)
     rollout = make_rollout(cfg, env)
     players = [teacher] + ([rollout] if rollout else [])
-    match, slot = env.match, env.slot
     columns = Columns(folder)
     kills = []
     share = np.random.default_rng(cfg.seed)
@@ -270,7 +269,7 @@ def demonstrate(cfg: ImitationConfig, folder: str | Path, progress: bool = False
             player.reset(cfg.seed + k)
         rewards, start, done = [], True, False
         while not done:
-            perception = match.perception(slot)
+            perception = env.perception()
             seen = perception if teacher.reads == "perception" else obs
             action = np.asarray(teacher.act(seen), dtype=np.int64)
             played = action

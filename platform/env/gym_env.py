@@ -77,6 +77,11 @@ class HpspEnv(gym.Env):
             return self.match.render_view(slot=self.slot)
         return None
 
+    def perception(self):
+        """What the learned slot perceives now: the ``Perception`` an FSM policy reads (a
+        teacher asked beside the learner), where the backend gives one (the MuJoCo match)."""
+        return self.match.perception(self.slot)
+
     def close(self) -> None:
         self.match.close()
 

@@ -271,8 +271,8 @@ class Worker:
 
     def _teacher_action(self, k: int) -> np.ndarray:
         """What environment ``k``'s teacher would do now, from what it perceives."""
-        teacher, env = self.teachers[k], self.envs[k].unwrapped
-        seen = env.match.perception(env.slot) if teacher.reads == "perception" else self.obs[k]
+        teacher = self.teachers[k]
+        seen = self.envs[k].unwrapped.perception() if teacher.reads == "perception" else self.obs[k]
         return np.asarray(teacher.act(seen), dtype=np.int64)
 
     def _new_episode(self, k: int, reset_info: dict) -> dict:
