@@ -52,7 +52,8 @@ def parameter_server_case(envs: int, repeats: int) -> dict:
 
     from hpsp.training.a3c.config import make_config
     from hpsp.training.a3c.ray_backend import ParameterServer
-    from hpsp.training.a3c.trainer import local_network, make_env, make_optimizer, network_config
+    from hpsp.training.a3c.setup import local_network, make_env, network_config
+    from hpsp.training.a3c.trainer import make_optimizer
     from hpsp.training.a3c.worker import Worker
 
     torch.set_num_threads(1)

@@ -42,7 +42,8 @@ def breakdown_case(scenario: str, envs: int, seconds: float, fused: bool, queue)
 
     from hpsp.agents.mdsl.network import MemoryDecisionNetwork
     from hpsp.training.a3c.config import make_config
-    from hpsp.training.a3c.trainer import make_env, make_optimizer, network_config
+    from hpsp.training.a3c.setup import make_env, network_config
+    from hpsp.training.a3c.trainer import make_optimizer
     from hpsp.training.a3c.worker import Worker
     from hpsp.training.workers import pin_to_core
 

@@ -43,7 +43,7 @@ from hpsp.platform.env.parallel import parallel_env
 from hpsp.platform.env.remote import init_ray
 from hpsp.platform.env.scenario import ScenarioError, load_scenario
 from hpsp.training.a3c.config import A3CConfig
-from hpsp.training.a3c.trainer import network_config
+from hpsp.training.a3c.setup import network_config
 from hpsp.training.commands import UsageError, check_number, new_output_dir
 
 ENV_NAME = "hpsp_parallel"

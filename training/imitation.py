@@ -165,7 +165,7 @@ def student(cfg: ImitationConfig):
     names a checkpoint (ValueError for one of another shape)."""
     import torch
 
-    from hpsp.training.a3c.trainer import initial_network, make_env
+    from hpsp.training.a3c.setup import initial_network, make_env
 
     a3c = _a3c_config(cfg)
     env = make_env(a3c)

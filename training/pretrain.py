@@ -381,7 +381,7 @@ def pretrain(cfg: PretrainConfig, out: str | Path, progress: bool = True) -> dic
     """
     from hpsp.platform.env.scenario import load_scenario
     from hpsp.training.a3c.config import A3CConfig
-    from hpsp.training.a3c.trainer import network_config
+    from hpsp.training.a3c.setup import network_config
 
     out = Path(out)
     scenario = load_scenario(cfg.scenario)

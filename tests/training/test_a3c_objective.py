@@ -11,7 +11,8 @@ from hpsp.agents.mdsl.policy import save_weights
 from hpsp.platform.env.match import Match
 from hpsp.platform.env.scenario import load_scenario
 from hpsp.training.a3c.config import make_config
-from hpsp.training.a3c.trainer import initial_network, make_env, train
+from hpsp.training.a3c.setup import initial_network, make_env
+from hpsp.training.a3c.trainer import train
 from hpsp.training.cli import build_parser
 from hpsp.training.commands import imitate
 from hpsp.training.commands import train as train_command

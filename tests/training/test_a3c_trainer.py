@@ -14,16 +14,9 @@ import pytest
 import torch
 
 from hpsp.training.a3c.config import make_config
-from hpsp.training.a3c.trainer import (
-    LocalWorkers,
-    initial_network,
-    load_training_checkpoint,
-    make_env,
-    make_worker,
-    network_config,
-    run_envs,
-    train,
-)
+from hpsp.training.a3c.runfolder import CsvLog, load_training_checkpoint
+from hpsp.training.a3c.setup import initial_network, make_env, network_config, run_envs
+from hpsp.training.a3c.trainer import LocalWorkers, make_worker, train
 from hpsp.training.a3c.worker import UpdateReport
 
 SMALL = {"workers": 2, "envs_per_worker": 2, "render": False, "memory_steps": 2, "n_steps": 10,
@@ -185,7 +178,6 @@ def test_pretrained_encoders_start_the_run_and_frozen_stay_as_they_were(tmp_path
 
 
 def test_a_log_resumed_by_a_newer_hpsp_keeps_the_columns_it_started_with(tmp_path):
-    from hpsp.training.a3c.trainer import CsvLog
 
     path = tmp_path / "updates.csv"
     path.write_text("update,frames\n1,40\n")  # written before a column was added

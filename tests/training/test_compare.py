@@ -367,7 +367,7 @@ def test_the_return_is_a_signed_figure_and_a_learned_policy_says_how_it_acts(tmp
 
     from hpsp.agents.mdsl.policy import save_weights
     from hpsp.training.a3c.config import make_config
-    from hpsp.training.a3c.trainer import initial_network, make_env
+    from hpsp.training.a3c.setup import initial_network, make_env
     from hpsp.training.compare import acting
 
     cfg = make_config(scenario="basic")

@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from hpsp.training.a3c.trainer import EPISODE_FIELDS
+from hpsp.training.a3c.runfolder import EPISODE_FIELDS
 from hpsp.training.cli import main
 from hpsp.training.plots import (
     PlotInputError,

@@ -16,7 +16,7 @@ from hpsp.agents.mdsl.network import MemoryDecisionNetwork
 from hpsp.platform.env.features import FEATURE_INDEX
 from hpsp.platform.env.gym_env import HpspEnv
 from hpsp.training.a3c.config import A3CConfig
-from hpsp.training.a3c.trainer import network_config
+from hpsp.training.a3c.setup import network_config
 from hpsp.training.cli import main
 from hpsp.training.pretrain import PretrainConfig, RandomWalk, collect, pretrain
 

@@ -16,7 +16,8 @@ import torch
 
 from hpsp.training.a3c.config import make_config
 from hpsp.training.a3c.ray_backend import train as train_on_ray
-from hpsp.training.a3c.trainer import load_training_checkpoint, train
+from hpsp.training.a3c.runfolder import load_training_checkpoint
+from hpsp.training.a3c.trainer import train
 
 pytestmark = pytest.mark.skipif(
     importlib.util.find_spec("ray") is None, reason="Ray is not installed: pip install 'hpsp[ray]'"

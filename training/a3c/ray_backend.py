@@ -27,13 +27,8 @@ from hpsp.agents.mdsl.network import NetworkConfig
 from hpsp.training.a3c import trainer
 from hpsp.training.a3c.config import A3CConfig, kickstart_weight
 from hpsp.training.a3c.optim import warmup_lr
-from hpsp.training.a3c.trainer import (
-    RunState,
-    Snapshot,
-    local_network,
-    make_optimizer,
-    make_worker,
-)
+from hpsp.training.a3c.setup import local_network
+from hpsp.training.a3c.trainer import RunState, Snapshot, make_optimizer, make_worker
 from hpsp.training.a3c.worker import EpisodeReport, UpdateReport
 from hpsp.training.workers import enter_worker, worker_cores
 

@@ -3,9 +3,10 @@
 Each worker (``worker.Worker``) pulls the global weights, runs n steps, and pushes its gradients
 into the global model, which a shared-statistics optimiser steps without a lock (Hogwild, as
 A3C does: a worker killed mid-update blocks nobody). The main process counts frames, writes the
-logs (``updates.csv``, ``episodes.csv``, TensorBoard under ``tb/``) and the checkpoints
-(``latest.pt``, ``previous.pt``, and ``best.pt`` by evaluation return, sampled or greedy), and
-restarts a worker that dies. ``resume`` continues from the newest readable checkpoint.
+logs and the checkpoints (``runfolder``: ``updates.csv``, ``episodes.csv``, TensorBoard under
+``tb/``, ``latest.pt``, ``previous.pt``, and ``best.pt`` by evaluation return, sampled or
+greedy), and restarts a worker that dies. ``resume`` continues from the newest readable
+checkpoint. The run's environments and network are made by ``setup``.
 
 The main process drives its workers through a ``WorkerPool``: ``LocalWorkers`` here, or
 ``ray_backend.RayWorkers`` (worker actors around a parameter-server actor); the logs,
@@ -15,10 +16,8 @@ checkpoints, evaluations and progress bar (``RunState``) are the same for both.
 from __future__ import annotations
 
 import contextlib
-import csv
 import dataclasses
 import itertools
-import json
 import logging
 import math
 import multiprocessing as mp
@@ -26,7 +25,7 @@ import queue as queue_module
 import signal
 import time
 from collections import deque
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Protocol
@@ -35,213 +34,41 @@ import numpy as np
 import torch
 import torch.multiprocessing as tmp
 
-from hpsp.agents.mdsl.network import MemoryDecisionNetwork, NetworkConfig, load_matching
-from hpsp.agents.mdsl.policy import CHECKPOINT_FORMAT, load_network, save_weights
-from hpsp.platform.fileio import atomic_write_text
+from hpsp.agents.mdsl.network import MemoryDecisionNetwork, NetworkConfig
 from hpsp.training.a3c.config import (
     A3CConfig,
     kickstart_balanced_branches,
     kickstart_taught_branches,
     kickstart_weight,
-    run_scenarios,
 )
 from hpsp.training.a3c.optim import SharedAdam, SharedRMSprop, warmup_lr
+from hpsp.training.a3c.runfolder import (
+    RunFolder,
+    episode_fields,
+    load_training_checkpoint,
+    resumed_config,
+    write_config,
+)
+from hpsp.training.a3c.setup import (
+    evaluate,
+    initial_network,
+    local_network,
+    make_env,
+    network_config,
+    run_envs,
+    worker_seed,
+)
 from hpsp.training.a3c.worker import EpisodeReport, UpdateReport
 from hpsp.training.workers import enter_worker, worker_cores
 
 log = logging.getLogger(__name__)
-UPDATE_FIELDS = ("update", "frames", "worker", "steps", "policy_loss", "value_loss", "entropy",
-                 "grad_norm", "skipped", "fps", "restarts", "kickstart")  # fmt: skip
-EPISODE_FIELDS = ("frames", "worker", "seed", "return", "length", "outcome", "kills", "deaths",
-                  "hits", "shots", "task_time_s", "episode_time_s")  # fmt: skip
-# Greedy evaluation episodes for best.pt are seeded here; training episodes draw theirs at random.
-EVAL_SEED = 2_000_000_000
 RECENT = 100  # episodes in the "recent" figures of the progress bar and the summary
-
-
-def make_env(cfg: A3CConfig, index: int = 0):
-    """A worker's environment ``index``: it plays the index-th of the run's scenarios, in turn
-    (the scenario, then its mix's)."""
-    from hpsp.platform.env.gym_env import HpspEnv
-
-    scenarios = run_scenarios(cfg)
-    return HpspEnv(scenarios[index % len(scenarios)], render=cfg.render, audio=cfg.use_audio,
-                   policies=cfg.policies, rewards=cfg.rewards,
-                   **({} if cfg.regenerate_every is None
-                      else {"regenerate_every": cfg.regenerate_every}))  # fmt: skip
-
-
-@contextlib.contextmanager
-def run_envs(cfg: A3CConfig) -> Iterator[list]:
-    """One environment of each of the run's scenarios, the scenario's first, closed on leaving;
-    ValueError, naming 'mix', where a mixed scenario's spaces or frame skip are not the
-    scenario's (one network acts in all of them, and the frames are counted alike)."""
-    envs = [make_env(cfg, k) for k in range(len(run_scenarios(cfg)))]
-    try:
-        _check_mix(envs)
-        yield envs
-    finally:
-        for env in envs:
-            env.close()
-
-
-def _check_mix(envs: list) -> None:
-    first = envs[0].unwrapped
-    for env in envs[1:]:
-        env = env.unwrapped
-        for what, a, b in (
-            ("observation space", first.observation_space, env.observation_space),
-            ("action space", first.action_space, env.action_space),
-            ("frame skip", first.scenario.frame_skip, env.scenario.frame_skip),
-            # The same keys everywhere, but the network reads the objective only with the hint.
-            (
-                "route hint (objective)",
-                first.scenario.observation.objective,
-                env.scenario.observation.objective,
-            ),
-        ):
-            if a != b:
-                differ = (
-                    sorted(k for k in a.keys() | b.keys() if a.get(k) != b.get(k))
-                    if hasattr(a, "keys") and hasattr(b, "keys")
-                    else f"{b} against {a}"
-                )
-                raise ValueError(
-                    f"A3CConfig: parameter 'mix': scenario '{env.scenario.name}' has another "
-                    f"{what} than '{first.scenario.name}' (differing: {differ})"
-                )
-
-
-def episode_fields(envs: list) -> tuple[str, ...]:
-    """episodes.csv's columns: the fixed ones, the scenario where several are mixed, then each
-    reward term a scenario of the run weighs (``envs``: one environment of each)."""
-    weights = [dataclasses.asdict(env.unwrapped.scenario.rewards) for env in envs]
-    terms = [f"reward_{k}" for w in weights for k, v in w.items() if v]
-    mixed = ("scenario",) if len(envs) > 1 else ()
-    return EPISODE_FIELDS + mixed + tuple(dict.fromkeys(terms))
-
-
-def network_config(cfg: A3CConfig, env) -> NetworkConfig:
-    """The network's shape from the environment's spaces and the run's switches: it reads
-    every key the observation has but those switched off, and the objective only where the
-    scenario gives the route hint (elsewhere it is "no room left" at every step: no input)."""
-    from hpsp.platform.env.features import FEATURE_SCALES
-    from hpsp.platform.env.spaces import DEFAULT_COMBOS, OBJECTIVE_SCALES, combo_table
-
-    space = env.observation_space
-    # Off, the objective's fields keep their defaults: older checkpoints compare equal (--init).
-    objective = (
-        {"use_objective": True, "n_objective": space["objective"].shape[0],
-         "objective_scales": tuple(float(s) for s in OBJECTIVE_SCALES)}
-        if cfg.use_objective and "objective" in space.spaces and _route_hint(env)
-        else {}
-    )  # fmt: skip
-    return NetworkConfig(
-        image_size=space["rgb"].shape[0],
-        audio_samples=space["audio"].shape[1],
-        memory_steps=cfg.memory_steps,
-        memory_stride=cfg.memory_stride,
-        use_audio=cfg.use_audio,
-        use_features=cfg.use_features,
-        n_features=space["features"].shape[0],
-        feature_scales=tuple(float(s) for s in FEATURE_SCALES),
-        action_sizes=tuple(int(n) for n in env.action_space.nvec),
-        categorical_actions=len(DEFAULT_COMBOS) if cfg.actions == "combos" else 0,
-        combos=tuple(map(tuple, combo_table().tolist())) if cfg.actions == "combos" else (),
-        action_mask=action_mask(cfg.actions, _scenario_actions(env)),
-        **objective,
-    )
-
-
-def _scenario(env):
-    """An hpsp environment's scenario; None for anything that only has the spaces (RLlib hands
-    its module the spaces alone)."""
-    return getattr(getattr(env, "unwrapped", None), "scenario", None)
-
-
-def _route_hint(env) -> bool:
-    """Whether the environment's scenario gives the route hint (True without a scenario)."""
-    scenario = _scenario(env)
-    return scenario is None or scenario.observation.objective
-
-
-def _scenario_actions(env) -> dict:
-    """The ``[actions]`` table of the environment's scenario ({} without one)."""
-    scenario = _scenario(env)
-    return scenario.actions if scenario is not None else {}
-
-
-def action_mask(actions: str, available: dict) -> tuple[bool, ...]:
-    """Which of the policy's outputs may be picked in a scenario whose ``[actions]`` table is
-    ``available`` (empty: every one): a combination whose every value acts; a branch's value
-    that acts. ``actions`` is the config's, "combos" or "branches"."""
-    from hpsp.platform.env.spaces import available_values, combo_table
-
-    acting = available_values(available)
-    if acting is None:
-        return ()
-    if actions == "branches":
-        return tuple(bool(ok) for branch in acting for ok in branch)
-    return tuple(all(acting[b][v] for b, v in enumerate(row)) for row in combo_table().tolist())
-
-
-def encoders_file(cfg: A3CConfig) -> Path:
-    path = Path(cfg.encoders)
-    return path / "encoders.pt" if path.is_dir() else path
-
-
-# Network fields a run may change from its init checkpoint's: the key set (the weights load key by
-# key, ``load_matching``: an extra encoder starts fresh), the memory's stride (every weight
-# keeps its shape; the memory layer then reads steps further apart, and learns to) and the
-# actions the scenario has (``action_mask``: the run's own scenario's).
-KEY_FIELDS = ("use_audio", "use_features", "use_objective", "n_objective", "objective_scales")
-FREE_FIELDS = (*KEY_FIELDS, "memory_stride", "action_mask")
-
-
-def initial_network(cfg: A3CConfig, env) -> MemoryDecisionNetwork:
-    """A fresh network of the run's shape, with the weights of ``cfg.init`` when it names a
-    checkpoint (one of another key set or ``memory_stride`` fits: ``FREE_FIELDS``), then the
-    pretrained encoders of ``cfg.encoders`` (ValueError when either was made for another
-    shape)."""
-    from hpsp.agents.mdsl.autoencoder import freeze_encoders, load_encoders
-
-    net = MemoryDecisionNetwork(network_config(cfg, env))
-    if cfg.init:
-        source = load_network(cfg.init)
-        theirs, ours = dataclasses.asdict(source.cfg), dataclasses.asdict(net.cfg)
-        theirs |= {k: ours[k] for k in FREE_FIELDS}
-        if bool(theirs["categorical_actions"]) != bool(ours["categorical_actions"]):
-            heads = "combos" if theirs["categorical_actions"] else "branches"
-            raise ValueError(f"init checkpoint '{cfg.init}' acts with actions '{heads}', this "
-                             f"run with '{cfg.actions}': give actions '{heads}'")  # fmt: skip
-        if theirs != ours:
-            diff = ", ".join(f"{k} {theirs[k]} (this run {ours[k]})"
-                             for k in ours if theirs[k] != ours[k])  # fmt: skip
-            raise ValueError(f"init checkpoint '{cfg.init}' has another network: {diff}")
-        load_matching(net, source.state_dict())
-    if cfg.encoders:
-        load_encoders(net, encoders_file(cfg))
-    return freeze_encoders(net) if cfg.freeze_encoders else net
-
-
-def local_network(cfg: A3CConfig, net_cfg: NetworkConfig) -> MemoryDecisionNetwork:
-    """A worker's copy: the global model's shape, its encoders frozen when the run's are (a
-    pulled state dict does not carry ``requires_grad``)."""
-    from hpsp.agents.mdsl.autoencoder import freeze_encoders
-
-    net = MemoryDecisionNetwork(net_cfg)
-    return freeze_encoders(net) if cfg.freeze_encoders else net
 
 
 def make_optimizer(cfg: A3CConfig, net: torch.nn.Module) -> torch.optim.Optimizer:
     if cfg.optimizer == "adam":
         return SharedAdam(net.parameters(), lr=cfg.lr)
     return SharedRMSprop(net.parameters(), lr=cfg.lr)
-
-
-def worker_seed(seed: int, rank: int, incarnation: int) -> int:
-    """The seed of a worker's ``incarnation``-th process: apart for every rank and restart."""
-    return int(np.random.SeedSequence([seed, rank, incarnation]).generate_state(1)[0])
 
 
 @dataclass
@@ -322,88 +149,10 @@ def _work(rank: int, seed: int, rng: dict | None, core, cfg: A3CConfig, shared: 
     worker.close()
 
 
-def load_training_checkpoint(run: Path) -> tuple[dict, Path]:
-    """The newest readable checkpoint of a run, falling back to the one before it."""
-    errors = []
-    for name in ("latest.pt", "previous.pt"):
-        path = run / name
-        if not path.is_file():
-            continue
-        try:
-            payload = torch.load(path, map_location="cpu", weights_only=True)
-            if payload.get("format") != CHECKPOINT_FORMAT or "optimizer" not in payload:
-                raise ValueError("not a training checkpoint")
-            if errors:
-                log.warning("%s; resuming from %s", "; ".join(errors), path)
-            return payload, path
-        except Exception as e:  # truncated, corrupt, another format
-            errors.append(f"{path} is unreadable ({e})")
-    raise ValueError(f"run '{run}' has no readable checkpoint: {'; '.join(errors) or 'none'}")
-
-
-def resumed_config(payload: dict, frames: int) -> A3CConfig:
-    """A resumed run's config: the checkpoint's, but for the frames to train to."""
-    return A3CConfig(**(payload["config"] | {"frames": frames}))
-
-
-class CsvLog:
-    """A CSV file appended row by row (resumed runs append to the same file). A run resumed by
-    a newer hpsp goes on under the columns it started with; ``former`` maps such a file's column
-    to the field whose values it held before that field had a column of its own."""
-
-    def __init__(self, path: Path, fields: tuple[str, ...], former: dict[str, str] | None = None):
-        new = not path.exists() or path.stat().st_size == 0
-        if not new:
-            with open(path, newline="") as f:
-                fields = tuple(next(csv.reader(f), fields))
-        self.former = {old: now for old, now in (former or {}).items()
-                       if old in fields and now not in fields}  # fmt: skip
-        self.file = open(path, "a", newline="")  # noqa: SIM115  (closed by close())
-        self.writer = csv.DictWriter(self.file, fieldnames=fields, extrasaction="ignore")
-        if new:
-            self.writer.writeheader()
-
-    def write(self, row: dict) -> None:
-        formerly = {old: row[now] for old, now in self.former.items() if now in row}
-        self.writer.writerow(row | formerly)
-        self.file.flush()
-
-    def close(self) -> None:
-        self.file.close()
-
-
-def evaluate(net: MemoryDecisionNetwork, cfg: A3CConfig, episodes: int) -> dict[str, Any]:
-    """Mean return and kills of ``episodes`` episodes on the evaluation seeds, the policy acting
-    as ``cfg.eval_mode`` says (each sampled episode's draws seeded by its seed)."""
-    from hpsp.agents.mdsl.policy import MemoryPolicy, NetworkActor
-
-    local = MemoryDecisionNetwork(net.cfg)
-    local.load_state_dict(net.state_dict())
-    policy = MemoryPolicy(NetworkActor(local.eval(), cfg.eval_mode))
-    env = make_env(cfg)
-    returns, kills = [], []
-    try:
-        for k in range(episodes):
-            obs, _ = env.reset(seed=EVAL_SEED + k)
-            policy.reset(EVAL_SEED + k)
-            total, done, info = 0.0, False, {}
-            while not done:
-                obs, reward, term, trunc, info = env.step(policy.act(obs))
-                total += float(reward)
-                done = term or trunc
-                if info.get("died") or info.get("respawned"):
-                    policy.forget()
-            returns.append(total)
-            kills.append(float(info.get("metrics", {}).get("kills", 0)))
-    finally:
-        env.close()
-    return {"return": float(np.mean(returns)), "kills": float(np.mean(kills)),
-            "mode": cfg.eval_mode}  # fmt: skip
-
-
 class RunState:
     """The main process's view of a run, whichever backend runs its workers: the counters it
-    restores, recent episodes, the logs, the progress bar, and when to checkpoint and evaluate."""
+    restores, recent episodes, the logs and checkpoints (its ``RunFolder``), the progress bar,
+    and when to checkpoint and evaluate."""
 
     def __init__(
         self,
@@ -413,8 +162,6 @@ class RunState:
         fields: tuple[str, ...],
         progress: bool = False,
     ):
-        from tensorboardX import SummaryWriter
-
         from hpsp.training.progress import progress_bar
 
         self.run, self.cfg = run, cfg
@@ -427,11 +174,7 @@ class RunState:
         self.best = float(payload.get("best_eval_return", -math.inf))
         self.frames0 = int(payload.get("frames", 0))
         self.updates0 = int(payload.get("updates", 0))
-        self.updates_log = CsvLog(run / "updates.csv", UPDATE_FIELDS)
-        # A run begun before episode_time_s keeps the episode's own time under task_time_s.
-        self.episodes_log = CsvLog(run / "episodes.csv", fields,
-                                   former={"task_time_s": "episode_time_s"})  # fmt: skip
-        self.tb = SummaryWriter(str(run / "tb"))
+        self.folder = RunFolder(run, fields)
         self.returns: deque[float] = deque(maxlen=RECENT)
         self.kills: deque[float] = deque(maxlen=RECENT)
         self.first: list[tuple[float, float]] = []  # this session's first episodes
@@ -475,15 +218,15 @@ class RunState:
         self.skipped += skipped
         if skipped:
             log.warning("worker %d: a non-finite loss; the update was skipped", rank)
-        self.updates_log.write(stats | {
+        self.folder.updates_log.write(stats | {
             "update": updates, "frames": frames, "worker": rank, "skipped": int(skipped),
             "fps": round(fps, 1), "restarts": self.restarts,
         })  # fmt: skip
         for key in ("policy_loss", "value_loss", "entropy", "grad_norm"):
             if not skipped:
-                self.tb.add_scalar(f"update/{key}", stats[key], frames)
-        self.tb.add_scalar("update/worker_fps", fps, frames)
-        self.tb.add_scalar("update/restarts", self.restarts, frames)
+                self.folder.tb.add_scalar(f"update/{key}", stats[key], frames)
+        self.folder.tb.add_scalar("update/worker_fps", fps, frames)
+        self.folder.tb.add_scalar("update/restarts", self.restarts, frames)
 
     def episode(self, rank: int, frames: int, episode: dict) -> None:
         self.episodes += 1
@@ -492,12 +235,12 @@ class RunState:
         self.kills.append(kills)
         if len(self.first) < RECENT:
             self.first.append((ret, kills))
-        self.episodes_log.write({"frames": frames, "worker": rank} | episode)
+        self.folder.episodes_log.write({"frames": frames, "worker": rank} | episode)
         for key, value in episode.items():
             if key in ("return", "length", "kills", "deaths", "hits", "shots") or key.startswith(
                 "reward_"
             ):
-                self.tb.add_scalar(f"episode/{key}", float(value), frames)
+                self.folder.tb.add_scalar(f"episode/{key}", float(value), frames)
 
     def on_schedule(self, pool: WorkerPool) -> None:
         """Checkpoints and evaluates when the frames say it is time."""
@@ -510,11 +253,7 @@ class RunState:
             self.next_eval += self.cfg.eval_every_frames
 
     def checkpoint(self, snapshot: Snapshot) -> None:
-        latest = self.run / "latest.pt"
-        if latest.exists():
-            latest.replace(self.run / "previous.pt")
-        save_weights(
-            latest,
+        self.folder.checkpoint(
             snapshot.net,
             optimizer=snapshot.optimizer,
             frames=snapshot.frames,
@@ -529,11 +268,11 @@ class RunState:
     def evaluate(self, snapshot: Snapshot) -> dict[str, float]:
         figures = evaluate(snapshot.net, self.cfg, self.cfg.eval_episodes)
         frames = snapshot.frames
-        self.tb.add_scalar("eval/return", figures["return"], frames)
-        self.tb.add_scalar("eval/kills", figures["kills"], frames)
+        self.folder.tb.add_scalar("eval/return", figures["return"], frames)
+        self.folder.tb.add_scalar("eval/kills", figures["kills"], frames)
         if figures["return"] > self.best:
             self.best = figures["return"]
-            save_weights(self.run / "best.pt", snapshot.net, frames=frames, eval=figures)
+            self.folder.best(snapshot.net, frames=frames, eval=figures)
         return figures
 
     def summary(self, frames: int, updates: int, final: dict, interrupted: bool) -> dict:
@@ -560,9 +299,7 @@ class RunState:
 
     def close(self) -> None:
         self.bar.close()
-        self.updates_log.close()
-        self.episodes_log.close()
-        self.tb.close()
+        self.folder.close()
 
 
 @dataclass
@@ -728,7 +465,7 @@ def train(
     else:
         torch.manual_seed(cfg.seed)  # the fresh weights follow the run's seed
     with run_envs(cfg) as envs:  # a mix refused before anything is written
-        atomic_write_text(run / "config.json", json.dumps(cfg.as_dict(), indent=2) + "\n")
+        write_config(run, cfg)
         env = envs[0]
         net = (
             initial_network(cfg, env)

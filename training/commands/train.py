@@ -192,14 +192,9 @@ def parse_rewards(pairs: list[str]) -> dict[str, float]:
 
 
 def run(args: argparse.Namespace) -> int:
-    from hpsp.training.a3c.trainer import (
-        initial_network,
-        load_training_checkpoint,
-        make_env,
-        resumed_config,
-        run_envs,
-        train,
-    )
+    from hpsp.training.a3c.runfolder import load_training_checkpoint, resumed_config
+    from hpsp.training.a3c.setup import initial_network, make_env, run_envs
+    from hpsp.training.a3c.trainer import train
 
     cfg = config_from_args(args)
     if cfg.mix and not args.resume:

@@ -1,0 +1,226 @@
+"""What a training run is made of: its environments, its network, and the evaluation episodes
+that pick ``best.pt``.
+
+A run's environments play its scenario and its mix's, in turn (``make_env``, ``run_envs``,
+which refuses a mix whose spaces or frame skip differ from the scenario's). Its network takes its
+shape from the environment's spaces and the run's switches (``network_config``), its weights
+from an init checkpoint and pretrained encoders where the run names them (``initial_network``);
+a worker's copy is ``local_network``. Nothing here depends on how the workers run or on the
+algorithm that trains them.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from hpsp.agents.mdsl.network import MemoryDecisionNetwork, NetworkConfig, load_matching
+from hpsp.agents.mdsl.policy import load_network
+from hpsp.training.a3c.config import A3CConfig, run_scenarios
+
+# Greedy evaluation episodes for best.pt are seeded here; training episodes draw theirs at random.
+EVAL_SEED = 2_000_000_000
+
+
+def make_env(cfg: A3CConfig, index: int = 0):
+    """A worker's environment ``index``: it plays the index-th of the run's scenarios, in turn
+    (the scenario, then its mix's)."""
+    from hpsp.platform.env.gym_env import HpspEnv
+
+    scenarios = run_scenarios(cfg)
+    return HpspEnv(scenarios[index % len(scenarios)], render=cfg.render, audio=cfg.use_audio,
+                   policies=cfg.policies, rewards=cfg.rewards,
+                   **({} if cfg.regenerate_every is None
+                      else {"regenerate_every": cfg.regenerate_every}))  # fmt: skip
+
+
+@contextlib.contextmanager
+def run_envs(cfg: A3CConfig) -> Iterator[list]:
+    """One environment of each of the run's scenarios, the scenario's first, closed on leaving;
+    ValueError, naming 'mix', where a mixed scenario's spaces or frame skip are not the
+    scenario's (one network acts in all of them, and the frames are counted alike)."""
+    envs = [make_env(cfg, k) for k in range(len(run_scenarios(cfg)))]
+    try:
+        _check_mix(envs)
+        yield envs
+    finally:
+        for env in envs:
+            env.close()
+
+
+def _check_mix(envs: list) -> None:
+    first = envs[0].unwrapped
+    for env in envs[1:]:
+        env = env.unwrapped
+        for what, a, b in (
+            ("observation space", first.observation_space, env.observation_space),
+            ("action space", first.action_space, env.action_space),
+            ("frame skip", first.scenario.frame_skip, env.scenario.frame_skip),
+            # The same keys everywhere, but the network reads the objective only with the hint.
+            (
+                "route hint (objective)",
+                first.scenario.observation.objective,
+                env.scenario.observation.objective,
+            ),
+        ):
+            if a != b:
+                differ = (
+                    sorted(k for k in a.keys() | b.keys() if a.get(k) != b.get(k))
+                    if hasattr(a, "keys") and hasattr(b, "keys")
+                    else f"{b} against {a}"
+                )
+                raise ValueError(
+                    f"A3CConfig: parameter 'mix': scenario '{env.scenario.name}' has another "
+                    f"{what} than '{first.scenario.name}' (differing: {differ})"
+                )
+
+
+def network_config(cfg: A3CConfig, env) -> NetworkConfig:
+    """The network's shape from the environment's spaces and the run's switches: it reads
+    every key the observation has but those switched off, and the objective only where the
+    scenario gives the route hint (elsewhere it is "no room left" at every step: no input)."""
+    from hpsp.platform.env.features import FEATURE_SCALES
+    from hpsp.platform.env.spaces import DEFAULT_COMBOS, OBJECTIVE_SCALES, combo_table
+
+    space = env.observation_space
+    # Off, the objective's fields keep their defaults: older checkpoints compare equal (--init).
+    objective = (
+        {"use_objective": True, "n_objective": space["objective"].shape[0],
+         "objective_scales": tuple(float(s) for s in OBJECTIVE_SCALES)}
+        if cfg.use_objective and "objective" in space.spaces and _route_hint(env)
+        else {}
+    )  # fmt: skip
+    return NetworkConfig(
+        image_size=space["rgb"].shape[0],
+        audio_samples=space["audio"].shape[1],
+        memory_steps=cfg.memory_steps,
+        memory_stride=cfg.memory_stride,
+        use_audio=cfg.use_audio,
+        use_features=cfg.use_features,
+        n_features=space["features"].shape[0],
+        feature_scales=tuple(float(s) for s in FEATURE_SCALES),
+        action_sizes=tuple(int(n) for n in env.action_space.nvec),
+        categorical_actions=len(DEFAULT_COMBOS) if cfg.actions == "combos" else 0,
+        combos=tuple(map(tuple, combo_table().tolist())) if cfg.actions == "combos" else (),
+        action_mask=action_mask(cfg.actions, _scenario_actions(env)),
+        **objective,
+    )
+
+
+def _scenario(env):
+    """An hpsp environment's scenario; None for anything that only has the spaces (RLlib hands
+    its module the spaces alone)."""
+    return getattr(getattr(env, "unwrapped", None), "scenario", None)
+
+
+def _route_hint(env) -> bool:
+    """Whether the environment's scenario gives the route hint (True without a scenario)."""
+    scenario = _scenario(env)
+    return scenario is None or scenario.observation.objective
+
+
+def _scenario_actions(env) -> dict:
+    """The ``[actions]`` table of the environment's scenario ({} without one)."""
+    scenario = _scenario(env)
+    return scenario.actions if scenario is not None else {}
+
+
+def action_mask(actions: str, available: dict) -> tuple[bool, ...]:
+    """Which of the policy's outputs may be picked in a scenario whose ``[actions]`` table is
+    ``available`` (empty: every one): a combination whose every value acts; a branch's value
+    that acts. ``actions`` is the config's, "combos" or "branches"."""
+    from hpsp.platform.env.spaces import available_values, combo_table
+
+    acting = available_values(available)
+    if acting is None:
+        return ()
+    if actions == "branches":
+        return tuple(bool(ok) for branch in acting for ok in branch)
+    return tuple(all(acting[b][v] for b, v in enumerate(row)) for row in combo_table().tolist())
+
+
+def encoders_file(cfg: A3CConfig) -> Path:
+    path = Path(cfg.encoders)
+    return path / "encoders.pt" if path.is_dir() else path
+
+
+# Network fields a run may change from its init checkpoint's: the key set (the weights load key by
+# key, ``load_matching``: an extra encoder starts fresh), the memory's stride (every weight
+# keeps its shape; the memory layer then reads steps further apart, and learns to) and the
+# actions the scenario has (``action_mask``: the run's own scenario's).
+KEY_FIELDS = ("use_audio", "use_features", "use_objective", "n_objective", "objective_scales")
+FREE_FIELDS = (*KEY_FIELDS, "memory_stride", "action_mask")
+
+
+def initial_network(cfg: A3CConfig, env) -> MemoryDecisionNetwork:
+    """A fresh network of the run's shape, with the weights of ``cfg.init`` when it names a
+    checkpoint (one of another key set or ``memory_stride`` fits: ``FREE_FIELDS``), then the
+    pretrained encoders of ``cfg.encoders`` (ValueError when either was made for another
+    shape)."""
+    from hpsp.agents.mdsl.autoencoder import freeze_encoders, load_encoders
+
+    net = MemoryDecisionNetwork(network_config(cfg, env))
+    if cfg.init:
+        source = load_network(cfg.init)
+        theirs, ours = dataclasses.asdict(source.cfg), dataclasses.asdict(net.cfg)
+        theirs |= {k: ours[k] for k in FREE_FIELDS}
+        if bool(theirs["categorical_actions"]) != bool(ours["categorical_actions"]):
+            heads = "combos" if theirs["categorical_actions"] else "branches"
+            raise ValueError(f"init checkpoint '{cfg.init}' acts with actions '{heads}', this "
+                             f"run with '{cfg.actions}': give actions '{heads}'")  # fmt: skip
+        if theirs != ours:
+            diff = ", ".join(f"{k} {theirs[k]} (this run {ours[k]})"
+                             for k in ours if theirs[k] != ours[k])  # fmt: skip
+            raise ValueError(f"init checkpoint '{cfg.init}' has another network: {diff}")
+        load_matching(net, source.state_dict())
+    if cfg.encoders:
+        load_encoders(net, encoders_file(cfg))
+    return freeze_encoders(net) if cfg.freeze_encoders else net
+
+
+def local_network(cfg: A3CConfig, net_cfg: NetworkConfig) -> MemoryDecisionNetwork:
+    """A worker's copy: the global model's shape, its encoders frozen when the run's are (a
+    pulled state dict does not carry ``requires_grad``)."""
+    from hpsp.agents.mdsl.autoencoder import freeze_encoders
+
+    net = MemoryDecisionNetwork(net_cfg)
+    return freeze_encoders(net) if cfg.freeze_encoders else net
+
+
+def worker_seed(seed: int, rank: int, incarnation: int) -> int:
+    """The seed of a worker's ``incarnation``-th process: apart for every rank and restart."""
+    return int(np.random.SeedSequence([seed, rank, incarnation]).generate_state(1)[0])
+
+
+def evaluate(net: MemoryDecisionNetwork, cfg: A3CConfig, episodes: int) -> dict[str, Any]:
+    """Mean return and kills of ``episodes`` episodes on the evaluation seeds, the policy acting
+    as ``cfg.eval_mode`` says (each sampled episode's draws seeded by its seed)."""
+    from hpsp.agents.mdsl.policy import MemoryPolicy, NetworkActor
+
+    local = MemoryDecisionNetwork(net.cfg)
+    local.load_state_dict(net.state_dict())
+    policy = MemoryPolicy(NetworkActor(local.eval(), cfg.eval_mode))
+    env = make_env(cfg)
+    returns, kills = [], []
+    try:
+        for k in range(episodes):
+            obs, _ = env.reset(seed=EVAL_SEED + k)
+            policy.reset(EVAL_SEED + k)
+            total, done, info = 0.0, False, {}
+            while not done:
+                obs, reward, term, trunc, info = env.step(policy.act(obs))
+                total += float(reward)
+                done = term or trunc
+                if info.get("died") or info.get("respawned"):
+                    policy.forget()
+            returns.append(total)
+            kills.append(float(info.get("metrics", {}).get("kills", 0)))
+    finally:
+        env.close()
+    return {"return": float(np.mean(returns)), "kills": float(np.mean(kills)),
+            "mode": cfg.eval_mode}  # fmt: skip
