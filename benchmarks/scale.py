@@ -52,20 +52,21 @@ def parameter_server_case(envs: int, repeats: int) -> dict:
 
     from hpsp.training.a3c.config import make_config
     from hpsp.training.a3c.ray_backend import ParameterServer
-    from hpsp.training.a3c.setup import local_network, make_env, network_config
+    from hpsp.training.a3c.setup import NetworkSpec, local_network, make_env, network_config
     from hpsp.training.a3c.trainer import make_optimizer
     from hpsp.training.a3c.worker import Worker
 
     torch.set_num_threads(1)
     cfg = make_config(scenario=SCENARIO, envs_per_worker=envs, workers=1)
     env = make_env(cfg)
-    net_cfg = network_config(cfg, env)
+    net_cfg = network_config(NetworkSpec.of(cfg), env)
     env.close()
 
-    net = local_network(cfg, net_cfg)
+    net = local_network(net_cfg, freeze_encoders=cfg.freeze_encoders)
     optimizer = make_optimizer(cfg, net)
-    worker = Worker(lambda: make_env(cfg), lambda: local_network(cfg, net_cfg), seed=1,
-                    n_steps=cfg.n_steps, num_envs=envs)  # fmt: skip
+    worker = Worker(lambda: make_env(cfg),
+                    lambda: local_network(net_cfg, freeze_encoders=cfg.freeze_encoders),
+                    seed=1, n_steps=cfg.n_steps, num_envs=envs)  # fmt: skip
     worker.pull(net.state_dict())
     rollout_start = time.perf_counter()
     grads, stats = worker.rollout()

@@ -42,7 +42,7 @@ def breakdown_case(scenario: str, envs: int, seconds: float, fused: bool, queue)
 
     from hpsp.agents.mdsl.network import MemoryDecisionNetwork
     from hpsp.training.a3c.config import make_config
-    from hpsp.training.a3c.setup import make_env, network_config
+    from hpsp.training.a3c.setup import NetworkSpec, make_env, network_config
     from hpsp.training.a3c.trainer import make_optimizer
     from hpsp.training.a3c.worker import Worker
     from hpsp.training.workers import pin_to_core
@@ -51,7 +51,7 @@ def breakdown_case(scenario: str, envs: int, seconds: float, fused: bool, queue)
     torch.set_num_threads(1)
     cfg = make_config(scenario=scenario, envs_per_worker=envs, workers=1)
     env = make_env(cfg)
-    net_cfg = network_config(cfg, env)
+    net_cfg = network_config(NetworkSpec.of(cfg), env)
     env.close()
     shared = MemoryDecisionNetwork(net_cfg)
     optimizer = make_optimizer(cfg, shared)

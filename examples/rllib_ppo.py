@@ -42,8 +42,7 @@ from hpsp.agents.mdsl.network import MemoryDecisionNetwork
 from hpsp.platform.env.parallel import parallel_env
 from hpsp.platform.env.remote import init_ray
 from hpsp.platform.env.scenario import ScenarioError, load_scenario
-from hpsp.training.a3c.config import A3CConfig
-from hpsp.training.a3c.setup import network_config
+from hpsp.training.a3c.setup import NetworkSpec, network_config
 from hpsp.training.commands import UsageError, check_number, new_output_dir
 
 ENV_NAME = "hpsp_parallel"
@@ -87,7 +86,7 @@ class MdslModule(TorchRLModule, ValueFunctionAPI):
         spaces = SimpleNamespace(
             observation_space=self.observation_space, action_space=self.action_space
         )
-        cfg = network_config(A3CConfig(memory_steps=0, actions="branches"), spaces)
+        cfg = network_config(NetworkSpec(memory_steps=0, actions="branches"), spaces)
         self.net = MemoryDecisionNetwork(cfg)
         self.action_dist_cls = TorchMultiCategorical.get_partial_dist_cls(
             input_lens=list(cfg.action_sizes)

@@ -149,29 +149,23 @@ class Demonstrations:
         return len(self.actions)
 
 
-def _a3c_config(cfg: ImitationConfig):
-    from hpsp.training.a3c.config import make_config
-
-    # A head per branch: the teacher's actions are MultiDiscrete, learnt branch by branch.
-    return make_config(scenario=cfg.scenario, actions="branches", memory_steps=cfg.memory_steps,
-                       memory_stride=cfg.memory_stride, use_audio=cfg.use_audio,
-                       use_features=cfg.use_features, use_objective=cfg.use_objective,
-                       regenerate_every=cfg.regenerate_every, init=cfg.init,
-                       policies=cfg.policies)  # fmt: skip
-
-
 def student(cfg: ImitationConfig):
     """The network that learns: of the scenario's shape, with ``cfg.init``'s weights where it
     names a checkpoint (ValueError for one of another shape)."""
     import torch
 
-    from hpsp.training.a3c.setup import initial_network, make_env
+    from hpsp.training.a3c.setup import NetworkSpec, initial_network, scenario_env
 
-    a3c = _a3c_config(cfg)
-    env = make_env(a3c)
+    # A head per branch: the teacher's actions are MultiDiscrete, learnt branch by branch.
+    spec = NetworkSpec(actions="branches", memory_steps=cfg.memory_steps,
+                       memory_stride=cfg.memory_stride, use_audio=cfg.use_audio,
+                       use_features=cfg.use_features, use_objective=cfg.use_objective,
+                       init=cfg.init)  # fmt: skip
+    env = scenario_env(cfg.scenario, audio=cfg.use_audio, policies=cfg.policies,
+                       regenerate_every=cfg.regenerate_every)  # fmt: skip
     try:
         torch.manual_seed(cfg.seed)  # the initial weights: the same config gives the same run
-        return initial_network(a3c, env)
+        return initial_network(spec, env)
     finally:
         env.close()
 

@@ -380,8 +380,7 @@ def pretrain(cfg: PretrainConfig, out: str | Path, progress: bool = True) -> dic
             is too few for ``seeds`` layouts (before anything is written).
     """
     from hpsp.platform.env.scenario import load_scenario
-    from hpsp.training.a3c.config import A3CConfig
-    from hpsp.training.a3c.setup import network_config
+    from hpsp.training.a3c.setup import NetworkSpec, network_config
 
     out = Path(out)
     scenario = load_scenario(cfg.scenario)
@@ -389,7 +388,7 @@ def pretrain(cfg: PretrainConfig, out: str | Path, progress: bool = True) -> dic
     per = layout_steps(cfg, scenario.frame_skip)
     env = make_env(cfg.scenario, scenario.layout_seed)
     # The shape hpsp train builds for this scenario, so that load_encoders fits its network.
-    net_cfg = network_config(A3CConfig(scenario=cfg.scenario), env)
+    net_cfg = network_config(NetworkSpec(), env)
     with torch.random.fork_rng():
         torch.manual_seed(cfg.seed)
         ae = Autoencoder(net_cfg)

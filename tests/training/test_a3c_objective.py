@@ -11,7 +11,7 @@ from hpsp.agents.mdsl.policy import save_weights
 from hpsp.platform.env.match import Match
 from hpsp.platform.env.scenario import load_scenario
 from hpsp.training.a3c.config import make_config
-from hpsp.training.a3c.setup import initial_network, make_env
+from hpsp.training.a3c.setup import NetworkSpec, initial_network, make_env
 from hpsp.training.a3c.trainer import train
 from hpsp.training.cli import build_parser
 from hpsp.training.commands import imitate
@@ -70,13 +70,13 @@ def test_its_checkpoint_starts_a_run_of_either_key_set_key_by_key(trained):
     saved = torch.load(checkpoint, weights_only=True)["model"]
     cfg = make_config(scenario=scenario(tmp_path), init=str(checkpoint), **SMALL)
     env = make_env(cfg)
-    net = initial_network(cfg, env)
+    net = initial_network(NetworkSpec.of(cfg), env)
     assert all(torch.equal(net.state_dict()[k], v) for k, v in saved.items())
     env.close()
     plain = make_config(scenario=scenario(tmp_path), init=str(checkpoint), use_objective=False,
                         **SMALL)  # fmt: skip
     env = make_env(plain)
-    net = initial_network(plain, env)
+    net = initial_network(NetworkSpec.of(plain), env)
     env.close()
     left_out = {k for k in saved if k not in net.state_dict()}
     assert left_out and all(
@@ -91,7 +91,7 @@ def test_a_checkpoint_without_the_objective_starts_a_run_with_it_acting_as_it_di
     policy acts exactly as the checkpoint's until training gives the new input a say."""
     plain = make_config(scenario=scenario(tmp_path), use_objective=False, **SMALL)
     env = make_env(plain)
-    source = initial_network(plain, env)
+    source = initial_network(NetworkSpec.of(plain), env)
     env.close()
     with torch.no_grad():  # weights away from a fresh network's, so that a lost one would show
         for p in source.parameters():
@@ -99,7 +99,7 @@ def test_a_checkpoint_without_the_objective_starts_a_run_with_it_acting_as_it_di
     save_weights(tmp_path / "plain.pt", source)
     cfg = make_config(scenario=scenario(tmp_path), init=str(tmp_path / "plain.pt"), **SMALL)
     env = make_env(cfg)
-    net = initial_network(cfg, env)
+    net = initial_network(NetworkSpec.of(cfg), env)
     env.close()
     assert net.cfg.use_objective and not source.cfg.use_objective
     theirs = source.state_dict()
@@ -123,10 +123,10 @@ def test_a_checkpoint_without_the_objective_starts_a_run_with_it_acting_as_it_di
 def test_a_checkpoint_of_the_other_action_heads_is_refused_naming_them(tmp_path):
     branches = make_config(scenario=scenario(tmp_path), actions="branches", **SMALL)
     env = make_env(branches)
-    save_weights(tmp_path / "branches.pt", initial_network(branches, env))
+    save_weights(tmp_path / "branches.pt", initial_network(NetworkSpec.of(branches), env))
     combos = make_config(scenario=scenario(tmp_path), init=str(tmp_path / "branches.pt"), **SMALL)
     with pytest.raises(ValueError, match="acts with actions 'branches', this run with 'combos'"):
-        initial_network(combos, env)
+        initial_network(NetworkSpec.of(combos), env)
     env.close()
 
 
@@ -149,7 +149,7 @@ def test_the_objective_switched_off_leaves_the_route_hint_out_of_the_inputs(tmp_
     env = make_env(cfg)
     try:
         assert "objective" in env.observation_space.spaces
-        net = initial_network(cfg, env)
+        net = initial_network(NetworkSpec.of(cfg), env)
         assert not net.cfg.use_objective and "objective" not in net.encoders
     finally:
         env.close()
@@ -193,6 +193,6 @@ def test_without_the_route_hint_the_network_reads_no_objective():
     env = make_env(cfg)
     try:
         assert "objective" in env.observation_space.spaces
-        assert not initial_network(cfg, env).cfg.use_objective
+        assert not initial_network(NetworkSpec.of(cfg), env).cfg.use_objective
     finally:
         env.close()

@@ -15,7 +15,7 @@ import torch
 
 from hpsp.training.a3c.config import make_config
 from hpsp.training.a3c.runfolder import CsvLog, load_training_checkpoint
-from hpsp.training.a3c.setup import initial_network, make_env, network_config, run_envs
+from hpsp.training.a3c.setup import NetworkSpec, initial_network, make_env, network_config, run_envs
 from hpsp.training.a3c.trainer import LocalWorkers, make_worker, train
 from hpsp.training.a3c.worker import UpdateReport
 
@@ -122,25 +122,32 @@ def test_a_killed_worker_is_replaced_and_training_finishes(tmp_path):
     assert int(rows(tmp_path / "updates.csv")[-1]["restarts"]) >= 1
 
 
+def test_a_network_spec_holds_a_runs_choices_and_defaults_to_a3cs():
+    assert NetworkSpec.of(make_config()) == NetworkSpec()
+    cfg = make_config(actions="branches", memory_stride=3, use_audio=False, freeze_encoders=True)
+    assert NetworkSpec.of(cfg) == NetworkSpec(actions="branches", memory_stride=3,
+                                              use_audio=False, freeze_encoders=True)  # fmt: skip
+
+
 def test_a_run_can_start_from_another_runs_weights(tmp_path):
     first = tmp_path / "first"
     train(make_config(frames=200, **SMALL), first, progress=False)
     saved = torch.load(first / "latest.pt", weights_only=True)["model"]
     cfg = make_config(frames=200, init=str(first / "latest.pt"), **SMALL)
     env = make_env(cfg)
-    net = initial_network(cfg, env)
+    net = initial_network(NetworkSpec.of(cfg), env)
     for k, v in saved.items():
         assert torch.equal(net.state_dict()[k], v), k
     # Remembered steps further apart: every weight keeps its shape, so they all carry over.
     init = str(first / "latest.pt")
     strided = make_config(frames=200, init=init, **(SMALL | {"memory_stride": 4}))
-    net = initial_network(strided, env)
+    net = initial_network(NetworkSpec.of(strided), env)
     assert net.cfg.memory_stride == 4 and net.cfg.memory_span == 4 * SMALL["memory_steps"]
     for k, v in saved.items():
         assert torch.equal(net.state_dict()[k], v), k
     other = make_config(frames=200, init=str(first / "latest.pt"), **(SMALL | {"memory_steps": 3}))
     with pytest.raises(ValueError, match=r"another network: memory_steps 2 \(this run 3\)"):
-        initial_network(other, env)
+        initial_network(NetworkSpec.of(other), env)
     env.close()
 
 
@@ -150,7 +157,7 @@ def test_pretrained_encoders_start_the_run_and_frozen_stay_as_they_were(tmp_path
     cfg = make_config(frames=300, **SMALL)
     env = make_env(cfg)
     torch.manual_seed(7)
-    pretrained = Autoencoder(network_config(cfg, env))
+    pretrained = Autoencoder(network_config(NetworkSpec.of(cfg), env))
     save_encoders(tmp_path / "enc" / "encoders.pt", pretrained)
     env.close()
     frozen = make_config(frames=300, encoders=str(tmp_path / "enc"), freeze_encoders=True,
@@ -164,7 +171,7 @@ def test_pretrained_encoders_start_the_run_and_frozen_stay_as_they_were(tmp_path
     for k, v in pretrained.audio.state_dict().items():
         assert torch.equal(saved["model"][f"encoders.audio.{k}"], v), k
     torch.manual_seed(3)
-    start = initial_network(frozen, make_env(frozen))
+    start = initial_network(NetworkSpec.of(frozen), make_env(frozen))
     learnt = start.state_dict()["decision.rgb.weight"]
     assert not torch.equal(saved["model"]["decision.rgb.weight"], learnt), "the rest learns"
     assert torch.equal(start.state_dict()["encoders.rgb.fc.1.weight"],
@@ -224,7 +231,7 @@ def test_a_runs_reward_weights_override_the_scenarios_and_leave_the_rest():
 def test_a_mixed_run_plays_each_scenario_on_every_worker_and_logs_which(tmp_path):
     cfg = make_config(frames=3600, scenario="basic", mix="shooting-range", **SMALL)
     with run_envs(cfg) as envs:
-        worker = make_worker(cfg, network_config(cfg, envs[0]), seed=1)
+        worker = make_worker(cfg, network_config(NetworkSpec.of(cfg), envs[0]), seed=1)
     assert [e.unwrapped.scenario.name for e in worker.envs] == ["basic", "shooting-range"]
     worker.close()
     train(cfg, tmp_path, progress=False)

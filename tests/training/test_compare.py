@@ -367,13 +367,13 @@ def test_the_return_is_a_signed_figure_and_a_learned_policy_says_how_it_acts(tmp
 
     from hpsp.agents.mdsl.policy import save_weights
     from hpsp.training.a3c.config import make_config
-    from hpsp.training.a3c.setup import initial_network, make_env
+    from hpsp.training.a3c.setup import NetworkSpec, initial_network, make_env
     from hpsp.training.compare import acting
 
     cfg = make_config(scenario="basic")
     env = make_env(cfg)
     torch.manual_seed(0)  # one fresh network, whatever ran before in this process
-    net = initial_network(cfg, env)
+    net = initial_network(NetworkSpec.of(cfg), env)
     with torch.no_grad():  # a flat policy head: greedy, it picks the first combination, none
         for head in net.policy:
             head.weight.zero_()

@@ -15,8 +15,7 @@ from hpsp.agents.mdsl.autoencoder import Autoencoder, load_encoders
 from hpsp.agents.mdsl.network import MemoryDecisionNetwork
 from hpsp.platform.env.features import FEATURE_INDEX
 from hpsp.platform.env.gym_env import HpspEnv
-from hpsp.training.a3c.config import A3CConfig
-from hpsp.training.a3c.setup import network_config
+from hpsp.training.a3c.setup import NetworkSpec, network_config
 from hpsp.training.cli import main
 from hpsp.training.pretrain import PretrainConfig, RandomWalk, collect, pretrain
 
@@ -53,7 +52,7 @@ def test_the_random_walk_covers_more_ground_than_random_buttons_and_keeps_the_vi
 def test_a_collection_keeps_every_step_of_each_layout_and_holds_out_the_end_of_each():
     cfg = PretrainConfig(scenario="basic", frames=402, seeds=2)  # 101 observations at skip 4
     env = HpspEnv("basic")
-    ae = Autoencoder(network_config(A3CConfig(scenario="basic"), env))
+    ae = Autoencoder(network_config(NetworkSpec(), env))
     data = collect(cfg, ae, env)
     assert len(data) == 101 and data.rgb.shape == (101, 84, 84, 3)
     assert data.audio.shape == (101, 2, 72) and np.abs(data.audio).max() > 0.05, "shots heard"
@@ -93,7 +92,7 @@ def test_a_run_folder_holds_its_files_and_its_encoders_fit_the_network_hpsp_trai
     for name in ("loss.png", "reconstructions.png"):
         assert (out / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     env = HpspEnv("basic")
-    net = MemoryDecisionNetwork(network_config(A3CConfig(scenario="basic"), env))
+    net = MemoryDecisionNetwork(network_config(NetworkSpec(), env))
     env.close()
     load_encoders(net, out / "encoders.pt")
     assert torch.equal(net.image.state_dict()["fc.1.weight"], payload["image"]["fc.1.weight"])

@@ -42,7 +42,7 @@ class ParameterServer:
                  frames: int, updates: int):  # fmt: skip
         torch.set_num_threads(1)  # it shares the node's cores with the workers
         self.cfg = cfg
-        self.net = local_network(cfg, net_cfg)
+        self.net = local_network(net_cfg, freeze_encoders=cfg.freeze_encoders)
         self.net.load_state_dict(model)
         self.optimizer = make_optimizer(cfg, self.net)
         self.optimizer.load_state_dict(optimizer)

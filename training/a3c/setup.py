@@ -2,11 +2,11 @@
 that pick ``best.pt``.
 
 A run's environments play its scenario and its mix's, in turn (``make_env``, ``run_envs``,
-which refuses a mix whose spaces or frame skip differ from the scenario's). Its network takes its
-shape from the environment's spaces and the run's switches (``network_config``), its weights
-from an init checkpoint and pretrained encoders where the run names them (``initial_network``);
-a worker's copy is ``local_network``. Nothing here depends on how the workers run or on the
-algorithm that trains them.
+which refuses a mix whose spaces or frame skip differ from the scenario's; ``scenario_env``, one
+scenario's). Its network takes its shape from the environment's spaces and the run's choices,
+a ``NetworkSpec`` (``network_config``), its weights from an init checkpoint and pretrained
+encoders where the spec names them (``initial_network``); a worker's copy is ``local_network``.
+Nothing here depends on how the workers run or on the algorithm that trains them.
 """
 
 from __future__ import annotations
@@ -14,6 +14,7 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 from collections.abc import Iterator
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -30,13 +31,30 @@ EVAL_SEED = 2_000_000_000
 def make_env(cfg: A3CConfig, index: int = 0):
     """A worker's environment ``index``: it plays the index-th of the run's scenarios, in turn
     (the scenario, then its mix's)."""
+    scenarios = run_scenarios(cfg)
+    return scenario_env(scenarios[index % len(scenarios)], render=cfg.render, audio=cfg.use_audio,
+                        policies=cfg.policies, rewards=cfg.rewards,
+                        regenerate_every=cfg.regenerate_every)  # fmt: skip
+
+
+def scenario_env(
+    scenario: str,
+    *,
+    render: bool = True,
+    audio: bool = True,
+    policies: dict | None = None,
+    rewards: dict | None = None,
+    regenerate_every: int | None = None,
+):
+    """The Gymnasium environment of ``scenario`` (a name or a .toml path) as a run plays it:
+    the other slots' ``policies`` and the ``rewards`` weights over the scenario's own, a new
+    layout every ``regenerate_every`` episodes (None: the scenario's own)."""
     from hpsp.platform.env.gym_env import HpspEnv
 
-    scenarios = run_scenarios(cfg)
-    return HpspEnv(scenarios[index % len(scenarios)], render=cfg.render, audio=cfg.use_audio,
-                   policies=cfg.policies, rewards=cfg.rewards,
-                   **({} if cfg.regenerate_every is None
-                      else {"regenerate_every": cfg.regenerate_every}))  # fmt: skip
+    return HpspEnv(scenario, render=render, audio=audio, policies=policies or {},
+                   rewards=rewards or {},
+                   **({} if regenerate_every is None
+                      else {"regenerate_every": regenerate_every}))  # fmt: skip
 
 
 @contextlib.contextmanager
@@ -80,8 +98,32 @@ def _check_mix(envs: list) -> None:
                 )
 
 
-def network_config(cfg: A3CConfig, env) -> NetworkConfig:
-    """The network's shape from the environment's spaces and the run's switches: it reads
+@dataclass(frozen=True)
+class NetworkSpec:
+    """A run's choices for its network, besides what the environment's spaces give: how it
+    acts ("combos", one head over the paper's combinations, or "branches", a head per action
+    branch), its memory, the inputs it reads (one switched off is left out), and where its
+    weights start: ``init``, a checkpoint; ``encoders``, an hpsp pretrain folder or its
+    encoders.pt, kept as they are with ``freeze_encoders``. The defaults are ``A3CConfig``'s."""
+
+    actions: str = "combos"
+    memory_steps: int = 5
+    memory_stride: int = 1
+    use_audio: bool = True
+    use_features: bool = True
+    use_objective: bool = True
+    init: str = ""
+    encoders: str = ""
+    freeze_encoders: bool = False
+
+    @classmethod
+    def of(cls, cfg: Any) -> NetworkSpec:
+        """The spec a run's config (``A3CConfig``) gives: its fields of the same names."""
+        return cls(**{f.name: getattr(cfg, f.name) for f in dataclasses.fields(cls)})
+
+
+def network_config(spec: NetworkSpec, env) -> NetworkConfig:
+    """The network's shape from the environment's spaces and the run's choices: it reads
     every key the observation has but those switched off, and the objective only where the
     scenario gives the route hint (elsewhere it is "no room left" at every step: no input)."""
     from hpsp.platform.env.features import FEATURE_SCALES
@@ -92,22 +134,22 @@ def network_config(cfg: A3CConfig, env) -> NetworkConfig:
     objective = (
         {"use_objective": True, "n_objective": space["objective"].shape[0],
          "objective_scales": tuple(float(s) for s in OBJECTIVE_SCALES)}
-        if cfg.use_objective and "objective" in space.spaces and _route_hint(env)
+        if spec.use_objective and "objective" in space.spaces and _route_hint(env)
         else {}
     )  # fmt: skip
     return NetworkConfig(
         image_size=space["rgb"].shape[0],
         audio_samples=space["audio"].shape[1],
-        memory_steps=cfg.memory_steps,
-        memory_stride=cfg.memory_stride,
-        use_audio=cfg.use_audio,
-        use_features=cfg.use_features,
+        memory_steps=spec.memory_steps,
+        memory_stride=spec.memory_stride,
+        use_audio=spec.use_audio,
+        use_features=spec.use_features,
         n_features=space["features"].shape[0],
         feature_scales=tuple(float(s) for s in FEATURE_SCALES),
         action_sizes=tuple(int(n) for n in env.action_space.nvec),
-        categorical_actions=len(DEFAULT_COMBOS) if cfg.actions == "combos" else 0,
-        combos=tuple(map(tuple, combo_table().tolist())) if cfg.actions == "combos" else (),
-        action_mask=action_mask(cfg.actions, _scenario_actions(env)),
+        categorical_actions=len(DEFAULT_COMBOS) if spec.actions == "combos" else 0,
+        combos=tuple(map(tuple, combo_table().tolist())) if spec.actions == "combos" else (),
+        action_mask=action_mask(spec.actions, _scenario_actions(env)),
         **objective,
     )
 
@@ -144,8 +186,9 @@ def action_mask(actions: str, available: dict) -> tuple[bool, ...]:
     return tuple(all(acting[b][v] for b, v in enumerate(row)) for row in combo_table().tolist())
 
 
-def encoders_file(cfg: A3CConfig) -> Path:
-    path = Path(cfg.encoders)
+def encoders_file(encoders: str | Path) -> Path:
+    """The encoders.pt that ``encoders`` (an hpsp pretrain folder, or the file) names."""
+    path = Path(encoders)
     return path / "encoders.pt" if path.is_dir() else path
 
 
@@ -157,39 +200,39 @@ KEY_FIELDS = ("use_audio", "use_features", "use_objective", "n_objective", "obje
 FREE_FIELDS = (*KEY_FIELDS, "memory_stride", "action_mask")
 
 
-def initial_network(cfg: A3CConfig, env) -> MemoryDecisionNetwork:
-    """A fresh network of the run's shape, with the weights of ``cfg.init`` when it names a
+def initial_network(spec: NetworkSpec, env) -> MemoryDecisionNetwork:
+    """A fresh network of the run's shape, with the weights of ``spec.init`` when it names a
     checkpoint (one of another key set or ``memory_stride`` fits: ``FREE_FIELDS``), then the
-    pretrained encoders of ``cfg.encoders`` (ValueError when either was made for another
+    pretrained encoders of ``spec.encoders`` (ValueError when either was made for another
     shape)."""
     from hpsp.agents.mdsl.autoencoder import freeze_encoders, load_encoders
 
-    net = MemoryDecisionNetwork(network_config(cfg, env))
-    if cfg.init:
-        source = load_network(cfg.init)
+    net = MemoryDecisionNetwork(network_config(spec, env))
+    if spec.init:
+        source = load_network(spec.init)
         theirs, ours = dataclasses.asdict(source.cfg), dataclasses.asdict(net.cfg)
         theirs |= {k: ours[k] for k in FREE_FIELDS}
         if bool(theirs["categorical_actions"]) != bool(ours["categorical_actions"]):
             heads = "combos" if theirs["categorical_actions"] else "branches"
-            raise ValueError(f"init checkpoint '{cfg.init}' acts with actions '{heads}', this "
-                             f"run with '{cfg.actions}': give actions '{heads}'")  # fmt: skip
+            raise ValueError(f"init checkpoint '{spec.init}' acts with actions '{heads}', this "
+                             f"run with '{spec.actions}': give actions '{heads}'")  # fmt: skip
         if theirs != ours:
             diff = ", ".join(f"{k} {theirs[k]} (this run {ours[k]})"
                              for k in ours if theirs[k] != ours[k])  # fmt: skip
-            raise ValueError(f"init checkpoint '{cfg.init}' has another network: {diff}")
+            raise ValueError(f"init checkpoint '{spec.init}' has another network: {diff}")
         load_matching(net, source.state_dict())
-    if cfg.encoders:
-        load_encoders(net, encoders_file(cfg))
-    return freeze_encoders(net) if cfg.freeze_encoders else net
+    if spec.encoders:
+        load_encoders(net, encoders_file(spec.encoders))
+    return freeze_encoders(net) if spec.freeze_encoders else net
 
 
-def local_network(cfg: A3CConfig, net_cfg: NetworkConfig) -> MemoryDecisionNetwork:
+def local_network(net_cfg: NetworkConfig, *, freeze_encoders: bool) -> MemoryDecisionNetwork:
     """A worker's copy: the global model's shape, its encoders frozen when the run's are (a
     pulled state dict does not carry ``requires_grad``)."""
-    from hpsp.agents.mdsl.autoencoder import freeze_encoders
+    from hpsp.agents.mdsl.autoencoder import freeze_encoders as freeze
 
     net = MemoryDecisionNetwork(net_cfg)
-    return freeze_encoders(net) if cfg.freeze_encoders else net
+    return freeze(net) if freeze_encoders else net
 
 
 def worker_seed(seed: int, rank: int, incarnation: int) -> int:

@@ -50,6 +50,7 @@ from hpsp.training.a3c.runfolder import (
     write_config,
 )
 from hpsp.training.a3c.setup import (
+    NetworkSpec,
     evaluate,
     initial_network,
     local_network,
@@ -90,7 +91,7 @@ def make_worker(cfg: A3CConfig, net_cfg: NetworkConfig, seed: int, rng: dict | N
     indices = itertools.count()  # the Worker builds its environments one after another
     worker = Worker(
         lambda: make_env(cfg, next(indices)),
-        lambda: local_network(cfg, net_cfg),
+        lambda: local_network(net_cfg, freeze_encoders=cfg.freeze_encoders),
         seed=seed,
         n_steps=cfg.n_steps,
         gamma=cfg.gamma,
@@ -466,11 +467,11 @@ def train(
         torch.manual_seed(cfg.seed)  # the fresh weights follow the run's seed
     with run_envs(cfg) as envs:  # a mix refused before anything is written
         write_config(run, cfg)
-        env = envs[0]
+        env, spec = envs[0], NetworkSpec.of(cfg)
         net = (
-            initial_network(cfg, env)
+            initial_network(spec, env)
             if payload is None
-            else local_network(cfg, network_config(cfg, env))
+            else local_network(network_config(spec, env), freeze_encoders=cfg.freeze_encoders)
         )
         fields = episode_fields(envs)
     if payload is not None:

@@ -193,7 +193,7 @@ def parse_rewards(pairs: list[str]) -> dict[str, float]:
 
 def run(args: argparse.Namespace) -> int:
     from hpsp.training.a3c.runfolder import load_training_checkpoint, resumed_config
-    from hpsp.training.a3c.setup import initial_network, make_env, run_envs
+    from hpsp.training.a3c.setup import NetworkSpec, initial_network, make_env, run_envs
     from hpsp.training.a3c.trainer import train
 
     cfg = config_from_args(args)
@@ -201,12 +201,12 @@ def run(args: argparse.Namespace) -> int:
         with refused_as("--mix", ValueError), run_envs(cfg):
             pass
     if not args.resume and (cfg.init or cfg.encoders):
-        env = make_env(cfg)
+        env, spec = make_env(cfg), NetworkSpec.of(cfg)
         try:  # each checked alone, so that the error names its option
             with refused_as("--init", ValueError):
-                initial_network(dataclasses.replace(cfg, encoders=""), env)
+                initial_network(dataclasses.replace(spec, encoders=""), env)
             with refused_as("--encoders", ValueError):
-                initial_network(dataclasses.replace(cfg, init=""), env)
+                initial_network(dataclasses.replace(spec, init=""), env)
         finally:
             env.close()
     out = output_dir(args.out)
