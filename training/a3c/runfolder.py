@@ -3,9 +3,10 @@
 ``config.json`` (the config it ran with), ``updates.csv`` (a row per update) and
 ``episodes.csv`` (a row per finished episode), TensorBoard's events under ``tb/``, and the
 checkpoints: ``latest.pt``, the one before it as ``previous.pt``, and ``best.pt`` by evaluation
-return. Every file is written atomically (a temporary file, fsync, rename) but the CSV logs,
-which are appended row by row, a resumed run's to the same files. ``load_training_checkpoint``
-reads the newest readable checkpoint back, falling back to the one before it.
+return. The config and the checkpoints are written atomically (a temporary file, fsync,
+rename); the CSV logs are appended row by row, a resumed run's to the same files.
+``load_training_checkpoint`` reads the newest readable checkpoint back, falling back to the one
+before it.
 """
 
 from __future__ import annotations
