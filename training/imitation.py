@@ -201,29 +201,23 @@ class Demonstrations:
         return len(self.actions)
 
 
-def _a3c_config(cfg: ImitationConfig):
-    from hpsp.training.a3c.config import make_config
-
-    # A head per branch: the teacher's actions are MultiDiscrete, learnt branch by branch.
-    return make_config(scenario=cfg.scenario, actions="branches", memory_steps=cfg.memory_steps,
-                       memory_stride=cfg.memory_stride, use_audio=cfg.use_audio,
-                       use_features=cfg.use_features, use_objective=cfg.use_objective,
-                       regenerate_every=cfg.regenerate_every, init=cfg.init,
-                       slots=cfg.slots)  # fmt: skip
-
-
 def student(cfg: ImitationConfig):
     """The network that learns: of the scenario's shape, with ``cfg.init``'s weights where it
     names a checkpoint (ValueError for one of another shape)."""
     import torch
 
-    from hpsp.training.a3c.trainer import initial_network, make_env
+    from hpsp.training.a3c.setup import NetworkSpec, initial_network, scenario_env
 
-    a3c = _a3c_config(cfg)
-    env = make_env(a3c)
+    # A head per branch: the teacher's actions are MultiDiscrete, learnt branch by branch.
+    spec = NetworkSpec(actions="branches", memory_steps=cfg.memory_steps,
+                       memory_stride=cfg.memory_stride, use_audio=cfg.use_audio,
+                       use_features=cfg.use_features, use_objective=cfg.use_objective,
+                       init=cfg.init)  # fmt: skip
+    env = scenario_env(cfg.scenario, audio=cfg.use_audio, policies=cfg.slots,
+                       regenerate_every=cfg.regenerate_every)  # fmt: skip
     try:
         torch.manual_seed(cfg.seed)  # the initial weights: the same config gives the same run
-        return initial_network(a3c, env)
+        return initial_network(spec, env)
     finally:
         env.close()
 
@@ -329,7 +323,6 @@ def demonstrate(cfg: ImitationConfig, folder: str | Path, progress: bool = False
     env, teacher = make_teacher_env(cfg)
     rollout = make_rollout(cfg, env)
     players = [teacher] + ([rollout] if rollout else [])
-    match, slot = env.match, env.slot
     columns = Columns(folder)
     kills = []
     share = np.random.default_rng(cfg.seed)
@@ -340,7 +333,7 @@ def demonstrate(cfg: ImitationConfig, folder: str | Path, progress: bool = False
             player.reset(cfg.seed + k)
         rewards, start, done = [], True, False
         while not done:
-            perception = match.perception(slot)
+            perception = env.perception()
             seen = perception if teacher.reads == "perception" else obs
             action = np.asarray(teacher.act(seen), dtype=np.int64)
             played = action
@@ -368,7 +361,7 @@ def demonstrate(cfg: ImitationConfig, folder: str | Path, progress: bool = False
                        many=True)  # fmt: skip
         kills.append(int(info.get("metrics", {}).get("kills", 0)))
         bar.update(1)
-        bar.set_postfix(steps=len(columns), kills=f"{np.mean(kills):.2f}")
+        bar.set_postfix(steps=len(columns), kills=f"{np.mean(kills):.2f}", refresh=False)
     bar.close()
     env.close()
     c = columns.map()
@@ -523,7 +516,7 @@ def fit(net, data: Demonstrations, cfg: ImitationConfig, progress: bool = False)
             optimizer.step()
             sums += (float(ce.detach()), float(value.detach()), agree)
             bar.update(1)
-            bar.set_postfix(ce=f"{float(ce.detach()):.3f}", agree=f"{agree:.2f}")
+            bar.set_postfix(ce=f"{float(ce.detach()):.3f}", agree=f"{agree:.2f}", refresh=False)
         net.eval()
         mean = sums / per_epoch
         row = {"epoch": epoch + 1, "train_cross_entropy": mean[0],

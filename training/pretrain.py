@@ -313,7 +313,7 @@ def fit(
                 bar.update()
                 # The bar shows a running mean: single batches are too noisy to see the fall.
                 shown = 0.9 * shown + 0.1 * np.array([image, audio])
-                bar.set_postfix(image=f"{shown[0]:.4f}", audio=f"{shown[1]:.5f}")
+                bar.set_postfix(image=f"{shown[0]:.4f}", audio=f"{shown[1]:.5f}", refresh=False)
             rows.append(heldout_row(step, epoch))
             if on_epoch is not None:
                 on_epoch(rows, epoch)
@@ -402,8 +402,7 @@ def pretrain(cfg: PretrainConfig, out: str | Path, progress: bool = True) -> dic
             is too few for ``seeds`` layouts (before anything is written).
     """
     from hpsp.platform.env.scenario import load_scenario
-    from hpsp.training.a3c.config import A3CConfig
-    from hpsp.training.a3c.trainer import network_config
+    from hpsp.training.a3c.setup import NetworkSpec, network_config
 
     out = Path(out)
     scenario = load_scenario(cfg.scenario)
@@ -411,7 +410,7 @@ def pretrain(cfg: PretrainConfig, out: str | Path, progress: bool = True) -> dic
     per = layout_steps(cfg, scenario.frame_skip)
     env = make_env(cfg.scenario, scenario.layout_seed)
     # The shape hpsp train builds for this scenario, so that load_encoders fits its network.
-    net_cfg = network_config(A3CConfig(scenario=cfg.scenario), env)
+    net_cfg = network_config(NetworkSpec(), env)
     with torch.random.fork_rng():
         torch.manual_seed(cfg.seed)
         ae = Autoencoder(net_cfg)

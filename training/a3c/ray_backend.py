@@ -27,13 +27,8 @@ from hpsp.agents.mdsl.network import NetworkConfig
 from hpsp.training.a3c import trainer
 from hpsp.training.a3c.config import A3CConfig, kickstart_weight
 from hpsp.training.a3c.optim import warmup_lr
-from hpsp.training.a3c.trainer import (
-    RunState,
-    Snapshot,
-    local_network,
-    make_optimizer,
-    make_worker,
-)
+from hpsp.training.a3c.setup import local_network
+from hpsp.training.a3c.trainer import RunState, Snapshot, make_optimizer, make_worker
 from hpsp.training.a3c.worker import EpisodeReport, UpdateReport
 from hpsp.training.workers import enter_worker, worker_cores
 
@@ -47,7 +42,7 @@ class ParameterServer:
                  frames: int, updates: int):  # fmt: skip
         torch.set_num_threads(1)  # it shares the node's cores with the workers
         self.cfg = cfg
-        self.net = local_network(cfg, net_cfg)
+        self.net = local_network(net_cfg, freeze_encoders=cfg.freeze_encoders)
         self.net.load_state_dict(model)
         self.optimizer = make_optimizer(cfg, self.net)
         self.optimizer.load_state_dict(optimizer)
