@@ -442,6 +442,40 @@ class _StopSignals:
             signal.signal(signum, handler)
 
 
+def check_run(cfg: A3CConfig, run: str | Path, resume: bool = False) -> A3CConfig:
+    """The config a run in folder ``run`` trains with, every input checked before any process
+    starts: a mix whose spaces differ, an init checkpoint or encoders that do not fit, a
+    folder that cannot be written, holds another run or (``resume``) has no checkpoint.
+    Resumed, the run's own config goes on, with ``cfg``'s frames.
+
+    Raises:
+        SpecError: naming the field (``mix``, ``init``, ``encoders``), ``out`` (the folder)
+            or ``resume``.
+    """
+    from hpsp.training.specs import SpecError, output_folder, refuse
+
+    if cfg.mix and not resume:
+        with refuse("mix", ValueError), run_envs(cfg):
+            pass
+    if not resume and (cfg.init or cfg.encoders):
+        env, spec = make_env(cfg), NetworkSpec.of(cfg)
+        try:  # each checked alone, so that the error names its field
+            with refuse("init", ValueError):
+                initial_network(dataclasses.replace(spec, encoders=""), env)
+            with refuse("encoders", ValueError):
+                initial_network(dataclasses.replace(spec, init=""), env)
+        finally:
+            env.close()
+    run = output_folder(Path(run))
+    if resume:
+        with refuse("resume", ValueError):
+            payload, _ = load_training_checkpoint(run)
+        return resumed_config(payload, cfg.frames)
+    if (run / "latest.pt").exists():
+        raise SpecError("out", f"'{run}' already holds a run: resume it or give another folder")
+    return cfg
+
+
 def train(
     cfg: A3CConfig,
     run: str | Path,

@@ -130,10 +130,11 @@ def make_spec(cls: type, args: argparse.Namespace, base: dict | None = None, **f
 
 
 @contextlib.contextmanager
-def as_options(*classes: type) -> Iterator[None]:
+def as_options(*classes: type, flags: dict[str, str] | None = None) -> Iterator[None]:
     """Turns a SpecError (or a spec's ValueError naming its parameter) about a field of
-    ``classes`` into a UsageError naming the field's option."""
-    flags = {a.field: a.flag for cls in classes for a in arguments(cls)}
+    ``classes`` into a UsageError naming the field's option; ``flags`` names the options of a
+    job's other arguments ({"out": "--out"})."""
+    flags = {a.field: a.flag for cls in classes for a in arguments(cls)} | (flags or {})
     try:
         yield
     except SpecError as e:

@@ -7,7 +7,6 @@ import dataclasses
 import json
 from pathlib import Path
 
-from hpsp.training.commands import UsageError, output_dir, refused_as
 from hpsp.training.commands.options import add_options, as_options, make_spec
 from hpsp.training.specs import Backend
 
@@ -48,30 +47,13 @@ def config_from_args(args: argparse.Namespace):
 
 
 def run(args: argparse.Namespace) -> int:
-    from hpsp.training.a3c.runfolder import load_training_checkpoint, resumed_config
-    from hpsp.training.a3c.setup import NetworkSpec, initial_network, make_env, run_envs
-    from hpsp.training.a3c.trainer import train
+    from hpsp.training.a3c.config import A3CConfig
+    from hpsp.training.a3c.trainer import check_run, train
 
     cfg = config_from_args(args)
-    if cfg.mix and not args.resume:
-        with refused_as("--mix", ValueError), run_envs(cfg):
-            pass
-    if not args.resume and (cfg.init or cfg.encoders):
-        env, spec = make_env(cfg), NetworkSpec.of(cfg)
-        try:  # each checked alone, so that the error names its option
-            with refused_as("--init", ValueError):
-                initial_network(dataclasses.replace(spec, encoders=""), env)
-            with refused_as("--encoders", ValueError):
-                initial_network(dataclasses.replace(spec, init=""), env)
-        finally:
-            env.close()
-    out = output_dir(args.out)
-    if args.resume:  # the run's own config goes on (its frames from --frames)
-        with refused_as("--resume", ValueError):
-            payload, _ = load_training_checkpoint(out)
-        cfg = resumed_config(payload, cfg.frames)
-    elif (out / "latest.pt").exists():
-        raise UsageError(f"--out '{out}' already holds a run: give --resume or another --out")
+    with as_options(A3CConfig, flags={"out": "--out", "resume": "--resume"}):
+        cfg = check_run(cfg, args.out, args.resume)
+    out = args.out
     backend = make_spec(Backend, args)
     with as_options(Backend):
         backend.start()
