@@ -17,7 +17,12 @@ An experiment file (``assets/experiments/<name>.toml``, or any ``.toml`` by path
   branches only),
   ``run:NAME/latest`` (``?sample``) where it ended (its ``latest.pt``: best.pt is picked on a
   few greedy episodes);
-- ``[[plots]]``: learning curves of some of its runs on one figure.
+- ``[[plots]]``: learning curves of some of its runs on one figure;
+- ``[defaults.runs]``, ``[defaults.imitations]``, ``[defaults.evaluations]``,
+  ``[defaults.plots]``: keys every entry of that kind in the file starts from (``with_defaults``).
+  An entry's own keys win; tables (``options``, ``policies``, an option's ``rewards``) are merged
+  key by key at every depth, so ``options = { lr = 1e-4 }`` changes that one option of the
+  shared ones. ``name`` is each entry's own; an unknown key is refused as in an entry.
 
 ``run_experiment`` does what is not done yet: a finished run is kept, an unfinished one resumed
 from its checkpoint, an imitation done again only when its file's config is not the spec's (one
@@ -31,17 +36,18 @@ writes ``results.md`` beside the figures, with the time each step took here. Run
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import json
 import time
-from collections.abc import Callable, Collection
+from collections.abc import Callable, Collection, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Annotated, Any
 
 from hpsp.platform.fileio import atomic_write_text
 from hpsp.platform.world.tables import find_asset
-from hpsp.platform.world.validation import Check, Where, build, read_toml
+from hpsp.platform.world.validation import Check, Where, build, check_fields, read_toml, schema
 
 RUN_PREFIX = "run:"  # a policy or an init naming a run of the same experiment
 LATEST = "latest"  # run:NAME/latest: where the run ended, not its best.pt
@@ -148,6 +154,57 @@ class Experiment:
         return next((m for m in self.imitations if m.name == name), None)
 
 
+@dataclass(frozen=True)
+class Defaults:
+    """A file's ``[defaults]``: per kind of entry, the keys each of its entries starts from."""
+
+    runs: dict = field(default_factory=dict)
+    imitations: dict = field(default_factory=dict)
+    evaluations: dict = field(default_factory=dict)
+    plots: dict = field(default_factory=dict)
+
+
+DEFAULTS = "defaults"  # the top-level table of shared keys
+KINDS = {"runs": RunSpec, "imitations": ImitationSpec, "evaluations": EvaluationSpec,
+         "plots": PlotSpec}  # fmt: skip
+
+
+def with_defaults(raw: dict[str, Any], where: Where) -> dict[str, Any]:
+    """A file's tables with ``[defaults.KIND]`` under each ``[[KIND]]`` entry: the entry's keys
+    over the shared ones, tables merged key by key at every depth (``_over``). The shared keys
+    are checked as an entry's are (an unknown one refused by name, under ``[defaults.KIND]``);
+    ``name`` is each entry's own."""
+    if DEFAULTS not in raw:
+        return raw
+    raw = dict(raw)
+    shared = build(Defaults, raw.pop(DEFAULTS), where.within(f" [{DEFAULTS}]"))
+    for kind, spec in KINDS.items():
+        table = getattr(shared, kind)
+        if not table:
+            continue
+        here = where.within(f" [{DEFAULTS}.{kind}]")
+        if "name" in table:
+            here.fail(f"{here.label('name')} is each entry's own, not shared")
+        fields = tuple(dataclasses.replace(f, required=False) for f in schema(spec)
+                       if f.name != "name")  # fmt: skip
+        check_fields(table, fields, here)
+        entries = raw.get(kind, [])
+        if isinstance(entries, list):  # anything else is refused by build
+            raw[kind] = [_over(table, e) if isinstance(e, Mapping) else e for e in entries]
+    return raw
+
+
+def _over(shared: Any, own: Any) -> Any:
+    """``own`` over ``shared``: two tables merged key by key at every depth (a copy, the
+    shared table's keys first), else ``own``."""
+    if not (isinstance(shared, Mapping) and isinstance(own, Mapping)):
+        return own
+    out = copy.deepcopy(dict(shared))
+    for key, value in own.items():
+        out[key] = _over(shared[key], value) if key in shared else value
+    return out
+
+
 def experiment_names() -> list[str]:
     from hpsp.platform.world.tables import asset_path
 
@@ -159,14 +216,16 @@ def load_experiment(name_or_path: str | Path) -> Experiment:
 
     Raises:
         ValueError: an unknown name (listing the shipped ones) or a missing file.
-        ExperimentError: a malformed file: an unknown or bad key, a duplicate or unknown run
+        ExperimentError: a malformed file: an unknown or bad key (in an entry or in
+            ``[defaults]``), a duplicate or unknown run
             name, options ``A3CConfig`` refuses, or a run that starts from a later run.
     """
     from hpsp.training.a3c.config import make_config
 
     path = find_asset("experiments", name_or_path, "experiment", "experiments")
     where = Where(f"experiment file '{path}'", "key", ExperimentError)
-    exp = build(Experiment, read_toml(path, "experiment file", ExperimentError), where)
+    raw = with_defaults(read_toml(path, "experiment file", ExperimentError), where)
+    exp = build(Experiment, raw, where)
     names = [r.name for r in exp.runs]
     imitated = [m.name for m in exp.imitations]
     for what, entries in (("runs", exp.runs + exp.imitations), ("evaluations", exp.evaluations),

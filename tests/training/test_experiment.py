@@ -149,6 +149,93 @@ def refused(tmp_path: Path, text: str, message: str) -> Path:
     return path
 
 
+# TINY with its shared keys in [defaults]: the runs' scenario, frames and options, the
+# evaluation's scenario and seed, the plot's runs.
+SHARED = """
+name = "tiny"
+description = "Two short runs on basic, the second from the first; one comparison; one plot."
+
+[defaults.runs]
+scenario = "basic"
+frames = 800
+options = { workers = 1, envs_per_worker = 2, render = false, eval_episodes = 0 }
+
+[defaults.evaluations]
+scenario = "basic"
+trials = 2
+seed = 900000
+
+[defaults.plots]
+runs = ["first", "second"]
+
+[[runs]]
+name = "first"
+seed = 3
+
+[[runs]]
+name = "second"
+label = "second (from first)"
+init = "run:first"
+
+[[evaluations]]
+name = "second-vs-random"
+a = "random"
+b = "run:second"
+
+[[plots]]
+name = "curves"
+baseline = ["first"]
+window = 2
+"""
+
+
+def test_defaults_are_shared_by_every_entry_of_their_kind(tmp_path):
+    path = tmp_path / "shared.toml"
+    path.write_text(SHARED)
+    spelt_out = tmp_path / "tiny.toml"
+    spelt_out.write_text(TINY)
+    assert load_experiment(path) == load_experiment(spelt_out)
+
+
+def test_an_entrys_own_keys_win_and_its_tables_merge_key_by_key(tmp_path):
+    path = tmp_path / "shared.toml"
+    path.write_text(
+        SHARED.replace("eval_episodes = 0 }", "eval_episodes = 0, rewards = { death = -1.0 } }")
+        .replace('name = "first"\nseed = 3\n', 'name = "first"\nseed = 3\nframes = 900\n'
+                 'options = { workers = 2, rewards = { kill = 2.0 } }\n')
+        .replace('seed = 900000\n', 'seed = 900000\npolicies = { red = "fsm" }\n')
+        .replace('b = "run:second"\n', 'b = "run:second"\ntrials = 3\n'
+                 'policies = { blue_1 = "random" }\n')
+    )  # fmt: skip
+    exp = load_experiment(path)
+    first, second = exp.runs
+    assert (first.frames, second.frames) == (900, 800), "the entry's key wins"
+    shared = {"envs_per_worker": 2, "render": False, "eval_episodes": 0}
+    assert first.options == shared | {"workers": 2, "rewards": {"death": -1.0, "kill": 2.0}}
+    assert second.options == shared | {"workers": 1, "rewards": {"death": -1.0}}
+    (evaluation,) = exp.evaluations
+    assert evaluation.trials == 3 and evaluation.seed == 900000
+    assert evaluation.policies == {"red": "fsm", "blue_1": "random"}
+
+
+@pytest.mark.parametrize(
+    ("change", "message"),
+    [
+        (("[defaults.runs]\nscenario", "[defaults.runs]\nframez = 1\nscenario"),
+         "[defaults.runs]: unknown key 'framez'; known keys: ['scenario', 'frames'"),
+        (("[defaults.plots]", "[defaults.plot]"), "[defaults]: unknown key 'plot'"),
+        (("[defaults.runs]\nscenario", "[defaults.runs]\nname = \"all\"\nscenario"),
+         "[defaults.runs]: key 'name' is each entry's own"),
+        (("trials = 2\n", "trials = 0\n"), "[defaults.evaluations]: key 'trials' must be in"),
+        # A shared option A3CConfig refuses: named in the first entry that has it.
+        (("workers = 1, envs", "workers = 0, envs"), "[[runs]] 'first': options: A3CConfig: "
+         "parameter 'workers' must be in [1, 64]"),
+    ],
+)  # fmt: skip
+def test_a_malformed_defaults_table_is_refused_naming_it_and_the_key(tmp_path, change, message):
+    refused(tmp_path, SHARED.replace(*change, 1), message)
+
+
 def test_the_shipped_experiments_load_and_an_unknown_name_lists_them():
     names = experiment_names()
     assert names, "experiments are shipped"
