@@ -81,6 +81,7 @@ def test_greedy_play_repeats_itself_and_sampling_follows_the_seed(checkpoint):
                for a, n in zip(row, (3, 3, 3, 3, 4, 2, 3), strict=True))  # fmt: skip
 
 
+@pytest.mark.slow
 def test_a_temperature_sharpens_or_flattens_the_sampled_policy(checkpoint):
     """Drawn at T = 0.01 the actions are the greedy ones; at T = 1 as ``?sample``; at a high T
     the draws spread over each branch's actions."""
@@ -126,6 +127,7 @@ def test_bad_checkpoints_are_refused_naming_the_file(tmp_path, checkpoint):
             Match(load_scenario("arena-deathmatch", policies={"red_0": spec}, **QUIET))
 
 
+@pytest.mark.slow
 def test_held_noise_draws_from_each_steps_policy_and_changes_only_every_k_steps(checkpoint):
     """On one observation the policy is the same every step: with the noise held 5 steps the
     action changes only at steps 5, 10, ..., and over many draws each branch's actions still
@@ -168,6 +170,7 @@ def test_held_noise_draws_from_each_steps_policy_and_changes_only_every_k_steps(
     assert changes and all((t - 2) % 5 == 0 for t in changes), sorted(changes)[:10]
 
 
+@pytest.mark.slow
 def test_a_hold_on_some_branches_draws_the_others_afresh_every_step(checkpoint):
     """``&branches=move,turn``: those branches change only every K steps, the others also in
     between; naming every branch is the plain hold, draw for draw."""

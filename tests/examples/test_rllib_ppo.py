@@ -43,6 +43,7 @@ def weights(module) -> dict[str, torch.Tensor]:
     return {k: v.detach().clone() for k, v in module.state_dict().items()}
 
 
+@pytest.mark.slow
 def test_two_ppo_iterations_train_the_learned_slot_and_the_checkpoint_restores_it(
     example, ray_cluster, tmp_path
 ):

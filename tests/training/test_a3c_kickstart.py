@@ -77,6 +77,7 @@ def agreement(worker, rollout):
 
 
 @pytest.mark.parametrize("weight", [0.0, 5.0])
+@pytest.mark.slow
 def test_the_learner_comes_to_act_as_its_teacher_only_when_it_is_weighed(weight):
     w = make_worker("idle")
     first = w.collect()
@@ -107,6 +108,7 @@ def test_without_a_teacher_a_rollout_has_no_labels_and_no_term():
     w.close()
 
 
+@pytest.mark.slow
 def test_hpsp_train_kickstarts_from_the_command_line(tmp_path):
     import csv
     import json

@@ -55,6 +55,7 @@ def trained(tmp_path_factory):
     return tmp_path, tmp_path / "run" / "latest.pt"
 
 
+@pytest.mark.slow
 def test_a_run_with_the_objective_trains_a_network_that_takes_it(trained):
     _, checkpoint = trained
     network = torch.load(checkpoint, weights_only=True)["network"]
@@ -62,6 +63,7 @@ def test_a_run_with_the_objective_trains_a_network_that_takes_it(trained):
     assert len(network["objective_scales"]) == 5
 
 
+@pytest.mark.slow
 def test_its_checkpoint_starts_a_run_of_either_key_set_key_by_key(trained):
     """With the objective every weight carries over; without it, every weight but the
     objective's encoder and decision block (the documented rule, ``load_matching``)."""
@@ -129,6 +131,7 @@ def test_a_checkpoint_of_the_other_action_heads_is_refused_naming_them(tmp_path)
     env.close()
 
 
+@pytest.mark.slow
 def test_its_checkpoint_plays_as_a_ckpt_policy(trained):
     tmp_path, checkpoint = trained
     s = load_scenario(scenario(tmp_path), policies={"blue_0": f"ckpt:{checkpoint}"})  # it sees

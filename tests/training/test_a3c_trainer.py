@@ -35,6 +35,7 @@ def rows(path):
         return list(csv.DictReader(f))
 
 
+@pytest.mark.slow
 def test_a_run_writes_its_config_logs_and_checkpoints(tmp_path):
     cfg = make_config(frames=800, checkpoint_every_frames=200, **SMALL)
     summary = train(cfg, tmp_path, progress=False)
@@ -60,6 +61,7 @@ def test_a_run_writes_its_config_logs_and_checkpoints(tmp_path):
     assert list((tmp_path / "tb").glob("events.out.tfevents.*")), "TensorBoard logs"
 
 
+@pytest.mark.slow
 def test_a_resumed_run_continues_from_exactly_where_its_checkpoint_stood(tmp_path):
     train(make_config(frames=300, **SMALL), tmp_path, progress=False)
     saved, _ = load_training_checkpoint(tmp_path)
@@ -78,6 +80,7 @@ def test_a_resumed_run_continues_from_exactly_where_its_checkpoint_stood(tmp_pat
     assert more["frames"] >= saved["frames"] + 200 and more["updates"] > saved["updates"]
 
 
+@pytest.mark.slow
 def test_one_worker_repeats_its_run_from_the_seed_and_another_seed_starts_elsewhere(tmp_path):
     """The seed fixes the fresh weights too (they were drawn from the process's own random
     state before): one worker's run is the same run again, update for update."""
@@ -95,6 +98,7 @@ def test_one_worker_repeats_its_run_from_the_seed_and_another_seed_starts_elsewh
     assert not all(torch.equal(v, other["model"][k]) for k, v in a["model"].items())
 
 
+@pytest.mark.slow
 def test_a_corrupt_newest_checkpoint_falls_back_to_the_one_before(tmp_path, caplog):
     train(make_config(frames=300, checkpoint_every_frames=100, **SMALL), tmp_path, progress=False)
     previous = torch.load(tmp_path / "previous.pt", weights_only=True)
@@ -107,6 +111,7 @@ def test_a_corrupt_newest_checkpoint_falls_back_to_the_one_before(tmp_path, capl
         load_training_checkpoint(tmp_path)
 
 
+@pytest.mark.slow
 def test_a_killed_worker_is_replaced_and_training_finishes(tmp_path):
     killed = []
 
@@ -129,6 +134,7 @@ def test_a_killed_worker_is_replaced_and_training_finishes(tmp_path):
     assert int(rows(tmp_path / "updates.csv")[-1]["restarts"]) >= 1
 
 
+@pytest.mark.slow
 def test_a_run_can_start_from_another_runs_weights(tmp_path):
     first = tmp_path / "first"
     train(make_config(frames=200, **SMALL), first, progress=False)
@@ -151,6 +157,7 @@ def test_a_run_can_start_from_another_runs_weights(tmp_path):
     env.close()
 
 
+@pytest.mark.slow
 def test_pretrained_encoders_start_the_run_and_frozen_stay_as_they_were(tmp_path):
     from hpsp.agents.mdsl.autoencoder import Autoencoder, save_encoders
 
@@ -206,6 +213,7 @@ def test_a_log_resumed_by_a_newer_hpsp_keeps_the_columns_it_started_with(tmp_pat
     assert (tmp_path / "new.csv").read_text().splitlines() == ["update,kickstart", "1,0.5"]
 
 
+@pytest.mark.slow
 def test_a_run_trains_against_the_policies_it_names_and_keeps_them_in_its_config(tmp_path):
     cfg = make_config(scenario="basic", policies={"target": "random"}, **SMALL)
     env = make_env(cfg)
@@ -229,6 +237,7 @@ def test_a_runs_reward_weights_override_the_scenarios_and_leave_the_rest():
     shaped.close()
 
 
+@pytest.mark.slow
 def test_a_mixed_run_plays_each_scenario_on_every_worker_and_logs_which(tmp_path):
     cfg = make_config(frames=3600, scenario="basic", mix="shooting-range", **SMALL)
     with run_envs(cfg) as envs:
@@ -265,6 +274,7 @@ class StoppedWhileReading(LocalWorkers):
         return messages
 
 
+@pytest.mark.slow
 def test_a_stop_that_lands_while_messages_are_read_loses_none_of_them(tmp_path):
     cfg = make_config(frames=10**7, **SMALL)
     summary = train(cfg, tmp_path, progress=False, pool=StoppedWhileReading)

@@ -102,6 +102,7 @@ def test_a_worker_continues_the_random_streams_it_is_given():
     b.close()
 
 
+@pytest.mark.slow
 def test_the_batched_gradient_pass_equals_a_graph_kept_step_by_step():
     from hpsp.training.a3c.losses import actor_critic_loss
 

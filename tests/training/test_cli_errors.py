@@ -30,26 +30,31 @@ def assert_refused(out, *phrases: str) -> None:
 
 RUN = ("run", "arena-deathmatch", "--slot", "blue_0=idle", "--episodes", "1")
 WORLD = ("world", "build", "--kind", "arena", "--no-glb")
+SLOW = pytest.mark.slow  # a case make test-quick leaves out
 
 
 @pytest.mark.parametrize(
     ("command", "option", "value"),
     [
-        (RUN, "--seed", "-1"),
-        (RUN, "--episodes", "0"),
-        (RUN, "--workers", "0"),
+        pytest.param(RUN, "--seed", "-1", marks=SLOW),
+        pytest.param(RUN, "--episodes", "0", marks=SLOW),
+        pytest.param(RUN, "--workers", "0", marks=SLOW),
         (RUN, "--time-limit", "-5"),
-        (WORLD, "--seed", "-1"),
-        (WORLD, "--agents", "99"),
-        (WORLD, "--size", "5"),
-        (WORLD, "--pillars", "25"),
-        (("world", "build", "--kind", "building"), "--rooms-per-floor", "1"),
-        (("world", "build", "--kind", "building"), "--floor-height", "9"),
-        (("world", "build", "--kind", "building"), "--window-density", "-0.5"),
-        (("sound", "demo"), "--seed", "-1"),
-        (("sound", "demo"), "--rate", "48000"),
-        (("demo",), "--seed", "-1"),
-        (("demo",), "--episodes", "0"),
+        pytest.param(WORLD, "--seed", "-1", marks=SLOW),
+        pytest.param(WORLD, "--agents", "99", marks=SLOW),
+        pytest.param(WORLD, "--size", "5", marks=SLOW),
+        pytest.param(WORLD, "--pillars", "25", marks=SLOW),
+        pytest.param(
+            ("world", "build", "--kind", "building"), "--rooms-per-floor", "1", marks=SLOW
+        ),
+        pytest.param(("world", "build", "--kind", "building"), "--floor-height", "9", marks=SLOW),
+        pytest.param(
+            ("world", "build", "--kind", "building"), "--window-density", "-0.5", marks=SLOW
+        ),
+        pytest.param(("sound", "demo"), "--seed", "-1", marks=SLOW),
+        pytest.param(("sound", "demo"), "--rate", "48000", marks=SLOW),
+        pytest.param(("demo",), "--seed", "-1", marks=SLOW),
+        pytest.param(("demo",), "--episodes", "0", marks=SLOW),
     ],
 )
 def test_a_bad_number_is_refused_naming_its_option_and_nothing_is_written(
@@ -62,6 +67,7 @@ def test_a_bad_number_is_refused_naming_its_option_and_nothing_is_written(
 
 
 @pytest.mark.parametrize("command", [RUN, WORLD, ("sound", "demo"), ("demo",)])
+@pytest.mark.slow
 def test_an_out_that_is_a_file_or_under_one_is_refused_in_one_line(tmp_path, command):
     afile = tmp_path / "afile"
     afile.write_text("mine\n")
@@ -71,6 +77,7 @@ def test_an_out_that_is_a_file_or_under_one_is_refused_in_one_line(tmp_path, com
     assert afile.read_text() == "mine\n" and os.listdir(tmp_path) == ["afile"]
 
 
+@pytest.mark.slow
 def test_an_out_that_cannot_be_created_is_refused_before_any_episode_runs():
     # /proc refuses new folders, even to root; a whole run would be lost at its end otherwise.
     out = hpsp(*RUN, "--episodes", "50", "--out", "/proc/hpsp_cannot_be_here")
@@ -90,6 +97,7 @@ def test_a_read_only_out_is_refused(tmp_path):
         locked.chmod(0o755)
 
 
+@pytest.mark.slow
 def test_world_build_shows_no_progress_before_its_error(tmp_path):
     out = hpsp(*WORLD, "--agents", "20", "--out", str(tmp_path / "out"))
     assert_refused(out, "--agents", "at most 16")

@@ -226,6 +226,7 @@ def test_a_comparison_cut_off_goes_on_where_it_stopped(tmp_path, monkeypatch):
     assert len(played) == 13, "another scenario reuses nothing"
 
 
+@pytest.mark.slow
 def test_ctrl_c_keeps_the_episodes_played_and_the_same_command_goes_on(tmp_path):
     import signal
     import time
@@ -273,6 +274,7 @@ def test_an_episode_key_follows_the_checkpoints_bytes(tmp_path):
 # --- the command line ------------------------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_compare_cli_plays_paired_trials_prints_tables_and_writes_json_and_csv(tmp_path):
     out = hpsp(
         "compare", "building-clearance", "--in", "blue_0", "--a", "fsm-clearer",
@@ -344,6 +346,7 @@ def test_an_output_folder_that_cannot_be_written_is_refused(tmp_path, capsys):
     assert capsys.readouterr().out == ""  # not one trial begun
 
 
+@pytest.mark.slow
 def test_compare_cli_draws_its_figure_and_films_both_sides(tmp_path):
     films = tmp_path / "films"
     out = hpsp(
@@ -362,6 +365,7 @@ def test_compare_cli_draws_its_figure_and_films_both_sides(tmp_path):
     assert not (tmp_path / "no").exists()
 
 
+@pytest.mark.slow
 def test_the_return_is_a_signed_figure_and_a_learned_policy_says_how_it_acts(tmp_path):
     import torch
 

@@ -63,6 +63,7 @@ def hpsp(*args, cwd=None):
     )
 
 
+@pytest.mark.slow
 def test_an_experiment_runs_whole_then_keeps_what_is_done(tmp_path):
     path = tmp_path / "tiny.toml"
     model = tmp_path / "models" / "tiny.pt"
@@ -263,6 +264,7 @@ options = {{ workers = 1, envs_per_worker = 2, render = false, eval_episodes = 0
 """
 
 
+@pytest.mark.slow
 def test_jobs_train_runs_side_by_side_on_their_own_cores_and_a_stop_resumes(tmp_path):
     import os
     import signal
@@ -375,6 +377,7 @@ time_limit_s = 3.0
 """
 
 
+@pytest.mark.slow
 def test_an_evaluation_played_with_an_older_simulator_is_marked_and_replayed_when_named(tmp_path):
     path = tmp_path / "replayed.toml"
     path.write_text(REPLAYED)
@@ -516,6 +519,7 @@ seed = 900000
 """
 
 
+@pytest.mark.slow
 def test_an_imitation_is_done_first_then_started_from_evaluated_and_kept(tmp_path):
     path, model = tmp_path / "imitated.toml", tmp_path / "models" / "bc.pt"
     path.write_text(IMITATED.replace("MODEL", str(model)))

@@ -65,6 +65,7 @@ def test_spaced_windows_start_every_so_many_steps_into_their_episode():
     assert spaced_windows(data, windows(data, {1}, 2), 2).tolist() == [7, 9]
 
 
+@pytest.mark.slow
 def test_the_held_out_figures_read_the_spaced_windows(tmp_path):
     cfg = ImitationConfig(scenario="shooting-range", teacher="scripted", episodes=6,
                           time_limit_s=3.0, epochs=1, window_steps=4, batch_windows=4,
@@ -94,6 +95,7 @@ def acted_memories(net, data, rows) -> torch.Tensor:
     return torch.stack(out)
 
 
+@pytest.mark.slow
 def test_a_windows_memory_is_empty_at_its_start_or_warmed_as_acting_had_it():
     from hpsp.agents.mdsl.network import MemoryDecisionNetwork, NetworkConfig
 
@@ -206,6 +208,7 @@ def test_columns_refuse_a_row_of_another_shape(tmp_path):
 
 
 @pytest.mark.parametrize("warm", [False, True], ids=["cold", "warm"])
+@pytest.mark.slow
 def test_the_students_cross_entropy_falls_from_uniform_to_the_teachers_labels(tmp_path, warm):
     cfg = ImitationConfig(scenario="shooting-range", teacher="scripted", episodes=8,
                           time_limit_s=4.0, epochs=4, window_steps=4, batch_windows=8,
@@ -235,6 +238,7 @@ def test_the_students_cross_entropy_falls_from_uniform_to_the_teachers_labels(tm
     ], "the demonstrations' files are gone with the run's end"
 
 
+@pytest.mark.slow
 def test_the_building_is_imitated_with_its_route_hint_from_a_checkpoint_attacks_balanced(tmp_path):
     cfg = ImitationConfig(scenario="building-one-floor", teacher="fsm-clearer", episodes=2,
                           time_limit_s=3.0, epochs=1, window_steps=2, batch_windows=2,
@@ -253,6 +257,7 @@ def test_the_building_is_imitated_with_its_route_hint_from_a_checkpoint_attacks_
         ImitationConfig(balance="fire")
 
 
+@pytest.mark.slow
 def test_the_other_slots_play_the_policies_given_and_unknown_ones_are_refused(tmp_path):
     cfg = ImitationConfig(scenario="shooting-range", teacher="scripted",
                           policies={"target": "idle"})  # fmt: skip
@@ -273,6 +278,7 @@ def test_the_other_slots_play_the_policies_given_and_unknown_ones_are_refused(tm
         assert not (tmp_path / "no").exists()
 
 
+@pytest.mark.slow
 def test_an_aggregate_reports_the_rollouts_held_out_states_apart(tmp_path):
     cfg = ImitationConfig(scenario="shooting-range", teacher="scripted", episodes=12,
                           time_limit_s=3.0, epochs=1, window_steps=4, batch_windows=8,
@@ -287,6 +293,7 @@ def test_an_aggregate_reports_the_rollouts_held_out_states_apart(tmp_path):
     assert "held_out_rollout_cross_entropy" not in plain
 
 
+@pytest.mark.slow
 def test_engaged_share_draws_that_share_of_each_minibatch_from_the_teachers_fights(
     tmp_path, monkeypatch
 ):
@@ -316,6 +323,7 @@ def test_engaged_share_draws_that_share_of_each_minibatch_from_the_teachers_figh
         ImitationConfig(engaged_share=1.5)
 
 
+@pytest.mark.slow
 def test_prior_correction_gives_the_balanced_branch_back_the_teachers_base_rates(tmp_path):
     """Logit adjustment: the same run with and without it differs only in the weapon head's bias,
     by the log of the labels' shares; with sampled play the attack becomes as rare as the
@@ -338,6 +346,7 @@ def test_prior_correction_gives_the_balanced_branch_back_the_teachers_base_rates
         ImitationConfig(prior_correction=1.0)
 
 
+@pytest.mark.slow
 def test_hpsp_imitate_writes_a_policy_that_plays_and_a_start_for_training(tmp_path):
     out = tmp_path / "bc"
     made = hpsp("imitate", "--scenario", "shooting-range", "--teacher", "scripted",

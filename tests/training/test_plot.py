@@ -241,6 +241,7 @@ def test_a_run_without_episodes_is_refused_by_name(tmp_path):
             read_run(run)
 
 
+@pytest.mark.slow
 def test_hpsp_plot_writes_the_figure_a_user_asks_for(tmp_path):
     a = make_run(tmp_path / "k0", episodes(50, lambda i: i / 50))
     b = make_run(tmp_path / "k3", episodes(50, lambda i: 0.5))
@@ -293,6 +294,7 @@ def test_hpsp_plot_refuses_an_out_folder_it_cannot_write(tmp_path, capsys):
     assert sorted(os.listdir(tmp_path)) == ["afile", "run"]
 
 
+@pytest.mark.slow
 def test_hpsp_plot_has_help():
     out = hpsp("plot", "--help")
     assert out.returncode == 0 and "learning curves" in out.stdout and "--smooth" in out.stdout

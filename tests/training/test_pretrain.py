@@ -71,6 +71,7 @@ def run(tmp_path_factory):
     return out, pretrain(cfg, out, progress=False)
 
 
+@pytest.mark.slow
 def test_pretraining_lowers_the_loss_on_held_out_frames(run):
     _, summary = run
     assert summary["observations"] == 200 and summary["heldout"] == 20
@@ -78,6 +79,7 @@ def test_pretraining_lowers_the_loss_on_held_out_frames(run):
         assert summary["final"][key] < 0.7 * summary["initial"][key], (key, summary)
 
 
+@pytest.mark.slow
 def test_a_run_folder_holds_its_files_and_its_encoders_fit_the_network_hpsp_train_builds(run):
     out, summary = run
     assert {p.name for p in out.iterdir()} == OUTPUTS
@@ -99,6 +101,7 @@ def test_a_run_folder_holds_its_files_and_its_encoders_fit_the_network_hpsp_trai
     assert torch.equal(net.image.state_dict()["fc.1.weight"], payload["image"]["fc.1.weight"])
 
 
+@pytest.mark.slow
 def test_hpsp_pretrain_writes_its_folder(tmp_path):
     out = tmp_path / "enc"
     done = subprocess.run(

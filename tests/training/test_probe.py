@@ -56,6 +56,7 @@ def differences(doc, key):
     return doc["held"][key]["differences"]
 
 
+@pytest.mark.slow
 def test_holding_an_input_the_policy_ignores_changes_nothing_and_its_own_input_shows(
     scenario, tmp_path
 ):

@@ -16,8 +16,10 @@ from hpsp.training.evaluation import run_episodes
 pytestmark = pytest.mark.skipif(
     importlib.util.find_spec("ray") is None, reason="Ray is not installed: pip install 'hpsp[ray]'"
 )
+SLOW = pytest.mark.slow  # a case make test-quick leaves out
 
 
+@pytest.mark.slow
 def test_episodes_on_ray_are_the_local_episodes_for_the_same_seeds(ray_cluster):
     shooting = load_scenario("shooting-range", render=False, audio=False, time_limit_s=3.0,
                              policies={"blue_0": "scripted"})  # fmt: skip
@@ -28,6 +30,7 @@ def test_episodes_on_ray_are_the_local_episodes_for_the_same_seeds(ray_cluster):
     assert sum(s["shots"] for e in here for s in e.slots.values()) > 0  # something to differ
 
 
+@pytest.mark.slow
 def test_paired_trials_on_ray_are_the_local_ones(ray_cluster):
     basic = load_scenario("basic", render=False, audio=False)
     here = compare(basic, "blue_0", "random", "scripted", trials=3, seed=4)
@@ -49,6 +52,7 @@ def hpsp(*args):
     )
 
 
+@pytest.mark.slow
 def test_hpsp_run_on_ray_writes_the_episodes_the_local_backend_plays(tmp_path):
     from hpsp.training.commands.run import prepare
 
@@ -65,8 +69,16 @@ def test_hpsp_run_on_ray_writes_the_episodes_the_local_backend_plays(tmp_path):
     ("extra", "message"),
     [
         (["--address", "auto"], "--address: give it with --backend ray"),
-        (["--backend", "ray", "--address", "nowhere"], "--address: address must be 'auto' or"),
-        (["--backend", "ray", "--address", "127.0.0.1:1999"], "no Ray cluster answers at"),
+        pytest.param(
+            ["--backend", "ray", "--address", "nowhere"],
+            "--address: address must be 'auto' or",
+            marks=SLOW,
+        ),
+        pytest.param(
+            ["--backend", "ray", "--address", "127.0.0.1:1999"],
+            "no Ray cluster answers at",
+            marks=SLOW,
+        ),
     ],
 )
 def test_a_bad_address_is_refused_by_option_before_any_episode(tmp_path, extra, message):

@@ -44,6 +44,7 @@ def worker_actor_pids() -> list[int]:
     return pids
 
 
+@pytest.mark.slow
 def test_a_ray_run_with_two_workers_writes_a_run_folder_like_a_local_one(tmp_path, ray_cluster):
     cfg = make_config(frames=800, checkpoint_every_frames=200, **SMALL)
     summary = train_on_ray(cfg, tmp_path, progress=False)
@@ -66,6 +67,7 @@ def test_a_ray_run_with_two_workers_writes_a_run_folder_like_a_local_one(tmp_pat
     assert episodes and {"seed", "length", "reward_hit", "reward_time"} <= set(episodes[0])
 
 
+@pytest.mark.slow
 def test_a_ray_run_resumes_where_its_checkpoint_stood_and_locally_too(tmp_path, ray_cluster):
     one = SMALL | {"workers": 1}
     train_on_ray(make_config(frames=300, **one), tmp_path, progress=False)
@@ -84,6 +86,7 @@ def test_a_ray_run_resumes_where_its_checkpoint_stood_and_locally_too(tmp_path, 
     assert more["frames"] >= saved["frames"] + 200 and more["updates"] > saved["updates"]
 
 
+@pytest.mark.slow
 def test_a_killed_worker_actor_is_restarted_counted_and_both_train_on(tmp_path, ray_cluster):
     killed, trained_on = [], []
 

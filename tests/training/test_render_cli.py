@@ -22,8 +22,10 @@ def hpsp(*args):
 
 
 ARENA = ("render", "arena-deathmatch", "--slot", "blue_0=scripted", "--size", "320x180")
+SLOW = pytest.mark.slow  # a case make test-quick leaves out
 
 
+@pytest.mark.slow
 def test_render_writes_a_video_of_the_episode_with_its_sound(tmp_path):
     out = tmp_path / "videos" / "ep.mp4"  # the folder is made
     done = hpsp(*ARENA, "--seed", "3", "--time-limit", "1", "--out", str(out), "--no-progress")
@@ -40,6 +42,7 @@ def test_render_writes_a_video_of_the_episode_with_its_sound(tmp_path):
     assert abs(audio_s - ticks * TICK_S) <= TICK_S
 
 
+@pytest.mark.slow
 def test_agent_rate_renders_a_frame_per_step(tmp_path):
     out = tmp_path / "steps.mp4"
     done = hpsp(*ARENA, "--time-limit", "1", "--agent-rate", "--out", str(out), "--no-progress")
@@ -52,12 +55,20 @@ def test_agent_rate_renders_a_frame_per_step(tmp_path):
 @pytest.mark.parametrize(
     ("extra", "phrases"),
     [
-        (("--follow", "red_9"), ("--follow", "unknown slot 'red_9'", "slots: ['blue_0'")),
+        pytest.param(
+            ("--follow", "red_9"),
+            ("--follow", "unknown slot 'red_9'", "slots: ['blue_0'"),
+            marks=SLOW,
+        ),
         (("--slot", "green=fsm"), ("--slot", "green")),
-        (("--time-limit", "-1"), ("--time-limit",)),
-        (("--seed", "-2"), ("--seed must be at least 0",)),
-        (("--size", "320x181"), ("--size", "height must be an even integer in [136, 3840]")),
-        (("--size", "big"), ("--size must be WIDTHxHEIGHT",)),
+        pytest.param(("--time-limit", "-1"), ("--time-limit",), marks=SLOW),
+        pytest.param(("--seed", "-2"), ("--seed must be at least 0",), marks=SLOW),
+        pytest.param(
+            ("--size", "320x181"),
+            ("--size", "height must be an even integer in [136, 3840]"),
+            marks=SLOW,
+        ),
+        pytest.param(("--size", "big"), ("--size must be WIDTHxHEIGHT",), marks=SLOW),
     ],
 )
 def test_bad_input_is_refused_by_option_before_rendering(tmp_path, extra, phrases):
@@ -75,6 +86,7 @@ def test_bad_input_is_refused_by_option_before_rendering(tmp_path, extra, phrase
     ("name", "phrase"),
     [("ep.avi", "--out must be the path of an .mp4 file"), ("dir.mp4", "is a folder")],
 )
+@pytest.mark.slow
 def test_a_bad_output_path_is_refused(tmp_path, name, phrase):
     (tmp_path / "dir.mp4").mkdir()
     done = hpsp(*ARENA, "--out", str(tmp_path / name))
@@ -92,6 +104,7 @@ def test_an_unwritable_output_folder_is_refused(tmp_path):
     assert done.returncode == 2 and "cannot be written" in done.stderr, done.stderr
 
 
+@pytest.mark.slow
 def test_a_render_killed_mid_way_leaves_nothing_at_the_output_path(tmp_path):
     out = tmp_path / "killed.mp4"
     proc = subprocess.Popen(

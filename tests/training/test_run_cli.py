@@ -12,6 +12,8 @@ import numpy as np
 import pytest
 from scipy import stats
 
+SLOW = pytest.mark.slow  # a case make test-quick leaves out
+
 
 def hpsp(*args):
     return subprocess.run(
@@ -19,6 +21,7 @@ def hpsp(*args):
     )
 
 
+@pytest.mark.slow
 def test_run_plays_episodes_prints_tables_and_writes_json_and_csv(tmp_path):
     out = hpsp(
         "run", "building-clearance", "--episodes", "2", "--seed", "5", "--time-limit", "30",
@@ -62,6 +65,7 @@ def test_run_plays_episodes_prints_tables_and_writes_json_and_csv(tmp_path):
         )
 
 
+@pytest.mark.slow
 def test_the_same_seeds_give_the_same_results_with_one_or_two_workers(tmp_path):
     docs = []
     for workers in ("1", "2"):
@@ -79,9 +83,13 @@ def test_the_same_seeds_give_the_same_results_with_one_or_two_workers(tmp_path):
     ("slot", "message"),
     [
         ("blue_0=wizard", "unknown policy 'wizard'"),
-        ("red=fsm:expert", "unknown FSM profile 'expert'; profiles: ['easy', 'hard', 'normal']"),
-        ("green_0=fsm", "unknown slot 'green_0'"),
-        ("blue_0", "--slot must be SLOT=POLICY"),
+        pytest.param(
+            "red=fsm:expert",
+            "unknown FSM profile 'expert'; profiles: ['easy', 'hard', 'normal']",
+            marks=SLOW,
+        ),
+        pytest.param("green_0=fsm", "unknown slot 'green_0'", marks=SLOW),
+        pytest.param("blue_0", "--slot must be SLOT=POLICY", marks=SLOW),
     ],
 )
 def test_unknown_names_are_refused_before_anything_runs(tmp_path, slot, message):
@@ -93,6 +101,7 @@ def test_unknown_names_are_refused_before_anything_runs(tmp_path, slot, message)
     assert not (tmp_path / "r").exists()
 
 
+@pytest.mark.slow
 def test_a_learned_slot_without_a_policy_is_refused(tmp_path):
     out = hpsp("run", "building-clearance", "--out", str(tmp_path / "r"))
     assert out.returncode == 2 and "--slot blue_0=fsm" in out.stderr

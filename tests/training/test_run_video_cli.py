@@ -8,6 +8,7 @@ import sys
 
 import av
 import cv2
+import pytest
 
 
 def hpsp(*args):
@@ -19,6 +20,7 @@ def hpsp(*args):
 RUN = ("run", "arena-deathmatch", "--slot", "blue_0=scripted", "--seed", "4", "--quiet")
 
 
+@pytest.mark.slow
 def test_run_films_its_first_episode_draws_trails_and_the_summary(tmp_path):
     out, videos, trails = tmp_path / "run", tmp_path / "videos", tmp_path / "trails"
     done = hpsp(
@@ -42,6 +44,7 @@ def test_run_films_its_first_episode_draws_trails_and_the_summary(tmp_path):
     ]
 
 
+@pytest.mark.slow
 def test_bad_video_options_are_refused_before_any_episode(tmp_path):
     for extra, phrase in (
         (("--video-episodes", "3"), "--video-episodes must be in [1, 2], got 3"),

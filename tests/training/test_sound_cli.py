@@ -6,6 +6,7 @@ import sys
 import wave
 
 import numpy as np
+import pytest
 
 
 def hpsp(*args):
@@ -21,12 +22,14 @@ def read_wav(path):
         return w.getframerate(), pcm.T.astype(np.float64) / 32767.0
 
 
+@pytest.mark.slow
 def test_sound_demo_has_help():
     for args in (["sound"], ["sound", "demo"]):
         out = hpsp(*args, "--help")
         assert out.returncode == 0 and "usage: hpsp sound" in out.stdout
 
 
+@pytest.mark.slow
 def test_sound_demo_writes_labelled_examples_a_person_can_hear(tmp_path):
     out = hpsp("sound", "demo", "--out", str(tmp_path))
     assert out.returncode == 0, out.stderr

@@ -27,6 +27,7 @@ def rows(path):
         return list(csv.DictReader(f))
 
 
+@pytest.mark.slow
 def test_a_short_run_trains_and_its_checkpoint_drives_a_slot(tmp_path):
     run = tmp_path / "run"
     out = hpsp("train", "--scenario", "basic", "--workers", "2", "--frames", "300",
@@ -46,6 +47,7 @@ def test_a_short_run_trains_and_its_checkpoint_drives_a_slot(tmp_path):
     assert "memory_steps 5 (this run 3)" in mismatched.stderr
 
 
+@pytest.mark.slow
 def test_bad_options_are_refused_before_anything_starts(tmp_path):
     for args, message in [
         (("--workers", "0"), "--workers: A3CConfig: parameter 'workers' must be in [1, 64]"),
@@ -85,6 +87,7 @@ def test_bad_options_are_refused_before_anything_starts(tmp_path):
 
 
 @pytest.mark.parametrize("stop", [signal.SIGINT, signal.SIGTERM])
+@pytest.mark.slow
 def test_ctrl_c_or_sigterm_writes_a_checkpoint_and_exits_cleanly(tmp_path, stop):
     run = tmp_path / "run"
     proc = subprocess.Popen(
@@ -120,6 +123,7 @@ def test_ctrl_c_or_sigterm_writes_a_checkpoint_and_exits_cleanly(tmp_path, stop)
     assert printed == saved["config"] | {"frames": saved["frames"] + 200}
 
 
+@pytest.mark.slow
 def test_workers_stop_when_the_main_process_is_killed(tmp_path):
     run = tmp_path / "run"
     proc = subprocess.Popen(

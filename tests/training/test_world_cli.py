@@ -10,6 +10,8 @@ import trimesh
 
 from hpsp.platform.world.plan import Plan
 
+SLOW = pytest.mark.slow  # a case make test-quick leaves out
+
 
 def hpsp(*args, cwd=None):
     return subprocess.run(
@@ -17,7 +19,11 @@ def hpsp(*args, cwd=None):
     )
 
 
-@pytest.mark.parametrize("args", [[], ["world"], ["world", "build"], ["demo"]])
+@pytest.mark.parametrize(
+    "args",
+    [[], pytest.param(["world"], marks=SLOW), pytest.param(["world", "build"], marks=SLOW),
+     pytest.param(["demo"], marks=SLOW)],
+)  # fmt: skip
 def test_every_command_has_help(args):
     out = hpsp(*args, "--help")
     assert out.returncode == 0 and "usage: hpsp" in out.stdout
@@ -76,8 +82,12 @@ def test_arena_build(tmp_path):
     ("args", "message"),
     [
         (["--floors", "9"], "floors must be in [1, 8], got 9"),
-        (["--door-density", "1.5"], "door_density must be in [0.0, 1.0], got 1.5"),
-        (["--footprint", "200", "16"], "footprint width must be in [16.0, 60.0]"),
+        pytest.param(
+            ["--door-density", "1.5"], "door_density must be in [0.0, 1.0], got 1.5", marks=SLOW
+        ),
+        pytest.param(
+            ["--footprint", "200", "16"], "footprint width must be in [16.0, 60.0]", marks=SLOW
+        ),
         (["--agents", "99"], "agents must be in [0, 32]"),
     ],
 )
@@ -89,6 +99,7 @@ def test_bad_values_are_refused_without_a_traceback_and_write_nothing(tmp_path, 
     assert not out_dir.exists()
 
 
+@pytest.mark.slow
 def test_demo_runs_building_clearance_writes_both_worlds_and_says_where(tmp_path):
     out = hpsp("demo", "--out", str(tmp_path / "demo"), "--episodes", "2")
     assert out.returncode == 0, out.stderr

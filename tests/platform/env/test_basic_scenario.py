@@ -62,6 +62,7 @@ def sweep(m, t):
 FIRE_LEFT = action_from_names(strafe="left", weapon="attack")
 
 
+@pytest.mark.slow
 def test_blind_routines_kill_half_the_time_and_pay_for_it_aiming_kills_every_time(match):
     rng = np.random.default_rng(0)
     random = play(match, lambda m, t: rng.integers(0, match.action_space.nvec))

@@ -29,6 +29,7 @@ def test_check_env_passes_for_every_registered_id(env_id):
     env.close()
 
 
+@pytest.mark.slow
 def test_make_with_module_prefix_works_in_a_fresh_process():
     code = (
         "import gymnasium, sys\n"

@@ -89,6 +89,7 @@ def test_a_ground_rooms_slot_starts_in_a_room_of_the_ground_floor():
     assert floors == {0, 1, 2, 3}, "the other floors have room spawns it was kept from"
 
 
+@pytest.mark.slow
 def test_the_one_defender_stage_posts_its_defender_on_any_floor_of_a_new_layout():
     m = Match(load_scenario("building-one-defender", **QUIET))
     floors, layouts = set(), set()

@@ -15,6 +15,7 @@ pytestmark = pytest.mark.skipif(
 )
 
 
+@pytest.mark.slow
 def test_the_remote_env_passes_check_env(ray_cluster):
     from hpsp.platform.env.remote import RemoteEnv
 
@@ -25,6 +26,7 @@ def test_the_remote_env_passes_check_env(ray_cluster):
         env.close()
 
 
+@pytest.mark.slow
 def test_the_remote_env_plays_the_same_episode_as_the_env_in_this_process(ray_cluster):
     from hpsp.platform.env.remote import RemoteEnv
 

@@ -35,6 +35,7 @@ def test_hpsp_train_on_vizdoom_writes_a_checkpoint_that_hpsp_run_and_compare_pla
     assert (cmp / "compare.json").is_file()
 
 
+@pytest.mark.slow
 def test_trails_of_a_vizdoom_run_are_refused_before_any_episode(tmp_path):
     cmd = [sys.executable, "-m", "hpsp.training.cli", "run", "vizdoom-basic", "--slot",
            "blue_0=random", "--trails", str(tmp_path / "t"),

@@ -15,6 +15,7 @@ pytest.importorskip("vizdoom", reason="ViZDoom is not installed: pip install 'hp
 SIZE = (480, 270)
 
 
+@pytest.mark.slow
 def test_hpsp_render_films_vizdoom_without_a_map_panel(tmp_path):
     out = tmp_path / "doom.mp4"
     cmd = [sys.executable, "-m", "hpsp.training.cli", "render", "vizdoom-basic"]
