@@ -147,5 +147,5 @@ def test_bad_options_and_an_occupied_folder_are_refused_before_anything_runs(tmp
     out.mkdir()
     (out / "notes.txt").write_text("mine")
     assert main(["pretrain", "--out", str(out)]) == 2
-    assert f"--out '{out}' is not empty" in capsys.readouterr().err
+    assert f"--out: '{out}' is not empty" in capsys.readouterr().err
     assert [p.name for p in out.iterdir()] == ["notes.txt"]

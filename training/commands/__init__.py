@@ -7,8 +7,6 @@ import math
 from collections.abc import Iterator
 from pathlib import Path
 
-from hpsp.platform.fileio import unwritable_reason
-
 # Order shown in `hpsp --help`. Each name is a module here with a register() function.
 COMMAND_MODULES = (
     "demo",
@@ -58,18 +56,19 @@ def output_dir(path: Path, option: str = "--out") -> Path:
 
     Called before any work, so that a bad path costs nothing.
     """
-    path = Path(path)
-    if path.exists() and not path.is_dir():
-        raise UsageError(f"{option} '{path}' is a file, not a folder")
-    reason = unwritable_reason(path)
-    if reason is not None:
-        raise UsageError(f"{option} '{path}' is not a folder that can be written: {reason}")
-    return path
+    from hpsp.training.specs import SpecError, output_folder
+
+    try:
+        return output_folder(path)
+    except SpecError as e:
+        raise UsageError(f"{option}: {e.message}") from e
 
 
 def new_output_dir(path: Path, option: str = "--out") -> Path:
     """``output_dir`` for a run folder, which must be new or empty (no run is written over)."""
-    path = output_dir(path, option)
-    if any(path.iterdir()):
-        raise UsageError(f"{option} '{path}' is not empty: give a new or empty folder")
-    return path
+    from hpsp.training.specs import SpecError, new_output_folder
+
+    try:
+        return new_output_folder(path)
+    except SpecError as e:
+        raise UsageError(f"{option}: {e.message}") from e
