@@ -466,8 +466,12 @@ def compare_policies(
     say(f"playing {spec.trials} trials with {spec.a} (A), then with {spec.b} (B), in {spec.in_}")
     if journal.is_file():
         say(f"going on from {journal}: the episodes played there before are kept")
-    doc = compare(base, spec.in_, spec.a, spec.b, spec.trials, spec.seed, spec.workers, progress,
-                  backend.backend, journal)  # fmt: skip
+    try:
+        doc = compare(base, spec.in_, spec.a, spec.b, spec.trials, spec.seed, spec.workers,
+                      progress, backend.backend, journal)  # fmt: skip
+    except KeyboardInterrupt as e:
+        e.journal = journal  # where the episodes played wait for the same job to go on
+        raise
     paths: dict[str, Any] = write_compare(doc, out)
     labels = {f"{side}: {doc['summaries'][side]['policy']}": doc["summaries"][side]
               for side in SIDES}  # fmt: skip

@@ -33,7 +33,8 @@ def test_a_run_writes_its_config_logs_and_checkpoints(tmp_path):
     cfg = make_config(frames=800, checkpoint_every_frames=200, **SMALL)
     summary = train(cfg, tmp_path, progress=False)
     assert summary["frames"] >= 800 and summary["updates"] >= 10
-    assert json.loads((tmp_path / "config.json").read_text()) == cfg.as_dict()
+    as_json = json.loads(json.dumps(cfg.as_dict()))  # its tuples lists
+    assert json.loads((tmp_path / "config.json").read_text()) == as_json
     updates = rows(tmp_path / "updates.csv")
     assert len(updates) >= summary["updates"] and {u["worker"] for u in updates} == {"0", "1"}
     latest = torch.load(tmp_path / "latest.pt", weights_only=True)
