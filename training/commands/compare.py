@@ -38,8 +38,9 @@ def run(args: argparse.Namespace) -> int:
         with as_options(CompareSpec, Backend):
             result = compare_policies(spec, backend, not args.no_progress, say=print)
     except KeyboardInterrupt as e:
-        print(f"\ninterrupted: the episodes played so far are kept in {getattr(e, 'journal', 'the output folder')}; the same "
-              "command goes on from there", file=sys.stderr)  # fmt: skip
+        kept = getattr(e, "journal", "the output folder")
+        print(f"\ninterrupted: the episodes played so far are kept in {kept}; the same command "
+              "goes on from there", file=sys.stderr)  # fmt: skip
         return 130  # the shell's code for a command stopped by Ctrl-C
     print(compare_table(result["comparison"]))
     print(f"\ncomparison: {result['json']}\ntrials: {result['csv']}\nfigure: {result['figure']}")
