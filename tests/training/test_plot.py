@@ -289,7 +289,7 @@ def test_hpsp_plot_refuses_an_out_folder_it_cannot_write(tmp_path, capsys):
     afile.write_text("mine\n")
     for out in (afile / "c.png", "/proc/hpsp_cannot_be_here/c.png"):
         line = refused_by_hpsp_plot(capsys, str(run), "--out", str(out))
-        assert f"--out '{Path(out).parent}'" in line, line
+        assert f"--out: '{Path(out).parent}'" in line, line
     assert afile.read_text() == "mine\n"
     assert sorted(os.listdir(tmp_path)) == ["afile", "run"]
 
