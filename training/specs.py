@@ -81,6 +81,9 @@ class Backend:
             init_ray(self.address)
 
 
+LOCAL = Backend()  # local processes
+
+
 def output_folder(path: Path, field: str = "out") -> Path:
     """Creates the folder ``path`` (and its parents) and checks that files can be written
     there; called before any work, so that a bad path costs nothing."""
@@ -99,9 +102,6 @@ def new_output_folder(path: Path, field: str = "out") -> Path:
     if any(path.iterdir()):
         raise SpecError(field, f"'{path}' is not empty: give a new or empty folder")
     return path
-
-
-LOCAL = Backend()  # local processes
 
 
 @contextlib.contextmanager

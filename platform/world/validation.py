@@ -131,6 +131,7 @@ class ValueSpec:
     kind: Any
     check: Check
     optional: bool
+    extras: tuple = ()  # the hint's other Annotated extras (a command line's help, ...)
 
 
 @dataclass(frozen=True)
@@ -150,11 +151,11 @@ def _spec(hint: Any) -> ValueSpec:
         if len(args) != 1:
             raise TypeError(f"unsupported type hint {hint!r}: only `X | None` unions are checked")
         hint, optional = args[0], True
-    check = NO_CHECK
+    check, extras = NO_CHECK, ()
     if typing.get_origin(hint) is Annotated:
         hint, *extras = typing.get_args(hint)
         check = next((e for e in extras if isinstance(e, Check)), NO_CHECK)
-    return ValueSpec(hint, check, optional)
+    return ValueSpec(hint, check, optional, tuple(e for e in extras if e is not check))
 
 
 @cache

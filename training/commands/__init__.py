@@ -56,19 +56,23 @@ def output_dir(path: Path, option: str = "--out") -> Path:
 
     Called before any work, so that a bad path costs nothing.
     """
-    from hpsp.training.specs import SpecError, output_folder
+    from hpsp.training.specs import output_folder
 
-    try:
-        return output_folder(path)
-    except SpecError as e:
-        raise UsageError(f"{option}: {e.message}") from e
+    return _named(option, output_folder, path)
 
 
 def new_output_dir(path: Path, option: str = "--out") -> Path:
     """``output_dir`` for a run folder, which must be new or empty (no run is written over)."""
-    from hpsp.training.specs import SpecError, new_output_folder
+    from hpsp.training.specs import new_output_folder
+
+    return _named(option, new_output_folder, path)
+
+
+def _named(option: str, check, path: Path) -> Path:
+    """``check(path)``, its SpecError a UsageError naming ``option``."""
+    from hpsp.training.specs import SpecError
 
     try:
-        return new_output_folder(path)
+        return check(path)
     except SpecError as e:
         raise UsageError(f"{option}: {e.message}") from e

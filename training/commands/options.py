@@ -21,14 +21,14 @@ from __future__ import annotations
 import argparse
 import contextlib
 import dataclasses
+import functools
 import math
 import re
-import types
 import typing
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Annotated, Any
+from typing import Any
 
 from hpsp.platform.world.validation import Check, schema
 from hpsp.training.commands import UsageError
@@ -53,18 +53,18 @@ def option_name(field: str, kind: Any = None, default: Any = None) -> str:
     name = field.rstrip("_")
     if kind is bool and default is True:
         return "--no-" + name.removeprefix("use_").replace("_", "-")
-    if kind is dict or typing.get_origin(kind) is dict:
+    if _is_table(kind):
         name = name.removesuffix("s")
     return "--" + name.replace("_", "-")
 
 
+@functools.cache
 def arguments(cls: type) -> tuple[Argument, ...]:
     """The arguments of spec ``cls``, in field order."""
-    hints = typing.get_type_hints(cls, include_extras=True)
     defaults = {f.name: _default(f) for f in dataclasses.fields(cls)}
     out = []
     for f in schema(cls):
-        extras = _extras(hints[f.name])
+        extras = f.spec.extras
         arg = next((e for e in extras if isinstance(e, Arg)), Arg())
         text = next((e for e in extras if isinstance(e, str)), "")
         kind, default = f.spec.kind, defaults[f.name]
@@ -78,14 +78,12 @@ def add_options(
     cls: type,
     *,
     skip: tuple[str, ...] = (),
-    defaults: Any = None,
 ) -> None:
-    """Adds an argument for every field of spec ``cls`` but ``skip``; the help shows the
-    defaults of ``defaults`` (an instance) where given, else the spec's."""
+    """Adds an argument for every field of spec ``cls`` but ``skip``."""
     for a in arguments(cls):
         if a.field in skip:
             continue
-        default = getattr(defaults, a.field) if defaults is not None else a.default
+        default = a.default
         if a.arg.positional:
             required = a.default is dataclasses.MISSING
             parser.add_argument(a.field, metavar=a.field.upper(), nargs=None if required else "?",
@@ -95,10 +93,10 @@ def add_options(
                   "required": a.default is dataclasses.MISSING}  # fmt: skip
         if a.kind is bool:
             parser.add_argument(a.flag, action="store_const", const=not default, **common)
-        elif a.kind is dict or typing.get_origin(a.kind) is dict:
+        elif _is_table(a.kind):
             metavar = a.arg.metavar or "KEY=VALUE"
             parser.add_argument(a.flag, action="append", metavar=metavar, **common)
-        elif typing.get_origin(a.kind) in (tuple, list):
+        elif _is_list(a.kind):
             parser.add_argument(a.flag, metavar=a.arg.metavar or "A[,B]", **common)
         else:
             kind = a.kind if a.kind in (int, float, str, Path) else str
@@ -106,17 +104,17 @@ def add_options(
                                 metavar=a.arg.metavar, **common)  # fmt: skip
 
 
-def given(cls: type, args: argparse.Namespace, *, skip: tuple[str, ...] = ()) -> dict[str, Any]:
-    """The values the command line gave for spec ``cls``'s fields (not ``skip``), converted:
-    tables as dicts, lists as tuples. Fields left out are absent."""
+def given(cls: type, args: argparse.Namespace) -> dict[str, Any]:
+    """The values the command line gave for spec ``cls``'s fields, converted: tables as dicts,
+    lists as tuples. Fields left out are absent."""
     out: dict[str, Any] = {}
     for a in arguments(cls):
         value = getattr(args, a.field, None)
-        if a.field in skip or value is None:
+        if value is None:
             continue
-        if a.kind is dict or typing.get_origin(a.kind) is dict:
+        if _is_table(a.kind):
             value = _table(a, value)
-        elif typing.get_origin(a.kind) in (tuple, list):
+        elif _is_list(a.kind):
             value = _items(a, value)
         out[a.field] = value
     return out
@@ -217,8 +215,9 @@ def _default(f: dataclasses.Field) -> Any:
     return dataclasses.MISSING
 
 
-def _extras(hint: Any) -> tuple:
-    """The Annotated extras of a field's hint, through ``X | None``."""
-    if typing.get_origin(hint) in (typing.Union, types.UnionType):
-        hint = next(h for h in typing.get_args(hint) if h is not type(None))
-    return typing.get_args(hint)[1:] if typing.get_origin(hint) is Annotated else ()
+def _is_table(kind: Any) -> bool:
+    return kind is dict or typing.get_origin(kind) is dict
+
+
+def _is_list(kind: Any) -> bool:
+    return typing.get_origin(kind) in (tuple, list)
