@@ -50,7 +50,7 @@ def parameter_server_case(envs: int, repeats: int) -> dict:
     import ray
     import torch
 
-    from hpsp.training.a3c.config import make_config
+    from hpsp.training.a3c.config import make_config, rollout_steps
     from hpsp.training.a3c.ray_backend import ParameterServer
     from hpsp.training.a3c.setup import NetworkSpec, local_network, make_env, network_config
     from hpsp.training.a3c.trainer import make_optimizer
@@ -66,7 +66,7 @@ def parameter_server_case(envs: int, repeats: int) -> dict:
     optimizer = make_optimizer(cfg, net)
     worker = Worker(lambda: make_env(cfg),
                     lambda: local_network(net_cfg, freeze_encoders=cfg.freeze_encoders),
-                    seed=1, n_steps=cfg.n_steps, num_envs=envs)  # fmt: skip
+                    seed=1, n_steps=rollout_steps(cfg), num_envs=envs)  # fmt: skip
     worker.pull(net.state_dict())
     rollout_start = time.perf_counter()
     grads, stats = worker.rollout()

@@ -41,7 +41,7 @@ def breakdown_case(scenario: str, envs: int, seconds: float, fused: bool, queue)
     import torch
 
     from hpsp.agents.mdsl.network import MemoryDecisionNetwork
-    from hpsp.training.a3c.config import make_config
+    from hpsp.training.a3c.config import make_config, rollout_steps
     from hpsp.training.a3c.setup import NetworkSpec, make_env, network_config
     from hpsp.training.a3c.trainer import make_optimizer
     from hpsp.training.a3c.worker import Worker
@@ -58,7 +58,7 @@ def breakdown_case(scenario: str, envs: int, seconds: float, fused: bool, queue)
     for group in optimizer.param_groups:
         group["fused"] = fused
     worker = Worker(lambda: make_env(cfg), lambda: MemoryDecisionNetwork(net_cfg), seed=1,
-                    n_steps=cfg.n_steps, num_envs=envs)  # fmt: skip
+                    n_steps=rollout_steps(cfg), num_envs=envs)  # fmt: skip
     sync = 0.0
 
     def update() -> int:

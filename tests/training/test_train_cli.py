@@ -148,6 +148,7 @@ def test_workers_stop_when_the_main_process_is_killed(tmp_path):
 def test_a_preset_gives_its_values_and_an_option_overrides_one():
     import argparse
 
+    from hpsp.training.a3c.config import rollout_steps
     from hpsp.training.commands.train import config_from_args, register
 
     parser = argparse.ArgumentParser()
@@ -155,7 +156,9 @@ def test_a_preset_gives_its_values_and_an_option_overrides_one():
     cfg = config_from_args(parser.parse_args(["train", "--preset", "paper", "--lr", "2e-5"]))
     assert (cfg.optimizer, cfg.lr, cfg.n_steps, cfg.envs_per_worker) == ("rmsprop", 2e-5, 20, 1)
     default = config_from_args(parser.parse_args(["train"]))
-    assert (default.optimizer, default.n_steps) == ("adam", 5)
+    assert (default.optimizer, rollout_steps(default)) == ("adam", 5)
+    ppo = config_from_args(parser.parse_args(["train", "--algo", "ppo"]))
+    assert (ppo.algo, rollout_steps(ppo), ppo.epochs) == ("ppo", 32, 2)
     assert default.rewards == {} and default.kickstart_floor == 0.0
     shaped = config_from_args(parser.parse_args(["train", "--reward", "timeout=-2",
                                                  "--reward", "kill=3"]))  # fmt: skip

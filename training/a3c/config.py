@@ -11,6 +11,9 @@ from hpsp.platform.world.validation import Check, Where, build, validate_fields
 from hpsp.training.specs import POSITIONAL, SCENARIO_HELP, SLOTS_HELP, Arg, SpecError
 
 BRANCHES = Check(choices=ACTION_NAMES)  # a list of action branch names
+ALGOS = ("a3c", "ppo")
+ROLLOUT_STEPS = {"a3c": 5, "ppo": 32}  # n_steps where a run gives none
+PPO_ONLY = ("epochs", "minibatches", "clip_ratio", "gae_lambda", "value_clip")
 
 
 @dataclass(frozen=True)
@@ -39,7 +42,15 @@ class A3CConfig:
                                "together"] = 8  # fmt: skip
     frames: Annotated[int, Check(1, 10**10), "ticks to train, frame skip counted"] = 1_000_000
     seed: Annotated[int, Check(0, 2**31 - 1), "the run's seed"] = 0
-    n_steps: Annotated[int, Check(1, 1000), "steps per rollout and environment"] = 5
+    # The learner: "a3c", the paper's (Algorithm 2: each worker's n-step rollout is one gradient
+    # pushed into the shared model); "ppo", each worker's rollout learnt over several epochs of
+    # minibatches with the clipped surrogate and GAE, every minibatch's gradient pushed as A3C
+    # pushes its one. The options under "PPO" below are read by ppo only.
+    algo: Annotated[str, Check(choices=ALGOS), "the learner: a3c (the paper's) or ppo"] = "a3c"
+    n_steps: Annotated[int, Check(1, 1000),
+                       "steps per rollout and environment (none: "
+                       f"{', '.join(f'{v} for {k}' for k, v in ROLLOUT_STEPS.items())})"
+                       ] | None = None  # fmt: skip
     gamma: Annotated[float, Check(0.0, 1.0), "discount"] = 0.99
     optimizer: Annotated[str, Check(choices=("rmsprop", "adam")), "the optimiser"] = "adam"
     lr: Annotated[float, Check(0.0, 1.0, low_open=True), "learning rate"] = 3e-4
@@ -57,6 +68,17 @@ class A3CConfig:
     max_grad_norm: Annotated[
         float, Check(0.0, 1e6, low_open=True), "gradients clipped to this norm"
     ] = 40.0
+    # PPO (algo "ppo" only; refused by name for a3c): each worker's rollout of n_steps steps
+    # of its environments is learnt over `epochs` passes, each pass in `minibatches` random
+    # minibatches; each sample keeps the memory it was acted on, so a minibatch needs no
+    # sequence of its own.
+    epochs: Annotated[int, Check(1, 100), "PPO: passes over each rollout"] = 2
+    minibatches: Annotated[int, Check(1, 4096), "PPO: minibatches of each pass"] = 4
+    clip_ratio: Annotated[float, Check(0.0, 1.0, low_open=True),
+                          "PPO: the surrogate's clip, epsilon"] = 0.2  # fmt: skip
+    gae_lambda: Annotated[float, Check(0.0, 1.0), "PPO: GAE's lambda"] = 0.95
+    value_clip: Annotated[float, Check(0.0, 1e6),
+                          "PPO: the value kept within this of the old one (0 off)"] = 0.0  # fmt: skip
     # How the policy acts: "combos", one categorical head over the paper's action combinations
     # (MDSL-A Table 5, spaces.DEFAULT_COMBOS), each played as its MultiDiscrete action; or
     # "branches", a head per branch of the MultiDiscrete action (every combination). Uniform
@@ -157,6 +179,15 @@ class A3CConfig:
                 f"exceed kickstart_coef ({self.kickstart_coef:g})"
             )
         _check_rewards(self.rewards)
+        if self.algo != "ppo":
+            for name in PPO_ONLY:
+                if getattr(self, name) != _DEFAULTS[name]:
+                    raise SpecError(name, f"is read by algo ppo only; this run's algo is "
+                                    f"'{self.algo}'")  # fmt: skip
+        elif self.minibatches > rollout_steps(self) * self.envs_per_worker:
+            raise SpecError("minibatches", f"{self.minibatches} minibatches of a rollout of "
+                            f"{rollout_steps(self)} steps of {self.envs_per_worker} "
+                            "environments leave some empty")  # fmt: skip
         if self.kickstart_teacher and self.actions == "combos":
             raise ValueError(
                 "A3CConfig: parameter 'kickstart_teacher' needs actions 'branches': a teacher's "
@@ -174,6 +205,14 @@ class A3CConfig:
 
     def as_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
+
+
+_DEFAULTS = {f.name: f.default for f in dataclasses.fields(A3CConfig)}
+
+
+def rollout_steps(cfg: A3CConfig) -> int:
+    """The steps of a rollout of each environment: n_steps, or the algorithm's own."""
+    return cfg.n_steps or ROLLOUT_STEPS[cfg.algo]
 
 
 def check_scenarios(cfg: A3CConfig) -> None:
@@ -220,6 +259,7 @@ PRESETS: dict[str, dict[str, Any]] = {
     # MDSL-A section 5: RMSProp, learning rate 1e-5 (chosen there by grid search), with the
     # A3C paper's 20-step rollouts on one environment per worker and clipping at 40.
     "paper": {
+        "algo": "a3c",
         "optimizer": "rmsprop",
         "lr": 1e-5,
         "n_steps": 20,

@@ -69,8 +69,9 @@ class ParameterServer:
 
 
 class WorkerActor:
-    """One A3C worker (``worker.Worker``) in a Ray actor: ``step`` runs one pull, rollout and
-    push, building the worker first when given its seed and random streams."""
+    """One worker (``worker.Worker``) in a Ray actor: ``step`` runs one pull, rollout and
+    push (PPO: a push per minibatch, the weights pulled again between them), building the worker
+    first when given its seed and random streams."""
 
     def __init__(self, rank: int, cfg: A3CConfig, net_cfg: NetworkConfig, server: str):
         import ray
@@ -110,18 +111,20 @@ class WorkerActor:
             self._start(*start)
         started = time.perf_counter()
         worker = self.worker
-        worker.pull(ray.get(self.server.weights.remote()))
+        def weights():
+            return ray.get(self.server.weights.remote())
+
+        def push(grads):
+            ray.get(self.server.push.remote(grads, 0))
+
+        worker.pull(weights())
         worker.kickstart_weight = kickstart_weight(self.cfg, self.frames)
-        grads, stats = worker.rollout()
-        skipped = all(g is None for g in grads)  # a non-finite loss (frozen encoders: some)
-        pushed = self.server.push.remote(
-            None if skipped else grads, stats.steps * worker.frame_skip
-        )
-        frames, updates = ray.get(pushed)
+        stats = worker.learn(push, weights)
+        frames, updates = ray.get(self.server.push.remote(None, stats.steps * worker.frame_skip))
         self.frames = frames
         fps = stats.steps * worker.frame_skip / max(time.perf_counter() - started, 1e-9)
-        update = UpdateReport(self.rank, frames, fps, trainer.update_summary(stats), skipped,
-                              worker.rng_state(), updates)  # fmt: skip
+        update = UpdateReport(self.rank, frames, fps, trainer.update_summary(stats),
+                              stats.skipped, worker.rng_state(), updates)  # fmt: skip
         return [update] + [EpisodeReport(self.rank, frames, e) for e in stats.finished]
 
 

@@ -27,7 +27,8 @@ from hpsp.training.a3c.config import A3CConfig, saved_config
 
 log = logging.getLogger(__name__)
 UPDATE_FIELDS = ("update", "frames", "worker", "steps", "policy_loss", "value_loss", "entropy",
-                 "grad_norm", "skipped", "fps", "restarts", "kickstart")  # fmt: skip
+                 "grad_norm", "skipped", "fps", "restarts", "kickstart", "gradients",
+                 "clip_fraction", "approx_kl")  # fmt: skip
 EPISODE_FIELDS = ("frames", "worker", "seed", "return", "length", "outcome", "kills", "deaths",
                   "hits", "shots", "task_time_s", "episode_time_s")  # fmt: skip
 

@@ -40,6 +40,7 @@ from hpsp.training.a3c.config import (
     kickstart_balanced_branches,
     kickstart_taught_branches,
     kickstart_weight,
+    rollout_steps,
 )
 from hpsp.training.a3c.optim import SharedAdam, SharedRMSprop, warmup_lr
 from hpsp.training.a3c.runfolder import (
@@ -93,7 +94,7 @@ def make_worker(cfg: A3CConfig, net_cfg: NetworkConfig, seed: int, rng: dict | N
         lambda: make_env(cfg, next(indices)),
         lambda: local_network(net_cfg, freeze_encoders=cfg.freeze_encoders),
         seed=seed,
-        n_steps=cfg.n_steps,
+        n_steps=rollout_steps(cfg),
         gamma=cfg.gamma,
         value_coef=cfg.value_coef,
         entropy_coef=cfg.entropy_coef,
@@ -102,17 +103,30 @@ def make_worker(cfg: A3CConfig, net_cfg: NetworkConfig, seed: int, rng: dict | N
         teacher=cfg.kickstart_teacher,
         balanced=kickstart_balanced_branches(cfg),
         taught=kickstart_taught_branches(cfg),
+        ppo=ppo_settings(cfg),
     )
     if rng is not None:
         worker.set_rng_state(rng)
     return worker
 
 
+def ppo_settings(cfg: A3CConfig):
+    """A PPO run's ``PPOSettings`` (None for A3C)."""
+    from hpsp.training.a3c.worker import PPOSettings
+
+    if cfg.algo != "ppo":
+        return None
+    return PPOSettings(cfg.epochs, cfg.minibatches, cfg.clip_ratio, cfg.gae_lambda,
+                       cfg.value_clip)  # fmt: skip
+
+
 def update_summary(stats) -> dict[str, float]:
     """A rollout's row of updates.csv (less the counters), from its ``RolloutStats``."""
-    return {"steps": stats.steps, "policy_loss": stats.loss.policy,
-            "value_loss": stats.loss.value, "entropy": stats.loss.entropy,
-            "grad_norm": stats.grad_norm, "kickstart": stats.loss.kickstart}  # fmt: skip
+    loss = stats.loss
+    return {"steps": stats.steps, "policy_loss": loss.policy, "value_loss": loss.value,
+            "entropy": loss.entropy, "grad_norm": stats.grad_norm, "kickstart": loss.kickstart,
+            "clip_fraction": loss.clip_fraction, "approx_kl": loss.approx_kl,
+            "gradients": stats.updates}  # fmt: skip
 
 
 def _work(rank: int, seed: int, rng: dict | None, core, cfg: A3CConfig, shared: Shared, out):
@@ -125,25 +139,27 @@ def _work(rank: int, seed: int, rng: dict | None, core, cfg: A3CConfig, shared: 
     parent = mp.parent_process()
     started = time.perf_counter()
     # A worker whose main process died (killed, out of memory) stops instead of training on.
+    def push(grads) -> None:  # lock-free (Hogwild), as A3C: a worker killed mid-step blocks nobody
+        for p, g in zip(shared.net.parameters(), grads, strict=True):
+            p.grad = g  # None for a frozen parameter: the optimiser leaves it alone
+        for group in shared.optimizer.param_groups:  # this process's copy of the groups
+            group["lr"] = warmup_lr(cfg.lr, shared.updates.value, cfg.lr_warmup_updates)
+        shared.optimizer.step()
+        with shared.updates.get_lock():
+            shared.updates.value += 1
+
     while not shared.stop.is_set() and shared.frames.value < cfg.frames and parent.is_alive():
         worker.pull(shared.net.state_dict())
         worker.kickstart_weight = kickstart_weight(cfg, shared.frames.value)
-        grads, stats = worker.rollout()
-        skipped = all(g is None for g in grads)  # a non-finite loss (frozen encoders: some)
-        if not skipped:  # lock-free (Hogwild), as A3C: a worker killed mid-step blocks nobody
-            for p, g in zip(shared.net.parameters(), grads, strict=True):
-                p.grad = g  # None for a frozen parameter: the optimiser leaves it alone
-            for group in shared.optimizer.param_groups:  # this process's copy of the groups
-                group["lr"] = warmup_lr(cfg.lr, shared.updates.value, cfg.lr_warmup_updates)
-            shared.optimizer.step()
-            with shared.updates.get_lock():
-                shared.updates.value += 1
+        stats = worker.learn(push, shared.net.state_dict)
         with shared.frames.get_lock():
             shared.frames.value += stats.steps * frame_skip
             frames = shared.frames.value
         elapsed = time.perf_counter() - started
         fps = stats.steps * frame_skip / max(elapsed, 1e-9)
-        out.put(UpdateReport(rank, frames, fps, update_summary(stats), skipped, worker.rng_state()))
+        report = UpdateReport(rank, frames, fps, update_summary(stats), stats.skipped,
+                              worker.rng_state())  # fmt: skip
+        out.put(report)
         started = time.perf_counter()
         for episode in stats.finished:
             out.put(EpisodeReport(rank, frames, episode))
@@ -215,16 +231,17 @@ class RunState:
         else:
             self.episode(message.rank, message.frames, message.episode)
 
-    def update(self, rank: int, frames: int, fps: float, stats: dict, skipped: bool, updates: int):
+    def update(self, rank: int, frames: int, fps: float, stats: dict, skipped: int, updates: int):
         self.skipped += skipped
         if skipped:
-            log.warning("worker %d: a non-finite loss; the update was skipped", rank)
+            log.warning("worker %d: a non-finite loss; %d of its gradients withheld", rank,
+                        skipped)  # fmt: skip
         self.folder.updates_log.write(stats | {
             "update": updates, "frames": frames, "worker": rank, "skipped": int(skipped),
             "fps": round(fps, 1), "restarts": self.restarts,
         })  # fmt: skip
         for key in ("policy_loss", "value_loss", "entropy", "grad_norm"):
-            if not skipped:
+            if stats["gradients"]:
                 self.folder.tb.add_scalar(f"update/{key}", stats[key], frames)
         self.folder.tb.add_scalar("update/worker_fps", fps, frames)
         self.folder.tb.add_scalar("update/restarts", self.restarts, frames)

@@ -1,12 +1,13 @@
-"""One A3C actor-learner: its own environment, its own copy of the network, and n-step rollouts
-turned into gradients. It talks to the global model through two calls only (``pull`` the
-weights, ``push`` the gradients), so the same unit runs in a local process or as a Ray actor."""
+"""One actor-learner: its own environments, its own copy of the network, and rollouts turned
+into gradients, A3C's one per rollout or PPO's one per minibatch. It talks to the global model
+through two calls only (``pull`` the weights, ``push`` the gradients), so the same unit runs in a
+local process or as a Ray actor."""
 
 from __future__ import annotations
 
 import math
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -18,9 +19,25 @@ from hpsp.platform.env.metrics import counted_task_time_s
 from hpsp.training.a3c.losses import (
     LossParts,
     actor_critic_loss,
+    gae_advantages,
+    log_probs_and_entropy,
     n_step_returns,
+    ppo_loss,
     teacher_cross_entropy,
 )
+
+Gradients = list[torch.Tensor | None]  # one per parameter, in parameters() order
+
+
+@dataclass(frozen=True)
+class PPOSettings:
+    """How a PPO worker learns a rollout (``A3CConfig``'s PPO fields)."""
+
+    epochs: int = 2
+    minibatches: int = 4
+    clip_ratio: float = 0.2
+    gae_lambda: float = 0.95
+    value_clip: float = 0.0
 
 
 @dataclass
@@ -28,10 +45,12 @@ class RolloutStats:
     """What one rollout measured, for the logs."""
 
     steps: int
-    loss: LossParts
+    loss: LossParts  # A3C's one; PPO's means over its minibatches
     grad_norm: float
     # Episodes that ended: seed, return, length (steps), reward_<term> sums and the metrics.
     finished: list[dict] = field(default_factory=list)
+    updates: int = 1  # gradients pushed
+    skipped: int = 0  # gradients withheld for a non-finite loss
 
 
 @dataclass
@@ -41,9 +60,12 @@ class Rollout:
     observations: dict[str, torch.Tensor]  # (T*B, ...) each
     memory: torch.Tensor  # (T*B, span, code): the memory each step was acted on
     actions: torch.Tensor  # (T*B, branches)
-    returns: torch.Tensor  # (T*B,) n-step returns
+    returns: torch.Tensor  # (T*B,) n-step returns (A3C) or GAE's advantages plus values (PPO)
     finished: list[dict]  # the episodes that ended
     teacher_actions: torch.Tensor | None = None  # (T*B, branches): kickstarting's labels
+    values: torch.Tensor | None = None  # (T*B,) the critic's values when acted on
+    log_probs: torch.Tensor | None = None  # (T*B,) the actions' log-probabilities then
+    advantages: torch.Tensor | None = None  # (T*B,) PPO: GAE's
 
 
 def to_tensors(observations: list[dict[str, np.ndarray]]) -> dict[str, torch.Tensor]:
@@ -58,7 +80,8 @@ def to_tensors(observations: list[dict[str, np.ndarray]]) -> dict[str, torch.Ten
 @dataclass(frozen=True)
 class UpdateReport:
     """A worker's report of one update: the run's frames after it, the worker's rate, the
-    rollout's losses (``update_summary``), whether a non-finite loss skipped it, the worker's
+    rollout's losses (``update_summary``), how many of its gradients a non-finite loss withheld,
+    the worker's
     random streams (for an exact resume) and the run's update count (-1 until the pool sets
     it)."""
 
@@ -66,7 +89,7 @@ class UpdateReport:
     frames: int
     fps: float
     stats: dict
-    skipped: bool
+    skipped: int
     rng: dict
     updates: int = -1
 
@@ -103,6 +126,8 @@ class Worker:
             each rollout) weighs the cross-entropy of those actions in the loss.
         balanced: the branches whose teacher's labels that term class-balances.
         taught: the branches that term covers (None: every one).
+        ppo: PPO's settings (None: A3C): ``learn`` then takes several epochs of minibatches
+            over each rollout, with GAE's advantages in place of the n-step returns'.
     """
 
     def __init__(
@@ -119,6 +144,7 @@ class Worker:
         teacher: str = "",
         balanced: tuple[int, ...] = (),
         taught: tuple[int, ...] | None = None,
+        ppo: PPOSettings | None = None,
     ):
         if num_envs < 1:
             raise ValueError(f"num_envs must be at least 1, got {num_envs}")
@@ -129,7 +155,7 @@ class Worker:
         self.net = make_net()
         self.timeout_terminal = self.net.cfg.use_features  # the time left is observed
         self.table = action_table(self.net.cfg)  # a categorical head's combinations
-        self.n_steps, self.gamma = n_steps, gamma
+        self.n_steps, self.gamma, self.ppo = n_steps, gamma, ppo
         self.value_coef, self.entropy_coef, self.max_grad_norm = (
             value_coef,
             entropy_coef,
@@ -188,7 +214,7 @@ class Worker:
         the actions, and the n-step returns."""
         B = len(self.envs)
         observations, memories, actions, teacher_actions = [], [], [], []
-        rewards, terminated, truncated, next_values = [], [], [], []
+        rewards, terminated, truncated, next_values, values, log_probs = [], [], [], [], [], []
         finished = []
         for _ in range(self.n_steps):
             start = time.perf_counter()
@@ -199,6 +225,8 @@ class Worker:
                     [torch.multinomial(branch.softmax(-1), 1, generator=self.generator)[:, 0]
                      for branch in out.logits], dim=1,
                 )  # fmt: skip
+                log_probs.append(log_probs_and_entropy(out.logits, action)[0])
+            values.append(out.value)
             observations.append(batch)
             memories.append(self.memory)
             memory = out.memory
@@ -252,13 +280,16 @@ class Worker:
         next_values[-1] = torch.where(
             terminated[-1] | truncated[-1], next_values[-1], self._value(self.obs, self.memory)
         )
-        returns = n_step_returns(
-            torch.stack(rewards),
-            torch.stack(terminated),
-            torch.stack(truncated),
-            torch.stack(next_values),
-            self.gamma,
-        )
+        steps = [torch.stack(x) for x in (rewards, terminated, truncated, next_values)]
+        advantages = None
+        if self.ppo is None:
+            returns = n_step_returns(*steps, self.gamma)
+        else:
+            rewards_, terminated_, truncated_, next_ = steps
+            advantages = gae_advantages(rewards_, torch.stack(values), terminated_, truncated_,
+                                        next_, self.gamma, self.ppo.gae_lambda)  # fmt: skip
+            returns = advantages + torch.stack(values)
+            advantages = advantages.flatten()
         # Time-major, as the returns flatten: step 0's environments first.
         return Rollout(
             {k: torch.cat([o[k] for o in observations]) for k in observations[0]},
@@ -267,6 +298,9 @@ class Worker:
             returns.flatten(),
             finished,
             torch.cat(teacher_actions) if teacher_actions else None,
+            torch.cat(values),
+            torch.cat(log_probs),
+            advantages,
         )
 
     def _teacher_action(self, k: int) -> np.ndarray:
@@ -298,33 +332,111 @@ class Worker:
             self.value_coef,
             self.entropy_coef,
         )
-        if rollout.teacher_actions is not None:
-            kickstart = teacher_cross_entropy(
-                out.logits, rollout.teacher_actions, self.balanced, self.taught
-            )
-            parts.kickstart = float(kickstart.detach())
-            if self.kickstart_weight > 0:
-                parts.total = parts.total + self.kickstart_weight * kickstart
+        self._kickstart(parts, out.logits, rollout.teacher_actions)
+        grads, norm = self._backward(parts.total, start)
         steps = len(rollout.returns)
+        cut = withheld(grads)
+        stats = RolloutStats(steps, parts, norm, rollout.finished, int(not cut), int(cut))
+        return grads, stats
+
+    def _kickstart(self, parts: LossParts, logits, teacher_actions) -> None:
+        """Adds kickstarting's term to the loss, weighted, where the rollout has labels."""
+        if teacher_actions is None:
+            return
+        kickstart = teacher_cross_entropy(logits, teacher_actions, self.balanced, self.taught)
+        parts.kickstart = float(kickstart.detach())
+        if self.kickstart_weight > 0:
+            parts.total = parts.total + self.kickstart_weight * kickstart
+
+    def _backward(self, total: torch.Tensor, start: float) -> tuple[Gradients, float]:
+        """The loss's gradients, clipped, and their norm; a non-finite loss gives none (every
+        entry None) so that nothing of it reaches the global model."""
         self.net.zero_grad()
-        if not math.isfinite(float(parts.total.detach())):
-            return [None for _ in self.net.parameters()], RolloutStats(
-                steps, parts, math.nan, rollout.finished
-            )
-        parts.total.backward()
+        if not math.isfinite(float(total.detach())):
+            return [None for _ in self.net.parameters()], math.nan
+        total.backward()
         norm = float(torch.nn.utils.clip_grad_norm_(self.net.parameters(), self.max_grad_norm))
         grads = [None if p.grad is None else p.grad.detach().clone() for p in self.net.parameters()]
         self.seconds["backward"] += time.perf_counter() - start
-        return grads, RolloutStats(steps, parts, norm, rollout.finished)
+        return grads, norm
 
-    def rollout(self) -> tuple[list[torch.Tensor | None], RolloutStats]:
+    def rollout(self) -> tuple[Gradients, RolloutStats]:
         """Collects ``n_steps`` steps of every environment and returns their gradients and
-        statistics (``collect`` then ``gradients``)."""
+        statistics (``collect`` then ``gradients``): A3C's update."""
         return self.gradients(self.collect())
+
+    def minibatches(self, rollout: Rollout) -> Iterator[tuple[Gradients, LossParts, float]]:
+        """PPO's gradients over a rollout: ``epochs`` passes, each over ``minibatches`` random
+        minibatches (drawn from the worker's action stream, which a checkpoint keeps), yielding
+        each one's gradients (every entry None for a non-finite loss), loss and norm. Each is
+        computed with the network as it stands when the caller resumes the generator, so that
+        a caller that pushes a minibatch's gradients and pulls the new weights before asking
+        for the next learns as PPO does; the ratio and the clip are taken against the policy
+        that acted. A sample's memory is the one it was acted on (codes kept in the rollout),
+        so a minibatch of samples from anywhere in the rollout needs no sequence."""
+        ppo, n = self.ppo, len(rollout.returns)
+        for _ in range(ppo.epochs):
+            order = torch.randperm(n, generator=self.generator)
+            for rows in order.tensor_split(ppo.minibatches):
+                start = time.perf_counter()
+                obs = {k: v[rows] for k, v in rollout.observations.items()}
+                out = self.net(obs, rollout.memory[rows])
+                advantages = rollout.advantages[rows]
+                if len(rows) > 1:
+                    advantages = (advantages - advantages.mean()) / (advantages.std() + 1e-8)
+                parts = ppo_loss(out.logits, rollout.actions[rows], out.value,
+                                 rollout.log_probs[rows], rollout.values[rows], advantages,
+                                 rollout.returns[rows], ppo.clip_ratio, ppo.value_clip,
+                                 self.value_coef, self.entropy_coef)  # fmt: skip
+                teacher = rollout.teacher_actions
+                self._kickstart(parts, out.logits, None if teacher is None else teacher[rows])
+                grads, norm = self._backward(parts.total, start)
+                yield grads, parts, norm
+
+    def learn(
+        self, push: Callable[[Gradients], None], pull: Callable[[], dict]
+    ) -> RolloutStats:
+        """One rollout learnt: A3C's one gradient or PPO's one per minibatch, each handed to
+        ``push`` (the global model's step); between PPO's minibatches the weights are taken
+        again from ``pull``. A non-finite loss's gradients are withheld and counted."""
+        if self.ppo is None:
+            grads, stats = self.rollout()
+            if not stats.skipped:
+                push(grads)
+            return stats
+        rollout = self.collect()
+        parts_seen, norms, skipped = [], [], 0
+        total = self.ppo.epochs * self.ppo.minibatches
+        for i, (grads, parts, norm) in enumerate(self.minibatches(rollout)):
+            if withheld(grads):
+                skipped += 1
+            else:
+                push(grads)
+                parts_seen.append(parts)
+                norms.append(norm)
+            if i + 1 < total:
+                self.pull(pull())
+        return RolloutStats(len(rollout.returns), _mean_parts(parts_seen),
+                            float(np.mean(norms)) if norms else math.nan, rollout.finished,
+                            updates=len(norms), skipped=skipped)  # fmt: skip
 
     def close(self) -> None:
         for env in self.envs:
             env.close()
+
+
+def withheld(grads: Gradients) -> bool:
+    """Whether a loss's gradients were withheld (non-finite): a frozen parameter alone has
+    None, every parameter None only then."""
+    return all(g is None for g in grads)
+
+
+def _mean_parts(parts: list[LossParts]) -> LossParts:
+    """The means of several minibatches' losses (NaN where there were none)."""
+    names = ("policy", "value", "entropy", "kickstart", "clip_fraction", "approx_kl")
+    means = {k: float(np.mean([getattr(p, k) for p in parts])) if parts else math.nan
+             for k in names}  # fmt: skip
+    return LossParts(torch.tensor(means["policy"]), **means)
 
 
 def episode_row(record: dict, metrics: dict, time_limit_s: float) -> dict:
