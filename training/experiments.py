@@ -132,6 +132,9 @@ class PlotSpec:
     # share one (the seeds of a configuration) are drawn as one mean curve in a band.
     labels: list[str] = field(default_factory=list)
     mean: bool = False
+    # What the curves are drawn against: frames, or wall_s (each run's wall time: learning per
+    # CPU-hour, for runs given the same time); the baseline's table then counts seconds.
+    x: Annotated[str, Check(choices=("frames", "wall_s"))] = "frames"
 
     def legend(self, exp: Experiment) -> list[str]:
         """Each run's name in the legend: ``labels``, else the runs' own labels or names."""
@@ -326,6 +329,18 @@ class Plan:
             return 0
         return int(torch.load(latest, weights_only=True, map_location="cpu")["frames"])
 
+    def run_done(self, r: RunSpec) -> bool:
+        """Whether run ``r`` has trained its frames, or the wall time its options give it
+        (``wall_time_s``: runs compared per CPU-hour)."""
+        import torch
+
+        latest = self.run_dir(r.name) / "latest.pt"
+        if not latest.exists():
+            return False
+        saved = torch.load(latest, weights_only=True, map_location="cpu")
+        budget = float(r.options.get("wall_time_s", 0.0))
+        return saved["frames"] >= r.frames or 0 < budget <= float(saved.get("seconds", 0.0))
+
     def imitated(self, name: str) -> dict | None:
         """The summary of an imitation done as its spec says (its file's config is the spec's);
         None where it is not."""
@@ -380,7 +395,7 @@ def steps(plan: Plan, replay: Collection[str] = ()) -> list[tuple[str, str, str]
         out.append(("imitation", m.name, what))
     for r in plan.exp.runs:
         done = plan.frames_done(r.name)
-        what = ("done" if done >= r.frames else f"resume at {done:,} of {r.frames:,} frames"
+        what = ("done" if plan.run_done(r) else f"resume at {done:,} of {r.frames:,} frames"
                 if done else f"train {r.frames:,} frames")  # fmt: skip
         out.append(("run", r.name, what))
     for e in plan.exp.evaluations:
@@ -483,7 +498,7 @@ def _train(plan: Plan, r: RunSpec, progress: bool) -> dict[str, Any] | None:
     from hpsp.training.a3c.trainer import train
 
     done = plan.frames_done(r.name)
-    if done >= r.frames:
+    if plan.run_done(r):
         return None
     init = r.init
     if init.startswith(RUN_PREFIX):  # a curriculum goes on from where the stage before ended
@@ -577,7 +592,7 @@ def train_parallel(plan: Plan, jobs: int, path: str, progress: bool = True) -> N
     context = multiprocessing.get_context("spawn")
     cores = sorted(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else []
     done_before = {r.name: plan.frames_done(r.name) for r in plan.exp.runs}
-    todo = [r for r in plan.exp.runs if done_before[r.name] < r.frames]
+    todo = [r for r in plan.exp.runs if not plan.run_done(r)]
     to_train = list(todo)
     finished = {r.name for r in plan.exp.runs} - {r.name for r in todo}
     finished |= {m.name for m in plan.exp.imitations}  # done before the runs
@@ -701,7 +716,7 @@ def draw_plot(plan: Plan, p: PlotSpec) -> list[Path]:
 
     runs = [plan.run_dir(n) for n in p.runs]
     return plot_runs(runs, plan.out / f"{p.name}.png", p.metrics, labels=p.legend(plan.exp),
-                     mean=p.mean)  # fmt: skip
+                     mean=p.mean, x=p.x)  # fmt: skip
 
 
 def reach_table(plan: Plan, p: PlotSpec) -> list[str]:
@@ -720,9 +735,9 @@ def reach_table(plan: Plan, p: PlotSpec) -> list[str]:
         read_run,
     )
 
-    logs = {n: read_run(plan.run_dir(n)) for n in dict.fromkeys(p.runs + p.baseline)}
+    logs = {n: read_run(plan.run_dir(n), p.x) for n in dict.fromkeys(p.runs + p.baseline)}
     target = sum(final_value(logs[n], "return", p.window) for n in p.baseline) / len(p.baseline)
-    baseline_frames = sum(logs[n].columns["frames"][-1] for n in p.baseline) / len(p.baseline)
+    baseline_frames = sum(logs[n].columns[p.x][-1] for n in p.baseline) / len(p.baseline)
     names = ", ".join(plan.exp.run(n).label or n for n in p.baseline)
     rows = [f"The mark: the final return of {names} (mean of the last {p.window} episodes): "
             f"{target:.3f}, after {baseline_frames:,.0f} frames. Frames to reach it: the first "
@@ -736,7 +751,7 @@ def reach_table(plan: Plan, p: PlotSpec) -> list[str]:
         final = final_value(logs[n], "return", p.window)
         rows.append(f"| {plan.exp.run(n).label or n} | {final:.3f} | {frames} | {share} |")
     if not p.mean:
-        return rows
+        return _in_units(rows, p.x)
     rows += ["", "The same for the mean curve of each label's runs (the seeds of a "
              "configuration): the mean of their moving averages, over the frames all of them "
              "cover.", "",
@@ -750,7 +765,12 @@ def reach_table(plan: Plan, p: PlotSpec) -> list[str]:
         frames, share = ("not reached", "-") if at is None else (
             f"{at:,.0f}", f"{at / baseline_frames:.2f}")  # fmt: skip
         rows.append(f"| {label} ({len(group)}) | {final:.3f} | {frames} | {share} |")
-    return rows
+    return _in_units(rows, p.x)
+
+
+def _in_units(rows: list[str], x: str) -> list[str]:
+    """The reach table's rows in the unit of its plot's x: frames, or seconds of wall time."""
+    return rows if x == "frames" else [row.replace("frames", "seconds").replace("Frames", "Seconds") for row in rows]
 
 
 NOTES = "## Notes"  # a results page's hand-written section, from this heading to the end

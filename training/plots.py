@@ -1,4 +1,5 @@
-"""Learning curves of training runs (paper Figures 5-10): episode metrics against frames."""
+"""Learning curves of training runs (paper Figures 5-10): episode metrics against frames, or
+against the run's wall time (learning per CPU-hour)."""
 
 from __future__ import annotations
 
@@ -16,7 +17,9 @@ from hpsp.training.figures import save_figure
 DEFAULT_METRICS = ("return", "kills")
 # Columns of episodes.csv that are not learning curves: the x axis, the worker's index and the
 # episode's seed.
-NOT_METRICS = ("frames", "worker", "seed")
+NOT_METRICS = ("frames", "worker", "seed", "wall_s")
+# What a curve may be drawn against: episodes.csv's column, the axis's label, its scale.
+X_AXES = {"frames": ("frames", 1.0), "wall_s": ("wall time, minutes", 1 / 60)}
 MAX_SHORT_RUN_WINDOW_EPISODES = 50
 PANEL_SIZE_IN = (8.0, 3.0)
 DPI = 150
@@ -43,16 +46,18 @@ class RunLog:
 
     path: Path
     columns: dict[str, np.ndarray]
+    x: str = "frames"  # the column the curves are drawn against (X_AXES)
 
     @property
     def metrics(self) -> tuple[str, ...]:
         return tuple(name for name in self.columns if name not in NOT_METRICS)
 
     def curve(self, metric: str) -> tuple[np.ndarray, np.ndarray]:
-        """Frames and values of the episodes that have a value of ``metric``."""
+        """The x (frames, or wall time) and values of the episodes that have a value of
+        ``metric``."""
         values = self.columns[metric]
         finite = np.isfinite(values)
-        return self.columns["frames"][finite], values[finite]
+        return self.columns[self.x][finite], values[finite]
 
     def smoothed(self, metric: str, window: int) -> tuple[np.ndarray, np.ndarray]:
         """The moving average of ``metric``, each mean at its window's last episode's frames."""
@@ -70,6 +75,7 @@ class PlotRequest:
     windows_episodes: tuple[int, ...]  # of each run's moving average
     out: Path
     mean: bool = False  # runs that share a label drawn as one mean curve (``mean_curve``)
+    x: str = "frames"  # what the curves are drawn against (X_AXES)
 
     @property
     def paths(self) -> list[Path]:
@@ -97,12 +103,16 @@ def _numbers(cells: list[str | None]) -> np.ndarray | None:
         return None
 
 
-def read_run(run: str | os.PathLike) -> RunLog:
+def read_run(run: str | os.PathLike, x: str = "frames") -> RunLog:
     """Reads ``RUN/episodes.csv`` by column name; columns it does not know are kept if numeric.
+    Its curves are drawn against ``x`` (a key of ``X_AXES``), by which the episodes are sorted.
 
     Raises:
-        PlotInputError: (``runs``) no such folder, no episodes.csv, no rows or no frames column.
+        PlotInputError: (``runs``) no such folder, no episodes.csv, no rows or no frames column;
+            (``x``) an axis not known, or a column the log lacks (a run older than wall_s).
     """
+    if x not in X_AXES:
+        raise PlotInputError("x", f"must be one of {', '.join(X_AXES)}, got {x!r}")
     run = Path(run)
     if not run.is_dir():
         raise PlotInputError("runs", f"run '{run}' is not a folder")
@@ -123,9 +133,12 @@ def read_run(run: str | os.PathLike) -> RunLog:
             columns[name] = values
     if "frames" not in columns:
         raise PlotInputError("runs", f"run '{run}': episodes.csv has no numeric 'frames' column")
-    kept = np.isfinite(columns["frames"])
-    order = np.argsort(columns["frames"][kept], kind="stable")
-    return RunLog(run, {name: v[kept][order] for name, v in columns.items()})
+    if x not in columns:
+        raise PlotInputError("x", f"run '{run}': episodes.csv has no numeric '{x}' column (a "
+                             "run begun before hpsp logged it)")  # fmt: skip
+    kept = np.isfinite(columns[x])
+    order = np.argsort(columns[x][kept], kind="stable")
+    return RunLog(run, {name: v[kept][order] for name, v in columns.items()}, x)
 
 
 def check_window(window: int) -> int:
@@ -199,6 +212,7 @@ def prepare(
     smooth: int | None = None,
     labels: Sequence[str] | None = None,
     mean: bool = False,
+    x: str = "frames",
 ) -> PlotRequest:
     """Checks every input and reads the runs; nothing is written. With ``mean``, the runs that
     share a label (the seeds of one configuration) are drawn as one curve: the mean of their
@@ -230,7 +244,7 @@ def prepare(
     twice = sorted({m for m in metrics if metrics.count(m) > 1})
     if twice:
         raise PlotInputError("metrics", f"'{twice[0]}' is given twice")
-    logs = tuple(read_run(run) for run in runs)
+    logs = tuple(read_run(run, x) for run in runs)
     for log in logs:
         unknown = [m for m in metrics if m not in log.metrics]
         if unknown:
@@ -255,7 +269,7 @@ def prepare(
                 f"give at most {episodes}",
             )
         windows = (smooth,) * len(logs)
-    request = PlotRequest(logs, labels, metrics, windows, out, mean)
+    request = PlotRequest(logs, labels, metrics, windows, out, mean, x)
     if mean:
         groups = request.groups()
         if len(groups) == len(logs):
@@ -302,6 +316,7 @@ def draw(request: PlotRequest) -> list[Path]:
     groups = request.groups()
     colours = _colours(len(groups))
     windows = set(request.windows_episodes)
+    x_label, scale = X_AXES[request.x]
     for ax, metric in zip(axes, request.metrics, strict=True):
         for g, (label, members) in enumerate(groups):
             logs = [request.logs[i] for i in members]
@@ -312,24 +327,26 @@ def draw(request: PlotRequest) -> list[Path]:
             # nor where its own points crowd (discrete metrics such as kills pile up).
             alpha = float(np.clip(POINTS_PER_OPAQUE_SPOT / max(len(values), 1), 0.03, 0.4))
             for log in logs:
-                ax.scatter(*log.curve(metric), s=7, color=colours[g], alpha=alpha, linewidths=0,
+                xs, ys = log.curve(metric)
+                ax.scatter(xs * scale, ys, s=7, color=colours[g], alpha=alpha, linewidths=0,
                            rasterized=True, zorder=1)  # fmt: skip
             if len(windows) > 1:
                 label = f"{label} ({'/'.join(str(w) for w in dict.fromkeys(group_windows))})"
             if request.mean:
                 frames, mean, lowest, highest = mean_curve(logs, metric, group_windows)
-                ax.fill_between(frames, lowest, highest, color=colours[g], alpha=0.18,
+                ax.fill_between(frames * scale, lowest, highest, color=colours[g], alpha=0.18,
                                 linewidth=0, zorder=2)  # fmt: skip
                 curve = (frames, mean)
                 label = f"{label}, mean of {len(logs)}"
             else:
                 curve = logs[0].smoothed(metric, group_windows[0])
-            (line,) = ax.plot(*curve, color=colours[g], linewidth=1.6, label=label, zorder=3)
+            (line,) = ax.plot(curve[0] * scale, curve[1], color=colours[g], linewidth=1.6, label=label, zorder=3)
             line.set_gid(f"curve-{metric}-{g}")
         ax.set_ylabel(metric)
         ax.grid(alpha=0.3)
-    axes[-1].set_xlabel("frames")
-    axes[-1].xaxis.set_major_formatter(ticker.EngFormatter(sep=""))
+    axes[-1].set_xlabel(x_label)
+    if request.x == "frames":
+        axes[-1].xaxis.set_major_formatter(ticker.EngFormatter(sep=""))
     window = next(iter(windows)) if len(windows) == 1 else "(N)"  # then each label says its N
     title = f"lines: mean of the last {window} episodes; points: episodes"
     if request.mean:
@@ -356,6 +373,7 @@ def plot_runs(
     smooth: int | None = None,
     labels: Sequence[str] | None = None,
     mean: bool = False,
+    x: str = "frames",
 ) -> list[Path]:
     """Learning curves of ``runs`` on one figure, one panel per metric, one colour per run (or,
     with ``mean``, per label: the runs that share it averaged).
@@ -369,6 +387,8 @@ def plot_runs(
         labels: the legend's name of each run (default its folder's name).
         mean: draw the runs that share a label as one curve, the mean of their moving averages
             over the frames they all cover, shaded from the lowest run to the highest.
+        x: what the curves are drawn against: "frames", or "wall_s" (the run's wall time, in
+            minutes on the axis: learning per CPU-hour).
 
     Returns:
         The PNG's and the SVG's paths.
@@ -376,4 +396,4 @@ def plot_runs(
     Raises:
         PlotInputError: bad input, naming the parameter; nothing is written.
     """
-    return draw(prepare(runs, out, metrics, smooth, labels, mean))
+    return draw(prepare(runs, out, metrics, smooth, labels, mean, x))

@@ -41,6 +41,10 @@ class A3CConfig:
                                "environments each worker steps side by side, inferred "
                                "together"] = 8  # fmt: skip
     frames: Annotated[int, Check(1, 10**10), "ticks to train, frame skip counted"] = 1_000_000
+    # A budget of wall time: runs compared per CPU-hour are given the same time, not frames.
+    wall_time_s: Annotated[float, Check(0.0, 1e8),
+                           "stop once the run has trained this many seconds of wall time, its "
+                           "resumed sessions counted (0: the frames alone decide)"] = 0.0  # fmt: skip
     seed: Annotated[int, Check(0, 2**31 - 1), "the run's seed"] = 0
     # The learner: "a3c", the paper's (Algorithm 2: each worker's n-step rollout is one gradient
     # pushed into the shared model); "ppo", each worker's rollout learnt over several epochs of

@@ -28,9 +28,9 @@ from hpsp.training.a3c.config import A3CConfig, saved_config
 log = logging.getLogger(__name__)
 UPDATE_FIELDS = ("update", "frames", "worker", "steps", "policy_loss", "value_loss", "entropy",
                  "grad_norm", "skipped", "fps", "restarts", "kickstart", "gradients",
-                 "clip_fraction", "approx_kl")  # fmt: skip
+                 "clip_fraction", "approx_kl", "wall_s")  # fmt: skip
 EPISODE_FIELDS = ("frames", "worker", "seed", "return", "length", "outcome", "kills", "deaths",
-                  "hits", "shots", "task_time_s", "episode_time_s")  # fmt: skip
+                  "hits", "shots", "task_time_s", "episode_time_s", "wall_s")  # fmt: skip
 
 
 def episode_fields(envs: list) -> tuple[str, ...]:

@@ -191,6 +191,7 @@ class RunState:
         self.best = float(payload.get("best_eval_return", -math.inf))
         self.frames0 = int(payload.get("frames", 0))
         self.updates0 = int(payload.get("updates", 0))
+        self.seconds0 = float(payload.get("seconds", 0.0))  # wall time trained before
         self.folder = RunFolder(run, fields)
         self.returns: deque[float] = deque(maxlen=RECENT)
         self.kills: deque[float] = deque(maxlen=RECENT)
@@ -203,6 +204,11 @@ class RunState:
         )
         self.next_checkpoint = self.frames0 + cfg.checkpoint_every_frames
         self.next_eval = self.frames0 + cfg.eval_every_frames
+
+    def wall_s(self) -> float:
+        """The run's wall time so far, the sessions it was resumed from counted (the logs'
+        wall_s: learning per CPU-hour is read there)."""
+        return self.seconds0 + time.perf_counter() - self.started
 
     def seed(self, rank: int) -> int:
         """The seed of worker ``rank``'s current incarnation."""
@@ -238,7 +244,7 @@ class RunState:
                         skipped)  # fmt: skip
         self.folder.updates_log.write(stats | {
             "update": updates, "frames": frames, "worker": rank, "skipped": int(skipped),
-            "fps": round(fps, 1), "restarts": self.restarts,
+            "fps": round(fps, 1), "restarts": self.restarts, "wall_s": round(self.wall_s(), 2),
         })  # fmt: skip
         for key in ("policy_loss", "value_loss", "entropy", "grad_norm"):
             if stats["gradients"]:
@@ -253,7 +259,9 @@ class RunState:
         self.kills.append(kills)
         if len(self.first) < RECENT:
             self.first.append((ret, kills))
-        self.folder.episodes_log.write({"frames": frames, "worker": rank} | episode)
+        self.folder.episodes_log.write(
+            {"frames": frames, "worker": rank, "wall_s": round(self.wall_s(), 2)} | episode
+        )
         for key, value in episode.items():
             if key in ("return", "length", "kills", "deaths", "hits", "shots") or key.startswith(
                 "reward_"
@@ -280,6 +288,7 @@ class RunState:
             incarnations=list(self.incarnations),
             rng={"main": torch.get_rng_state(), "workers": [_plain(r) for r in self.rng]},
             best_eval_return=self.best,
+            seconds=self.wall_s(),
             config=self.cfg.as_dict(),
         )
 
@@ -552,7 +561,7 @@ def _drive(cfg: A3CConfig, pool: WorkerPool, state: RunState) -> dict:
                 state.receive(message)
             state.on_schedule(pool)
             pool.replace_dead()
-            if pool.finished():
+            if pool.finished() or 0 < cfg.wall_time_s <= state.wall_s():
                 finished = True
                 break
         interrupted = not finished

@@ -9,7 +9,7 @@ from hpsp.training.commands import UsageError, output_dir
 
 # The option that gives each parameter of hpsp.training.plots.prepare, to name it in errors.
 OPTIONS = {"runs": "RUN", "out": "--out", "metrics": "--metric", "smooth": "--smooth",
-           "labels": "--label"}  # fmt: skip
+           "labels": "--label", "x": "--x"}  # fmt: skip
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -38,6 +38,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="draw the runs that share a --label (seeds of one configuration) as one "
                    "curve: the mean of their moving averages over the frames they all cover, "
                    "shaded from the lowest run to the highest")  # fmt: skip
+    p.add_argument("--x", choices=("frames", "wall_s"), default="frames",
+                   help="draw against frames (default) or the runs' wall time (wall_s, in "
+                   "minutes: learning per CPU-hour)")  # fmt: skip
     p.set_defaults(func=run, prog=p.prog)
 
 
@@ -52,6 +55,7 @@ def run(args: argparse.Namespace) -> int:
             smooth=args.smooth,
             labels=args.label,
             mean=args.mean,
+            x=args.x,
         )
     except plots.PlotInputError as e:
         raise UsageError(f"{OPTIONS[e.parameter]}: {e.reason}") from e
