@@ -1,4 +1,4 @@
-"""``hpsp train``: A3C training of the memory-decision agent on a scenario (paper Algorithm 2)."""
+"""``hpsp train``: A3C (paper Algorithm 2) or PPO training of the memory-decision agent."""
 
 from __future__ import annotations
 
@@ -16,9 +16,10 @@ def register(sub: argparse._SubParsersAction) -> None:
 
     p = sub.add_parser(
         "train",
-        help="train the memory-decision agent with A3C",
-        description="Trains the MDSL-A memory-decision network with A3C: WORKERS processes, "
-        "each with its own environments, around one shared model. The run folder gets "
+        help="train the memory-decision agent with A3C or PPO",
+        description="Trains the MDSL-A memory-decision network with A3C (the paper's) or PPO "
+        "(--algo ppo): WORKERS processes, each with its own environments, around one shared "
+        "model. The run folder gets "
         "config.json, updates.csv, episodes.csv, TensorBoard logs in tb/, and the checkpoints "
         "latest.pt, previous.pt and best.pt (the best evaluation, --eval-mode; use it as a policy: "
         "--slot blue_0=ckpt:RUN/best.pt). Ctrl-C writes a checkpoint; --resume continues from "
