@@ -36,6 +36,13 @@ class A3CConfig:
     mix: Annotated[tuple[str, ...], Arg(metavar="SCENARIO[,SCENARIO]"),
                    "scenarios whose episodes a worker's environments play in turn with the "
                    "scenario's; best.pt's evaluations play the scenario"] = ()  # fmt: skip
+    # A curriculum (assets/curricula/<name>.toml or a path): the scenarios the run trains in,
+    # in stages, each until the learner's kills earn the next (training/a3c/curriculum.py); the
+    # scenario is the one best.pt's evaluations play (the task the stages lead to).
+    curriculum: Annotated[str, Arg(metavar="NAME"),
+                          "train in a curriculum's stages (assets/curricula), each until its "
+                          "kill rate earns the next; best.pt's evaluations play the "
+                          "scenario"] = ""  # fmt: skip
     workers: Annotated[int, Check(1, 64), "worker processes"] = 2
     envs_per_worker: Annotated[int, Check(1, 64),
                                "environments each worker steps side by side, inferred "
@@ -183,6 +190,9 @@ class A3CConfig:
                 f"exceed kickstart_coef ({self.kickstart_coef:g})"
             )
         _check_rewards(self.rewards)
+        if self.curriculum and self.mix:
+            raise SpecError("curriculum", "a run trains in a curriculum's stages or in a mix of "
+                            "scenarios, not both")  # fmt: skip
         if self.algo != "ppo":
             for name in PPO_ONLY:
                 if getattr(self, name) != _DEFAULTS[name]:
@@ -227,7 +237,14 @@ def check_scenarios(cfg: A3CConfig) -> None:
 
     with refuse("scenario", ScenarioError):
         load_scenario(cfg.scenario)
-    for field, name in [("scenario", cfg.scenario)] + [("mix", m) for m in cfg.mix]:
+    stages = ()
+    if cfg.curriculum:
+        from hpsp.training.a3c.curriculum import load_curriculum
+
+        with refuse("curriculum", ValueError):
+            stages = load_curriculum(cfg.curriculum).scenarios
+    named = [("scenario", cfg.scenario)] + [("mix", m) for m in cfg.mix]
+    for field, name in named + [("curriculum", s) for s in stages]:
         with refuse("slots" if field == "scenario" else field, ScenarioError):
             learned = load_scenario(name, policies=cfg.slots).learned_slots
         if len(learned) != 1:
@@ -276,6 +293,16 @@ PRESETS: dict[str, dict[str, Any]] = {
 def kickstart_balanced_branches(cfg: A3CConfig) -> tuple[int, ...]:
     """The indices of the action branches kickstart_balance names."""
     return branch_indices(cfg.kickstart_balance)
+
+
+def stage_scenarios(cfg: A3CConfig, stage: int = 0) -> tuple[str, ...]:
+    """The scenarios a worker's environments play, in turn, in the curriculum's ``stage``
+    (its one scenario), or without a curriculum the run's (``run_scenarios``)."""
+    if not cfg.curriculum:
+        return run_scenarios(cfg)
+    from hpsp.training.a3c.curriculum import load_curriculum
+
+    return (load_curriculum(cfg.curriculum).stages[stage].scenario,)
 
 
 def run_scenarios(cfg: A3CConfig) -> tuple[str, ...]:

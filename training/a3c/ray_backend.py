@@ -94,21 +94,24 @@ class WorkerActor:
     def pid(self) -> int:
         return os.getpid()
 
-    def _start(self, seed: int, rng: dict | None) -> None:
+    def _start(self, seed: int, rng: dict | None, stage: int) -> None:
         if self.worker is not None:
             self.worker.close()
-        self.worker = make_worker(self.cfg, self.net_cfg, seed, rng)
+        self.worker = make_worker(self.cfg, self.net_cfg, seed, rng, stage)
 
-    def step(self, start: tuple[int, dict | None] | None = None) -> list[tuple]:
+    def step(self, start: tuple[int, dict | None] | None = None, stage: int = 0) -> list[tuple]:
         """One rollout (after building the worker from ``start``, its seed and random streams,
-        when given): the messages a local worker would queue for it."""
+        when given) in the curriculum's ``stage``: the messages a local worker would queue for
+        it."""
         import ray
 
         if self.restarted:
             self.restarted = False
             return RESTARTED
         if start is not None:
-            self._start(*start)
+            self._start(*start, stage)
+        elif self.worker.stage is not None and self.worker.stage != stage:
+            self.worker.enter_stage(stage, trainer.env_maker(self.cfg, stage))
         started = time.perf_counter()
         worker = self.worker
         def weights():
@@ -153,6 +156,7 @@ class RayWorkers:
         self.net = net  # the driver's copy, which snapshots load for checkpoints and evaluations
         self.frames, self.updates = state.frames0, state.updates0
         self.stopping = False
+        self.stage = state.stage
         name = f"hpsp-parameter-server-{uuid.uuid4().hex}"
         self.server = (
             ray.remote(ParameterServer)
@@ -171,7 +175,7 @@ class RayWorkers:
                 self._submit(rank, (state.seed(rank), state.rng[rank]))
 
     def _submit(self, rank: int, start: tuple[int, dict | None] | None = None) -> None:
-        self.pending[self.actors[rank].step.remote(start)] = rank
+        self.pending[self.actors[rank].step.remote(start, self.stage)] = rank
 
     def receive(self, timeout_s: float) -> list[UpdateReport | EpisodeReport]:
         ray = self.ray
@@ -211,6 +215,9 @@ class RayWorkers:
 
     def stop(self) -> None:
         self.stopping = True
+
+    def set_stage(self, stage: int) -> None:
+        self.stage = stage
 
     def running(self) -> bool:
         return bool(self.pending)

@@ -33,13 +33,15 @@ EPISODE_FIELDS = ("frames", "worker", "seed", "return", "length", "outcome", "ki
                   "hits", "shots", "task_time_s", "episode_time_s", "wall_s")  # fmt: skip
 
 
-def episode_fields(envs: list) -> tuple[str, ...]:
-    """episodes.csv's columns: the fixed ones, the scenario where several are mixed, then each
-    reward term a scenario of the run weighs (``envs``: one environment of each)."""
+def episode_fields(envs: list, curriculum: bool = False) -> tuple[str, ...]:
+    """episodes.csv's columns: the fixed ones, the scenario where several are mixed, the
+    curriculum's stage in a run with one, then each reward term a scenario of the run weighs
+    (``envs``: one environment of each)."""
     weights = [dataclasses.asdict(env.unwrapped.scenario.rewards) for env in envs]
     terms = [f"reward_{k}" for w in weights for k, v in w.items() if v]
     mixed = ("scenario",) if len(envs) > 1 else ()
-    return EPISODE_FIELDS + mixed + tuple(dict.fromkeys(terms))
+    staged = ("stage",) if curriculum else ()
+    return EPISODE_FIELDS + mixed + staged + tuple(dict.fromkeys(terms))
 
 
 def load_training_checkpoint(run: Path) -> tuple[dict, Path]:

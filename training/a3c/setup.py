@@ -22,16 +22,17 @@ import numpy as np
 
 from hpsp.agents.mdsl.network import MemoryDecisionNetwork, NetworkConfig, load_matching
 from hpsp.agents.mdsl.policy import load_network
-from hpsp.training.a3c.config import A3CConfig, run_scenarios
+from hpsp.training.a3c.config import A3CConfig, run_scenarios, stage_scenarios
 
 # Greedy evaluation episodes for best.pt are seeded here; training episodes draw theirs at random.
 EVAL_SEED = 2_000_000_000
 
 
-def make_env(cfg: A3CConfig, index: int = 0):
+def make_env(cfg: A3CConfig, index: int = 0, stage: int | None = None):
     """A worker's environment ``index``: it plays the index-th of the run's scenarios, in turn
-    (the scenario, then its mix's)."""
-    scenarios = run_scenarios(cfg)
+    (the scenario, then its mix's), or the curriculum's ``stage`` (None: the run's scenario,
+    as evaluations play it)."""
+    scenarios = run_scenarios(cfg) if stage is None else stage_scenarios(cfg, stage)
     return scenario_env(scenarios[index % len(scenarios)], render=cfg.render, audio=cfg.use_audio,
                         policies=cfg.slots, rewards=cfg.rewards,
                         regenerate_every=cfg.regenerate_every)  # fmt: skip
@@ -59,19 +60,25 @@ def scenario_env(
 
 @contextlib.contextmanager
 def run_envs(cfg: A3CConfig) -> Iterator[list]:
-    """One environment of each of the run's scenarios, the scenario's first, closed on leaving;
-    ValueError, naming 'mix', where a mixed scenario's spaces or frame skip are not the
-    scenario's (one network acts in all of them, and the frames are counted alike)."""
+    """One environment of each of the run's scenarios, the scenario's first (then its mix's, or
+    each of its curriculum's stages), closed on leaving; ValueError, naming 'mix' or
+    'curriculum', where a scenario's spaces or frame skip are not the scenario's (one network
+    acts in all of them, and the frames are counted alike)."""
     envs = [make_env(cfg, k) for k in range(len(run_scenarios(cfg)))]
     try:
-        _check_mix(envs)
+        if cfg.curriculum:
+            from hpsp.training.a3c.curriculum import load_curriculum
+
+            for stage in range(len(load_curriculum(cfg.curriculum).stages)):
+                envs.append(make_env(cfg, 0, stage))
+        _check_mix(envs, "curriculum" if cfg.curriculum else "mix")
         yield envs
     finally:
         for env in envs:
             env.close()
 
 
-def _check_mix(envs: list) -> None:
+def _check_mix(envs: list, field: str) -> None:
     first = envs[0].unwrapped
     for env in envs[1:]:
         env = env.unwrapped
@@ -93,7 +100,7 @@ def _check_mix(envs: list) -> None:
                     else f"{b} against {a}"
                 )
                 raise ValueError(
-                    f"A3CConfig: parameter 'mix': scenario '{env.scenario.name}' has another "
+                    f"A3CConfig: parameter '{field}': scenario '{env.scenario.name}' has another "
                     f"{what} than '{first.scenario.name}' (differing: {differ})"
                 )
 

@@ -82,16 +82,26 @@ class Shared:
     frames: Any  # multiprocessing Value
     updates: Any
     stop: Any  # multiprocessing Event
+    stage: Any  # multiprocessing Value: the curriculum's stage the workers play
 
 
-def make_worker(cfg: A3CConfig, net_cfg: NetworkConfig, seed: int, rng: dict | None = None):
-    """A run's A3C worker unit (its environments and its copy of the network), continuing the
-    random streams ``rng`` when given; the same for a local process and a Ray actor."""
+def env_maker(cfg: A3CConfig, stage: int | None) -> Callable[[], Any]:
+    """What builds a worker's environments one after another: the k-th plays the k-th of the
+    run's scenarios in turn, or the curriculum's ``stage``."""
+    indices = itertools.count()
+    return lambda: make_env(cfg, next(indices), stage)
+
+
+def make_worker(cfg: A3CConfig, net_cfg: NetworkConfig, seed: int, rng: dict | None = None,
+                stage: int = 0):  # fmt: skip
+    """A run's worker unit (its environments and its copy of the network), continuing the
+    random streams ``rng`` when given, in the curriculum's ``stage`` where the run has one; the
+    same for a local process and a Ray actor."""
     from hpsp.training.a3c.worker import Worker
 
-    indices = itertools.count()  # the Worker builds its environments one after another
+    stage = stage if cfg.curriculum else None
     worker = Worker(
-        lambda: make_env(cfg, next(indices)),
+        env_maker(cfg, stage),
         lambda: local_network(net_cfg, freeze_encoders=cfg.freeze_encoders),
         seed=seed,
         n_steps=rollout_steps(cfg),
@@ -104,6 +114,7 @@ def make_worker(cfg: A3CConfig, net_cfg: NetworkConfig, seed: int, rng: dict | N
         balanced=kickstart_balanced_branches(cfg),
         taught=kickstart_taught_branches(cfg),
         ppo=ppo_settings(cfg),
+        stage=stage,
     )
     if rng is not None:
         worker.set_rng_state(rng)
@@ -134,7 +145,7 @@ def _work(rank: int, seed: int, rng: dict | None, core, cfg: A3CConfig, shared: 
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the main process's to handle
     enter_worker(core)
     torch.set_num_threads(1)
-    worker = make_worker(cfg, shared.net.cfg, seed, rng)
+    worker = make_worker(cfg, shared.net.cfg, seed, rng, shared.stage.value)
     frame_skip = worker.frame_skip
     parent = mp.parent_process()
     started = time.perf_counter()
@@ -149,6 +160,9 @@ def _work(rank: int, seed: int, rng: dict | None, core, cfg: A3CConfig, shared: 
             shared.updates.value += 1
 
     while not shared.stop.is_set() and shared.frames.value < cfg.frames and parent.is_alive():
+        if worker.stage is not None and worker.stage != shared.stage.value:
+            stage = shared.stage.value
+            worker.enter_stage(stage, env_maker(cfg, stage))
         worker.pull(shared.net.state_dict())
         worker.kickstart_weight = kickstart_weight(cfg, shared.frames.value)
         stats = worker.learn(push, shared.net.state_dict)
@@ -192,6 +206,11 @@ class RunState:
         self.frames0 = int(payload.get("frames", 0))
         self.updates0 = int(payload.get("updates", 0))
         self.seconds0 = float(payload.get("seconds", 0.0))  # wall time trained before
+        self.promotion = None
+        if cfg.curriculum:
+            from hpsp.training.a3c.curriculum import Promotion, load_curriculum
+
+            self.promotion = Promotion(load_curriculum(cfg.curriculum), payload.get("stage", 0))
         self.folder = RunFolder(run, fields)
         self.returns: deque[float] = deque(maxlen=RECENT)
         self.kills: deque[float] = deque(maxlen=RECENT)
@@ -259,6 +278,11 @@ class RunState:
         self.kills.append(kills)
         if len(self.first) < RECENT:
             self.first.append((ret, kills))
+        if self.promotion is not None and self.promotion.episode(int(episode["stage"]), kills):
+            stage = self.promotion.stage
+            scenario = self.promotion.curriculum.stages[stage].scenario
+            log.warning("curriculum: stage %d (%s) from %d frames on", stage, scenario, frames)
+            self.folder.tb.add_scalar("curriculum/stage", stage, frames)
         self.folder.episodes_log.write(
             {"frames": frames, "worker": rank, "wall_s": round(self.wall_s(), 2)} | episode
         )
@@ -268,8 +292,15 @@ class RunState:
             ):
                 self.folder.tb.add_scalar(f"episode/{key}", float(value), frames)
 
+    @property
+    def stage(self) -> int:
+        """The curriculum's stage the workers are to play (0 without one)."""
+        return 0 if self.promotion is None else self.promotion.stage
+
     def on_schedule(self, pool: WorkerPool) -> None:
-        """Checkpoints and evaluates when the frames say it is time."""
+        """Moves the workers on to the curriculum's stage; checkpoints and evaluates when the
+        frames say it is time."""
+        pool.set_stage(self.stage)
         frames, _ = pool.counters()
         if frames >= self.next_checkpoint:
             self.checkpoint(pool.snapshot())
@@ -289,6 +320,7 @@ class RunState:
             rng={"main": torch.get_rng_state(), "workers": [_plain(r) for r in self.rng]},
             best_eval_return=self.best,
             seconds=self.wall_s(),
+            stage=self.stage,
             config=self.cfg.as_dict(),
         )
 
@@ -355,6 +387,9 @@ class WorkerPool(Protocol):
     def finished(self) -> bool:
         """The frames are done and every worker has stopped."""
 
+    def set_stage(self, stage: int) -> None:
+        """The curriculum's stage each worker plays from its next rollout on."""
+
     def stop(self) -> None:
         """Tells the workers to stop after their rollout."""
 
@@ -387,6 +422,7 @@ class LocalWorkers:
             self.ctx.Value("q", state.frames0),
             self.ctx.Value("q", state.updates0),
             self.ctx.Event(),
+            self.ctx.Value("i", state.stage),
         )
         self.out = self.ctx.Queue()
         self.cores = worker_cores(cfg.workers)
@@ -421,6 +457,9 @@ class LocalWorkers:
 
     def stop(self) -> None:
         self.shared.stop.set()
+
+    def set_stage(self, stage: int) -> None:
+        self.shared.stage.value = stage
 
     def running(self) -> bool:
         return any(p.is_alive() for p in self.procs)
@@ -533,7 +572,7 @@ def train(
             if payload is None
             else local_network(network_config(spec, env), freeze_encoders=cfg.freeze_encoders)
         )
-        fields = episode_fields(envs)
+        fields = episode_fields(envs, curriculum=bool(cfg.curriculum))
     if payload is not None:
         net.load_state_dict(payload["model"])
     optimizer = make_optimizer(cfg, net)

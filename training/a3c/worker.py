@@ -128,6 +128,8 @@ class Worker:
         taught: the branches that term covers (None: every one).
         ppo: PPO's settings (None: A3C): ``learn`` then takes several epochs of minibatches
             over each rollout, with GAE's advantages in place of the n-step returns'.
+        stage: the curriculum stage ``make_env``'s environments play (None: no curriculum);
+            each episode's record says it, and ``enter_stage`` moves the worker on.
     """
 
     def __init__(
@@ -145,9 +147,11 @@ class Worker:
         balanced: tuple[int, ...] = (),
         taught: tuple[int, ...] | None = None,
         ppo: PPOSettings | None = None,
+        stage: int | None = None,
     ):
         if num_envs < 1:
             raise ValueError(f"num_envs must be at least 1, got {num_envs}")
+        self.stage, self.teacher = stage, teacher
         self.envs = [make_env() for _ in range(num_envs)]
         self.teachers = [learned_slot_policy(env, teacher) for env in self.envs] if teacher else []
         self.kickstart_weight = 0.0
@@ -162,16 +166,31 @@ class Worker:
             max_grad_norm,
         )
         self.generator = torch.Generator().manual_seed(seed)
-        # Environment k's episodes are seeded apart from its neighbours'.
+        self._start_episodes(seed)
+        # Seconds spent so far in each part of a rollout (benchmarks/train.py reads them):
+        # stepping, acting (inference), and the gradient pass (batched forward and backward).
+        self.seconds = {"env": 0.0, "forward": 0.0, "backward": 0.0}
+
+    def _start_episodes(self, seed: int) -> None:
+        """Every environment's first episode, environment k's seeded apart from its
+        neighbours', and an empty memory."""
         self.obs, self.episodes = [], []
         for k, env in enumerate(self.envs):
             obs, info = env.reset(seed=seed + 7919 * k)
             self.obs.append(obs)
             self.episodes.append(self._new_episode(k, info))
-        self.memory = self.net.initial_memory(num_envs)
-        # Seconds spent so far in each part of a rollout (benchmarks/train.py reads them):
-        # stepping, acting (inference), and the gradient pass (batched forward and backward).
-        self.seconds = {"env": 0.0, "forward": 0.0, "backward": 0.0}
+        self.memory = self.net.initial_memory(len(self.envs))
+
+    def enter_stage(self, stage: int, make_env: Callable[[], object]) -> None:
+        """Goes on to curriculum ``stage``: its environments replace the worker's (the
+        episodes under way are dropped), seeded from the worker's action stream."""
+        for env in self.envs:
+            env.close()
+        self.stage = stage
+        self.envs = [make_env() for _ in self.envs]
+        if self.teacher:
+            self.teachers = [learned_slot_policy(env, self.teacher) for env in self.envs]
+        self._start_episodes(int(torch.randint(2**30, (1,), generator=self.generator)))
 
     def rng_state(self) -> dict:
         """The worker's random streams (its action sampling and each environment's) as plain
@@ -314,7 +333,8 @@ class Worker:
         if self.teachers:
             self.teachers[k].reset(reset_info.get("seed"))
         scenario = self.envs[k].unwrapped.scenario.name  # episodes.csv's where runs mix some
-        return {"seed": reset_info.get("seed"), "scenario": scenario, "return": 0.0, "length": 0}
+        record = {"seed": reset_info.get("seed"), "scenario": scenario, "return": 0.0, "length": 0}
+        return record if self.stage is None else record | {"stage": self.stage}
 
     def gradients(self, rollout: Rollout) -> tuple[list[torch.Tensor | None], RolloutStats]:
         """The A3C loss's gradients (one tensor per parameter, in ``parameters()`` order) over
