@@ -33,6 +33,7 @@ from hpsp.platform.sim.footsteps import Footsteps
 from hpsp.platform.sim.hearing import Hearing
 from hpsp.platform.sim.sight import Sight
 from hpsp.platform.sim.simulation import Simulation
+from hpsp.platform.sim.sounds import shared_bank
 from hpsp.platform.timebase import audio_samples, step_s
 from hpsp.platform.world import GENERATORS
 from hpsp.platform.world.compile import World, compile_plan
@@ -164,7 +165,7 @@ class Match:
             listeners=range(len(agents)),
             mixed=mixed,
             reverb=s.observation.reverb,
-            bank=self._bank,
+            bank=self._bank or shared_bank(s.observation.audio_rate, layout_seed),
         )
         self._bank = self.acoustics.bank
         self.hearing = Hearing(self.acoustics)

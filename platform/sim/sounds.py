@@ -252,6 +252,21 @@ def synthesize(key: str, take: int, rate_hz: int, seed: int = 0) -> np.ndarray:
     return x.astype(np.float32)
 
 
+_SHARED_BANKS: dict[tuple[int, int], SoundBank] = {}
+
+
+def shared_bank(rate_hz: int, seed: int) -> SoundBank:
+    """This process's ``SoundBank`` of a rate and seed, made on first use: the environments
+    a training worker steps side by side share one synthesis and one copy of its waveforms
+    (eight banks of the same sounds made each its own and held eight copies, a cost in time and
+    in cache; the waveforms are the same, as the seed fixes them)."""
+    key = (int(rate_hz), int(seed))
+    bank = _SHARED_BANKS.get(key)
+    if bank is None:
+        bank = _SHARED_BANKS[key] = SoundBank(*key)
+    return bank
+
+
 def user_cache_dir() -> Path:
     """Where waveforms may be cached on disk: $XDG_CACHE_HOME/hpsp/sounds (or ~/.cache)."""
     base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")

@@ -99,3 +99,21 @@ def test_the_disk_cache_round_trips_and_the_memory_cache_reuses(tmp_path):
     second = SoundBank(11025, seed=3, cache_dir=tmp_path)
     np.testing.assert_array_equal(second.waveform("impact:wood", 2), a)
     np.testing.assert_array_equal(a, synthesize("impact:wood", 2, 11025, seed=3))
+
+
+def test_environments_in_one_process_share_a_bank_of_their_rate_and_seed():
+    """A worker's environments synthesise each sound once, and hear what a bank of their own
+    would have made."""
+    from hpsp.platform.env.gym_env import HpspEnv
+    from hpsp.platform.sim.sounds import SoundBank, shared_bank
+
+    envs = [HpspEnv("arena-deathmatch", render=False) for _ in range(2)]
+    try:
+        banks = [env.unwrapped.match.acoustics.bank for env in envs]
+        assert banks[0] is banks[1] is shared_bank(banks[0].rate_hz, banks[0].seed)
+        own = SoundBank(banks[0].rate_hz, banks[0].seed)
+        assert np.array_equal(banks[0].waveform("shot:rifle"), own.waveform("shot:rifle"))
+        assert shared_bank(banks[0].rate_hz, banks[0].seed + 1) is not banks[0]
+    finally:
+        for env in envs:
+            env.close()
