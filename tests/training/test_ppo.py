@@ -270,3 +270,4 @@ def test_a_wall_time_budget_ends_the_run_as_finished(tmp_path):
     summary = train(make_config(frames=10**9, wall_time_s=8, **SMALL), tmp_path, progress=False)
     assert not summary["interrupted"] and summary["frames"] < 10**9
     assert torch.load(tmp_path / "latest.pt", weights_only=True)["seconds"] >= 8
+

@@ -134,3 +134,17 @@ def test_hpsp_train_refuses_an_address_without_the_ray_backend_before_any_work(t
     )  # fmt: skip
     assert out.returncode == 2 and "--address: give it with backend ray" in out.stderr
     assert not (tmp_path / "run" / "config.json").exists()
+
+
+@pytest.mark.slow
+def test_a_ppo_run_on_ray_pushes_each_minibatch_and_resumes_locally(tmp_path, ray_cluster):
+    ppo = SMALL | {"algo": "ppo", "n_steps": 8, "minibatches": 2}
+    summary = train_on_ray(make_config(frames=300, **ppo), tmp_path, progress=False)
+    updates = rows(tmp_path / "updates.csv")
+    assert {u["worker"] for u in updates} == {"0", "1"}
+    assert all(int(u["gradients"]) == 4 for u in updates), "2 epochs of 2 minibatches"
+    # The parameter server counts every minibatch's push.
+    assert summary["updates"] == sum(int(u["gradients"]) for u in updates)
+    more = train(make_config(frames=summary["frames"] + 200, **ppo), tmp_path, resume=True,
+                 progress=False)  # fmt: skip
+    assert more["updates"] > summary["updates"]
