@@ -114,16 +114,23 @@ class WorkerActor:
             self.worker.enter_stage(stage, trainer.env_maker(self.cfg, stage))
         started = time.perf_counter()
         worker = self.worker
-        def weights():
-            return ray.get(self.server.weights.remote())
+        # A gradient waits for the next pull or for the rollout's frames: the last one goes with
+        # the frames in one call, so the counters a report gives belong together.
+        held: list = []
 
         def push(grads):
-            ray.get(self.server.push.remote(grads, 0))
+            held.append(grads)
+
+        def weights():
+            while held:
+                ray.get(self.server.push.remote(held.pop(0), 0))
+            return ray.get(self.server.weights.remote())
 
         worker.pull(weights())
         worker.kickstart_weight = kickstart_weight(self.cfg, self.frames)
         stats = worker.learn(push, weights)
-        frames, updates = ray.get(self.server.push.remote(None, stats.steps * worker.frame_skip))
+        last = held.pop() if held else None
+        frames, updates = ray.get(self.server.push.remote(last, stats.steps * worker.frame_skip))
         self.frames = frames
         fps = stats.steps * worker.frame_skip / max(time.perf_counter() - started, 1e-9)
         update = UpdateReport(self.rank, frames, fps, trainer.update_summary(stats),
