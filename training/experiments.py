@@ -397,6 +397,9 @@ def steps(plan: Plan, replay: Collection[str] = ()) -> list[tuple[str, str, str]
         done = plan.frames_done(r.name)
         what = ("done" if plan.run_done(r) else f"resume at {done:,} of {r.frames:,} frames"
                 if done else f"train {r.frames:,} frames")  # fmt: skip
+        budget = float(r.options.get("wall_time_s", 0.0))
+        if budget and what != "done":
+            what += f" or {budget:,.0f} s of wall time, which comes first"
         out.append(("run", r.name, what))
     for e in plan.exp.evaluations:
         what = f"compare {e.a} (A) with {e.b} (B), {e.trials} trials"
