@@ -339,3 +339,21 @@ def test_a_mean_is_refused_without_shared_labels_or_common_frames(tmp_path, caps
     line = refused_by_hpsp_plot(capsys, *runs, "--label", "x", "--label", "x")
     assert "RUN: the runs labelled 'x' cover no frames together" in line, line
     assert not (tmp_path / "bad").exists()
+
+
+def test_curves_against_wall_time_sort_and_draw_by_it_and_a_log_without_it_is_refused(tmp_path):
+    rows = episodes(20, float)
+    for i, row in enumerate(rows):
+        row["wall_s"] = 120.0 - 6 * i  # out of frames' order: the curve follows wall time
+    log = read_run(make_run(tmp_path / "r", rows), x="wall_s")
+    xs, values = log.curve("return")
+    assert list(xs) == sorted(xs) and values[0] == 19.0 and "wall_s" not in log.metrics
+    paths = plot_runs([tmp_path / "r"], tmp_path / "w.png", x="wall_s")
+    assert "wall time, minutes" in paths[1].read_text()
+    old = [{k: v for k, v in row.items() if k != "wall_s"} for row in episodes(5, float)]
+    make_run(tmp_path / "old", old, header=tuple(f for f in EPISODE_FIELDS if f != "wall_s"))
+    with pytest.raises(PlotInputError, match="no numeric 'wall_s' column") as e:
+        prepare([tmp_path / "old"], tmp_path / "o.png", x="wall_s")
+    assert e.value.parameter == "x"
+    with pytest.raises(PlotInputError, match="must be one of frames, wall_s"):
+        read_run(tmp_path / "r", x="seconds")
