@@ -192,6 +192,15 @@ def test_options_ppo_alone_reads_are_refused_for_a3c_naming_them():
     assert rollout_steps(make_config(algo="ppo", n_steps=7)) == 7
 
 
+def test_a_run_saved_before_the_choice_of_algorithm_resumes_as_a3c():
+    from hpsp.training.a3c.config import saved_config
+
+    saved = make_config(algo="a3c").as_dict()
+    del saved["algo"]
+    assert saved_config(saved).algo == "a3c"
+    assert saved_config(make_config(algo="ppo").as_dict()).algo == "ppo"
+
+
 def test_hpsp_train_refuses_a_ppo_option_for_a3c_by_its_option(tmp_path):
     import subprocess
     import sys

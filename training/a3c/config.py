@@ -345,6 +345,7 @@ LISTS = ("mix", "kickstart_balance", "kickstart_branches")  # once comma separat
 def saved_config(values: dict[str, Any]) -> A3CConfig:
     """The config a run saved (its config.json, its checkpoints'), in today's fields."""
     values = {FORMER_FIELDS.get(k, k): v for k, v in values.items()}
+    values.setdefault("algo", "a3c")  # saved before there was a choice: A3C's
     for key in LISTS:
         if isinstance(values.get(key), str):
             values[key] = tuple(n.strip() for n in values[key].split(",") if n.strip())
