@@ -46,7 +46,7 @@ scenario = "basic"
 
 def test_the_shipped_curriculum_loads_and_leads_to_the_deathmatchs_bots():
     c = load_curriculum("arena-fighter")
-    assert c.scenarios == ("arena-fighter-1", "arena-fighter-2", "arena-hunt")
+    assert c.scenarios == ("arena-fighter-1", "arena-fighter-2", "arena-fighter-3")
     assert [s.promote_kills is None for s in c.stages] == [False, False, True]
 
 
