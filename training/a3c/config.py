@@ -18,14 +18,17 @@ PPO_ONLY = ("epochs", "minibatches", "clip_ratio", "gae_lambda", "value_clip")
 
 @dataclass(frozen=True)
 class A3CConfig:
-    """Everything a training run is made of; saved with the run and printed at its start.
+    """Everything a training run is made of, A3C's or PPO's (one table: the fields one
+    algorithm alone reads are refused for the other); saved with the run and printed at its
+    start.
 
     ``frames`` count simulation ticks (frame skip included), as the paper's figures do. The
-    defaults are what learned fastest here (docs/learning/README.md): Adam 3e-4 warmed up over
-    200 updates (RMSProp's first steps, with its statistics starting at zero, are ten times its
-    learning rate, and wrecked arena runs within 30 updates), 8 environments per worker
-    inferred together, 5-step rollouts, gradients clipped at 40, one head over the paper's
-    action combinations.
+    defaults are what learned fastest here (docs/learning/README.md): PPO (sooner than A3C at
+    equal wall time on basic and ViZDoom's basic), 2 epochs of 4 minibatches over 32-step
+    rollouts (A3C: 5 steps); Adam 3e-4 warmed up over 200 updates (RMSProp's first steps, with
+    its statistics starting at zero, are ten times its learning rate, and wrecked arena runs
+    within 30 updates), 8 environments per worker inferred together, gradients clipped at 40,
+    one head over the paper's action combinations.
     """
 
     scenario: Annotated[str, POSITIONAL, SCENARIO_HELP + " with one learned slot"] = "basic"
@@ -57,7 +60,9 @@ class A3CConfig:
     # pushed into the shared model); "ppo", each worker's rollout learnt over several epochs of
     # minibatches with the clipped surrogate and GAE, every minibatch's gradient pushed as A3C
     # pushes its one. The options under "PPO" below are read by ppo only.
-    algo: Annotated[str, Check(choices=ALGOS), "the learner: a3c (the paper's) or ppo"] = "a3c"
+    # PPO by default: at equal wall time on two cores it learnt basic and ViZDoom's basic sooner
+    # than A3C (docs/learning/README.md, the algo experiment).
+    algo: Annotated[str, Check(choices=ALGOS), "the learner: ppo, or a3c (the paper's)"] = "ppo"
     n_steps: Annotated[int, Check(1, 1000),
                        "steps per rollout and environment (none: "
                        f"{', '.join(f'{v} for {k}' for k, v in ROLLOUT_STEPS.items())})"
