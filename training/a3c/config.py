@@ -18,14 +18,17 @@ PPO_ONLY = ("epochs", "minibatches", "clip_ratio", "gae_lambda", "value_clip")
 
 @dataclass(frozen=True)
 class A3CConfig:
-    """Everything a training run is made of; saved with the run and printed at its start.
+    """Everything a training run is made of, A3C's or PPO's (one table: the fields one
+    algorithm alone reads are refused for the other); saved with the run and printed at its
+    start.
 
     ``frames`` count simulation ticks (frame skip included), as the paper's figures do. The
-    defaults are what learned fastest here (docs/learning/README.md): Adam 3e-4 warmed up over
-    200 updates (RMSProp's first steps, with its statistics starting at zero, are ten times its
-    learning rate, and wrecked arena runs within 30 updates), 8 environments per worker
-    inferred together, 5-step rollouts, gradients clipped at 40, one head over the paper's
-    action combinations.
+    defaults are what learned fastest here (docs/learning/README.md): PPO (sooner than A3C at
+    equal wall time on basic and ViZDoom's basic), 2 epochs of 4 minibatches over 32-step
+    rollouts (A3C: 5 steps); Adam 3e-4 warmed up over 200 updates (RMSProp's first steps, with
+    its statistics starting at zero, are ten times its learning rate, and wrecked arena runs
+    within 30 updates), 8 environments per worker inferred together, gradients clipped at 40,
+    one head over the paper's action combinations.
     """
 
     scenario: Annotated[str, POSITIONAL, SCENARIO_HELP + " with one learned slot"] = "basic"
@@ -36,6 +39,13 @@ class A3CConfig:
     mix: Annotated[tuple[str, ...], Arg(metavar="SCENARIO[,SCENARIO]"),
                    "scenarios whose episodes a worker's environments play in turn with the "
                    "scenario's; best.pt's evaluations play the scenario"] = ()  # fmt: skip
+    # A curriculum (assets/curricula/<name>.toml or a path): the scenarios the run trains in,
+    # in stages, each until the learner's kills earn the next (training/a3c/curriculum.py); the
+    # scenario is the one best.pt's evaluations play (the task the stages lead to).
+    curriculum: Annotated[str, Arg(metavar="NAME"),
+                          "train in a curriculum's stages (assets/curricula), each until its "
+                          "kill rate earns the next; best.pt's evaluations play the "
+                          "scenario"] = ""  # fmt: skip
     workers: Annotated[int, Check(1, 64), "worker processes"] = 2
     envs_per_worker: Annotated[int, Check(1, 64),
                                "environments each worker steps side by side, inferred "
@@ -50,7 +60,9 @@ class A3CConfig:
     # pushed into the shared model); "ppo", each worker's rollout learnt over several epochs of
     # minibatches with the clipped surrogate and GAE, every minibatch's gradient pushed as A3C
     # pushes its one. The options under "PPO" below are read by ppo only.
-    algo: Annotated[str, Check(choices=ALGOS), "the learner: a3c (the paper's) or ppo"] = "a3c"
+    # PPO by default: at equal wall time on two cores it learnt basic and ViZDoom's basic sooner
+    # than A3C (docs/learning/README.md, the algo experiment).
+    algo: Annotated[str, Check(choices=ALGOS), "the learner: ppo, or a3c (the paper's)"] = "ppo"
     n_steps: Annotated[int, Check(1, 1000),
                        "steps per rollout and environment (none: "
                        f"{', '.join(f'{v} for {k}' for k, v in ROLLOUT_STEPS.items())})"
@@ -183,6 +195,9 @@ class A3CConfig:
                 f"exceed kickstart_coef ({self.kickstart_coef:g})"
             )
         _check_rewards(self.rewards)
+        if self.curriculum and self.mix:
+            raise SpecError("curriculum", "a run trains in a curriculum's stages or in a mix of "
+                            "scenarios, not both")  # fmt: skip
         if self.algo != "ppo":
             for name in PPO_ONLY:
                 if getattr(self, name) != _DEFAULTS[name]:
@@ -227,7 +242,14 @@ def check_scenarios(cfg: A3CConfig) -> None:
 
     with refuse("scenario", ScenarioError):
         load_scenario(cfg.scenario)
-    for field, name in [("scenario", cfg.scenario)] + [("mix", m) for m in cfg.mix]:
+    stages = ()
+    if cfg.curriculum:
+        from hpsp.training.a3c.curriculum import load_curriculum
+
+        with refuse("curriculum", ValueError):
+            stages = load_curriculum(cfg.curriculum).scenarios
+    named = [("scenario", cfg.scenario)] + [("mix", m) for m in cfg.mix]
+    for field, name in named + [("curriculum", s) for s in stages]:
         with refuse("slots" if field == "scenario" else field, ScenarioError):
             learned = load_scenario(name, policies=cfg.slots).learned_slots
         if len(learned) != 1:
@@ -278,6 +300,16 @@ def kickstart_balanced_branches(cfg: A3CConfig) -> tuple[int, ...]:
     return branch_indices(cfg.kickstart_balance)
 
 
+def stage_scenarios(cfg: A3CConfig, stage: int = 0) -> tuple[str, ...]:
+    """The scenarios a worker's environments play, in turn, in the curriculum's ``stage``
+    (its one scenario), or without a curriculum the run's (``run_scenarios``)."""
+    if not cfg.curriculum:
+        return run_scenarios(cfg)
+    from hpsp.training.a3c.curriculum import load_curriculum
+
+    return (load_curriculum(cfg.curriculum).stages[stage].scenario,)
+
+
 def run_scenarios(cfg: A3CConfig) -> tuple[str, ...]:
     """The scenarios a run's environments play, in turn: its scenario, then its mix's;
     ValueError, naming 'mix', for an empty or repeated entry."""
@@ -318,6 +350,7 @@ LISTS = ("mix", "kickstart_balance", "kickstart_branches")  # once comma separat
 def saved_config(values: dict[str, Any]) -> A3CConfig:
     """The config a run saved (its config.json, its checkpoints'), in today's fields."""
     values = {FORMER_FIELDS.get(k, k): v for k, v in values.items()}
+    values.setdefault("algo", "a3c")  # saved before there was a choice: A3C's
     for key in LISTS:
         if isinstance(values.get(key), str):
             values[key] = tuple(n.strip() for n in values[key].split(",") if n.strip())
