@@ -57,7 +57,7 @@ def parameter_server_case(envs: int, repeats: int) -> dict:
     from hpsp.training.a3c.worker import Worker
 
     torch.set_num_threads(1)
-    cfg = make_config(scenario=SCENARIO, envs_per_worker=envs, workers=1)
+    cfg = make_config(scenario=SCENARIO, envs_per_worker=envs, workers=1, algo="a3c")
     env = make_env(cfg)
     net_cfg = network_config(NetworkSpec.of(cfg), env)
     env.close()

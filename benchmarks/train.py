@@ -1,4 +1,5 @@
-"""Training benchmark: A3C frames per second (frame skip counted), where the time goes, memory.
+"""Training benchmark: frames per second (frame skip counted) of A3C and PPO, where the time
+goes, memory.
 
 Two parts, render and audio on, the paper's network (memory of 5):
 
@@ -34,22 +35,23 @@ from common import emit  # benchmarks/common.py, beside this script
 SCENARIOS = ("shooting-range", "arena-deathmatch")
 
 
-def breakdown_case(scenario: str, envs: int, seconds: float, fused: bool, queue) -> None:
+def breakdown_case(scenario: str, envs: int, seconds: float, fused: bool, algo: str,
+                   queue) -> None:  # fmt: skip
     """Runs in its own process: one worker unit's rate and time split (``fused``: Adam's
-    kernel)."""
+    kernel), learning as ``algo`` does."""
     os.environ["LP_NUM_THREADS"] = "0"
     import torch
 
     from hpsp.agents.mdsl.network import MemoryDecisionNetwork
     from hpsp.training.a3c.config import make_config, rollout_steps
     from hpsp.training.a3c.setup import NetworkSpec, make_env, network_config
-    from hpsp.training.a3c.trainer import make_optimizer
+    from hpsp.training.a3c.trainer import make_optimizer, ppo_settings
     from hpsp.training.a3c.worker import Worker
     from hpsp.training.workers import pin_to_core
 
     pin_to_core(0)
     torch.set_num_threads(1)
-    cfg = make_config(scenario=scenario, envs_per_worker=envs, workers=1)
+    cfg = make_config(scenario=scenario, envs_per_worker=envs, workers=1, algo=algo)
     env = make_env(cfg)
     net_cfg = network_config(NetworkSpec.of(cfg), env)
     env.close()
@@ -58,21 +60,27 @@ def breakdown_case(scenario: str, envs: int, seconds: float, fused: bool, queue)
     for group in optimizer.param_groups:
         group["fused"] = fused
     worker = Worker(lambda: make_env(cfg), lambda: MemoryDecisionNetwork(net_cfg), seed=1,
-                    n_steps=rollout_steps(cfg), num_envs=envs)  # fmt: skip
+                    n_steps=rollout_steps(cfg), num_envs=envs, ppo=ppo_settings(cfg))  # fmt: skip
     sync = 0.0
 
-    def update() -> int:
+    def push(grads) -> None:
         nonlocal sync
-        start = time.perf_counter()
-        worker.pull(shared.state_dict())
-        sync += time.perf_counter() - start
-        grads, stats = worker.rollout()
         start = time.perf_counter()
         for p, g in zip(shared.parameters(), grads, strict=True):
             p.grad = g
         optimizer.step()
         sync += time.perf_counter() - start
-        return stats.steps
+
+    def pull() -> dict:
+        nonlocal sync
+        start = time.perf_counter()
+        state = shared.state_dict()
+        sync += time.perf_counter() - start
+        return state
+
+    def update() -> int:
+        worker.pull(pull())
+        return worker.learn(push, pull).steps
 
     for _ in range(3):  # warm-up: GL contexts, sound caches, allocator
         update()
@@ -88,6 +96,7 @@ def breakdown_case(scenario: str, envs: int, seconds: float, fused: bool, queue)
     parts["other"] = max(0.0, elapsed - sum(parts.values()))
     queue.put({
         "scenario": scenario,
+        "algo": algo,
         "envs_per_worker": envs,
         "adam": "fused" if fused else "unfused",
         "frames_per_s": round(steps * frame_skip / elapsed, 1),
@@ -108,7 +117,8 @@ def run_isolated(target, *args) -> dict:
     return result
 
 
-def train_case(scenario: str, workers: int, envs: int, frames: int, backend: str = "local") -> dict:
+def train_case(scenario: str, workers: int, envs: int, frames: int, backend: str = "local",
+               algo: str = "ppo") -> dict:  # fmt: skip
     """The real trainer for ``frames`` on local processes or (``backend="ray"``) Ray actors."""
     import csv
 
@@ -120,7 +130,7 @@ def train_case(scenario: str, workers: int, envs: int, frames: int, backend: str
     else:
         train = trainer.train
     cfg = make_config(scenario=scenario, workers=workers, envs_per_worker=envs, frames=frames,
-                      eval_episodes=0, checkpoint_every_frames=10**9)  # fmt: skip
+                      eval_episodes=0, checkpoint_every_frames=10**9, algo=algo)  # fmt: skip
     with tempfile.TemporaryDirectory() as run:
         summary = train(cfg, run, progress=False)
         with open(Path(run) / "updates.csv") as f:
@@ -131,6 +141,7 @@ def train_case(scenario: str, workers: int, envs: int, frames: int, backend: str
         logged += statistics.median(rates) if rates else 0.0
     return {
         "scenario": scenario,
+        "algo": algo,
         "backend": backend,
         "workers": workers,
         "envs_per_worker": envs,
@@ -152,18 +163,24 @@ def main() -> None:
     parser.add_argument("--frames", type=int, default=40_000, help="per training case")
     parser.add_argument("--envs", type=int, nargs="+", default=[1, 8],
                         help="environments per worker to measure")  # fmt: skip
+    parser.add_argument("--scenarios", nargs="+", default=list(SCENARIOS), help="scenarios")
+    parser.add_argument("--algos", nargs="+", default=["a3c", "ppo"], choices=["a3c", "ppo"],
+                        help="learners to measure")  # fmt: skip
+    parser.add_argument("--workers", type=int, nargs="+", default=[1, 2],
+                        help="worker counts of the training cases")  # fmt: skip
     args = parser.parse_args()
     from tqdm import tqdm
 
     from hpsp.training.a3c.config import A3CConfig
 
     # Adam's unfused kernel (torch's CPU default) once beside the fused one, in the same run.
-    cases = [(s, e, True) for s in SCENARIOS for e in args.envs]
-    cases.append((SCENARIOS[-1], max(args.envs), False))
-    breakdown = [run_isolated(breakdown_case, s, e, args.seconds, f) for s, e, f in tqdm(cases)]
+    cases = [(s, e, True, a) for a in args.algos for s in args.scenarios for e in args.envs]
+    cases.append((args.scenarios[-1], max(args.envs), False, args.algos[0]))
+    breakdown = [run_isolated(breakdown_case, s, e, args.seconds, f, a)
+                 for s, e, f, a in tqdm(cases)]  # fmt: skip
     envs = A3CConfig().envs_per_worker
-    runs = [(s, w) for s in SCENARIOS for w in (1, 2)]
-    training = [train_case(s, w, envs, args.frames) for s, w in tqdm(runs)]
+    runs = [(s, w, a) for a in args.algos for s in args.scenarios for w in args.workers]
+    training = [train_case(s, w, envs, args.frames, algo=a) for s, w, a in tqdm(runs)]
     emit(
         {
             "benchmark": "train",
