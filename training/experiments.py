@@ -773,7 +773,9 @@ def reach_table(plan: Plan, p: PlotSpec) -> list[str]:
 
 def _in_units(rows: list[str], x: str) -> list[str]:
     """The reach table's rows in the unit of its plot's x: frames, or seconds of wall time."""
-    return rows if x == "frames" else [row.replace("frames", "seconds").replace("Frames", "Seconds") for row in rows]
+    if x == "frames":
+        return rows
+    return [row.replace("frames", "seconds").replace("Frames", "Seconds") for row in rows]
 
 
 NOTES = "## Notes"  # a results page's hand-written section, from this heading to the end

@@ -340,7 +340,8 @@ def draw(request: PlotRequest) -> list[Path]:
                 label = f"{label}, mean of {len(logs)}"
             else:
                 curve = logs[0].smoothed(metric, group_windows[0])
-            (line,) = ax.plot(curve[0] * scale, curve[1], color=colours[g], linewidth=1.6, label=label, zorder=3)
+            (line,) = ax.plot(curve[0] * scale, curve[1], color=colours[g], linewidth=1.6,
+                              label=label, zorder=3)  # fmt: skip
             line.set_gid(f"curve-{metric}-{g}")
         ax.set_ylabel(metric)
         ax.grid(alpha=0.3)

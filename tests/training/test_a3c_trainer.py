@@ -19,8 +19,8 @@ from hpsp.training.a3c.setup import NetworkSpec, initial_network, make_env, netw
 from hpsp.training.a3c.trainer import LocalWorkers, make_worker, train
 from hpsp.training.a3c.worker import UpdateReport
 
-SMALL = {"algo": "a3c", "workers": 2, "envs_per_worker": 2, "render": False, "memory_steps": 2, "n_steps": 10,
-         "eval_episodes": 1}  # fmt: skip
+SMALL = {"algo": "a3c", "workers": 2, "envs_per_worker": 2, "render": False, "memory_steps": 2,
+         "n_steps": 10,         "eval_episodes": 1}  # fmt: skip
 
 
 def rows(path):

@@ -31,7 +31,9 @@ def basic_stages(tmp_path, window=2, first_bar=0.0):
     """Three stages of basic's spaces: basic, then shorter episodes, then basic again."""
     short = write(tmp_path / "short.toml", 'extends = "basic"\nname = "basic-short"\n'
                   "time_limit_s = 2.0\n")  # fmt: skip
-    return write(tmp_path / "c.toml", f"""name = "c"
+    return write(
+        tmp_path / "c.toml",
+        f"""name = "c"
 window_episodes = {window}
 [[stages]]
 scenario = "basic"
@@ -41,7 +43,8 @@ scenario = "{short}"
 promote_kills = 0.0
 [[stages]]
 scenario = "basic"
-""")
+""",
+    )
 
 
 def test_the_shipped_curriculum_loads_and_leads_to_the_deathmatchs_bots():
@@ -61,7 +64,7 @@ def test_a_malformed_curriculum_is_refused_naming_its_key(tmp_path, stages, mess
     path = write(tmp_path / "bad.toml", f'name = "bad"\n{stages}')
     with pytest.raises(CurriculumError, match=message):
         load_curriculum(path)
-    with pytest.raises(ValueError, match="unknown curriculum 'nope'; curricula: .*arena-fighter"):
+    with pytest.raises(ValueError, match=r"unknown curriculum 'nope'; curricula: .*arena-fighter"):
         load_curriculum("nope")
 
 
@@ -76,17 +79,18 @@ def test_a_stage_is_earned_by_the_mean_kills_of_its_own_last_episodes():
 
 
 def test_a_curriculum_and_a_mix_are_refused_together_and_a_bad_stage_by_name(tmp_path):
-    with pytest.raises(SpecError, match="^curriculum: a run trains in a curriculum's stages or"):
+    with pytest.raises(SpecError, match=r"^curriculum: a run trains in a curriculum's stages or"):
         make_config(curriculum="arena-fighter", mix=("basic",), scenario="arena-deathmatch")
     from hpsp.training.a3c.config import check_scenarios
 
-    with pytest.raises(SpecError, match="^curriculum: unknown curriculum"):
+    with pytest.raises(SpecError, match=r"^curriculum: unknown curriculum"):
         check_scenarios(make_config(curriculum="nope"))
     skip = write(tmp_path / "skip.toml", 'extends = "basic"\nname = "basic-2"\nframe_skip = 2\n')
     other = write(tmp_path / "c.toml", 'name = "c"\n[[stages]]\nscenario = "basic"\n'
                   f'promote_kills = 1.0\n[[stages]]\nscenario = "{skip}"\n')  # fmt: skip
-    with pytest.raises(ValueError, match="parameter 'curriculum': scenario 'basic-2' has another "
-                       "observation space"):
+    with pytest.raises(
+        ValueError, match="parameter 'curriculum': scenario 'basic-2' has another observation space"
+    ):
         train(make_config(curriculum=str(other), frames=100, **SMALL), tmp_path / "r",
               progress=False)  # fmt: skip
 
@@ -111,7 +115,7 @@ def test_a_run_goes_through_its_stages_logs_each_episodes_and_resumes_in_its_sta
     assert saved["stage"] == 2
     train(make_config(curriculum=str(curriculum), frames=saved["frames"] + 400, **SMALL),
           tmp_path / "r", resume=True, progress=False)  # fmt: skip
-    later = rows(tmp_path / "r" / "episodes.csv")[len(episodes):]
+    later = rows(tmp_path / "r" / "episodes.csv")[len(episodes) :]
     assert later and {int(e["stage"]) for e in later} == {2}, "resumed in its stage"
 
 

@@ -575,8 +575,13 @@ def test_a_malformed_imitation_is_refused_naming_the_entry_and_key(tmp_path, cha
 
 def test_a_run_with_a_wall_time_budget_is_done_once_its_checkpoint_has_trained_it(tmp_path):
     path = tmp_path / "tiny.toml"
-    path.write_text(TINY.replace("render = false, eval_episodes = 0 }",
-                                 "render = false, eval_episodes = 0, wall_time_s = 60 }", 1))
+    path.write_text(
+        TINY.replace(
+            "render = false, eval_episodes = 0 }",
+            "render = false, eval_episodes = 0, wall_time_s = 60 }",
+            1,
+        )
+    )
     plan = plan_for(load_experiment(path), tmp_path / "runs", tmp_path / "docs")
     first, second = plan.exp.runs
     assert not plan.run_done(first)
@@ -585,8 +590,12 @@ def test_a_run_with_a_wall_time_budget_is_done_once_its_checkpoint_has_trained_i
         torch.save({"frames": 100, "seconds": seconds}, tmp_path / "runs" / "first" / "latest.pt")
         assert plan.run_done(first) is done, seconds
         said = {name: what for _, name, what in steps(plan)}
-        assert said["first"] == "done" if done else said["first"].endswith(
-            "or 60 s of wall time, which comes first")
+        assert (
+            said["first"] == "done"
+            if done
+            else said["first"].endswith("or 60 s of wall time, which comes first")
+        )
     torch.save({"frames": 800}, tmp_path / "runs" / "first" / "latest.pt")
     assert plan.run_done(first), "its frames done"
-    assert not plan.run_done(second) and "wall time" not in {n: w for _, n, w in steps(plan)}["second"]
+    assert not plan.run_done(second)
+    assert "wall time" not in {n: w for _, n, w in steps(plan)}["second"]

@@ -31,7 +31,13 @@ from hpsp.training.a3c.trainer import train
 from hpsp.training.probe import ProbeSpec, probe_policy
 
 # The run this test makes, as docs/learning/basic.sh measures it.
-LEARNING_RUN = {"algo": "a3c", "scenario": "basic", "workers": 2, "frames": 600_000, "eval_episodes": 0}
+LEARNING_RUN = {
+    "algo": "a3c",
+    "scenario": "basic",
+    "workers": 2,
+    "frames": 600_000,
+    "eval_episodes": 0,
+}
 EVALUATION_SEED = 900_000  # evaluation seeds, never a training seed (those are drawn at random)
 TRIALS = 200
 KILLS = 0.8  # an episode, at least, greedy and sampled

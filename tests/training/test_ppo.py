@@ -97,7 +97,8 @@ def test_the_surrogate_is_clipped_where_the_ratio_leaves_one_plus_or_minus_epsil
     # Sample 0 is clipped: its surrogate has no gradient; sample 1's pushes p(action 0) down.
     p_grad = logits.grad[:, 0] - logits.grad[:, 1]
     assert abs(float(p_grad[0])) < 0.11  # the entropy term alone (0.1 * its gradient)
-    assert float(p_grad[1]) == pytest.approx(2 * 0.8 * 0.2 / 0.7 + 0.1 * 0.16 * math.log(4), rel=1e-4)
+    expected = 2 * 0.8 * 0.2 / 0.7 + 0.1 * 0.16 * math.log(4)  # the surrogate's and entropy's
+    assert float(p_grad[1]) == pytest.approx(expected, rel=1e-4)
 
 
 def test_value_clipping_takes_the_larger_error_of_the_value_kept_near_the_old_one():
@@ -109,16 +110,24 @@ def test_value_clipping_takes_the_larger_error_of_the_value_kept_near_the_old_on
     parts = ppo_loss(logits, actions, torch.tensor([2.0]), old_log_probs, torch.tensor([0.0]),
                      torch.tensor([0.0]), torch.tensor([3.0]), value_clip=0.5)  # fmt: skip
     assert parts.value == pytest.approx(6.25)
-    unclipped = ppo_loss(logits, actions, torch.tensor([2.0]), old_log_probs,
-                         torch.tensor([0.0]), torch.tensor([0.0]), torch.tensor([3.0]))
+    unclipped = ppo_loss(
+        logits,
+        actions,
+        torch.tensor([2.0]),
+        old_log_probs,
+        torch.tensor([0.0]),
+        torch.tensor([0.0]),
+        torch.tensor([3.0]),
+    )
     assert unclipped.value == pytest.approx(1.0)
 
 
 def make_worker(epochs=2, minibatches=3, num_envs=2, n_steps=10):
     torch.manual_seed(0)
     return Worker(
-        lambda: gym.make("hpsp/Basic-v0", time_limit_s=1.0, render=False,
-                         actions={"strafe": ["left", "right"]}),  # fmt: skip
+        lambda: gym.make(
+            "hpsp/Basic-v0", time_limit_s=1.0, render=False, actions={"strafe": ["left", "right"]}
+        ),
         lambda: MemoryDecisionNetwork(NetworkConfig(memory_steps=3, init="torch")),
         seed=5,
         n_steps=n_steps,
@@ -149,7 +158,7 @@ def test_a_minibatch_before_any_update_recomputes_the_policy_that_acted():
     probability it acted with: the ratio is 1 for all, nothing clipped, no divergence."""
     w = make_worker(epochs=1, minibatches=1)
     rollout = w.collect()
-    (grads, parts, _), *_ = list(w.minibatches(rollout))
+    (_, parts, _), *_ = list(w.minibatches(rollout))
     assert parts.clip_fraction == 0.0 and parts.approx_kl == pytest.approx(0.0, abs=1e-6)
     assert rollout.memory.shape[0] == 20 and rollout.memory[2:].abs().sum() > 0
     w.close()
@@ -186,7 +195,7 @@ def test_options_ppo_alone_reads_are_refused_for_a3c_naming_them():
             make_config(**{name: value})
         assert e.value.field == name
         assert getattr(make_config(algo="ppo", **{name: value}), name) == value
-    with pytest.raises(SpecError, match="^minibatches: 100 minibatches of a rollout of 5 steps"):
+    with pytest.raises(SpecError, match=r"^minibatches: 100 minibatches of a rollout of 5 steps"):
         make_config(algo="ppo", n_steps=5, envs_per_worker=2, minibatches=100)
     assert rollout_steps(make_config()) == 5 and rollout_steps(make_config(algo="ppo")) == 32
     assert rollout_steps(make_config(algo="ppo", n_steps=7)) == 7
@@ -279,4 +288,3 @@ def test_a_wall_time_budget_ends_the_run_as_finished(tmp_path):
     summary = train(make_config(frames=10**9, wall_time_s=8, **SMALL), tmp_path, progress=False)
     assert not summary["interrupted"] and summary["frames"] < 10**9
     assert torch.load(tmp_path / "latest.pt", weights_only=True)["seconds"] >= 8
-

@@ -22,8 +22,8 @@ from hpsp.training.a3c.trainer import train
 pytestmark = pytest.mark.skipif(
     importlib.util.find_spec("ray") is None, reason="Ray is not installed: pip install 'hpsp[ray]'"
 )
-SMALL = {"algo": "a3c", "workers": 2, "envs_per_worker": 2, "render": False, "memory_steps": 2, "n_steps": 10,
-         "eval_episodes": 1}  # fmt: skip
+SMALL = {"algo": "a3c", "workers": 2, "envs_per_worker": 2, "render": False, "memory_steps": 2,
+         "n_steps": 10,         "eval_episodes": 1}  # fmt: skip
 
 
 def rows(path):

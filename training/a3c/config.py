@@ -54,7 +54,8 @@ class A3CConfig:
     # A budget of wall time: runs compared per CPU-hour are given the same time, not frames.
     wall_time_s: Annotated[float, Check(0.0, 1e8),
                            "stop once the run has trained this many seconds of wall time, its "
-                           "resumed sessions counted (0: the frames alone decide)"] = 0.0  # fmt: skip
+                           "resumed sessions counted (0: the frames alone decide)"
+                           ] = 0.0  # fmt: skip
     seed: Annotated[int, Check(0, 2**31 - 1), "the run's seed"] = 0
     # The learner: "a3c", the paper's (Algorithm 2: each worker's n-step rollout is one gradient
     # pushed into the shared model); "ppo", each worker's rollout learnt over several epochs of
@@ -93,8 +94,9 @@ class A3CConfig:
     clip_ratio: Annotated[float, Check(0.0, 1.0, low_open=True),
                           "PPO: the surrogate's clip, epsilon"] = 0.2  # fmt: skip
     gae_lambda: Annotated[float, Check(0.0, 1.0), "PPO: GAE's lambda"] = 0.95
-    value_clip: Annotated[float, Check(0.0, 1e6),
-                          "PPO: the value kept within this of the old one (0 off)"] = 0.0  # fmt: skip
+    value_clip: Annotated[
+        float, Check(0.0, 1e6), "PPO: the value kept within this of the old one (0 off)"
+    ] = 0.0
     # How the policy acts: "combos", one categorical head over the paper's action combinations
     # (MDSL-A Table 5, spaces.DEFAULT_COMBOS), each played as its MultiDiscrete action; or
     # "branches", a head per branch of the MultiDiscrete action (every combination). Uniform

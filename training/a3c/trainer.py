@@ -149,6 +149,7 @@ def _work(rank: int, seed: int, rng: dict | None, core, cfg: A3CConfig, shared: 
     frame_skip = worker.frame_skip
     parent = mp.parent_process()
     started = time.perf_counter()
+
     # A worker whose main process died (killed, out of memory) stops instead of training on.
     def push(grads) -> None:  # lock-free (Hogwild), as A3C: a worker killed mid-step blocks nobody
         for p, g in zip(shared.net.parameters(), grads, strict=True):

@@ -413,9 +413,7 @@ class Worker:
                 grads, norm = self._backward(parts.total, start)
                 yield grads, parts, norm
 
-    def learn(
-        self, push: Callable[[Gradients], None], pull: Callable[[], dict]
-    ) -> RolloutStats:
+    def learn(self, push: Callable[[Gradients], None], pull: Callable[[], dict]) -> RolloutStats:
         """One rollout learnt: A3C's one gradient or PPO's one per minibatch, each handed to
         ``push`` (the global model's step); between PPO's minibatches the weights are taken
         again from ``pull``. A non-finite loss's gradients are withheld and counted."""
