@@ -16,10 +16,10 @@ def register(sub: argparse._SubParsersAction) -> None:
 
     p = sub.add_parser(
         "train",
-        help="train the memory-decision agent with A3C or PPO",
-        description="Trains the MDSL-A memory-decision network with A3C (the paper's) or PPO "
-        "(--algo ppo): WORKERS processes, each with its own environments, around one shared "
-        "model. The run folder gets "
+        help="train the memory-decision agent with PPO or A3C",
+        description="Trains the MDSL-A memory-decision network with PPO (the default, which "
+        "learnt fastest per CPU-hour here) or A3C (--algo a3c, the paper's): WORKERS "
+        "processes, each with its own environments, around one shared model. The run folder gets "
         "config.json, updates.csv, episodes.csv, TensorBoard logs in tb/, and the checkpoints "
         "latest.pt, previous.pt and best.pt (the best evaluation, --eval-mode; use it as a policy: "
         "--slot blue_0=ckpt:RUN/best.pt). Ctrl-C writes a checkpoint; --resume continues from "
