@@ -105,7 +105,8 @@ class EpisodeReport:
 
 class Worker:
     """Steps ``num_envs`` environments side by side with one local network, inferring their
-    actions in one batch, and turns n steps of all of them into one gradient.
+    actions in one batch, and turns n steps of all of them into one gradient (A3C) or into one
+    per minibatch of several epochs over them (PPO, ``learn``).
 
     An environment whose episode ends inside a rollout is reset and goes on (its memory starts
     again); the return of its last step is cut there: bootstrapped from the final state's value
