@@ -103,7 +103,7 @@ def rows(path):
 @pytest.mark.slow
 def test_a_run_goes_through_its_stages_logs_each_episodes_and_resumes_in_its_stage(tmp_path):
     curriculum = basic_stages(tmp_path)
-    cfg = make_config(curriculum=str(curriculum), frames=1200, **SMALL)
+    cfg = make_config(curriculum=str(curriculum), frames=2400, **SMALL)
     train(cfg, tmp_path / "r", progress=False)
     episodes = rows(tmp_path / "r" / "episodes.csv")
     stages = [int(e["stage"]) for e in episodes]
@@ -113,7 +113,7 @@ def test_a_run_goes_through_its_stages_logs_each_episodes_and_resumes_in_its_sta
     assert names == {0: "basic", 1: "basic-short", 2: "basic"}
     saved, _ = load_training_checkpoint(tmp_path / "r")
     assert saved["stage"] == 2
-    train(make_config(curriculum=str(curriculum), frames=saved["frames"] + 400, **SMALL),
+    train(make_config(curriculum=str(curriculum), frames=saved["frames"] + 800, **SMALL),
           tmp_path / "r", resume=True, progress=False)  # fmt: skip
     later = rows(tmp_path / "r" / "episodes.csv")[len(episodes) :]
     assert later and {int(e["stage"]) for e in later} == {2}, "resumed in its stage"
@@ -122,7 +122,7 @@ def test_a_run_goes_through_its_stages_logs_each_episodes_and_resumes_in_its_sta
 @pytest.mark.slow
 def test_a_stage_not_earned_is_played_on(tmp_path):
     curriculum = basic_stages(tmp_path, window=2, first_bar=1000.0)
-    train(make_config(curriculum=str(curriculum), frames=600, **SMALL), tmp_path / "r",
+    train(make_config(curriculum=str(curriculum), frames=1600, **SMALL), tmp_path / "r",
           progress=False)  # fmt: skip
     assert {e["stage"] for e in rows(tmp_path / "r" / "episodes.csv")} == {"0"}
     assert torch.load(tmp_path / "r" / "latest.pt", weights_only=True)["stage"] == 0

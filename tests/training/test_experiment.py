@@ -31,7 +31,7 @@ name = "first"
 scenario = "basic"
 frames = 800
 seed = 3
-options = { workers = 1, envs_per_worker = 2, render = false, eval_episodes = 0 }
+options = { algo = "a3c", workers = 1, envs_per_worker = 2, render = false, eval_episodes = 0 }
 
 [[runs]]
 name = "second"
@@ -39,7 +39,7 @@ label = "second (from first)"
 scenario = "basic"
 frames = 800
 init = "run:first"
-options = { workers = 1, envs_per_worker = 2, render = false, eval_episodes = 0 }
+options = { algo = "a3c", workers = 1, envs_per_worker = 2, render = false, eval_episodes = 0 }
 
 [[evaluations]]
 name = "second-vs-random"
@@ -159,7 +159,7 @@ description = "Two short runs on basic, the second from the first; one compariso
 [defaults.runs]
 scenario = "basic"
 frames = 800
-options = { workers = 1, envs_per_worker = 2, render = false, eval_episodes = 0 }
+options = { algo = "a3c", workers = 1, envs_per_worker = 2, render = false, eval_episodes = 0 }
 
 [defaults.evaluations]
 scenario = "basic"

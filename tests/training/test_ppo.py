@@ -192,12 +192,12 @@ def test_options_ppo_alone_reads_are_refused_for_a3c_naming_them():
                         ("gae_lambda", 0.9), ("value_clip", 1.0)):  # fmt: skip
         assert name in PPO_ONLY
         with pytest.raises(SpecError, match=f"^{name}: is read by algo ppo only") as e:
-            make_config(**{name: value})
+            make_config(algo="a3c", **{name: value})
         assert e.value.field == name
         assert getattr(make_config(algo="ppo", **{name: value}), name) == value
     with pytest.raises(SpecError, match=r"^minibatches: 100 minibatches of a rollout of 5 steps"):
         make_config(algo="ppo", n_steps=5, envs_per_worker=2, minibatches=100)
-    assert rollout_steps(make_config()) == 5 and rollout_steps(make_config(algo="ppo")) == 32
+    assert rollout_steps(make_config(algo="a3c")) == 5 and rollout_steps(make_config()) == 32
     assert rollout_steps(make_config(algo="ppo", n_steps=7)) == 7
 
 
@@ -215,8 +215,9 @@ def test_hpsp_train_refuses_a_ppo_option_for_a3c_by_its_option(tmp_path):
     import sys
 
     out = tmp_path / "r"
-    done = subprocess.run([sys.executable, "-m", "hpsp.training.cli", "train", "basic", "--epochs",
-                           "3", "--out", str(out)], capture_output=True, text=True)  # fmt: skip
+    command = ["train", "basic", "--algo", "a3c", "--epochs", "3", "--out", str(out)]
+    done = subprocess.run([sys.executable, "-m", "hpsp.training.cli", *command],
+                          capture_output=True, text=True, timeout=120)  # fmt: skip
     assert done.returncode == 2
     assert "--epochs: is read by algo ppo only; this run's algo is 'a3c'" in done.stderr
     assert not out.exists(), "nothing written"

@@ -156,9 +156,10 @@ def test_a_preset_gives_its_values_and_an_option_overrides_one():
     cfg = config_from_args(parser.parse_args(["train", "--preset", "paper", "--lr", "2e-5"]))
     assert (cfg.optimizer, cfg.lr, cfg.n_steps, cfg.envs_per_worker) == ("rmsprop", 2e-5, 20, 1)
     default = config_from_args(parser.parse_args(["train"]))
-    assert (default.optimizer, rollout_steps(default)) == ("adam", 5)
-    ppo = config_from_args(parser.parse_args(["train", "--algo", "ppo"]))
-    assert (ppo.algo, rollout_steps(ppo), ppo.epochs) == ("ppo", 32, 2)
+    assert (default.optimizer, default.algo, rollout_steps(default)) == ("adam", "ppo", 32)
+    assert default.epochs == 2
+    a3c = config_from_args(parser.parse_args(["train", "--algo", "a3c"]))
+    assert (a3c.algo, rollout_steps(a3c)) == ("a3c", 5)
     assert default.rewards == {} and default.kickstart_floor == 0.0
     shaped = config_from_args(parser.parse_args(["train", "--reward", "timeout=-2",
                                                  "--reward", "kill=3"]))  # fmt: skip
