@@ -211,7 +211,7 @@ def test_an_entrys_own_keys_win_and_its_tables_merge_key_by_key(tmp_path):
     exp = load_experiment(path)
     first, second = exp.runs
     assert (first.frames, second.frames) == (900, 800), "the entry's key wins"
-    shared = {"envs_per_worker": 2, "render": False, "eval_episodes": 0}
+    shared = {"algo": "a3c", "envs_per_worker": 2, "render": False, "eval_episodes": 0}
     assert first.options == shared | {"workers": 2, "rewards": {"death": -1.0, "kill": 2.0}}
     assert second.options == shared | {"workers": 1, "rewards": {"death": -1.0}}
     (evaluation,) = exp.evaluations
