@@ -103,9 +103,11 @@ def test_ablations_leave_their_input_out():
     ).value
     assert torch.equal(a, b)
     full = MemoryDecisionNetwork()
+    # Shifted, not scaled: the features' code ends in a LayerNorm after a bias-free (zero-bias)
+    # layer, which a scaled input leaves as it was up to its epsilon (equal at times).
     assert not torch.equal(
         full(obs, full.initial_memory(2)).value,
-        full(dict(obs, features=obs["features"] * 3), full.initial_memory(2)).value,
+        full(dict(obs, features=obs["features"] + 5.0), full.initial_memory(2)).value,
     )
 
 
