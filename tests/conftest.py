@@ -17,6 +17,19 @@ def make_flat_plan():
     return flat_plan
 
 
+def assert_same_training_state(saved: dict, reloaded: dict) -> None:
+    """Two training checkpoints hold the same counters, weights and optimiser state (a resume
+    that had nothing left to do wrote back what it loaded)."""
+    import torch
+
+    assert reloaded["frames"] == saved["frames"] and reloaded["updates"] == saved["updates"]
+    for k, v in saved["model"].items():
+        assert torch.equal(v, reloaded["model"][k]), k
+    for key, state in saved["optimizer"]["state"].items():
+        for name, value in state.items():
+            assert torch.equal(value, reloaded["optimizer"]["state"][key][name]), (key, name)
+
+
 MINIMAL_SCENARIO = """
 name = "mine"
 world = "arena"

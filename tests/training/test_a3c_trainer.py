@@ -18,6 +18,7 @@ from hpsp.training.a3c.runfolder import CsvLog, load_training_checkpoint
 from hpsp.training.a3c.setup import NetworkSpec, initial_network, make_env, network_config, run_envs
 from hpsp.training.a3c.trainer import LocalWorkers, make_worker, train
 from hpsp.training.a3c.worker import UpdateReport
+from tests.conftest import assert_same_training_state
 
 SMALL = {"algo": "a3c", "workers": 2, "envs_per_worker": 2, "render": False, "memory_steps": 2,
          "n_steps": 10,         "eval_episodes": 1}  # fmt: skip
@@ -63,12 +64,8 @@ def test_a_resumed_run_continues_from_exactly_where_its_checkpoint_stood(tmp_pat
     summary = train(make_config(frames=saved["frames"], **SMALL), tmp_path, resume=True,
                     progress=False)  # fmt: skip
     again = torch.load(tmp_path / "latest.pt", weights_only=True)
-    assert summary["frames"] == saved["frames"] and again["updates"] == saved["updates"]
-    for k, v in saved["model"].items():
-        assert torch.equal(v, again["model"][k])
-    for key, state in saved["optimizer"]["state"].items():
-        for name, value in state.items():
-            assert torch.equal(value, again["optimizer"]["state"][key][name]), (key, name)
+    assert summary["frames"] == saved["frames"]
+    assert_same_training_state(saved, again)
     more = train(make_config(frames=saved["frames"] + 200, **SMALL), tmp_path, resume=True,
                  progress=False)  # fmt: skip
     assert more["frames"] >= saved["frames"] + 200 and more["updates"] > saved["updates"]

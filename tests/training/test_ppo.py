@@ -22,6 +22,7 @@ from hpsp.training.a3c.runfolder import load_training_checkpoint
 from hpsp.training.a3c.trainer import train
 from hpsp.training.a3c.worker import PPOSettings, Worker
 from hpsp.training.specs import SpecError
+from tests.conftest import assert_same_training_state
 
 F, T_ = False, True
 SMALL = {"algo": "ppo", "workers": 2, "envs_per_worker": 2, "render": False, "memory_steps": 2,
@@ -239,12 +240,8 @@ def test_a_ppo_run_resumes_exactly_counters_optimiser_and_random_streams(tmp_pat
     again = train(make_config(frames=saved["frames"], **SMALL), tmp_path, resume=True,
                   progress=False)  # fmt: skip
     reloaded = torch.load(tmp_path / "latest.pt", weights_only=True)
-    assert again["frames"] == saved["frames"] and reloaded["updates"] == saved["updates"]
-    for k, v in saved["model"].items():
-        assert torch.equal(v, reloaded["model"][k])
-    for key, state in saved["optimizer"]["state"].items():
-        for name, value in state.items():
-            assert torch.equal(value, reloaded["optimizer"]["state"][key][name]), (key, name)
+    assert again["frames"] == saved["frames"]
+    assert_same_training_state(saved, reloaded)
     for before, after in zip(saved["rng"]["workers"], reloaded["rng"]["workers"], strict=True):
         assert torch.equal(before["actions"], after["actions"]), "the minibatch stream"
         assert before["envs"] == after["envs"]

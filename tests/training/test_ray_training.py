@@ -18,6 +18,7 @@ from hpsp.training.a3c.config import make_config
 from hpsp.training.a3c.ray_backend import train as train_on_ray
 from hpsp.training.a3c.runfolder import load_training_checkpoint
 from hpsp.training.a3c.trainer import train
+from tests.conftest import assert_same_training_state
 
 pytestmark = pytest.mark.skipif(
     importlib.util.find_spec("ray") is None, reason="Ray is not installed: pip install 'hpsp[ray]'"
@@ -76,12 +77,8 @@ def test_a_ray_run_resumes_where_its_checkpoint_stood_and_locally_too(tmp_path, 
     again = train_on_ray(make_config(frames=saved["frames"], **one), tmp_path, resume=True,
                          progress=False)  # fmt: skip
     reloaded = torch.load(tmp_path / "latest.pt", weights_only=True)
-    assert again["frames"] == saved["frames"] and reloaded["updates"] == saved["updates"]
-    for k, v in saved["model"].items():
-        assert torch.equal(v, reloaded["model"][k])
-    for key, state in saved["optimizer"]["state"].items():
-        for name, value in state.items():
-            assert torch.equal(value, reloaded["optimizer"]["state"][key][name]), (key, name)
+    assert again["frames"] == saved["frames"]
+    assert_same_training_state(saved, reloaded)
     more = train(make_config(frames=saved["frames"] + 200, **one), tmp_path, resume=True,
                  progress=False)  # fmt: skip
     assert more["frames"] >= saved["frames"] + 200 and more["updates"] > saved["updates"]

@@ -150,7 +150,6 @@ def _work(rank: int, seed: int, rng: dict | None, core, cfg: A3CConfig, shared: 
     parent = mp.parent_process()
     started = time.perf_counter()
 
-    # A worker whose main process died (killed, out of memory) stops instead of training on.
     def push(grads) -> None:  # lock-free (Hogwild), as A3C: a worker killed mid-step blocks nobody
         for p, g in zip(shared.net.parameters(), grads, strict=True):
             p.grad = g  # None for a frozen parameter: the optimiser leaves it alone
@@ -160,6 +159,7 @@ def _work(rank: int, seed: int, rng: dict | None, core, cfg: A3CConfig, shared: 
         with shared.updates.get_lock():
             shared.updates.value += 1
 
+    # A worker whose main process died (killed, out of memory) stops instead of training on.
     while not shared.stop.is_set() and shared.frames.value < cfg.frames and parent.is_alive():
         if worker.stage is not None and worker.stage != shared.stage.value:
             stage = shared.stage.value

@@ -245,7 +245,8 @@ class Worker:
                     [torch.multinomial(branch.softmax(-1), 1, generator=self.generator)[:, 0]
                      for branch in out.logits], dim=1,
                 )  # fmt: skip
-                log_probs.append(log_probs_and_entropy(out.logits, action)[0])
+                if self.ppo is not None:  # the ratio's denominator; A3C reads none
+                    log_probs.append(log_probs_and_entropy(out.logits, action)[0])
             values.append(out.value)
             observations.append(batch)
             memories.append(self.memory)
@@ -319,7 +320,7 @@ class Worker:
             finished,
             torch.cat(teacher_actions) if teacher_actions else None,
             torch.cat(values),
-            torch.cat(log_probs),
+            torch.cat(log_probs) if log_probs else None,
             advantages,
         )
 
