@@ -1,7 +1,8 @@
 """Training benchmark: frames per second (frame skip counted) of A3C and PPO, where the time
 goes, memory.
 
-Two parts, render and audio on, the paper's network (memory of 5):
+Two parts, render and audio on, the paper's network (memory of 5; ``--image-encoders paper
+small`` measures IMPALA's shallow image encoder beside it):
 
 - ``breakdown``: one worker unit (``training/a3c/worker.py``) in a spawned process pinned to one
   core, with one torch thread, for each scenario and number of environments stepped side by
@@ -36,9 +37,9 @@ SCENARIOS = ("shooting-range", "arena-deathmatch")
 
 
 def breakdown_case(scenario: str, envs: int, seconds: float, fused: bool, algo: str,
-                   queue) -> None:  # fmt: skip
+                   image_encoder: str, queue) -> None:  # fmt: skip
     """Runs in its own process: one worker unit's rate and time split (``fused``: Adam's
-    kernel), learning as ``algo`` does."""
+    kernel), learning as ``algo`` does with an ``image_encoder`` network."""
     os.environ["LP_NUM_THREADS"] = "0"
     import torch
 
@@ -51,7 +52,8 @@ def breakdown_case(scenario: str, envs: int, seconds: float, fused: bool, algo: 
 
     pin_to_core(0)
     torch.set_num_threads(1)
-    cfg = make_config(scenario=scenario, envs_per_worker=envs, workers=1, algo=algo)
+    cfg = make_config(scenario=scenario, envs_per_worker=envs, workers=1, algo=algo,
+                      image_encoder=image_encoder)  # fmt: skip
     env = make_env(cfg)
     net_cfg = network_config(NetworkSpec.of(cfg), env)
     env.close()
@@ -97,6 +99,7 @@ def breakdown_case(scenario: str, envs: int, seconds: float, fused: bool, algo: 
     queue.put({
         "scenario": scenario,
         "algo": algo,
+        "image_encoder": image_encoder,
         "envs_per_worker": envs,
         "adam": "fused" if fused else "unfused",
         "frames_per_s": round(steps * frame_skip / elapsed, 1),
@@ -118,7 +121,7 @@ def run_isolated(target, *args) -> dict:
 
 
 def train_case(scenario: str, workers: int, envs: int, frames: int, backend: str = "local",
-               algo: str = "ppo") -> dict:  # fmt: skip
+               algo: str = "ppo", image_encoder: str = "paper") -> dict:  # fmt: skip
     """The real trainer for ``frames`` on local processes or (``backend="ray"``) Ray actors."""
     import csv
 
@@ -130,7 +133,8 @@ def train_case(scenario: str, workers: int, envs: int, frames: int, backend: str
     else:
         train = trainer.train
     cfg = make_config(scenario=scenario, workers=workers, envs_per_worker=envs, frames=frames,
-                      eval_episodes=0, checkpoint_every_frames=10**9, algo=algo)  # fmt: skip
+                      eval_episodes=0, checkpoint_every_frames=10**9, algo=algo,
+                      image_encoder=image_encoder)  # fmt: skip
     with tempfile.TemporaryDirectory() as run:
         summary = train(cfg, run, progress=False)
         with open(Path(run) / "updates.csv") as f:
@@ -142,6 +146,7 @@ def train_case(scenario: str, workers: int, envs: int, frames: int, backend: str
     return {
         "scenario": scenario,
         "algo": algo,
+        "image_encoder": image_encoder,
         "backend": backend,
         "workers": workers,
         "envs_per_worker": envs,
@@ -168,19 +173,25 @@ def main() -> None:
                         help="learners to measure")  # fmt: skip
     parser.add_argument("--workers", type=int, nargs="+", default=[1, 2],
                         help="worker counts of the training cases")  # fmt: skip
+    parser.add_argument("--image-encoders", nargs="+", default=["paper"],
+                        choices=["paper", "small"], help="image encoders to measure")  # fmt: skip
     args = parser.parse_args()
     from tqdm import tqdm
 
     from hpsp.training.a3c.config import A3CConfig
 
     # Adam's unfused kernel (torch's CPU default) once beside the fused one, in the same run.
-    cases = [(s, e, True, a) for a in args.algos for s in args.scenarios for e in args.envs]
-    cases.append((args.scenarios[-1], max(args.envs), False, args.algos[0]))
-    breakdown = [run_isolated(breakdown_case, s, e, args.seconds, f, a)
-                 for s, e, f, a in tqdm(cases)]  # fmt: skip
+    encoders = args.image_encoders
+    cases = [(s, e, True, a, i) for i in encoders for a in args.algos for s in args.scenarios
+             for e in args.envs]  # fmt: skip
+    cases.append((args.scenarios[-1], max(args.envs), False, args.algos[0], encoders[0]))
+    breakdown = [run_isolated(breakdown_case, s, e, args.seconds, f, a, i)
+                 for s, e, f, a, i in tqdm(cases)]  # fmt: skip
     envs = A3CConfig().envs_per_worker
-    runs = [(s, w, a) for a in args.algos for s in args.scenarios for w in args.workers]
-    training = [train_case(s, w, envs, args.frames, algo=a) for s, w, a in tqdm(runs)]
+    runs = [(s, w, a, i) for i in encoders for a in args.algos for s in args.scenarios
+            for w in args.workers]  # fmt: skip
+    training = [train_case(s, w, envs, args.frames, algo=a, image_encoder=i)
+                for s, w, a, i in tqdm(runs)]  # fmt: skip
     emit(
         {
             "benchmark": "train",

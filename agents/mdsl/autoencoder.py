@@ -149,6 +149,9 @@ class Autoencoder(nn.Module):
     def __init__(self, cfg: NetworkConfig | None = None):
         super().__init__()
         self.cfg = cfg = cfg or NetworkConfig()
+        if cfg.image_encoder != "paper":  # the decoder mirrors Table 1's convolutions
+            raise ValueError(f"image_encoder must be 'paper' for pretraining, got "
+                             f"{cfg.image_encoder!r}")  # fmt: skip
         self.image = ImageEncoder.of(cfg)
         self.audio = AudioEncoder(cfg)
         self.image_decoder = ImageDecoder(cfg.image_size, cfg.image_code)

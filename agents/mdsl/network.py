@@ -44,6 +44,13 @@ DEFAULT_FEATURES = 20
 DEFAULT_OBJECTIVE = 5  # hpsp.platform.env.spaces.OBJECTIVE's elements
 NORMS = ("layer", "none")
 INITS = ("orthogonal", "torch")
+# The image encoder's convolutions, (filters, kernel, stride) each: "paper" MDSL-A Table 1's
+# (Mnih et al.'s DQN), "small" IMPALA's shallow network (Espeholt et al., 2018), a third of the
+# paper's multiply-adds, for more frames a CPU-hour. Both end in the FC to ``image_code``.
+IMAGE_ENCODERS = {
+    "paper": ((32, 8, 4), (64, 4, 2), (64, 3, 1)),
+    "small": ((16, 8, 4), (32, 4, 2)),
+}
 REMEMBERED = ("rgb", "audio")  # the keys whose codes the memory keeps (paper section 3.1.3)
 
 
@@ -62,6 +69,7 @@ class NetworkConfig:
         memory_stride: keep every ``memory_stride``-th past step (1: the last K steps, as
             Algorithm 2; 9: about a second apart at frame skip 4, the prose's "five seconds").
         image_code: the image encoder's code (Table 1: 512).
+        image_encoder: its convolutions, a key of ``IMAGE_ENCODERS`` ("paper": Table 1's).
         audio_code: the audio encoder's bottleneck, both ears (half each, left first); the paper
             gives no width: 64, the size of its audio memory layer.
         features_code, objective_code: the codes of the game features and the objective.
@@ -95,6 +103,7 @@ class NetworkConfig:
     memory_steps: int = 5
     memory_stride: int = 1
     image_code: int = 512
+    image_encoder: str = "paper"
     audio_code: int = 64
     features_code: int = 64
     objective_code: int = 32
@@ -142,6 +151,8 @@ class NetworkConfig:
                 bad(name, "an integer in [2, 4096]")
         if self.audio_code % 2:
             bad("audio_code", "even (half for each ear)")
+        if self.image_encoder not in IMAGE_ENCODERS:
+            bad("image_encoder", f"one of {tuple(IMAGE_ENCODERS)}")
         if self.norm not in NORMS:
             bad("norm", f"one of {NORMS}")
         if self.init not in INITS:
@@ -198,26 +209,24 @@ def code_layer(n_in: int, n_out: int, norm: str) -> nn.Sequential:
 
 
 class ImageEncoder(nn.Module):
-    """Table 1: 84x84x3 -> conv 32 8x8/4 -> 64 4x4/2 -> 64 3x3/1 -> FC 512 (normalised), ReLU
-    after each."""
+    """Table 1 (``arch`` "paper"): 84x84x3 -> conv 32 8x8/4 -> 64 4x4/2 -> 64 3x3/1 -> FC 512
+    (normalised), ReLU after each; "small": IMPALA's conv 16 8x8/4 -> 32 4x4/2, then the same
+    FC (``IMAGE_ENCODERS``)."""
 
-    def __init__(self, image_size: int = 84, code_size: int = 512, norm: str = "layer"):
+    def __init__(self, image_size: int = 84, code_size: int = 512, norm: str = "layer",
+                 arch: str = "paper"):  # fmt: skip
         super().__init__()
-        s = conv_out(conv_out(conv_out(image_size, 8, 4), 4, 2), 3, 1)
         self.code_size = code_size
-        self.conv = nn.Sequential(
-            nn.Conv2d(3, 32, 8, 4),
-            nn.ReLU(),
-            nn.Conv2d(32, 64, 4, 2),
-            nn.ReLU(),
-            nn.Conv2d(64, 64, 3, 1),
-            nn.ReLU(),
-        )
-        self.fc = nn.Sequential(nn.Flatten(), *code_layer(64 * s * s, code_size, norm))
+        layers, channels, s = [], 3, image_size
+        for filters, kernel, stride in IMAGE_ENCODERS[arch]:
+            layers += [nn.Conv2d(channels, filters, kernel, stride), nn.ReLU()]
+            channels, s = filters, conv_out(s, kernel, stride)
+        self.conv = nn.Sequential(*layers)
+        self.fc = nn.Sequential(nn.Flatten(), *code_layer(channels * s * s, code_size, norm))
 
     @classmethod
     def of(cls, cfg: NetworkConfig) -> ImageEncoder:
-        return cls(cfg.image_size, cfg.image_code, cfg.norm)
+        return cls(cfg.image_size, cfg.image_code, cfg.norm, cfg.image_encoder)
 
     def forward(self, rgb: torch.Tensor) -> torch.Tensor:
         """(B, H, W, 3) uint8 -> (B, code_size)."""

@@ -36,6 +36,39 @@ def test_the_image_encoder_follows_table_1():
     assert parameter_count(enc) == expected_image_parameters() == 1_682_080 + 2 * 512  # + LayerNorm
 
 
+def test_the_small_image_encoder_is_impalas_shallow_network_with_the_same_code():
+    enc = ImageEncoder(arch="small")
+    x = batch()["rgb"].permute(0, 3, 1, 2).float()
+    shapes = [tuple((x := layer(x)).shape[1:]) for layer in enc.conv
+              if isinstance(layer, torch.nn.Conv2d)]  # fmt: skip
+    assert shapes == [(16, 20, 20), (32, 9, 9)]
+    assert enc(batch()["rgb"]).shape == (2, 512)
+    by_hand = (3 * 16 * 64 + 16) + (16 * 32 * 16 + 32) + 32 * 9 * 9 * 512 + 512 + 2 * 512
+    assert parameter_count(enc) == by_hand
+
+    # The work of a frame, multiply-adds of the convolutions and the FC: a third of the paper's.
+    def work(arch):
+        e, x, macs = ImageEncoder(arch=arch), batch(1)["rgb"].permute(0, 3, 1, 2).float(), 0
+        for layer in e.conv:
+            y = layer(x)
+            if isinstance(layer, torch.nn.Conv2d):
+                macs += y.numel() * layer.weight[0].numel()
+            x = y
+        return macs + x.numel() * 512
+
+    assert 0.3 < work("small") / work("paper") < 0.4
+
+
+def test_a_network_of_the_small_encoder_acts_and_its_checkpoint_config_says_so():
+    cfg = NetworkConfig(image_encoder="small")
+    net = MemoryDecisionNetwork(cfg)
+    out = net(batch(), net.initial_memory(2))
+    assert [x.shape for x in out.logits] == [(2, n) for n in cfg.action_sizes]
+    assert len(net.state_dict()) < len(MemoryDecisionNetwork().state_dict())  # one conv fewer
+    with pytest.raises(ValueError, match="image_encoder must be one of"):
+        NetworkConfig(image_encoder="huge")
+
+
 def test_the_audio_encoder_averages_each_channel_down_and_keeps_left_before_right():
     cfg = NetworkConfig()
     enc = AudioEncoder(cfg)

@@ -58,6 +58,11 @@ def test_bad_options_are_refused_before_anything_starts(tmp_path):
         (("--init", str(tmp_path / "none.pt")), "--init: checkpoint"),
         (("--encoders", str(tmp_path)), "--encoders: "),
         (("--freeze-encoders",), "--freeze-encoders: give the pretrained encoders"),
+        (("--image-encoder", "huge"), "--image-encoder: invalid choice: 'huge'"),
+        (
+            ("--image-encoder", "small", "--encoders", str(tmp_path)),
+            "--image-encoder: pretrained encoders (encoders DIR) are the paper's",
+        ),
         (("--slot", "target"), "--slot must be SLOT=POLICY"),
         (("--slot", "nobody=fsm"), "--slot: "),
         (("--slot", "target=nonsense"), "--slot: A3CConfig: parameter 'slots' must be a"),

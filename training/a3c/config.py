@@ -107,6 +107,11 @@ class A3CConfig:
                        "combos: one head over the paper's action combinations (Table 5); "
                        "branches: a head per action branch (kickstarting and init from an "
                        "imitation need it)"] = "combos"  # fmt: skip
+    # The image encoder's convolutions (network.IMAGE_ENCODERS): the paper's, or IMPALA's
+    # shallow one, a third of the multiply-adds (benchmarks/RESULTS.md has the frames it buys).
+    image_encoder: Annotated[str, Check(choices=("paper", "small")),
+                             "paper: MDSL-A Table 1's convolutions; small: IMPALA's shallow "
+                             "ones, a third of the work"] = "paper"  # fmt: skip
     memory_steps: Annotated[int, Check(0, 32), "K, the steps remembered"] = 5
     memory_stride: Annotated[
         int, Check(1, 64), "steps between remembered ones (9: about a second apart)"
@@ -191,6 +196,12 @@ class A3CConfig:
         validate_fields(self, Where("A3CConfig"))
         if self.freeze_encoders and not self.encoders:
             raise SpecError("freeze_encoders", "give the pretrained encoders (encoders DIR)")
+        if self.encoders and self.image_encoder != "paper":
+            raise SpecError(
+                "image_encoder",
+                "pretrained encoders (encoders DIR) are the "
+                f"paper's; this run's image_encoder is '{self.image_encoder}'",
+            )
         if self.kickstart_floor > self.kickstart_coef:
             raise ValueError(
                 f"A3CConfig: parameter 'kickstart_floor' ({self.kickstart_floor:g}) must not "

@@ -114,6 +114,7 @@ class NetworkSpec:
     encoders.pt, kept as they are with ``freeze_encoders``. The defaults are ``A3CConfig``'s."""
 
     actions: str = "combos"
+    image_encoder: str = "paper"
     memory_steps: int = 5
     memory_stride: int = 1
     use_audio: bool = True
@@ -146,6 +147,7 @@ def network_config(spec: NetworkSpec, env) -> NetworkConfig:
     )  # fmt: skip
     return NetworkConfig(
         image_size=space["rgb"].shape[0],
+        image_encoder=spec.image_encoder,
         audio_samples=space["audio"].shape[1],
         memory_steps=spec.memory_steps,
         memory_stride=spec.memory_stride,

@@ -17,8 +17,14 @@ from hpsp.training.evaluation import play_episode
 
 pytest.importorskip("vizdoom", reason="ViZDoom is not installed: pip install 'hpsp[vizdoom]'")
 
-TINY = {"algo": "a3c", "workers": 1, "render": True, "memory_steps": 2, "n_steps": 10,
-        "eval_episodes": 1}
+TINY = {
+    "algo": "a3c",
+    "workers": 1,
+    "render": True,
+    "memory_steps": 2,
+    "n_steps": 10,
+    "eval_episodes": 1,
+}
 
 
 def trained(scenario: str, run) -> str:
