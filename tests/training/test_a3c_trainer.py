@@ -285,3 +285,22 @@ def test_a_stop_that_lands_while_messages_are_read_loses_none_of_them(tmp_path):
     updates = rows(tmp_path / "updates.csv")
     assert summary["updates"] >= 1 and len(updates) >= summary["updates"]
     assert max(int(u["frames"]) for u in updates) == summary["frames"]
+
+
+def test_snapshots_are_kept_every_so_many_frames_and_play_as_policies(tmp_path):
+    from hpsp.agents.mdsl.policy import load_network
+
+    cfg = make_config(frames=2000, keep_every_frames=500, **SMALL | {"eval_episodes": 0})
+    train(cfg, tmp_path, progress=False)
+    kept = sorted((tmp_path / "snapshots").iterdir())
+    frames = [torch.load(p, weights_only=True)["frames"] for p in kept]
+    assert [p.name for p in kept] == [f"frames-{n:011d}.pt" for n in frames]
+    # One at each crossing of a multiple of 500 (a worker's update may carry past two).
+    assert 2 <= len(kept) <= 4 and frames == sorted(set(frames))
+    assert all(n >= 500 * (k + 1) for k, n in enumerate(frames))
+    net = load_network(kept[-1])
+    assert net.cfg.memory_steps == 2
+    assert not (tmp_path / "snapshots" / "frames-00000000000.pt").exists()
+    untouched = tmp_path / "none"
+    train(make_config(frames=600, **SMALL | {"eval_episodes": 0}), untouched, progress=False)
+    assert not (untouched / "snapshots").exists()

@@ -138,6 +138,10 @@ class A3CConfig:
     checkpoint_every_frames: Annotated[int, Check(1, 10**10), "frames between checkpoints"] = (
         100_000
     )
+    # Kept snapshots, weights only, one every so many frames in snapshots/ (latest.pt and
+    # previous.pt are overwritten): a policy of any point of the run can be evaluated later.
+    keep_every_frames: Annotated[int, Check(0, 10**10), "frames between snapshots kept in "
+                                 "snapshots/frames-N.pt, weights only (0: none)"] = 0  # fmt: skip
     # best.pt: episodes on seeds of their own every so many frames and at the end, the policy
     # acting as eval_mode says: "sample" draws each action from the policy, as it was trained
     # to act; "greedy" takes each head's likeliest, which for a policy not yet sure of itself

@@ -122,6 +122,12 @@ class RunFolder:
             latest.replace(self.run / "previous.pt")
         save_weights(latest, net, **values)
 
+    def keep(self, net: MemoryDecisionNetwork, frames: int) -> Path:
+        """``snapshots/frames-N.pt``: the network's weights at ``frames``, kept for good."""
+        (self.run / "snapshots").mkdir(exist_ok=True)
+        return save_weights(self.run / "snapshots" / f"frames-{frames:011d}.pt", net,
+                            frames=frames)  # fmt: skip
+
     def best(self, net: MemoryDecisionNetwork, **values: Any) -> None:
         """``best.pt``: the network of the best evaluation return so far, and ``values``."""
         save_weights(self.run / "best.pt", net, **values)

@@ -224,6 +224,7 @@ class RunState:
         )
         self.next_checkpoint = self.frames0 + cfg.checkpoint_every_frames
         self.next_eval = self.frames0 + cfg.eval_every_frames
+        self.next_keep = self.frames0 + cfg.keep_every_frames
 
     def wall_s(self) -> float:
         """The run's wall time so far, the sessions it was resumed from counted (the logs'
@@ -306,6 +307,10 @@ class RunState:
         if frames >= self.next_checkpoint:
             self.checkpoint(pool.snapshot())
             self.next_checkpoint += self.cfg.checkpoint_every_frames
+        if self.cfg.keep_every_frames and frames >= self.next_keep:
+            snapshot = pool.snapshot()
+            self.folder.keep(snapshot.net, snapshot.frames)
+            self.next_keep += self.cfg.keep_every_frames
         if self.cfg.eval_episodes and frames >= self.next_eval:
             self.evaluate(pool.snapshot())
             self.next_eval += self.cfg.eval_every_frames
