@@ -295,9 +295,9 @@ def test_snapshots_are_kept_every_so_many_frames_and_play_as_policies(tmp_path):
     kept = sorted((tmp_path / "snapshots").iterdir())
     frames = [torch.load(p, weights_only=True)["frames"] for p in kept]
     assert [p.name for p in kept] == [f"frames-{n:011d}.pt" for n in frames]
-    # One at each crossing of a multiple of 500 (a worker's update may carry past two).
-    assert 2 <= len(kept) <= 4 and frames == sorted(set(frames))
-    assert all(n >= 500 * (k + 1) for k, n in enumerate(frames))
+    # One at each crossing of a multiple of 500, at most one however many an update carries past.
+    assert 2 <= len(kept) <= 4 and frames == sorted(frames) and frames[0] >= 500
+    assert len({n // 500 for n in frames}) == len(frames)
     net = load_network(kept[-1])
     assert net.cfg.memory_steps == 2
     assert not (tmp_path / "snapshots" / "frames-00000000000.pt").exists()

@@ -224,7 +224,7 @@ class RunState:
         )
         self.next_checkpoint = self.frames0 + cfg.checkpoint_every_frames
         self.next_eval = self.frames0 + cfg.eval_every_frames
-        self.next_keep = self.frames0 + cfg.keep_every_frames
+        self.next_keep = _next_multiple(self.frames0, cfg.keep_every_frames)
 
     def wall_s(self) -> float:
         """The run's wall time so far, the sessions it was resumed from counted (the logs'
@@ -310,7 +310,7 @@ class RunState:
         if self.cfg.keep_every_frames and frames >= self.next_keep:
             snapshot = pool.snapshot()
             self.folder.keep(snapshot.net, snapshot.frames)
-            self.next_keep += self.cfg.keep_every_frames
+            self.next_keep = _next_multiple(frames, self.cfg.keep_every_frames)
         if self.cfg.eval_episodes and frames >= self.next_eval:
             self.evaluate(pool.snapshot())
             self.next_eval += self.cfg.eval_every_frames
@@ -410,6 +410,12 @@ class WorkerPool(Protocol):
 
     def close(self) -> None:
         """Frees what the pool holds besides its workers."""
+
+
+def _next_multiple(frames: int, every: int) -> int:
+    """The first multiple of ``every`` above ``frames`` (0 for ``every`` 0): snapshots fall on
+    multiples of their interval, in a resumed run too, one however many a step carries past."""
+    return (frames // every + 1) * every if every else 0
 
 
 class LocalWorkers:
