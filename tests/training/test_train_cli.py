@@ -27,6 +27,11 @@ def rows(path):
         return list(csv.DictReader(f))
 
 
+def printed_config(result) -> dict:
+    """The config a ``hpsp train`` prints before it starts."""
+    return json.loads(result.stdout[: result.stdout.index("\n}\n") + 2])
+
+
 @pytest.mark.slow
 def test_a_short_run_trains_and_its_checkpoint_drives_a_slot(tmp_path):
     run = tmp_path / "run"
@@ -123,9 +128,12 @@ def test_ctrl_c_or_sigterm_writes_a_checkpoint_and_exits_cleanly(tmp_path, stop)
     assert again.returncode == 0, again.stderr
     assert torch.load(run / "latest.pt", weights_only=True)["frames"] >= saved["frames"] + 200
     # It says what it runs: the run's own config (no render, 2 workers), not the defaults.
-    printed = json.loads(again.stdout[: again.stdout.index("\n}\n") + 2])
     as_json = json.loads(json.dumps(saved["config"]))  # its lists are tuples in the checkpoint
-    assert printed == as_json | {"frames": saved["frames"] + 200}
+    assert printed_config(again) == as_json | {"frames": saved["frames"] + 200}
+    # Resumed without --frames, it trains to its own frames, not to the option's default (1M).
+    done = hpsp("train", "--resume", "--no-progress", "--eval-episodes", "0", "--out", str(run))
+    assert done.returncode == 0, done.stderr
+    assert printed_config(done)["frames"] == saved["frames"] + 200
 
 
 @pytest.mark.slow

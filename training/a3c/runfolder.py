@@ -63,9 +63,9 @@ def load_training_checkpoint(run: Path) -> tuple[dict, Path]:
     raise ValueError(f"run '{run}' has no readable checkpoint: {'; '.join(errors) or 'none'}")
 
 
-def resumed_config(payload: dict, frames: int) -> A3CConfig:
-    """A resumed run's config: the checkpoint's, but for the frames to train to."""
-    return saved_config(payload["config"] | {"frames": frames})
+def resumed_config(payload: dict, frames: int | None) -> A3CConfig:
+    """A resumed run's config: the checkpoint's, but for the frames to train to (None: its own)."""
+    return saved_config(payload["config"] | ({} if frames is None else {"frames": frames}))
 
 
 class CsvLog:

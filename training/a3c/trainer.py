@@ -519,11 +519,14 @@ class _StopSignals:
             signal.signal(signum, handler)
 
 
-def check_run(cfg: A3CConfig, run: str | Path, resume: bool = False) -> A3CConfig:
+def check_run(
+    cfg: A3CConfig, run: str | Path, resume: bool = False, keep_frames: bool = False
+) -> A3CConfig:
     """The config a run in folder ``run`` trains with, every input checked before any process
     starts: a mix whose spaces differ, an init checkpoint or encoders that do not fit, a
     folder that cannot be written, holds another run or (``resume``) has no checkpoint.
-    Resumed, the run's own config goes on, with ``cfg``'s frames.
+    Resumed, the run's own config goes on, with ``cfg``'s frames (``keep_frames``: its own,
+    for a command line that gave none).
 
     Raises:
         SpecError: naming the field (``mix``, ``init``, ``encoders``), ``out`` (the folder)
@@ -547,7 +550,7 @@ def check_run(cfg: A3CConfig, run: str | Path, resume: bool = False) -> A3CConfi
     if resume:
         with refuse("resume", ValueError):
             payload, _ = load_training_checkpoint(run)
-        return resumed_config(payload, cfg.frames)
+        return resumed_config(payload, None if keep_frames else cfg.frames)
     if (run / "latest.pt").exists():
         raise SpecError("out", f"'{run}' already holds a run: resume it or give another folder")
     return cfg

@@ -7,7 +7,7 @@ import dataclasses
 import json
 from pathlib import Path
 
-from hpsp.training.commands.options import add_options, as_options, make_spec
+from hpsp.training.commands.options import add_options, as_options, given, make_spec
 from hpsp.training.specs import Backend
 
 
@@ -31,7 +31,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                    f"{', '.join(f'{k} {v}' for k, v in PRESETS['paper'].items())})")  # fmt: skip
     p.add_argument("--out", type=Path, default=Path("runs/train"),
                    help="the run folder (default runs/train)")  # fmt: skip
-    p.add_argument("--resume", action="store_true", help="continue the run in --out")
+    p.add_argument("--resume", action="store_true",
+                   help="continue the run in --out, with its own config (and frames, unless "
+                   "--frames gives more)")  # fmt: skip
     add_options(p, Backend)
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=run, prog=p.prog)
@@ -53,7 +55,8 @@ def run(args: argparse.Namespace) -> int:
 
     cfg = config_from_args(args)
     with as_options(A3CConfig, flags={"out": "--out", "resume": "--resume"}):
-        cfg = check_run(cfg, args.out, args.resume)
+        keep_frames = "frames" not in given(A3CConfig, args)  # resumed, to the run's own
+        cfg = check_run(cfg, args.out, args.resume, keep_frames)
     out = args.out
     backend = make_spec(Backend, args)
     with as_options(Backend):
