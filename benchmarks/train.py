@@ -37,9 +37,12 @@ SCENARIOS = ("shooting-range", "arena-deathmatch")
 
 
 def breakdown_case(scenario: str, envs: int, seconds: float, fused: bool, algo: str,
-                   image_encoder: str, queue) -> None:  # fmt: skip
-    """Runs in its own process: one worker unit's rate and time split (``fused``: Adam's
-    kernel), learning as ``algo`` does with an ``image_encoder`` network."""
+                   image_encoder: str, queue, frozen: bool = False,
+                   core: int = 0) -> None:  # fmt: skip
+    """Runs in its own process, pinned to ``core``: one worker unit's rate and time split
+    (``fused``: Adam's kernel), learning as ``algo`` does with an ``image_encoder`` network.
+    ``frozen``: its environments are not stepped (each step gives back the first observation,
+    ``FrozenEnv``), so that what is left is the network's side of a worker."""
     os.environ["LP_NUM_THREADS"] = "0"
     import torch
 
@@ -50,7 +53,7 @@ def breakdown_case(scenario: str, envs: int, seconds: float, fused: bool, algo: 
     from hpsp.training.a3c.worker import Worker
     from hpsp.training.workers import pin_to_core
 
-    pin_to_core(0)
+    pin_to_core(core)
     torch.set_num_threads(1)
     cfg = make_config(scenario=scenario, envs_per_worker=envs, workers=1, algo=algo,
                       image_encoder=image_encoder)  # fmt: skip
@@ -61,7 +64,8 @@ def breakdown_case(scenario: str, envs: int, seconds: float, fused: bool, algo: 
     optimizer = make_optimizer(cfg, shared)
     for group in optimizer.param_groups:
         group["fused"] = fused
-    worker = Worker(lambda: make_env(cfg), lambda: MemoryDecisionNetwork(net_cfg), seed=1,
+    envs_of = (lambda: FrozenEnv(make_env(cfg))) if frozen else (lambda: make_env(cfg))
+    worker = Worker(envs_of, lambda: MemoryDecisionNetwork(net_cfg), seed=1,
                     n_steps=rollout_steps(cfg), num_envs=envs, ppo=ppo_settings(cfg))  # fmt: skip
     sync = 0.0
 
@@ -101,6 +105,7 @@ def breakdown_case(scenario: str, envs: int, seconds: float, fused: bool, algo: 
         "algo": algo,
         "image_encoder": image_encoder,
         "envs_per_worker": envs,
+        "frozen_envs": frozen,
         "adam": "fused" if fused else "unfused",
         "frames_per_s": round(steps * frame_skip / elapsed, 1),
         "ms_per_step": round(1000 * elapsed / steps, 3),
@@ -110,14 +115,40 @@ def breakdown_case(scenario: str, envs: int, seconds: float, fused: bool, algo: 
     worker.close()
 
 
-def run_isolated(target, *args) -> dict:
+class FrozenEnv:
+    """An environment that is not stepped: every step and reset gives back its first
+    observation, no reward, no end; everything else is the wrapped environment's."""
+
+    def __init__(self, env) -> None:
+        self.env = env
+        self.first = env.reset(seed=0)
+
+    def __getattr__(self, name: str):
+        return getattr(self.env, name)
+
+    def reset(self, **_) -> tuple:
+        return self.first
+
+    def step(self, _action) -> tuple:
+        return self.first[0], 0.0, False, False, {}
+
+
+def run_isolated(target, *args, **kwargs) -> dict:
+    return run_together([(target, args, kwargs)])[0]
+
+
+def run_together(jobs: list[tuple]) -> list[dict]:
+    """Each ``(target, args, kwargs)`` in its own spawned process, all at once; their results."""
     ctx = mp.get_context("spawn")
-    queue = ctx.Queue()
-    p = ctx.Process(target=target, args=(*args, queue))
-    p.start()
-    result = queue.get()
-    p.join()
-    return result
+    queues = [ctx.Queue() for _ in jobs]
+    procs = [ctx.Process(target=t, args=(*a, q), kwargs=k)
+             for (t, a, k), q in zip(jobs, queues, strict=True)]  # fmt: skip
+    for p in procs:
+        p.start()
+    results = [q.get() for q in queues]
+    for p in procs:
+        p.join()
+    return results
 
 
 def train_case(scenario: str, workers: int, envs: int, frames: int, backend: str = "local",
