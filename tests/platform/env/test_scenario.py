@@ -22,7 +22,6 @@ def test_shipped_scenarios_load():
         "arena-fighter-1",
         "arena-fighter-2",
         "arena-fighter-3",
-        "arena-fighter-3b",
         "arena-hunt",
         "basic",
         "building-clearance",
