@@ -33,7 +33,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="the run folder (default runs/train)")  # fmt: skip
     p.add_argument("--resume", action="store_true",
                    help="continue the run in --out, with its own config (and frames, unless "
-                   "--frames gives more)")  # fmt: skip
+                   "--frames sets another)")  # fmt: skip
     add_options(p, Backend)
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=run, prog=p.prog)
