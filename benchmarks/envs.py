@@ -27,26 +27,33 @@ SCENARIO = "arena-deathmatch"
 WARMUP_STEPS = 20  # each environment's, before the clock starts
 
 
+def arenas(n: int, render: bool = True, audio: bool = True) -> list[HpspEnv]:
+    """``n`` arenas, reset with seeds 0 to n-1, their action spaces seeded the same."""
+    envs = [HpspEnv(SCENARIO, render=render, audio=audio) for _ in range(n)]
+    for k, env in enumerate(envs):
+        env.reset(seed=k)
+        env.action_space.seed(k)
+    return envs
+
+
+def sweep(envs: list[HpspEnv]) -> None:
+    """One step of each environment in turn, a random action each; one that ends is reset."""
+    for env in envs:
+        _, _, terminated, truncated, _ = env.step(env.action_space.sample())
+        if terminated or truncated:
+            env.reset()
+
+
 def step_ms(n: int, steps: int, render: bool, audio: bool) -> float:
     """Milliseconds an environment step, ``n`` environments stepped in turn."""
-    envs = [HpspEnv(SCENARIO, render=render, audio=audio) for _ in range(n)]
+    envs = arenas(n, render, audio)
     try:
-        for k, env in enumerate(envs):
-            env.reset(seed=k)
-            env.action_space.seed(k)
-
-        def sweep() -> None:
-            for env in envs:
-                _, _, terminated, truncated, _ = env.step(env.action_space.sample())
-                if terminated or truncated:
-                    env.reset()
-
         for _ in range(WARMUP_STEPS):
-            sweep()
+            sweep(envs)
         sweeps = max(1, steps // n)
         started = time.perf_counter()
         for _ in range(sweeps):
-            sweep()
+            sweep(envs)
         return (time.perf_counter() - started) / (sweeps * n) * 1000
     finally:
         for env in envs:

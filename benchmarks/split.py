@@ -34,30 +34,21 @@ def env_case(envs: int, seconds: float, queue, core: int = 0) -> None:
     """Runs in its own process, pinned to ``core``: ``envs`` arenas stepped in turn with random
     actions for ``seconds`` after a warm-up; their steps a second."""
     os.environ["LP_NUM_THREADS"] = "0"
-    from hpsp.platform.env.gym_env import HpspEnv
+    from envs import WARMUP_STEPS, arenas, sweep  # benchmarks/envs.py, beside this script
+
     from hpsp.training.workers import pin_to_core
 
     pin_to_core(core)
-    arenas = [HpspEnv(SCENARIO) for _ in range(envs)]
-    for k, env in enumerate(arenas):
-        env.reset(seed=k)
-        env.action_space.seed(k)
-
-    def sweep() -> None:
-        for env in arenas:
-            _, _, terminated, truncated, _ = env.step(env.action_space.sample())
-            if terminated or truncated:
-                env.reset()
-
-    for _ in range(20):
-        sweep()
+    stepped = arenas(envs)
+    for _ in range(WARMUP_STEPS):
+        sweep(stepped)
     steps, start = 0, time.perf_counter()
     while time.perf_counter() - start < seconds:
-        sweep()
+        sweep(stepped)
         steps += envs
     elapsed = time.perf_counter() - start
-    frame_skip = arenas[0].unwrapped.scenario.frame_skip
-    for env in arenas:
+    frame_skip = stepped[0].unwrapped.scenario.frame_skip
+    for env in stepped:
         env.close()
     queue.put({"side": "environments", "envs": envs,
                "ms_per_step": round(1000 * elapsed / steps, 3),
